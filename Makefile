@@ -1,0 +1,43 @@
+# repro: every target works on a fresh clone by itself (targets that need the
+# virtual environment create it first).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+export MUJOCO_GL ?= disable
+
+.PHONY: setup test test-slow lint bench demo view reproduce clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+## setup: create .venv and install repro with its dev extras (idempotent)
+setup: $(STAMP)
+
+## test: the default test suite (slow checks excluded)
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+## test-slow: only the long checks
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
+
+## lint: ruff and mypy
+lint: $(STAMP)
+	$(BIN)/ruff check repro dmc_dart tests
+	$(BIN)/ruff format --check repro dmc_dart tests
+	$(BIN)/mypy
+
+## bench: simulator speed (fast engine vs dm_control loop) and recording cost
+bench: $(STAMP)
+	$(BIN)/repro bench
+
+## demo: the main job on the built-in default configuration
+demo: $(STAMP)
+	$(BIN)/repro demo
+
+clean:
+	rm -rf build dist *.egg-info .pytest_cache .ruff_cache .mypy_cache

@@ -1,0 +1,411 @@
+"""Dart throwing domain (da Silva, Konidaris & Barto, ICML 2012, section 4), dm_control style.
+
+A planar three-link arm hangs from the back wall at the centre of a room 4 m wide and 3 m high.
+Only the second joint has a motor; the first and third joints are passive. The end of the third
+link holds a dart that is released on command. The task's parameter is the target, a point on
+the left wall, the ceiling or the right wall (10 m of surface in all; the floor is no target).
+
+Frame and surface coordinate
+    The arm moves in the world x-z plane, x in [-2, 2] m (x = 0 at the centre), z in [0, 3] m
+    (z = 0 at the floor); the base is at (0, 1.5). The target surface has a natural 1-D
+    coordinate, its arc length u in [0, 10] m: 0..3 the left wall going up, 3..7 the ceiling
+    from left to right, 7..10 the right wall going down (`surface_point`, `surface_coordinate`).
+
+Action (3 numbers, one per control step of 2 ms)
+    ``[q_des, qd_des, release]``: the desired angle (rad) and angular velocity (rad/s) of joint 2,
+    tracked by the PD actuator (``ctrl = q_des + (kv / kp) qd_des``, see dart.xml), and a release
+    command: the first step with ``release >= 0.5`` lets go of the dart, at the state the step
+    starts from.
+
+Observation
+    ``state`` (7): the paper's state, 3 joint angles, 3 joint velocities and 1.0 while the dart is
+    held (0.0 after release); ``target`` (2): the target (x, z); ``dart`` (2): the dart's (x, z).
+
+Reward and termination
+    ``exp(-REWARD_SCALE * d)`` on the step the dart hits a wall, the ceiling or the floor, d the
+    distance (m) from the hit point to the target; 0 before. The episode ends at the hit.
+
+Flight
+    After release the dart is a free body under gravity alone (no drag, no contacts). MuJoCo's
+    semi-implicit Euler step advances position with the updated velocity, which on a parabola
+    lags by g t dt / 2 (about 1 cm after 1 s); the release therefore starts the dart with the
+    half-step velocity ``v - g dt / 2`` (a leapfrog start), which puts every simulated position
+    exactly on the drag-free parabola. The hit point is found by interpolating the last two
+    positions at the crossing of the surface (error below g dt^2 / 8 = 5 micrometres).
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+
+import mujoco
+import numpy as np
+from dm_control import mujoco as dm_mujoco
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_control.utils import containers
+from dm_env import specs
+
+_DEFAULT_TIME_LIMIT = 5.0  # (seconds) release happens by 2 s, the longest flight takes < 2 s.
+_CONTROL_TIMESTEP = 0.002  # (seconds) one control step per physics step.
+
+ROOM_HALF_WIDTH = 2.0  # (metres) walls at x = -2 and x = +2.
+ROOM_HEIGHT = 3.0  # (metres) floor at z = 0, ceiling at z = 3.
+BASE_POSITION = (0.0, 1.5)  # (metres) the arm's base on the back wall, (x, z).
+SURFACE_LENGTH = 10.0  # (metres) left wall 3 + ceiling 4 + right wall 3.
+SUCCESS_RADIUS = 0.05  # (metres) the paper's minimum performance threshold.
+REWARD_SCALE = 10.0  # (1/metre) reward exp(-10 d): 0.61 at 5 cm, 0.37 at 10 cm, 0.0067 at 50 cm.
+_TOLERANCE = 1e-6  # (metres) how far off a surface a target may be and still be on it.
+
+# Surfaces, as recorded in `surface` fields.
+LEFT_WALL, CEILING, RIGHT_WALL, FLOOR = 0, 1, 2, 3
+SURFACE_NAMES = ("left_wall", "ceiling", "right_wall", "floor")
+
+# Layout of MjData.userdata (see dart.xml).
+_RELEASED, _HIT, _HIT_X, _HIT_Z, _SURFACE, _RELEASE_TIME, _PREV_X, _PREV_Z = range(8)
+
+JOINTS = ("shoulder", "elbow", "wrist")
+
+SUITE = containers.TaggedTasks()
+
+
+def get_model_and_assets() -> tuple[str, dict]:
+    """Returns the model XML string and its (empty) assets dictionary."""
+    path = os.path.join(os.path.dirname(__file__), "dart.xml")
+    with open(path) as f:
+        return f.read(), {}
+
+
+@SUITE.add("benchmarking")
+def throw(
+    target=None, time_limit=_DEFAULT_TIME_LIMIT, random=None, environment_kwargs=None
+) -> control.Environment:
+    """Returns the Throw task: hit `target` (x, z), or a uniformly drawn one when None."""
+    physics = Physics.from_xml_string(*get_model_and_assets())
+    task = Throw(target=target, random=random)
+    environment_kwargs = environment_kwargs or {}
+    return control.Environment(
+        physics,
+        task,
+        time_limit=time_limit,
+        control_timestep=_CONTROL_TIMESTEP,
+        **environment_kwargs,
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# Geometry of the target surface (pure functions, vectorised).
+
+
+def surface_point(u) -> np.ndarray:
+    """Point(s) (x, z) at arc length `u` in [0, 10] m along left wall, ceiling, right wall."""
+    u = np.asarray(u, dtype=float)
+    h, w = ROOM_HEIGHT, 2 * ROOM_HALF_WIDTH
+    x = np.where(u < h, -ROOM_HALF_WIDTH, np.where(u < h + w, -ROOM_HALF_WIDTH + (u - h), 2.0))
+    z = np.where(u < h, u, np.where(u < h + w, h, h - (u - h - w)))
+    return np.stack([x, z], axis=-1)
+
+
+def surface_coordinate(target) -> np.ndarray:
+    """Arc length u (m) of point(s) (x, z) on the target surface; inverse of surface_point."""
+    t = np.asarray(target, dtype=float)
+    x, z = t[..., 0], t[..., 1]
+    h, w = ROOM_HEIGHT, 2 * ROOM_HALF_WIDTH
+    on_left = np.abs(x + ROOM_HALF_WIDTH) <= _TOLERANCE
+    on_right = np.abs(x - ROOM_HALF_WIDTH) <= _TOLERANCE
+    u_ceiling = h + (x + ROOM_HALF_WIDTH)
+    u = np.where(on_left & (z < h - _TOLERANCE), z, u_ceiling)
+    return np.where(on_right & (z < h - _TOLERANCE), h + w + (h - z), u)
+
+
+def target_angle(target) -> np.ndarray:
+    """Angle (rad) of point(s) (x, z) around the arm's base, as in the paper's figure 2.
+
+    Measured from the horizontal pointing left, increasing clockwise as seen from the front:
+    pi/2 straight above the base, pi level with it on the right wall. The cut is placed below the
+    base so the angle grows monotonically along the surface from the bottom of the left wall
+    (-0.64 rad) to the bottom of the right wall (3.79 rad).
+    """
+    t = np.asarray(target, dtype=float)
+    a = np.arctan2(t[..., 1] - BASE_POSITION[1], -(t[..., 0] - BASE_POSITION[0]))
+    return np.where(a < -np.pi / 2, a + 2 * np.pi, a)
+
+
+def validate_target(target) -> np.ndarray:
+    """Returns `target` as a float array (x, z) snapped onto its surface, or raises ValueError."""
+    where = (
+        "targets lie on the left wall (x = -2, 0 <= z <= 3), the ceiling (z = 3, -2 <= x <= 2) "
+        "or the right wall (x = 2, 0 <= z <= 3), in metres"
+    )
+    try:
+        t = np.asarray(target, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"target {target!r} is not a pair of numbers (x, z); {where}") from None
+    if t.shape != (2,):
+        raise ValueError(f"target must be a pair (x, z), got shape {t.shape}; {where}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError(f"target {tuple(t.tolist())} is not finite; {where}")
+    x, z = t
+    tol = _TOLERANCE
+    in_height = -tol <= z <= ROOM_HEIGHT + tol
+    in_width = -ROOM_HALF_WIDTH - tol <= x <= ROOM_HALF_WIDTH + tol
+    on_wall = abs(abs(x) - ROOM_HALF_WIDTH) <= tol and in_height
+    on_ceiling = abs(z - ROOM_HEIGHT) <= tol and in_width
+    if not (on_wall or on_ceiling):
+        raise ValueError(f"target (x={x:g}, z={z:g}) is not on a target surface; {where}")
+    if on_wall:
+        x = np.sign(x) * ROOM_HALF_WIDTH
+        z = min(max(z, 0.0), ROOM_HEIGHT)
+    else:
+        z = ROOM_HEIGHT
+        x = min(max(x, -ROOM_HALF_WIDTH), ROOM_HALF_WIDTH)
+    return np.array([x, z])
+
+
+def ballistic_hit(position, velocity, gravity: float = 9.81):
+    """Where drag-free darts first cross a wall, the ceiling or the floor.
+
+    Parameters
+    ----------
+    position, velocity : array (..., 2)
+        Release positions (x, z) inside the room and velocities (vx, vz).
+    gravity : float
+        Downward acceleration (m/s^2).
+
+    Returns
+    -------
+    hit : array (..., 2), surface : int array (...), flight_time : array (...)
+    """
+    p = np.asarray(position, dtype=float)
+    v = np.asarray(velocity, dtype=float)
+    x0, z0, vx, vz = p[..., 0], p[..., 1], v[..., 0], v[..., 1]
+    inf = np.inf
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_left = np.where(vx < 0, (-ROOM_HALF_WIDTH - x0) / vx, inf)
+        t_right = np.where(vx > 0, (ROOM_HALF_WIDTH - x0) / vx, inf)
+        disc_c = vz**2 - 2 * gravity * (ROOM_HEIGHT - z0)
+        t_ceiling = np.where(
+            (vz > 0) & (disc_c >= 0), (vz - np.sqrt(np.maximum(disc_c, 0))) / gravity, inf
+        )
+        t_floor = (vz + np.sqrt(vz**2 + 2 * gravity * z0)) / gravity
+    times = np.stack([t_left, t_ceiling, t_right, t_floor], axis=-1)
+    surface = np.argmin(times, axis=-1)
+    t = np.take_along_axis(times, surface[..., None], axis=-1)[..., 0]
+    hit = np.stack([x0 + vx * t, z0 + vz * t - 0.5 * gravity * t**2], axis=-1)
+    # Snap the coordinate that defines the surface exactly onto it.
+    hit[..., 0] = np.where(surface == LEFT_WALL, -ROOM_HALF_WIDTH, hit[..., 0])
+    hit[..., 0] = np.where(surface == RIGHT_WALL, ROOM_HALF_WIDTH, hit[..., 0])
+    hit[..., 1] = np.where(surface == CEILING, ROOM_HEIGHT, hit[..., 1])
+    hit[..., 1] = np.where(surface == FLOOR, 0.0, hit[..., 1])
+    return hit, surface, t
+
+
+def segment_exit(a, b):
+    """First crossing of the room's boundary on the segment a -> b (both (x, z)), or None.
+
+    Returns (point, surface, fraction along the segment) for the earliest surface crossed.
+    """
+    a = np.asarray(a, dtype=float)
+    d = np.asarray(b, dtype=float) - a
+    best = None
+    planes = (
+        (LEFT_WALL, 0, -ROOM_HALF_WIDTH),
+        (CEILING, 1, ROOM_HEIGHT),
+        (RIGHT_WALL, 0, ROOM_HALF_WIDTH),
+        (FLOOR, 1, 0.0),
+    )
+    for surface, axis, level in planes:
+        if d[axis] == 0:
+            continue
+        f = (level - a[axis]) / d[axis]
+        outward = d[axis] > 0 if surface in (CEILING, RIGHT_WALL) else d[axis] < 0
+        if outward and 0.0 <= f <= 1.0 and (best is None or f < best[2]):
+            point = a + f * d
+            point[axis] = level
+            best = (point, surface, f)
+    return best
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+class Physics(dm_mujoco.Physics):
+    """Physics with named geometric queries for the dart domain."""
+
+    def joint_angles(self) -> np.ndarray:
+        """Angles (rad) of shoulder, elbow, wrist; 0 when hanging straight down."""
+        return self.named.data.qpos[list(JOINTS)].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        """Angular velocities (rad/s) of shoulder, elbow, wrist."""
+        return self.named.data.qvel[list(JOINTS)].copy()
+
+    def tip_position(self) -> np.ndarray:
+        """(x, z) of the hand, the end of link 3 where the dart is held."""
+        return self.named.data.site_xpos["hand", ["x", "z"]].copy()
+
+    def tip_velocity(self) -> np.ndarray:
+        """(vx, vz) of the hand (from the site Jacobian and the current joint velocities)."""
+        jac = np.zeros((3, self.model.nv))
+        site_id = self.model.name2id("hand", "site")
+        mujoco.mj_jacSite(self.model.ptr, self.data.ptr, jac, None, site_id)
+        v = jac @ self.data.qvel
+        return v[[0, 2]]
+
+    def dart_position(self) -> np.ndarray:
+        """(x, z) of the dart (held or flying)."""
+        return self.named.data.qpos["dart"][[0, 2]].copy()
+
+    def dart_held(self) -> bool:
+        return self.data.userdata[_RELEASED] == 0
+
+    def dart_hit(self) -> bool:
+        """Whether the released dart has reached a wall, the ceiling or the floor."""
+        return self.data.userdata[_HIT] == 1
+
+    def hit_point(self) -> np.ndarray:
+        """(x, z) where the dart hit; NaN while it has not."""
+        if not self.dart_hit():
+            return np.array([np.nan, np.nan])
+        return self.data.userdata[[_HIT_X, _HIT_Z]].copy()
+
+    def hit_surface(self) -> int:
+        """Surface hit (LEFT_WALL, CEILING, RIGHT_WALL, FLOOR), or -1 while none."""
+        return int(self.data.userdata[_SURFACE]) if self.dart_hit() else -1
+
+    def release_time(self) -> float:
+        """Simulated time (s) at which the dart was released; NaN while held."""
+        return float(self.data.userdata[_RELEASE_TIME]) if not self.dart_held() else np.nan
+
+    def distance_to_target(self, target) -> float:
+        """Distance (m) from the hit point to `target`; NaN while the dart has not hit."""
+        return float(np.linalg.norm(self.hit_point() - np.asarray(target, dtype=float)))
+
+    def state(self) -> np.ndarray:
+        """The paper's 7-D state: 3 angles, 3 angular velocities, dart held (1) or not (0)."""
+        return np.concatenate(
+            [self.joint_angles(), self.joint_velocities(), [1.0 if self.dart_held() else 0.0]]
+        )
+
+    def pd_gains(self) -> tuple[float, float]:
+        """(kp, kv) of the joint-2 actuator, read from the model."""
+        kp = float(self.named.model.actuator_gainprm["elbow_motor", 0])
+        kv = float(-self.named.model.actuator_biasprm["elbow_motor", 2])
+        return kp, kv
+
+    # -- actions on the dart ------------------------------------------------------------------
+
+    def hold_dart(self) -> None:
+        """Places the (non-interacting) free dart at the hand, moving with it."""
+        qpos = self.named.data.qpos["dart"]
+        qpos[:3] = self.named.data.site_xpos["hand"]
+        qpos[3:] = self.named.data.xquat["link3"]
+        qvel = self.named.data.qvel["dart"]
+        v = self.tip_velocity()
+        qvel[:3] = [v[0], 0.0, v[1]]
+        qvel[3:] = [0.0, -float(np.sum(self.joint_velocities())), 0.0]
+
+    def release_dart(self) -> None:
+        """Lets go of the dart at the current state (see the module docstring on the flight)."""
+        self.hold_dart()
+        dt = self.model.opt.timestep
+        self.named.data.qvel["dart"][:3] -= 0.5 * dt * self.model.opt.gravity
+        self.data.userdata[_RELEASED] = 1
+        self.data.userdata[_RELEASE_TIME] = self.data.time
+        self.data.userdata[[_PREV_X, _PREV_Z]] = self.dart_position()
+
+    def track_dart(self) -> None:
+        """After a step: keeps a held dart at the hand, or detects a flying dart's hit."""
+        if self.dart_held():
+            self.hold_dart()
+            mujoco.mj_kinematics(self.model.ptr, self.data.ptr)
+            return
+        if self.dart_hit():
+            return
+        prev = self.data.userdata[[_PREV_X, _PREV_Z]].copy()
+        now = self.dart_position()
+        crossing = segment_exit(prev, now)
+        if crossing is not None:
+            point, surface, _ = crossing
+            self.data.userdata[[_HIT_X, _HIT_Z]] = point
+            self.data.userdata[_SURFACE] = surface
+            self.data.userdata[_HIT] = 1
+        self.data.userdata[[_PREV_X, _PREV_Z]] = now
+
+
+class Throw(base.Task):
+    """Throw the dart at a target on the walls or ceiling.
+
+    Parameters
+    ----------
+    target : (x, z) or None
+        The task parameter, in metres in the room's frame. None: drawn uniformly along the 10 m of
+        target surface from `random` at every episode.
+    random : int, np.random.RandomState or None
+        The task's only source of randomness (dm_control convention).
+    """
+
+    def __init__(self, target=None, random=None):
+        self._fixed_target = None if target is None else validate_target(target)
+        self._target = self._fixed_target
+        super().__init__(random=random)
+
+    @property
+    def target(self) -> np.ndarray | None:
+        """The current episode's target (x, z)."""
+        return None if self._target is None else self._target.copy()
+
+    def initialize_episode(self, physics: Physics) -> None:
+        if self._fixed_target is None:
+            self._target = surface_point(self.random.uniform(0.0, SURFACE_LENGTH))
+        else:
+            self._target = self._fixed_target
+        x, z = self._target
+        on_wall = abs(abs(x) - ROOM_HALF_WIDTH) <= _TOLERANCE and z < ROOM_HEIGHT - _TOLERANCE
+        # The disc's axis is its local z: normal to the wall (along x) or to the ceiling.
+        quat = [np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0] if on_wall else [1.0, 0.0, 0.0, 0.0]
+        physics.named.model.geom_pos["target"] = [x, 0.0, z]
+        physics.named.model.geom_quat["target"] = quat
+        # The arm hangs at rest (mj_resetData already zeroed qpos / qvel / userdata).
+        mujoco.mj_kinematics(physics.model.ptr, physics.data.ptr)
+        mujoco.mj_comPos(physics.model.ptr, physics.data.ptr)
+        physics.hold_dart()
+        super().initialize_episode(physics)
+
+    def action_spec(self, physics: Physics) -> specs.BoundedArray:
+        lo, hi = physics.named.model.jnt_range["elbow"]
+        return specs.BoundedArray(
+            shape=(3,),
+            dtype=float,
+            minimum=[lo, -100.0, 0.0],
+            maximum=[hi, 100.0, 1.0],
+            name="q_des,qd_des,release",
+        )
+
+    def before_step(self, action, physics: Physics) -> None:
+        q_des, qd_des, release = np.asarray(action, dtype=float)
+        kp, kv = physics.pd_gains()
+        physics.set_control([q_des + (kv / kp) * qd_des])
+        if release >= 0.5 and physics.dart_held():
+            physics.release_dart()
+
+    def after_step(self, physics: Physics) -> None:
+        physics.track_dart()
+
+    def get_observation(self, physics: Physics) -> collections.OrderedDict:
+        obs = collections.OrderedDict()
+        obs["state"] = physics.state()
+        obs["target"] = self._target.copy()
+        obs["dart"] = physics.dart_position()
+        return obs
+
+    def get_reward(self, physics: Physics) -> float:
+        if not physics.dart_hit():
+            return 0.0
+        return float(np.exp(-REWARD_SCALE * physics.distance_to_target(self._target)))
+
+    def get_termination(self, physics: Physics):
+        if physics.dart_hit():
+            return 0.0
+        return None

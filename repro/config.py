@@ -1,0 +1,233 @@
+"""Run configuration: TOML files, built-in configs, ``--set`` overrides, validation.
+
+A configuration has four sections; every key, its meaning and default is below (the defaults
+are the paper's protocol, `configs/paper.toml` spells them out). Unknown sections or keys,
+values of the wrong type and out-of-range values are refused with a one-line `ConfigError`
+before anything runs.
+
+``--config`` takes a path to a TOML file or the name of a built-in config (``paper``,
+``quick``, ``smoke``: files in repro/configs/, shipped with the package). ``--set key=value``
+overrides one value, e.g. ``--set experiment.n_tasks=10 --set power.sigma_w=10``; the value is
+read as a TOML value (``true``, ``3``, ``0.5``, ``"nearest"``; bare words are taken as strings).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+INIT_RULES = ("nearest", "previous", "scratch")
+SPLITS = ("train", "test")
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be used (one line naming the problem)."""
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """What `repro run` does: which tasks, how each is initialised, when learning stops."""
+
+    n_tasks: int = 60
+    """Number of tasks (targets) drawn uniformly along the 10 m of walls and ceiling."""
+    split: str = "train"
+    """Task stream: "train" or "test" draw different targets from the same root seed."""
+    init: str = "nearest"
+    """Initial policy of each task after the first: "nearest" (the solution of the nearest
+    previously solved target: the paper's 'initialize policies for subsequent targets with ones
+    computed for previously sampled tasks'), "previous" (the last solved task's) or "scratch"
+    (the default policy every time)."""
+    threshold: float = 0.05
+    """Minimum performance threshold (m): a task is solved by the first rollout landing this
+    close to its target (the paper's 5 cm)."""
+    max_updates: int = 100
+    """Give up on a task after this many policy updates."""
+
+
+@dataclass(frozen=True)
+class PowerConfig:
+    """PoWER's settings (repro.power)."""
+
+    rollouts_per_update: int = 20
+    """Rollouts between policy updates (the paper: 20)."""
+    n_best: int = 10
+    """Importance sampler: the best rollouts of the task's whole history used in an update."""
+    include_mean: bool = True
+    """Rollout 0 of every batch is the unperturbed current policy."""
+    sigma_lambda: float = 0.05
+    """Exploration standard deviation of lambda (release phase)."""
+    sigma_g: float = 1.0
+    """Exploration standard deviation of g (rad). With 0.3, right-wall targets got stuck
+    (NOTES.md): the forcing term is multiplied by (g - x0)."""
+    sigma_w: float = 20.0
+    """Exploration standard deviation of each DMP weight."""
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """The default (from scratch) policy: weights 0."""
+
+    lambda0: float = 0.5
+    """Release phase of the default policy (release at 0.17 s)."""
+    g0: float = 1.0
+    """Goal angle (rad) of joint 2 of the default policy."""
+
+
+@dataclass(frozen=True)
+class RecordingConfig:
+    """What goes into the MCAP file besides the per-rollout numbers."""
+
+    trajectories: bool = True
+    """Record every rollout's joint angles from t = 0 to release."""
+    traj_stride: int = 5
+    """Record the joints every this many 2 ms steps (5: 100 Hz)."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """A whole run's configuration."""
+
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
+    power: PowerConfig = field(default_factory=PowerConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    recording: RecordingConfig = field(default_factory=RecordingConfig)
+
+    def validate(self) -> RunConfig:
+        e, p, r = self.experiment, self.power, self.recording
+        checks = [
+            (e.n_tasks >= 1, "experiment.n_tasks must be >= 1"),
+            (e.split in SPLITS, f"experiment.split must be one of {', '.join(SPLITS)}"),
+            (e.init in INIT_RULES, f"experiment.init must be one of {', '.join(INIT_RULES)}"),
+            (0 < e.threshold < 10, "experiment.threshold must be in (0, 10) metres"),
+            (e.max_updates >= 0, "experiment.max_updates must be >= 0"),
+            (p.rollouts_per_update >= 2, "power.rollouts_per_update must be >= 2"),
+            (p.n_best >= 1, "power.n_best must be >= 1"),
+            (min(p.sigma_lambda, p.sigma_g, p.sigma_w) >= 0, "power.sigma_* must be >= 0"),
+            (0 < self.policy.lambda0 <= 1, "policy.lambda0 must be in (0, 1]"),
+            (r.traj_stride >= 1, "recording.traj_stride must be >= 1"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ConfigError(f"invalid config: {message}")
+        for section in dataclasses.fields(self):
+            for f in dataclasses.fields(getattr(self, section.name)):
+                v = getattr(getattr(self, section.name), f.name)
+                if isinstance(v, float) and not math.isfinite(v):
+                    raise ConfigError(f"invalid config: {section.name}.{f.name} is not finite")
+        return self
+
+    def to_toml(self) -> str:
+        """The resolved configuration as TOML text (what recordings carry)."""
+        lines = []
+        for section in dataclasses.fields(self):
+            lines.append(f"[{section.name}]")
+            sub = getattr(self, section.name)
+            for f in dataclasses.fields(sub):
+                lines.append(f"{f.name} = {_toml_value(getattr(sub, f.name))}")
+            lines.append("")
+        return "\n".join(lines)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def builtin_names() -> list[str]:
+    """Names of the configs shipped with the package."""
+    folder = resources.files("repro") / "configs"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def _coerce(section: str, key: str, value: Any, typ: type) -> Any:
+    name = f"{section}.{key}"
+    if typ is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"invalid config: {name} must be true or false, got {value!r}")
+        return value
+    if typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"invalid config: {name} must be an integer, got {value!r}")
+        return value
+    if typ is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"invalid config: {name} must be a number, got {value!r}")
+        return float(value)
+    if not isinstance(value, str):
+        raise ConfigError(f"invalid config: {name} must be a string, got {value!r}")
+    return value
+
+
+def from_dict(data: dict) -> RunConfig:
+    """A validated RunConfig from nested dicts (unknown keys refused)."""
+    sections = {f.name: f for f in dataclasses.fields(RunConfig)}
+    kwargs = {}
+    for name, values in data.items():
+        if name not in sections:
+            raise ConfigError(
+                f"invalid config: unknown section [{name}] (known: {', '.join(sections)})"
+            )
+        if not isinstance(values, dict):
+            raise ConfigError(f"invalid config: [{name}] must be a table")
+        cls = sections[name].default_factory()  # type: ignore[misc]
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        types = {f.name: type(getattr(cls, f.name)) for f in fields.values()}
+        sub = {}
+        for key, value in values.items():
+            if key not in fields:
+                raise ConfigError(
+                    f"invalid config: unknown key {name}.{key} (known: {', '.join(fields)})"
+                )
+            sub[key] = _coerce(name, key, value, types[key])
+        kwargs[name] = dataclasses.replace(cls, **sub)
+    return RunConfig(**kwargs).validate()
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def load_config(source: str | None = None, overrides: tuple[str, ...] = ()) -> RunConfig:
+    """Loads a config from a path or built-in name (None: the paper's) and applies overrides."""
+    source = source or "paper"
+    path = Path(source)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ConfigError(f"config file {source} does not exist")
+        text = path.read_text()
+    elif source in builtin_names():
+        text = (resources.files("repro") / "configs" / f"{source}.toml").read_text()
+    else:
+        raise ConfigError(
+            f"no config file or built-in config named {source!r} "
+            f"(built-in: {', '.join(builtin_names())})"
+        )
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config {source} is not valid TOML: {exc}") from None
+    for item in overrides:
+        if "=" not in item or "." not in item.split("=", 1)[0]:
+            raise ConfigError(f"--set takes section.key=value, got {item!r}")
+        key, value = item.split("=", 1)
+        section, name = key.strip().split(".", 1)
+        data.setdefault(section, {})
+        if not isinstance(data[section], dict):
+            raise ConfigError(f"invalid config: [{section}] must be a table")
+        data[section][name] = _parse_value(value.strip())
+    return from_dict(data)
