@@ -89,6 +89,24 @@ class RecordingConfig:
 
 
 @dataclass(frozen=True)
+class ReproduceConfig:
+    """`repro reproduce`: the paper's experiments (section 6) on top of `repro run`."""
+
+    n_test_tasks: int = 15
+    """Held-out tasks (the paper: 15), drawn from the "test" task stream of each seed."""
+    train_sizes: list[int] = field(
+        default_factory=lambda: [2, 3, 4, 5, 6, 8, 10, 12, 15, 18, 20, 24, 27, 30]
+    )
+    """Training-set sizes n: skills are fitted on the first n training tasks."""
+    reuse_source: str = "updates"
+    """Trajectory reuse source for the "reuse" curves: "updates" or "rollouts"."""
+    reuse_max_per_task: int = 20
+    """At most this many reused samples per training task."""
+    improve_max_updates: int = 50
+    """Cap on PoWER updates when improving a predicted policy (figure 7)."""
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """A whole run's configuration."""
 
@@ -96,6 +114,7 @@ class RunConfig:
     power: PowerConfig = field(default_factory=PowerConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
+    reproduce: ReproduceConfig = field(default_factory=ReproduceConfig)
 
     def validate(self) -> RunConfig:
         e, p, r = self.experiment, self.power, self.recording
@@ -110,6 +129,19 @@ class RunConfig:
             (min(p.sigma_lambda, p.sigma_g, p.sigma_w) >= 0, "power.sigma_* must be >= 0"),
             (0 < self.policy.lambda0 <= 1, "policy.lambda0 must be in (0, 1]"),
             (r.traj_stride >= 1, "recording.traj_stride must be >= 1"),
+            (self.reproduce.n_test_tasks >= 1, "reproduce.n_test_tasks must be >= 1"),
+            (
+                len(self.reproduce.train_sizes) >= 1
+                and all(n >= 2 for n in self.reproduce.train_sizes)
+                and self.reproduce.train_sizes == sorted(set(self.reproduce.train_sizes)),
+                "reproduce.train_sizes must be increasing integers >= 2",
+            ),
+            (
+                self.reproduce.reuse_source in ("updates", "rollouts"),
+                "reproduce.reuse_source must be updates or rollouts",
+            ),
+            (self.reproduce.reuse_max_per_task >= 1, "reproduce.reuse_max_per_task must be >= 1"),
+            (self.reproduce.improve_max_updates >= 0, "reproduce.improve_max_updates >= 0"),
         ]
         for ok, message in checks:
             if not ok:
@@ -142,6 +174,8 @@ def _toml_value(v: Any) -> str:
         return repr(v)
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
@@ -153,6 +187,12 @@ def builtin_names() -> list[str]:
 
 def _coerce(section: str, key: str, value: Any, typ: type) -> Any:
     name = f"{section}.{key}"
+    if typ is list:
+        if not isinstance(value, list) or not all(
+            isinstance(v, int) and not isinstance(v, bool) for v in value
+        ):
+            raise ConfigError(f"invalid config: {name} must be a list of integers, got {value!r}")
+        return list(value)
     if typ is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"invalid config: {name} must be true or false, got {value!r}")
@@ -181,7 +221,7 @@ def from_dict(data: dict) -> RunConfig:
             )
         if not isinstance(values, dict):
             raise ConfigError(f"invalid config: [{name}] must be a table")
-        cls = sections[name].default_factory()  # type: ignore[misc]
+        cls = sections[name].default_factory()  # type: ignore[misc,operator]
         fields = {f.name: f for f in dataclasses.fields(cls)}
         types = {f.name: type(getattr(cls, f.name)) for f in fields.values()}
         sub = {}

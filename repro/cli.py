@@ -1,0 +1,271 @@
+"""The `repro` command line: a thin shell over the library (see README.md for every command).
+
+Heavy imports happen inside the commands so that ``repro --help`` is instant. Every expected
+failure (bad config, bad target, unreadable recording or skill file, existing output) reaches the
+user as one line on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import sys
+
+import click
+
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, FileExistsError, FileNotFoundError)
+
+
+class ReproGroup(click.Group):
+    """Turns the library's user errors into one line and exit code 2."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except USER_ERRORS as exc:
+            message = str(exc).strip().splitlines()[0] if str(exc).strip() else repr(exc)
+            click.echo(f"error: {message}", err=True)
+            ctx.exit(2)
+
+
+def command_line() -> str:
+    return shlex.join(["repro", *sys.argv[1:]])
+
+
+@click.group(cls=ReproGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="repro")
+def main():
+    """repro: reproduce "Learning Parameterized Skills" (da Silva et al., ICML 2012).
+
+    Learn dart throws with PoWER (run), fit the parameterized skill (fit, predict), look at it
+    all in Rerun (view), regenerate the paper's figures (reproduce, report).
+    """
+
+
+config_option = click.option(
+    "--config",
+    "config_source",
+    default=None,
+    metavar="PATH|NAME",
+    help="TOML config file or built-in name (paper, quick, smoke). Default: paper.",
+)
+set_option = click.option(
+    "--set",
+    "overrides",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Override one config value, e.g. --set experiment.n_tasks=10 (repeatable).",
+)
+
+
+@main.command()
+@config_option
+@set_option
+@click.option("--seed", type=int, default=0, show_default=True, help="Root seed of the run.")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False),
+    default="recordings/run.mcap",
+    show_default=True,
+    help="MCAP file to write.",
+)
+@click.option("--resume", is_flag=True, help="Continue an interrupted run of the same file.")
+@click.option("--force", is_flag=True, help="Overwrite an existing output file.")
+@click.option("--quiet", is_flag=True, help="No progress output.")
+def run(config_source, overrides, seed, out, resume, force, quiet):
+    """Learn N sampled targets with PoWER and record every rollout to MCAP.
+
+    Writes OUT (one MCAP file: run metadata, every rollout, every policy update, every task's
+    result). Costs about a second per 2000 rollouts; the paper-size run (60 tasks) takes
+    seconds. See docs/RECORDING.md for what the file holds.
+    """
+    from repro.config import load_config
+    from repro.experiment import run_experiment
+
+    if seed < 0:
+        raise ValueError("--seed must be >= 0")
+    config = load_config(config_source, overrides)
+    if resume and force:
+        raise ValueError("--resume and --force exclude each other")
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    summary = run_experiment(
+        config,
+        seed,
+        out,
+        resume=resume,
+        force=force,
+        quiet=quiet,
+        command_line=command_line(),
+    )
+    if not quiet:
+        click.echo(
+            f"{summary['solved']}/{summary['tasks']} tasks solved, {summary['rollouts']} rollouts, "
+            f"updates per task mean {summary['updates_mean']:.1f} median "
+            f"{summary['updates_median']:.1f} max {summary['updates_max']}, "
+            f"{summary['elapsed_s']:.1f} s -> {summary['path']}"
+        )
+
+
+@main.command()
+@click.argument("recording", type=click.Path(dir_okay=False))
+@click.option(
+    "--recover",
+    "recover_to",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write every readable complete task to this new file.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+def inspect(recording, recover_to, as_json):
+    """Summarise and validate (CRC-checked) a recording; optionally recover a damaged one."""
+    from repro import recording as rec
+
+    if not os.path.isfile(recording):
+        raise FileNotFoundError(f"no such recording: {recording}")
+    if recover_to is not None:
+        counts = rec.recover(recording, recover_to)
+        click.echo(f"recovered {counts} -> {recover_to}")
+        return
+    summary = rec.summarize(recording)
+    if as_json:
+        click.echo(json.dumps(summary, indent=2, default=str))
+        return
+    click.echo(rec.format_summary(summary))
+    if summary["status"] == "damaged":
+        sys.exit(2)
+
+
+@main.command()
+@click.option("--json", "as_json", is_flag=True, help="Print the figures as one JSON object.")
+@click.option("--seconds", type=float, default=3.0, show_default=True, help="Time per path.")
+@click.option(
+    "--recording/--no-recording",
+    "with_recording",
+    default=True,
+    show_default=True,
+    help="Also time the paper-size run with and without recording.",
+)
+def bench(as_json, seconds, with_recording):
+    """Speed: fast engine vs dm_control step loop on the same policies; recording cost."""
+    from repro.bench import run_benchmarks
+
+    result = run_benchmarks(seconds=seconds, with_recording=with_recording, echo=not as_json)
+    if as_json:
+        click.echo(json.dumps(result))
+
+
+@main.command()
+@click.argument("recordings", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False),
+    default="recordings/skill.skops",
+    show_default=True,
+    help="Skill file to write (a JSON summary is written next to it).",
+)
+@click.option(
+    "--reuse-trajectories",
+    "reuse",
+    type=click.Choice(["updates", "rollouts"]),
+    default=None,
+    flag_value="updates",
+    is_flag=False,
+    help="Also train on PoWER's intermediate policies relabelled with where they landed: "
+    "'updates' (each update's mean policy, the default when given without a value) or "
+    "'rollouts' (every executed policy).",
+)
+@click.option(
+    "--max-per-task",
+    type=int,
+    default=20,
+    show_default=True,
+    help="With --reuse-trajectories: at most this many reused samples per task.",
+)
+@click.option("--n-neighbors", type=int, default=5, show_default=True, help="kNN graph neighbours.")
+@click.option(
+    "--max-tasks", type=int, default=None, help="Use only each recording's first N tasks."
+)
+@click.option("--force", is_flag=True, help="Overwrite an existing skill file.")
+def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
+    """Fit the parameterized skill (charts, classifier, per-chart SVRs) from recordings.
+
+    Prints the charts found, their sizes and intrinsic dimensions, the chart count for other
+    neighbour counts, and task-grouped cross-validated errors (classifier accuracy, policy
+    error, where the predicted dart lands). Writes OUT (skops) and OUT.json (the summary).
+    Costs a few seconds for 60 tasks; more with --reuse-trajectories rollouts.
+    """
+    from repro import recording as rec
+    from repro.dataset import ReuseRules
+    from repro.engine import Engine
+    from repro.fitting import fit_skill, format_summary
+    from repro.skill import save_skill
+
+    if n_neighbors < 1:
+        raise ValueError("--n-neighbors must be >= 1")
+    if max_tasks is not None and max_tasks < 2:
+        raise ValueError("--max-tasks must be >= 2")
+    if os.path.exists(out) and not force:
+        raise FileExistsError(f"{out} exists; pass --force to overwrite it")
+    for path in recordings:
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"no such recording: {path}")
+    loaded = [rec.read_recording(p, load_trajectories=False) for p in recordings]
+    rules = None if reuse is None else ReuseRules(source=reuse, max_per_task=max_per_task)
+    with Engine() as engine:
+        skill, summary = fit_skill(
+            loaded, reuse=rules, n_neighbors=n_neighbors, max_tasks=max_tasks, engine=engine
+        )
+    summary["recordings"] = [os.path.abspath(p) for p in recordings]
+    summary["command_line"] = command_line()
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    save_skill(skill, out, metadata=summary)
+    with open(out + ".json", "w") as f:
+        json.dump(summary, f, indent=2)
+    click.echo(format_summary(summary, out))
+
+
+@main.command()
+@click.argument("skill_file", type=click.Path(dir_okay=False))
+@click.option("--target", nargs=2, type=float, required=True, metavar="X Z", help="Target (m).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def predict(skill_file, target, as_json):
+    """Predict the policy for a target, throw it (simulated) and report where it lands."""
+    import dmc_dart
+    from repro.engine import Engine
+    from repro.skill import load_skill
+
+    tgt = dmc_dart.validate_target(target)
+    if not os.path.isfile(skill_file):
+        raise FileNotFoundError(f"no such skill file: {skill_file}")
+    skill, _ = load_skill(skill_file)
+    policy = skill.predict(tgt[None])[0]
+    chart = int(skill.predict_chart(tgt[None])[0])
+    with Engine(nthread=0) as engine:
+        result = engine.simulate(policy, tgt)
+    hit = result.hits[0]
+    distance = float(result.distances[0])
+    if as_json:
+        click.echo(
+            json.dumps(
+                {
+                    "chart": chart,
+                    "policy": [float(v) for v in policy],
+                    "hit": [float(hit[0]), float(hit[1])],
+                    "distance": distance,
+                    "surface": dmc_dart.SURFACE_NAMES[int(result.surfaces[0])],
+                }
+            )
+        )
+        return
+    click.echo(f"target ({tgt[0]:+.3f}, {tgt[1]:.3f}) m -> chart {chart}")
+    click.echo(
+        f"policy: lambda {policy[0]:.4f}, g {policy[1]:+.4f}, weights "
+        + " ".join(f"{w:+.1f}" for w in policy[2:])
+    )
+    click.echo(
+        f"thrown: dart hits the {dmc_dart.SURFACE_NAMES[int(result.surfaces[0])].replace('_', ' ')}"
+        f" at ({hit[0]:+.3f}, {hit[1]:.3f}) m, {100 * distance:.1f} cm from the target"
+    )

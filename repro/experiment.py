@@ -1,0 +1,404 @@
+"""The experiment behind `repro run`: draw tasks, learn each with PoWER, record everything.
+
+Protocol (paper, section 6): N targets are drawn uniformly along the 10 m of walls and ceiling;
+each is learned with PoWER (a policy update every 20 rollouts) until the first rollout lands
+within the threshold (5 cm) of its target, or until `max_updates`; each later task starts from a
+policy computed for an earlier one (config ``experiment.init``).
+
+Seeds (one door for randomness): the root seed makes a `numpy.random.SeedSequence`; its child
+``(split,)`` draws the targets (split 0 = "train", 1 = "test", so held-out tasks differ from
+training tasks under the same root seed), and each task's PoWER gets its own child seed
+(``task_seeds``, recorded). A task's learning depends only on its seed, its target and its
+initial policy, so a resumed run continues exactly where the interrupted one stopped.
+
+The learner never writes files: `learn_task` reports every batch to a callback, and
+`run_experiment` turns those into recording records.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+import dmc_dart
+from repro.config import SPLITS, RunConfig
+from repro.dmp import N_PARAMS, default_policy
+from repro.engine import Engine, RolloutResult
+from repro.power import Power, PowerSettings
+
+
+@dataclass
+class TaskOutcome:
+    """What learning one task produced."""
+
+    solved: bool
+    updates_used: int
+    """Policy updates performed before the batch holding the first success (or all of them)."""
+    rollouts_used: int
+    final_policy: np.ndarray
+    """The first policy that reached the threshold, or the best one found."""
+    best_distance: float
+    thetas: list[np.ndarray] = field(default_factory=list)
+    """The mean policy theta_k of every batch: the trajectory through policy space."""
+
+
+BatchCallback = Callable[[int, np.ndarray, np.ndarray, RolloutResult, float], None]
+"""on_batch(update, theta_k, policies, result, best_distance_so_far)"""
+
+
+def sigma_vector(config: RunConfig) -> np.ndarray:
+    """PoWER's per-parameter exploration standard deviations (lambda, g, w_1..w_35)."""
+    p = config.power
+    return np.concatenate([[p.sigma_lambda, p.sigma_g], np.full(N_PARAMS - 2, p.sigma_w)])
+
+
+def power_settings(config: RunConfig) -> PowerSettings:
+    p = config.power
+    return PowerSettings(
+        rollouts_per_update=p.rollouts_per_update, n_best=p.n_best, include_mean=p.include_mean
+    )
+
+
+def learn_task(
+    engine: Engine,
+    target,
+    theta0: np.ndarray,
+    config: RunConfig,
+    rng: np.random.Generator,
+    *,
+    trajectories: bool = False,
+    on_batch: BatchCallback | None = None,
+) -> TaskOutcome:
+    """Learns one target with PoWER from `theta0` until the threshold or `max_updates`."""
+    exp = config.experiment
+    learner = Power(theta0, sigma_vector(config), power_settings(config), rng=rng)
+    best_d, best_theta = np.inf, np.array(theta0, dtype=float)
+    thetas: list[np.ndarray] = []
+    rollouts = 0
+    stride = config.recording.traj_stride
+    for update in range(exp.max_updates + 1):
+        theta_k = learner.theta
+        thetas.append(theta_k)
+        policies = learner.ask()
+        result = engine.simulate(policies, target, trajectories=trajectories, traj_stride=stride)
+        rollouts += policies.shape[0]
+        j = int(np.argmin(result.distances))
+        if result.distances[j] < best_d:
+            best_d, best_theta = float(result.distances[j]), policies[j].copy()
+        if on_batch is not None:
+            on_batch(update, theta_k, policies, result, best_d)
+        hits = np.flatnonzero(result.distances <= exp.threshold)
+        if hits.size:
+            first = int(hits[0])
+            return TaskOutcome(True, update, rollouts, policies[first].copy(), best_d, thetas)
+        if update == exp.max_updates:
+            break
+        learner.tell(policies, result.returns)
+    return TaskOutcome(False, exp.max_updates, rollouts, best_theta, best_d, thetas)
+
+
+def task_targets(root_seed: int, n_tasks: int, split: str = "train"):
+    """Targets (n, 2) drawn uniformly along the surface, and each task's PoWER seed."""
+    ss = np.random.SeedSequence(root_seed, spawn_key=(SPLITS.index(split),))
+    target_ss, learner_ss = ss.spawn(2)
+    u = np.random.default_rng(target_ss).uniform(0.0, dmc_dart.SURFACE_LENGTH, n_tasks)
+    seeds = [int(c.generate_state(1, np.uint64)[0]) for c in learner_ss.spawn(n_tasks)]
+    return dmc_dart.surface_point(u), seeds
+
+
+def initial_policy(rule: str, target, solved: list[tuple[int, np.ndarray, np.ndarray]], config):
+    """Initial policy and its source task id (-1: the default policy) for a new task.
+
+    `solved` lists (task_id, target, final_policy) of the tasks solved so far, in order.
+    """
+    default = default_policy(config.policy.lambda0, config.policy.g0)
+    if rule == "scratch" or not solved:
+        return default, -1
+    if rule == "previous":
+        task_id, _, policy = solved[-1]
+        return policy.copy(), task_id
+    d = [float(np.linalg.norm(np.asarray(t) - np.asarray(target))) for _, t, _ in solved]
+    task_id, _, policy = solved[int(np.argmin(d))]
+    return policy.copy(), task_id
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and of the packages that shape a recording's content."""
+    out = {"python": platform.python_version()}
+    for dist in ("repro", "numpy", "mujoco", "dm-control", "scikit-learn", "mcap", "protobuf"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "unknown"
+    return out
+
+
+def git_commit() -> str:
+    """The checkout's commit (with '+dirty' if modified), or '' outside a git checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5
+        )
+        if sha.returncode != 0:
+            return ""
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+        return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def mjcf_bytes() -> bytes:
+    xml, _ = dmc_dart.get_model_and_assets()
+    return xml.encode()
+
+
+class Progress:
+    """Progress on stderr: one line per task, updated in place on a terminal."""
+
+    def __init__(self, n_tasks: int, quiet: bool = False, stream=None):
+        self.n, self.quiet = n_tasks, quiet
+        self.stream = stream or sys.stderr
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.solved = 0
+        self.done = 0
+        self._t0 = time.perf_counter()
+
+    def _bar(self, frac: float, width: int = 20) -> str:
+        k = int(round(frac * width))
+        return "#" * k + "." * (width - k)
+
+    def batch(self, task_id: int, update: int, max_updates: int, best: float) -> None:
+        if self.quiet or not self.tty:
+            return
+        line = (
+            f"\rtasks [{self._bar(self.done / self.n)}] {self.done}/{self.n} solved {self.solved}"
+            f" | task {task_id} update {update:3d} [{self._bar(update / max(1, max_updates), 10)}]"
+            f" best {best * 100:7.1f} cm"
+        )
+        self.stream.write(line)
+        self.stream.flush()
+
+    def task_done(self, task_id: int, target, outcome: TaskOutcome) -> None:
+        self.done += 1
+        self.solved += int(outcome.solved)
+        if self.quiet:
+            return
+        status = "solved" if outcome.solved else "NOT solved"
+        line = (
+            f"task {task_id:3d} target ({target[0]:+.2f}, {target[1]:.2f}) {status} after "
+            f"{outcome.updates_used} updates, best {outcome.best_distance * 100:.1f} cm "
+            f"[{self.done}/{self.n}, {self.solved} solved, {time.perf_counter() - self._t0:.1f} s]"
+        )
+        self.stream.write(("\r\x1b[K" if self.tty else "") + line + "\n")
+        self.stream.flush()
+
+
+def run_experiment(
+    config: RunConfig,
+    root_seed: int,
+    out: str | os.PathLike | None,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    quiet: bool = True,
+    command_line: str = "",
+    engine: Engine | None = None,
+) -> dict:
+    """Runs the experiment and records it to `out` (None: no recording, for benchmarks).
+
+    Returns a summary dict: tasks, solved, updates per task, rollouts, elapsed seconds, path.
+    """
+    from repro import recording as rec
+
+    exp = config.experiment
+    targets, seeds = task_targets(root_seed, exp.n_tasks, exp.split)
+    engine = engine or Engine()
+    record = out is not None and config.recording.trajectories
+    mjcf = mjcf_bytes()
+    run_info = rec.RunInfo(
+        config_toml=config.to_toml(),
+        root_seed=int(root_seed),
+        task_seeds=seeds,
+        versions=versions(),
+        n_tasks=exp.n_tasks,
+        mjcf_sha256=hashlib.sha256(mjcf).hexdigest(),
+    )
+    provenance = {
+        "command_line": command_line,
+        "git_commit": git_commit(),
+        "hostname": socket.gethostname(),
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    solved: list[tuple[int, np.ndarray, np.ndarray]] = []
+    outcomes: list[TaskOutcome] = []
+    start_task, next_rollout = 0, 0
+    writer = None
+    final_path = Path(out) if out is not None else None
+    write_path = final_path
+    t0 = time.perf_counter()
+    if final_path is not None:
+        if final_path.exists() and resume:
+            prefix = rec.completed_prefix(final_path)
+            if prefix.run_info.config_toml != run_info.config_toml:
+                raise ValueError(
+                    f"cannot resume {final_path}: it was recorded with a different config"
+                )
+            if prefix.run_info.root_seed != run_info.root_seed:
+                raise ValueError(
+                    f"cannot resume {final_path}: it was recorded with seed "
+                    f"{prefix.run_info.root_seed}, not {root_seed}"
+                )
+            write_path = final_path.with_name(final_path.name + ".resume-tmp")
+            writer = rec.RecordingWriter(
+                write_path,
+                run_info,
+                provenance={**prefix.provenance, "resumed_by": command_line},
+                attachments={"dart.xml": mjcf},
+                overwrite=True,
+            )
+            writer.copy_from(prefix)
+            for t in prefix.tasks:
+                if t.solved:
+                    solved.append((t.task_id, np.array([t.target_x, t.target_z]), t.final_policy))
+                next_rollout = max(next_rollout, t.last_rollout + 1)
+            start_task = len(prefix.tasks)
+        elif final_path.exists() and not force:
+            raise FileExistsError(
+                f"{final_path} exists; pass --force to overwrite it or --resume to continue it"
+            )
+        else:
+            writer = rec.RecordingWriter(
+                final_path,
+                run_info,
+                provenance=provenance,
+                attachments={"dart.xml": mjcf},
+                overwrite=force,
+            )
+    progress = Progress(exp.n_tasks, quiet=quiet)
+    progress.done = start_task
+    try:
+        for task_id in range(start_task, exp.n_tasks):
+            target = targets[task_id]
+            theta0, source = initial_policy(exp.init, target, solved, config)
+            first_rollout = next_rollout
+            counter = {"next": next_rollout}
+
+            def on_batch(update, theta_k, policies, result, best, task_id=task_id, counter=counter):
+                first = counter["next"]
+                counter["next"] += policies.shape[0]
+                if writer is not None:
+                    writer.write_rollouts(_batch(task_id, update, first, policies, result))
+                    writer.write_update(
+                        rec.UpdateRecord(
+                            task_id=task_id,
+                            update=update,
+                            theta=theta_k,
+                            best_distance=float(result.distances.min()),
+                            mean_distance=float(result.distances.mean()),
+                            best_distance_so_far=best,
+                            mean_return=float(result.returns.mean()),
+                            best_return=float(result.returns.max()),
+                            rollout=counter["next"] - 1,
+                        )
+                    )
+                progress.batch(task_id, update, exp.max_updates, best)
+
+            outcome = learn_task(
+                engine,
+                target,
+                theta0,
+                config,
+                np.random.default_rng(seeds[task_id]),
+                trajectories=record,
+                on_batch=on_batch,
+            )
+            next_rollout = counter["next"]
+            outcomes.append(outcome)
+            if outcome.solved:
+                solved.append((task_id, target, outcome.final_policy))
+            if writer is not None:
+                writer.write_task(
+                    rec.TaskRecord(
+                        task_id=task_id,
+                        target_x=float(target[0]),
+                        target_z=float(target[1]),
+                        target_u=float(dmc_dart.surface_coordinate(target)),
+                        seed=seeds[task_id],
+                        init_rule=exp.init if source >= 0 else "scratch",
+                        init_source_task=source,
+                        initial_policy=theta0,
+                        final_policy=outcome.final_policy,
+                        solved=outcome.solved,
+                        updates_used=outcome.updates_used,
+                        rollouts_used=outcome.rollouts_used,
+                        best_distance=outcome.best_distance,
+                        first_rollout=first_rollout,
+                        last_rollout=next_rollout - 1,
+                    )
+                )
+            progress.task_done(task_id, target, outcome)
+        if writer is not None:
+            writer.close()
+            writer = None
+            if write_path is not None and final_path is not None and write_path != final_path:
+                os.replace(write_path, final_path)
+    finally:
+        if writer is not None:
+            # Interrupted (an exception, Ctrl-C): leave the file as a kill would, without a
+            # footer, every completed task readable; `--resume` continues it.
+            writer.abort()
+    elapsed = time.perf_counter() - t0
+    updates = [o.updates_used for o in outcomes]
+    return {
+        "path": None if final_path is None else str(final_path),
+        "tasks": exp.n_tasks,
+        "learned_now": len(outcomes),
+        "resumed_from_task": start_task,
+        "solved": len(solved),
+        "rollouts": next_rollout,
+        "updates_mean": float(np.mean(updates)) if updates else 0.0,
+        "updates_median": float(np.median(updates)) if updates else 0.0,
+        "updates_max": int(max(updates)) if updates else 0,
+        "elapsed_s": elapsed,
+    }
+
+
+def _batch(task_id: int, update: int, first: int, policies: np.ndarray, result: RolloutResult):
+    from repro.recording import RolloutBatch
+
+    return RolloutBatch(
+        task_id=task_id,
+        update=update,
+        first_rollout=first,
+        thetas=policies,
+        returns=result.returns,
+        hits=result.hits,
+        distances=result.distances,
+        surfaces=result.surfaces,
+        release_steps=result.release_steps,
+        release_times=result.release_times,
+        release_pos=result.release_pos,
+        release_vel=result.release_vel,
+        traj_dt=result.traj_dt,
+        joint_traj=result.joint_traj
+        if result.joint_traj is not None
+        else [np.zeros((0, 3))] * policies.shape[0],
+    )
