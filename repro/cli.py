@@ -20,7 +20,20 @@ USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, FileExistsError, Fil
 
 
 class ReproGroup(click.Group):
-    """Turns the library's user errors into one line and exit code 2."""
+    """Turns the library's user errors and click's usage errors into one line and exit code 2."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        try:
+            code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.ClickException as exc:
+            click.echo(f"error: {exc.format_message()}", err=True)
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            click.echo("error: aborted", err=True)
+            sys.exit(1)
+        if not standalone_mode:
+            return code
+        sys.exit(code if isinstance(code, int) else 0)
 
     def invoke(self, ctx):
         try:
@@ -269,3 +282,7 @@ def predict(skill_file, target, as_json):
         f"thrown: dart hits the {dmc_dart.SURFACE_NAMES[int(result.surfaces[0])].replace('_', ' ')}"
         f" at ({hit[0]:+.3f}, {hit[1]:.3f}) m, {100 * distance:.1f} cm from the target"
     )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,141 @@
+"""The CLI: --help everywhere, wiring, one-line errors with exit code 2 (issues 2-4)."""
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from repro import recording as rec
+from repro.cli import main
+
+COMMANDS = ["run", "inspect", "fit", "predict", "bench", "view", "reproduce", "report"]
+
+
+@pytest.fixture(scope="module")
+def runner():
+    return CliRunner()
+
+
+@pytest.fixture(scope="module")
+def smoke_mcap(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cli") / "smoke.mcap"
+    result = CliRunner().invoke(
+        main, ["run", "--config", "smoke", "--set", "experiment.n_tasks=6", "--out", str(path)]
+    )
+    assert result.exit_code == 0, result.output
+    return path
+
+
+def test_usage_errors_are_one_line(runner):
+    _one_line_error(runner.invoke(main, ["run", "--seed", "x"]), "--seed")
+    _one_line_error(runner.invoke(main, ["frobnicate"]), "frobnicate")
+    _one_line_error(runner.invoke(main, ["predict", "f.skops"]), "--target")
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_command_has_help(runner, command):
+    result = runner.invoke(main, [command, "--help"])
+    assert result.exit_code == 0 and "Usage" in result.output
+
+
+def _one_line_error(result, pattern):
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.output.strip().splitlines() if line]
+    assert len(lines) == 1 and lines[0].startswith("error:"), lines
+    assert pattern in result.output
+    assert "Traceback" not in result.output
+
+
+@pytest.mark.parametrize(
+    "args,pattern",
+    [
+        (["--set", "experiment.bogus=1"], "unknown key experiment.bogus"),
+        (["--set", "experiment.n_tasks=zero"], "must be an integer"),
+        (["--config", "nosuchconfig"], "built-in"),
+        (["--config", "missing.toml"], "does not exist"),
+        (["--seed", "-3"], "--seed"),
+    ],
+)
+def test_run_bad_config_is_one_line_exit_2(runner, tmp_path, args, pattern):
+    out = tmp_path / "x.mcap"
+    result = runner.invoke(main, ["run", "--config", "smoke", *args, "--out", str(out)])
+    _one_line_error(result, pattern)
+    assert not out.exists()  # nothing started
+
+
+def test_run_refuses_to_overwrite_and_keeps_the_file(runner, smoke_mcap):
+    before = smoke_mcap.read_bytes()
+    result = runner.invoke(main, ["run", "--config", "smoke", "--out", str(smoke_mcap)])
+    _one_line_error(result, "--force")
+    assert smoke_mcap.read_bytes() == before
+
+
+def test_inspect_summary_and_damage(runner, smoke_mcap, tmp_path):
+    result = runner.invoke(main, ["inspect", str(smoke_mcap)])
+    assert result.exit_code == 0, result.output
+    assert "6 of 6 recorded" in result.output and "CRC-checked" in result.output
+    data = json.loads(runner.invoke(main, ["inspect", str(smoke_mcap), "--json"]).output)
+    assert data["tasks"] == 6 and data["status"] == "complete"
+    # truncated copy: readable part reported, recovery works
+    cut = tmp_path / "cut.mcap"
+    raw = smoke_mcap.read_bytes()
+    cut.write_bytes(raw[: len(raw) * 2 // 3])
+    result = runner.invoke(main, ["inspect", str(cut)])
+    assert result.exit_code == 0 and "--recover" in result.output, result.output
+    fixed = tmp_path / "fixed.mcap"
+    result = runner.invoke(main, ["inspect", str(cut), "--recover", str(fixed)])
+    assert result.exit_code == 0, result.output
+    r = rec.read_recording(fixed)
+    assert r.complete and 1 <= len(r.tasks) < 6
+    # bit flip inside the data: detected, exit 2
+    flipped = tmp_path / "flip.mcap"
+    b = bytearray(raw)
+    b[len(b) // 2] ^= 0x10
+    flipped.write_bytes(bytes(b))
+    result = runner.invoke(main, ["inspect", str(flipped)])
+    assert result.exit_code == 2 and "damaged" in result.output
+    # not an MCAP file
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("hello")
+    _one_line_error(runner.invoke(main, ["inspect", str(junk)]), "error:")
+    _one_line_error(runner.invoke(main, ["inspect", str(tmp_path / "nope.mcap")]), "no such")
+
+
+def test_fit_and_predict_end_to_end(runner, smoke_mcap, tmp_path):
+    skill = tmp_path / "skill.skops"
+    result = runner.invoke(main, ["fit", str(smoke_mcap), "--out", str(skill)])
+    assert result.exit_code == 0, result.output
+    assert "charts:" in result.output and "cross-validation" in result.output
+    summary = json.loads((tmp_path / "skill.skops.json").read_text())
+    assert summary["n_charts"] >= 1 and summary["dataset"]["tasks"] == 6
+    result = runner.invoke(main, ["predict", str(skill), "--target", "2", "1.5", "--json"])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.output)
+    assert set(out) >= {"chart", "policy", "hit", "distance"}
+    assert len(out["policy"]) == 37 and len(out["hit"]) == 2 and out["distance"] >= 0
+    _one_line_error(
+        runner.invoke(main, ["predict", str(skill), "--target", "0", "0"]), "not on a target"
+    )
+    _one_line_error(
+        runner.invoke(main, ["predict", str(smoke_mcap), "--target", "2", "1"]), "error:"
+    )
+    # reuse adds samples from the updates
+    skill2 = tmp_path / "skill2.skops"
+    result = runner.invoke(
+        main, ["fit", str(smoke_mcap), "--out", str(skill2), "--reuse-trajectories"]
+    )
+    assert result.exit_code == 0, result.output
+    s2 = json.loads((tmp_path / "skill2.skops.json").read_text())
+    assert s2["dataset"]["samples"]["updates"] > 0
+    assert (
+        s2["n_samples"] == s2["dataset"]["samples"]["final"] + s2["dataset"]["samples"]["updates"]
+    )
+    _one_line_error(runner.invoke(main, ["fit", str(smoke_mcap), "--out", str(skill)]), "--force")
+
+
+def test_bench_json_keys(runner):
+    result = runner.invoke(main, ["bench", "--json", "--seconds", "0.3", "--no-recording"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.output.strip().splitlines()[-1])
+    assert {"fast_rollouts_per_s", "dm_control_rollouts_per_s", "ratio"} <= set(data)
+    assert data["fast_rollouts_per_s"] > data["dm_control_rollouts_per_s"] > 0
