@@ -35,9 +35,14 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/repro bench
 
-## demo: the main job on the built-in default configuration
+## demo: the main job on the built-in default (configs/quick.toml): learn, fit, figures, report
 demo: $(STAMP)
-	$(BIN)/repro demo
+	$(BIN)/repro reproduce --config quick --seeds 5 --out reports/demo --force
+	@echo "open reports/demo/REPORT.md; recordings kept in recordings/demo/"
+
+## reproduce: the paper reproduction (configs/paper.toml, 5 seeds)
+reproduce: $(STAMP)
+	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/paper --force
 
 clean:
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache .mypy_cache

@@ -284,5 +284,89 @@ def predict(skill_file, target, as_json):
     )
 
 
+@main.command()
+@config_option
+@set_option
+@click.option(
+    "--seeds",
+    type=int,
+    default=5,
+    show_default=True,
+    help="Number of root seeds (0..N-1); every curve is averaged over them with a 95% band.",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default="reports/paper",
+    show_default=True,
+    help="Folder for the figures, metrics.json and REPORT.md.",
+)
+@click.option(
+    "--recordings",
+    "recordings_dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Folder for the recordings it makes. Default: recordings/<name of OUT>.",
+)
+@click.option(
+    "--workers", type=int, default=2, show_default=True, help="Processes (1: in-process)."
+)
+@click.option("--force", is_flag=True, help="Replace an earlier reproduction in these folders.")
+@click.option("--quiet", is_flag=True, help="No progress output.")
+def reproduce(config_source, overrides, seeds, out, recordings_dir, workers, force, quiet):
+    """Rerun the paper's experiments (figures 2-7) over several seeds, with and without reuse.
+
+    Per seed: 60 training tasks under each initialisation rule, 15 held-out tasks solved from
+    the nearest training solution and from scratch; then, for every training-set size n, skills
+    fitted on the first n tasks (plain and with trajectory reuse) are evaluated on the held-out
+    tasks (policy error, landing distance before learning, PoWER updates to the threshold).
+    Writes OUT/*.png, OUT/metrics.json, OUT/REPORT.md, and keeps the recordings (plus
+    evaluation.json) so `repro report` can redraw everything. Paper config, 5 seeds: a few
+    minutes on 2 cores.
+    """
+    from repro.config import load_config
+    from repro.reproduce import default_recordings_dir
+    from repro.reproduce import reproduce as run_reproduction
+
+    if seeds < 1:
+        raise ValueError("--seeds must be >= 1")
+    config = load_config(config_source, overrides)
+    metrics = run_reproduction(
+        config,
+        seeds,
+        out,
+        recordings_dir or default_recordings_dir(out),
+        workers=workers,
+        force=force,
+        quiet=quiet,
+        command_line=command_line(),
+    )
+    if not quiet:
+        total = sum(v.get("wall_s", 0.0) for v in metrics.get("elapsed_s", {}).values())
+        click.echo(f"report written to {os.path.join(out, 'REPORT.md')} ({total:.0f} s)")
+
+
+@main.command()
+@click.argument("recordings_dir", type=click.Path(file_okay=False))
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    required=True,
+    help="Folder for the redrawn figures, metrics.json and REPORT.md.",
+)
+def report(recordings_dir, out):
+    """Redraw every figure, metrics.json and REPORT.md from a reproduction's saved recordings.
+
+    Reads only RECORDINGS_DIR (the MCAP files and evaluation.json that `repro reproduce`
+    kept); learns nothing. Seconds.
+    """
+    from repro.reproduce import report as redraw
+
+    if not os.path.isdir(recordings_dir):
+        raise FileNotFoundError(f"no such folder: {recordings_dir}")
+    redraw(recordings_dir, out)
+    click.echo(f"report written to {os.path.join(out, 'REPORT.md')}")
+
+
 if __name__ == "__main__":
     main()

@@ -19,14 +19,10 @@ from __future__ import annotations
 
 import hashlib
 import os
-import platform
-import socket
-import subprocess
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -133,41 +129,107 @@ def initial_policy(rule: str, target, solved: list[tuple[int, np.ndarray, np.nda
     return policy.copy(), task_id
 
 
-def versions() -> dict[str, str]:
-    """Versions of Python and of the packages that shape a recording's content."""
-    out = {"python": platform.python_version()}
-    for dist in ("repro", "numpy", "mujoco", "dm-control", "scikit-learn", "mcap", "protobuf"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = "unknown"
-    return out
-
-
-def git_commit() -> str:
-    """The checkout's commit (with '+dirty' if modified), or '' outside a git checkout."""
-    here = Path(__file__).resolve().parent
-    try:
-        sha = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5
-        )
-        if sha.returncode != 0:
-            return ""
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=here,
-            capture_output=True,
-            text=True,
-            timeout=5,
-        )
-        return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        return ""
-
-
 def mjcf_bytes() -> bytes:
     xml, _ = dmc_dart.get_model_and_assets()
     return xml.encode()
+
+
+def open_writer(
+    path,
+    config: RunConfig,
+    root_seed: int,
+    task_seeds,
+    *,
+    command_line: str,
+    overwrite: bool,
+    provenance: dict | None = None,
+):
+    """A RecordingWriter for a run of `config`: run info, provenance and the MJCF attached."""
+    from repro import recording as rec
+
+    mjcf = mjcf_bytes()
+    info = rec.RunInfo(
+        config_toml=config.to_toml(),
+        root_seed=int(root_seed),
+        task_seeds=[int(s) for s in task_seeds],
+        versions=rec.library_versions(),
+        n_tasks=len(task_seeds),
+        mjcf_sha256=hashlib.sha256(mjcf).hexdigest(),
+    )
+    prov = {**rec.make_provenance(), "command_line": command_line, **(provenance or {})}
+    return rec.RecordingWriter(
+        path, info, provenance=prov, attachments={rec.MJCF_ATTACHMENT: mjcf}, overwrite=overwrite
+    )
+
+
+class TaskRecorder:
+    """Turns `learn_task`'s batches and outcome into recording records (see docs/RECORDING.md).
+
+    Keeps the run's global rollout counter. Without a writer it only counts, so the same loop
+    serves recorded and unrecorded runs.
+    """
+
+    def __init__(self, writer=None, next_rollout: int = 0, progress: Progress | None = None):
+        self.writer = writer
+        self.next_rollout = next_rollout
+        self.progress = progress
+        self._task_id = -1
+        self._first = next_rollout
+        self._max_updates = 0
+
+    def start(self, task_id: int, max_updates: int) -> BatchCallback:
+        """Begins a task; returns the `on_batch` callback for `learn_task`."""
+        self._task_id, self._first, self._max_updates = task_id, self.next_rollout, max_updates
+        return self._on_batch
+
+    def _on_batch(self, update, theta_k, policies, result, best) -> None:
+        from repro import recording as rec
+
+        first = self.next_rollout
+        self.next_rollout += policies.shape[0]
+        if self.writer is not None:
+            self.writer.write_rollouts(_batch(self._task_id, update, first, policies, result))
+            self.writer.write_update(
+                rec.UpdateRecord(
+                    task_id=self._task_id,
+                    update=update,
+                    theta=theta_k,
+                    best_distance=float(result.distances.min()),
+                    mean_distance=float(result.distances.mean()),
+                    best_distance_so_far=best,
+                    mean_return=float(result.returns.mean()),
+                    best_return=float(result.returns.max()),
+                    rollout=self.next_rollout - 1,
+                )
+            )
+        if self.progress is not None:
+            self.progress.batch(self._task_id, update, self._max_updates, best)
+
+    def finish(self, target, seed: int, init_rule: str, source: int, theta0, outcome) -> None:
+        """Writes the task's /task message (and flushes: the task is now safe on disk)."""
+        from repro import recording as rec
+
+        if self.writer is None:
+            return
+        self.writer.write_task(
+            rec.TaskRecord(
+                task_id=self._task_id,
+                target_x=float(target[0]),
+                target_z=float(target[1]),
+                target_u=float(dmc_dart.surface_coordinate(target)),
+                seed=int(seed),
+                init_rule=init_rule,
+                init_source_task=int(source),
+                initial_policy=np.asarray(theta0, dtype=float),
+                final_policy=outcome.final_policy,
+                solved=outcome.solved,
+                updates_used=outcome.updates_used,
+                rollouts_used=outcome.rollouts_used,
+                best_distance=outcome.best_distance,
+                first_rollout=self._first,
+                last_rollout=self.next_rollout - 1,
+            )
+        )
 
 
 class Progress:
@@ -232,21 +294,6 @@ def run_experiment(
     targets, seeds = task_targets(root_seed, exp.n_tasks, exp.split)
     engine = engine or Engine()
     record = out is not None and config.recording.trajectories
-    mjcf = mjcf_bytes()
-    run_info = rec.RunInfo(
-        config_toml=config.to_toml(),
-        root_seed=int(root_seed),
-        task_seeds=seeds,
-        versions=versions(),
-        n_tasks=exp.n_tasks,
-        mjcf_sha256=hashlib.sha256(mjcf).hexdigest(),
-    )
-    provenance = {
-        "command_line": command_line,
-        "git_commit": git_commit(),
-        "hostname": socket.gethostname(),
-        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-    }
     solved: list[tuple[int, np.ndarray, np.ndarray]] = []
     outcomes: list[TaskOutcome] = []
     start_task, next_rollout = 0, 0
@@ -257,22 +304,24 @@ def run_experiment(
     if final_path is not None:
         if final_path.exists() and resume:
             prefix = rec.completed_prefix(final_path)
-            if prefix.run_info.config_toml != run_info.config_toml:
+            if prefix.run_info.config_toml != config.to_toml():
                 raise ValueError(
                     f"cannot resume {final_path}: it was recorded with a different config"
                 )
-            if prefix.run_info.root_seed != run_info.root_seed:
+            if prefix.run_info.root_seed != root_seed:
                 raise ValueError(
                     f"cannot resume {final_path}: it was recorded with seed "
                     f"{prefix.run_info.root_seed}, not {root_seed}"
                 )
             write_path = final_path.with_name(final_path.name + ".resume-tmp")
-            writer = rec.RecordingWriter(
+            writer = open_writer(
                 write_path,
-                run_info,
-                provenance={**prefix.provenance, "resumed_by": command_line},
-                attachments={"dart.xml": mjcf},
+                config,
+                root_seed,
+                seeds,
+                command_line=prefix.provenance.get("command_line", ""),
                 overwrite=True,
+                provenance={**prefix.provenance, "resumed_by": command_line},
             )
             writer.copy_from(prefix)
             for t in prefix.tasks:
@@ -285,42 +334,16 @@ def run_experiment(
                 f"{final_path} exists; pass --force to overwrite it or --resume to continue it"
             )
         else:
-            writer = rec.RecordingWriter(
-                final_path,
-                run_info,
-                provenance=provenance,
-                attachments={"dart.xml": mjcf},
-                overwrite=force,
+            writer = open_writer(
+                final_path, config, root_seed, seeds, command_line=command_line, overwrite=force
             )
     progress = Progress(exp.n_tasks, quiet=quiet)
     progress.done = start_task
+    recorder = TaskRecorder(writer, next_rollout, progress)
     try:
         for task_id in range(start_task, exp.n_tasks):
             target = targets[task_id]
             theta0, source = initial_policy(exp.init, target, solved, config)
-            first_rollout = next_rollout
-            counter = {"next": next_rollout}
-
-            def on_batch(update, theta_k, policies, result, best, task_id=task_id, counter=counter):
-                first = counter["next"]
-                counter["next"] += policies.shape[0]
-                if writer is not None:
-                    writer.write_rollouts(_batch(task_id, update, first, policies, result))
-                    writer.write_update(
-                        rec.UpdateRecord(
-                            task_id=task_id,
-                            update=update,
-                            theta=theta_k,
-                            best_distance=float(result.distances.min()),
-                            mean_distance=float(result.distances.mean()),
-                            best_distance_so_far=best,
-                            mean_return=float(result.returns.mean()),
-                            best_return=float(result.returns.max()),
-                            rollout=counter["next"] - 1,
-                        )
-                    )
-                progress.batch(task_id, update, exp.max_updates, best)
-
             outcome = learn_task(
                 engine,
                 target,
@@ -328,32 +351,13 @@ def run_experiment(
                 config,
                 np.random.default_rng(seeds[task_id]),
                 trajectories=record,
-                on_batch=on_batch,
+                on_batch=recorder.start(task_id, exp.max_updates),
             )
-            next_rollout = counter["next"]
             outcomes.append(outcome)
             if outcome.solved:
                 solved.append((task_id, target, outcome.final_policy))
-            if writer is not None:
-                writer.write_task(
-                    rec.TaskRecord(
-                        task_id=task_id,
-                        target_x=float(target[0]),
-                        target_z=float(target[1]),
-                        target_u=float(dmc_dart.surface_coordinate(target)),
-                        seed=seeds[task_id],
-                        init_rule=exp.init if source >= 0 else "scratch",
-                        init_source_task=source,
-                        initial_policy=theta0,
-                        final_policy=outcome.final_policy,
-                        solved=outcome.solved,
-                        updates_used=outcome.updates_used,
-                        rollouts_used=outcome.rollouts_used,
-                        best_distance=outcome.best_distance,
-                        first_rollout=first_rollout,
-                        last_rollout=next_rollout - 1,
-                    )
-                )
+            rule = exp.init if source >= 0 else "scratch"
+            recorder.finish(target, seeds[task_id], rule, source, theta0, outcome)
             progress.task_done(task_id, target, outcome)
         if writer is not None:
             writer.close()
@@ -373,7 +377,7 @@ def run_experiment(
         "learned_now": len(outcomes),
         "resumed_from_task": start_task,
         "solved": len(solved),
-        "rollouts": next_rollout,
+        "rollouts": recorder.next_rollout,
         "updates_mean": float(np.mean(updates)) if updates else 0.0,
         "updates_median": float(np.median(updates)) if updates else 0.0,
         "updates_max": int(max(updates)) if updates else 0,

@@ -1,0 +1,292 @@
+"""`repro reproduce` / `repro report` (repro.reproduce, repro.figures).
+
+A smoke reproduction (configs/smoke.toml: 4 training tasks, 3 held-out tasks, sizes [2, 3, 4],
+2 seeds, 2 worker processes) runs once per module; the tests check its files, that `report`
+redraws the same metrics from the saved files alone, and the metric functions on hand-checked
+cases.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from repro import reproduce as rp
+from repro.config import load_config
+
+SEEDS = 2
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    base = tmp_path_factory.mktemp("repro")
+    rec, out = base / "recordings", base / "report"
+    lines: list[str] = []
+    metrics = rp.reproduce(
+        load_config("smoke"), SEEDS, out, rec, workers=2, log=lines.append, command_line="test"
+    )
+    return {
+        "rec": rec,
+        "out": out,
+        "metrics": metrics,
+        "log": lines,
+        "config": load_config("smoke"),
+    }
+
+
+# -- end to end --------------------------------------------------------------------------------
+
+
+def test_every_file_is_written(smoke):
+    out, rec = smoke["out"], smoke["rec"]
+    for name in rp.FIGURES.values():
+        assert (out / name).stat().st_size > 5000, name
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for rule in ("previous", "scratch"):
+        assert (out / f"fig2_policy_vs_angle_{rule}.png").is_file()
+    assert (out / "metrics.json").is_file()
+    text = (out / "REPORT.md").read_text()
+    assert "| quantity | paper | ours, plain |" in text
+    for name in rp.FIGURES.values():
+        assert f"]({name})" in text
+    for s in range(SEEDS):
+        for name in (
+            rp.train_name(s),
+            rp.train_name(s, "scratch"),
+            rp.train_name(s, "previous"),
+            rp.test_name(s),
+            rp.scratch_name(s),
+        ):
+            assert (rec / name).is_file(), name
+    assert (rec / rp.predicted_name(0, 4)).is_file()  # figure 4c: n = 5 is not run, 4 is nearest
+    assert (rec / rp.EVALUATION_FILE).is_file()
+
+
+def _check_curve(points, sizes, lo, hi):
+    assert [p["n"] for p in points] == sizes
+    for p in points:
+        assert set(p) == {"n", "mean", "ci_low", "ci_high"}
+        vals = [p["mean"], p["ci_low"], p["ci_high"]]
+        assert all(isinstance(v, float) and math.isfinite(v) for v in vals)
+        assert p["ci_low"] <= p["mean"] <= p["ci_high"]
+        assert lo <= p["mean"] <= hi
+
+
+def test_metrics_are_finite_and_in_range(smoke):
+    m = json.loads((smoke["out"] / "metrics.json").read_text())
+    assert m == smoke["metrics"]
+    cfg = smoke["config"]
+    sizes = cfg.reproduce.train_sizes
+    for variant in rp.VARIANTS:
+        _check_curve(m["param_error"][variant], sizes, 0.0, 5.0)
+        _check_curve(m["distance_before_learning_m"][variant], sizes, 0.0, 5.0)  # room diagonal
+        _check_curve(
+            m["updates_to_threshold"][variant], sizes, 0.0, cfg.reproduce.improve_max_updates
+        )
+    sc = m["updates_from_scratch"]
+    assert sc["ci_low"] <= sc["mean"] <= sc["ci_high"]
+    assert 0 <= sc["mean"] <= cfg.experiment.max_updates
+    assert m["seeds"] == [0, 1]
+    assert len(m["n_charts"]["per_seed"]) == SEEDS
+    assert all(isinstance(k, int) and k >= 1 for k in m["n_charts"]["per_seed"])
+    assert set(m["chart_structure"]) == {"nearest", "previous", "scratch"}
+    for stage in ("startup", "train", "test", "evaluate"):
+        t = m["elapsed_s"][stage]
+        assert t["wall_s"] > 0 and t["cpu_s"] > 0
+        assert t["cpu_per_wall"] == pytest.approx(t["cpu_s"] / t["wall_s"], abs=0.02)
+    assert [line.split()[0] for line in smoke["log"][1:6]] == [
+        "startup",
+        "train",
+        "test",
+        "evaluate",
+        "report",
+    ]
+
+
+def test_curves_are_the_seed_means_of_the_evaluation_file(smoke):
+    ev = json.loads((smoke["rec"] / rp.EVALUATION_FILE).read_text())
+    m = smoke["metrics"]
+    for variant in rp.VARIANTS:
+        for point in m["distance_before_learning_m"][variant]:
+            rows = [r for r in ev["results"] if r["variant"] == variant and r["n"] == point["n"]]
+            assert len(rows) == SEEDS
+            assert point["mean"] == pytest.approx(np.mean([np.mean(r["distance_m"]) for r in rows]))
+    # plain and reuse meet the same held-out tasks: identical hit lists would be a coincidence,
+    # identical sizes and seeds are the contract
+    keys = {(r["seed"], r["n"]) for r in ev["results"] if r["variant"] == "plain"}
+    assert keys == {(r["seed"], r["n"]) for r in ev["results"] if r["variant"] == "reuse"}
+
+
+def test_report_redraws_the_same_metrics_from_the_saved_files(smoke, tmp_path):
+    again = rp.report(smoke["rec"], tmp_path, log=lambda _m: None)
+    assert again == smoke["metrics"]
+    assert (tmp_path / "metrics.json").read_text() == (smoke["out"] / "metrics.json").read_text()
+    for name in rp.FIGURES.values():
+        assert (tmp_path / name).is_file()
+
+
+def test_report_refuses_changed_or_missing_recordings(smoke, tmp_path):
+    import shutil
+
+    copy = tmp_path / "rec"
+    shutil.copytree(smoke["rec"], copy)
+    victim = copy / rp.scratch_name(1)
+    data = bytearray(victim.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    victim.write_bytes(bytes(data))
+    with pytest.raises(rp.ReproduceError, match="changed since"):
+        rp.report(copy, tmp_path / "out")
+    victim.unlink()
+    with pytest.raises(rp.ReproduceError, match="missing"):
+        rp.report(copy, tmp_path / "out")
+    with pytest.raises(rp.ReproduceError, match="no evaluation.json"):
+        rp.report(tmp_path / "empty", tmp_path / "out")
+
+
+def test_reproduce_refuses_to_overwrite_without_force(smoke, tmp_path):
+    with pytest.raises(rp.ReproduceError, match="--force"):
+        rp.reproduce(load_config("smoke"), 1, tmp_path, smoke["rec"], quiet=True)
+    with pytest.raises(rp.ReproduceError, match="seeds"):
+        rp.reproduce(load_config("smoke"), 0, tmp_path, tmp_path / "r", quiet=True)
+    with pytest.raises(rp.ReproduceError, match="workers"):
+        rp.reproduce(load_config("smoke"), 1, tmp_path, tmp_path / "r", workers=0, quiet=True)
+
+
+def test_one_seed_in_process(tmp_path):
+    """workers=1 runs in this process; with one seed the intervals are undefined (None)."""
+    cfg = load_config("smoke", ("reproduce.train_sizes=[2]", "reproduce.n_test_tasks=2"))
+    m = rp.reproduce(cfg, [3], tmp_path / "out", tmp_path / "rec", workers=1, quiet=True)
+    point = m["param_error"]["plain"][0]
+    assert point["n"] == 2 and point["mean"] is not None
+    assert point["ci_low"] is None and point["ci_high"] is None
+    assert m["seeds"] == [3]
+    assert (tmp_path / "rec" / rp.predicted_name(3, 2)).is_file()
+    json.loads((tmp_path / "out" / "metrics.json").read_text())  # valid JSON (no NaN)
+
+
+def test_predicted_recording_matches_the_evaluation(smoke):
+    """Figure 4c's recording is the same learning the evaluation counted."""
+    ev = json.loads((smoke["rec"] / rp.EVALUATION_FILE).read_text())
+    fig4 = ev["figure4"]
+    row = next(
+        r
+        for r in ev["results"]
+        if r["seed"] == fig4["seed"] and r["variant"] == "plain" and r["n"] == fig4["n"]
+    )
+    rec = rp._read(smoke["rec"] / fig4["recording"], trajectories=True)
+    cfg = smoke["config"]
+    counts = [
+        rp.updates_to_threshold(
+            rec.rollouts.update[t.first_rollout : t.last_rollout + 1],
+            rec.rollouts.distances[t.first_rollout : t.last_rollout + 1],
+            cfg.experiment.threshold,
+            cfg.reproduce.improve_max_updates,
+        )[0]
+        for t in rec.tasks
+    ]
+    assert counts == row["updates"]
+    first = [rec.rollouts.distances[t.first_rollout] for t in rec.tasks]
+    assert np.allclose(first, row["distance_m"])
+
+
+# -- metric functions ------------------------------------------------------------------------
+
+
+def test_relative_error_hand_checked():
+    assert rp.relative_error([0.0, 4.0], [3.0, 4.0]) == pytest.approx([0.6])
+    out = rp.relative_error([[1.0, 0.0], [2.0, 2.0]], [[1.0, 0.0], [1.0, 1.0]])
+    assert out == pytest.approx([0.0, 1.0])
+    with pytest.raises(ValueError, match="shape"):
+        rp.relative_error([1.0, 2.0], [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="zero"):
+        rp.relative_error([1.0, 2.0], [0.0, 0.0])
+
+
+def test_landing_distances_hand_checked():
+    d = rp.landing_distances([[-2.0, 1.0], [0.5, 3.0]], [[-2.0, 1.3], [-0.5, 3.0]])
+    assert d == pytest.approx([0.3, 1.0])
+    with pytest.raises(ValueError):
+        rp.landing_distances([[0.0, 0.0]], [[0.0, 0.0], [1.0, 1.0]])
+
+
+def test_updates_to_threshold_hand_checked():
+    updates = [0, 0, 1, 1, 2, 2]
+    assert rp.updates_to_threshold(updates, [0.3, 0.2, 0.1, 0.04, 0.01, 0.5], 0.05, 9) == (1, True)
+    assert rp.updates_to_threshold(updates, [0.05, 1, 1, 1, 1, 1], 0.05, 9) == (0, True)
+    assert rp.updates_to_threshold(updates, [1.0] * 6, 0.05, 9) == (9, False)
+
+
+def test_updates_to_threshold_counts_like_learn_task():
+    from repro.engine import Engine
+    from repro.experiment import learn_task
+
+    cfg = load_config("smoke")
+    engine = Engine(nthread=0)
+    target = np.array([2.0, 1.2])
+    seen_u, seen_d = [], []
+
+    def on_batch(update, theta_k, policies, result, best):
+        seen_u.extend([update] * len(policies))
+        seen_d.extend(result.distances.tolist())
+
+    theta0 = np.zeros(37)
+    theta0[:2] = [cfg.policy.lambda0, cfg.policy.g0]
+    outcome = learn_task(engine, target, theta0, cfg, np.random.default_rng(7), on_batch=on_batch)
+    count, solved = rp.updates_to_threshold(
+        seen_u, seen_d, cfg.experiment.threshold, cfg.experiment.max_updates
+    )
+    assert (count, solved) == (outcome.updates_used, outcome.solved)
+    engine.close()
+
+
+def test_t_interval_hand_checked():
+    m, lo, hi = rp.t_interval([1.0, 2.0, 3.0])
+    half = 4.302652729911275 / math.sqrt(3)  # t(0.975, 2) * sd 1 / sqrt(3)
+    assert (m, lo, hi) == pytest.approx((2.0, 2.0 - half, 2.0 + half))
+    m, lo, hi = rp.t_interval([5.0, 5.0, float("nan")])
+    assert (m, lo, hi) == (5.0, 5.0, 5.0)
+    m, lo, hi = rp.t_interval([4.0])
+    assert m == 4.0 and math.isnan(lo) and math.isnan(hi)
+    assert all(math.isnan(v) for v in rp.t_interval([]))
+
+
+def test_curve_points():
+    pts = rp.curve({3: [1.0, 3.0], 2: [2.0]})
+    assert [p["n"] for p in pts] == [2, 3]
+    assert pts[0] == {"n": 2, "mean": 2.0, "ci_low": None, "ci_high": None}
+    assert pts[1]["mean"] == 2.0 and pts[1]["ci_low"] < 2.0 < pts[1]["ci_high"]
+
+
+def test_arm_points_forward_kinematics():
+    import dmc_dart
+
+    xml, _ = dmc_dart.get_model_and_assets()
+    pts = rp.arm_points(xml, [[0.0, 0.0, 0.0], [np.pi / 2, 0.0, 0.0], [0.0, np.pi / 2, 0.0]])
+    # hanging: shoulder (0, 1.5), elbow 0.5 below, wrist 0.9 below, hand 1.2 below
+    assert pts[0] == pytest.approx(np.array([[0, 1.5], [0, 1.0], [0, 0.6], [0, 0.3]]), abs=1e-9)
+    # q1 = pi/2: the whole arm points along (sin, -cos) = (1, 0)
+    assert pts[1, 3] == pytest.approx([1.2, 1.5], abs=1e-9)
+    # q2 = pi/2: links 2 and 3 point along +x from the elbow
+    assert pts[2, 3] == pytest.approx([0.7, 1.0], abs=1e-9)
+
+
+def test_arm_points_end_at_the_recorded_release_position(smoke):
+    rec = rp._read(smoke["rec"] / rp.train_name(0), trajectories=True)
+    xml = rec.attachments["dart.xml"].decode()
+    for i in (0, len(rec.rollouts) // 2, len(rec.rollouts) - 1):
+        hand = rp.arm_points(xml, rec.rollouts.joint_traj(i))[-1, 3]
+        assert hand == pytest.approx(rec.rollouts.release_pos[i], abs=1e-4)  # float32 angles
+
+
+def test_chart_structure_reports_the_split(smoke):
+    rec = rp._read(smoke["rec"] / rp.train_name(0, "scratch"))
+    s = rp.chart_structure(rec)
+    assert s["tasks"] == 4 and s["solved"] <= 4
+    assert s["n_charts"] == len(s["charts"]) == len(s["sizes"])
+    assert sum(s["sizes"]) == s["solved"]
+    assert len(s["boundaries"]) >= s["n_charts"] - 1
+    for b in s["boundaries"]:
+        assert 0 <= b["u"] <= 10 and b["from_chart"] != b["to_chart"]
