@@ -29,10 +29,24 @@ DEFAULT_SWEEP = (3, 4, 5, 6, 8, 10, 12)
 
 
 def relative_error(predicted, truth) -> np.ndarray:
-    """||theta_pred - theta*|| / ||theta*|| per row (the paper's Figure 5 measure)."""
+    """||theta_pred - theta*|| / ||theta*|| per row (figure 5).
+
+    Parameters
+    ----------
+    predicted, truth : array of shape (n, D) or (D,)
+
+    Returns
+    -------
+    (n,) float array
+    """
     p = np.atleast_2d(np.asarray(predicted, dtype=float))
     t = np.atleast_2d(np.asarray(truth, dtype=float))
-    return np.linalg.norm(p - t, axis=1) / np.linalg.norm(t, axis=1)
+    if p.shape != t.shape:
+        raise ValueError(f"predicted {p.shape} and truth {t.shape} differ in shape")
+    norm = np.linalg.norm(t, axis=1)
+    if np.any(norm == 0):
+        raise ValueError("a true policy is the zero vector: relative error undefined")
+    return np.linalg.norm(p - t, axis=1) / norm
 
 
 def chart_report(analysis: charts_mod.ChartAnalysis, dataset: SkillDataset) -> list[dict]:

@@ -106,6 +106,7 @@ import numpy as np
 import dmc_dart
 from repro.config import INIT_RULES, RunConfig, from_dict
 from repro.dmp import N_PARAMS as N_POLICY
+from repro.fitting import relative_error
 
 __all__ = [
     "EVALUATION_FILE",
@@ -170,27 +171,6 @@ class ReproduceError(ValueError):
 
 # ----------------------------------------------------------------------------------------------
 # Metric functions (pure)
-
-
-def relative_error(predicted, truth) -> np.ndarray:
-    """||theta_pred - theta*|| / ||theta*|| per row (figure 5).
-
-    Parameters
-    ----------
-    predicted, truth : array of shape (n, D) or (D,)
-
-    Returns
-    -------
-    (n,) float array
-    """
-    p = np.atleast_2d(np.asarray(predicted, dtype=float))
-    t = np.atleast_2d(np.asarray(truth, dtype=float))
-    if p.shape != t.shape:
-        raise ValueError(f"predicted {p.shape} and truth {t.shape} differ in shape")
-    norm = np.linalg.norm(t, axis=1)
-    if np.any(norm == 0):
-        raise ValueError("a true policy is the zero vector: relative error undefined")
-    return np.linalg.norm(p - t, axis=1) / norm
 
 
 def landing_distances(hits, targets) -> np.ndarray:
