@@ -15,8 +15,9 @@ exact solution of the task whose target is where its dart actually landed. Two s
 
 Rules for a relabelled sample to count (`ReuseRules`): the dart hit a target surface (left
 wall, ceiling or right wall, never the floor); the sample comes from a task used for training
-(so held-out tasks never leak in); optionally only from solved tasks; duplicates of a task's
-final policy are dropped; at most `max_per_task` samples per task (evenly spaced along the
+(so held-out tasks never leak in); optionally only from solved tasks; copies of the task's
+final policy (already in K) and of its initial policy (a warm start copies another task's
+solution) are dropped; at most `max_per_task` samples per task (evenly spaced along the
 trajectory, always keeping the last ones, which are the most refined). Every sample is exact
 for its label, so no weighting by reliability is needed here; what differs is how far a sample
 is from the manifold of *good* policies (early exploration is noisy), which the cap and the
@@ -169,6 +170,7 @@ def _reuse_samples(rec, chosen, rules: ReuseRules):
             rows = rows[table.index[rows] == 0]
         keep = rows[_on_target_surface(table.hits[rows], table.surfaces[rows])]
         same = np.all(table.thetas[keep] == t.final_policy, axis=1)
+        same |= np.all(table.thetas[keep] == t.initial_policy, axis=1)
         keep = keep[~same]
         for i in _evenly(keep, rules.max_per_task):
             out.append((table.hits[i].copy(), table.thetas[i].copy(), t.task_id))
