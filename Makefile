@@ -44,5 +44,15 @@ demo: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/paper --force
 
+DEMO_REC := recordings/demo/train-s0.mcap
+
+$(DEMO_REC):
+	$(MAKE) demo
+
+## view: a Rerun view of the demo's first training recording, with its fitted skill
+view: $(STAMP) $(DEMO_REC)
+	$(BIN)/repro fit $(DEMO_REC) --out recordings/demo/skill.skops --force
+	$(BIN)/repro view $(DEMO_REC) --skill recordings/demo/skill.skops --out recordings/demo/view.rrd
+
 clean:
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache .mypy_cache

@@ -368,5 +368,81 @@ def report(recordings_dir, out):
     click.echo(f"report written to {os.path.join(out, 'REPORT.md')}")
 
 
+@main.command()
+@click.argument("recording", type=click.Path(dir_okay=False))
+@click.option(
+    "--skill",
+    "skill_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="A skill from `repro fit`: adds its charts, curves and a sweep of predicted throws.",
+)
+@click.option("--task", type=int, default=None, help="Animate every rollout of this task.")
+@click.option(
+    "--animate",
+    type=click.Choice(["default", "final", "all", "none"]),
+    default="default",
+    show_default=True,
+    help="Which rollouts are animated: default = each update's mean-policy throw and each "
+    "task's final throw (plus every rollout of --task); all = every rollout.",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="The .rrd file to write. Default: RECORDING with .rrd instead of .mcap.",
+)
+@click.option("--spawn", is_flag=True, help="Open the native Rerun viewer on it.")
+@click.option("--serve", is_flag=True, help="Serve the web viewer on 127.0.0.1 (Ctrl-C stops).")
+@click.option(
+    "--screenshot",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Also save a headless screenshot of the default layout (needs a Vulkan driver).",
+)
+def view(recording, skill_file, task, animate, out, spawn, serve, screenshot):
+    """Write a Rerun recording: replay the throws, PoWER's progress, the manifold, the skill.
+
+    Writes OUT (.rrd) with a default layout (tabs Overview, PoWER, Policy, Manifold, Skill);
+    docs/RECORDING.md lists every entity and timeline. Seconds for a paper-size run. Open it with
+    `rerun OUT` or `rerun --serve-web OUT --bind 127.0.0.1`.
+    """
+    import warnings
+
+    from repro import view as rview
+
+    if not os.path.isfile(recording):
+        raise FileNotFoundError(f"no such recording: {recording}")
+    if skill_file is not None and not os.path.isfile(skill_file):
+        raise FileNotFoundError(f"no such skill file: {skill_file}")
+    if spawn and serve:
+        raise ValueError("--spawn and --serve exclude each other")
+    out = out or os.path.splitext(recording)[0] + ".rrd"
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always", rview.ViewWarning)
+        summary = rview.write_view(
+            recording, out, skill=skill_file, task=task, animate=animate, overwrite=True
+        )
+    for warning in summary.warnings:
+        click.echo(f"warning: {warning}", err=True)
+    click.echo(summary.line())
+    click.echo(f"open it: rerun {out}   (web: rerun --serve-web {out} --bind 127.0.0.1)")
+    if screenshot:
+        try:
+            rview.screenshot(out, screenshot)
+        except RuntimeError as exc:
+            raise ValueError(f"screenshot failed: {exc}") from None
+        click.echo(f"screenshot -> {screenshot}")
+    if spawn:
+        rview.spawn_viewer(out)
+    if serve:
+        proc = rview.serve_web(out, bind="127.0.0.1")
+        click.echo("serving the web viewer on 127.0.0.1 (Ctrl-C stops)")
+        try:
+            proc.wait()
+        except KeyboardInterrupt:
+            proc.terminate()
+
+
 if __name__ == "__main__":
     main()

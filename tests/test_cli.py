@@ -139,3 +139,16 @@ def test_bench_json_keys(runner):
     data = json.loads(result.output.strip().splitlines()[-1])
     assert {"fast_rollouts_per_s", "dm_control_rollouts_per_s", "ratio"} <= set(data)
     assert data["fast_rollouts_per_s"] > data["dm_control_rollouts_per_s"] > 0
+
+
+def test_view_writes_an_rrd_and_refuses_bad_files(runner, smoke_mcap, tmp_path):
+    out = tmp_path / "v.rrd"
+    result = runner.invoke(main, ["view", str(smoke_mcap), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.stat().st_size > 10_000 and "rerun --serve-web" in result.output
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("not an mcap")
+    _one_line_error(runner.invoke(main, ["view", str(junk)]), "not an MCAP")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(smoke_mcap.read_bytes()[:200])
+    _one_line_error(runner.invoke(main, ["view", str(cut)]), "error:")
