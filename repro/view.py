@@ -1717,7 +1717,19 @@ def rrd_digest(path: str | os.PathLike[str]) -> str:
 
 
 def rerun_executable() -> str:
-    """The ``rerun`` command of the installed rerun-sdk (next to this Python, else on PATH)."""
+    """The ``rerun`` viewer binary of the installed rerun-sdk (else a ``rerun`` on PATH).
+
+    The binary itself, not the ``.venv/bin/rerun`` Python wrapper: the wrapper runs the binary
+    as a child process, so stopping the wrapper would leave the viewer running.
+    """
+    try:
+        import rerun_cli
+
+        binary = Path(rerun_cli.__file__).resolve().parent / "rerun"
+        if binary.is_file() and os.access(binary, os.X_OK):
+            return str(binary)
+    except ImportError:
+        pass
     here = Path(sys.executable).parent / "rerun"
     if here.is_file():
         return str(here)
