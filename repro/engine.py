@@ -74,6 +74,19 @@ def fast_model() -> mujoco.MjModel:
     return spec.compile()
 
 
+def _planar_chain(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """Base (x, z) and segment lengths (shoulder->elbow, elbow->wrist, wrist->hand)."""
+    base = model.body("base").pos[[0, 2]] + model.body("link1").pos[[0, 2]]
+    lengths = np.array(
+        [
+            -model.body("link2").pos[2],
+            -model.body("link3").pos[2],
+            -model.site("hand").pos[2],
+        ]
+    )
+    return base.astype(float), lengths
+
+
 def _arm_indices(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in dart_domain.JOINTS])
     vadr = np.array([model.jnt_dofadr[model.joint(n).id] for n in dart_domain.JOINTS])
@@ -126,6 +139,20 @@ class Engine:
         self._kv_over_kp = kv / kp
         self._jac = np.zeros((3, self.model.nv))
         self.gravity = float(-self.model.opt.gravity[2])
+        self._base, self._lengths = _planar_chain(self.model)
+        self._check_kinematics()
+
+    def _check_kinematics(self) -> None:
+        rng = np.random.default_rng(0)
+        q = rng.uniform(-2.5, 2.5, (8, 3))
+        qd = rng.uniform(-20, 20, (8, 3))
+        pos, vel = self.hand_state(q, qd)
+        for b in range(q.shape[0]):
+            p_ref, v_ref = self.mujoco_hand_state(q[b], qd[b])
+            if not (
+                np.allclose(pos[b], p_ref, atol=1e-9) and np.allclose(vel[b], v_ref, atol=1e-8)
+            ):
+                raise RuntimeError("closed-form hand kinematics disagree with the MJCF")
 
     def close(self) -> None:
         """Stops the rollout workers."""
@@ -162,7 +189,33 @@ class Engine:
         q_d, qd_d = self.dmp.trajectory(thetas)
         return q_d + self._kv_over_kp * qd_d, self.dmp.release_steps(thetas)
 
-    def _hand_state(self, qpos_arm: np.ndarray, qvel_arm: np.ndarray):
+    def hand_state(self, qpos_arm: np.ndarray, qvel_arm: np.ndarray):
+        """Hand positions (B, 2) and velocities (B, 2) from arm angles and velocities (B, 3).
+
+        Planar forward kinematics in closed form, vectorised over the batch: with cumulative
+        angles phi_i = q_1 + .. + q_i, each segment of length L_i points along
+        (sin phi_i, -cos phi_i) (hinge axes along -y, 0 = hanging down). The segment lengths
+        and the base come from the model, and `__init__` checks the formula against MuJoCo's
+        own kinematics (`mujoco_hand_state`), so a changed MJCF cannot silently break it.
+        """
+        phi = np.cumsum(qpos_arm, axis=1)
+        dphi = np.cumsum(qvel_arm, axis=1)
+        s, c = np.sin(phi) * self._lengths, np.cos(phi) * self._lengths
+        # Sums written out (not a matrix product, whose rounding may depend on the batch size):
+        # a rollout's result must not depend on the other rollouts of its batch.
+        pos = np.stack(
+            [
+                self._base[0] + s[:, 0] + s[:, 1] + s[:, 2],
+                self._base[1] - c[:, 0] - c[:, 1] - c[:, 2],
+            ],
+            axis=1,
+        )
+        vc, vs = c * dphi, s * dphi
+        vel = np.stack([vc[:, 0] + vc[:, 1] + vc[:, 2], vs[:, 0] + vs[:, 1] + vs[:, 2]], axis=1)
+        return pos, vel
+
+    def mujoco_hand_state(self, qpos_arm: np.ndarray, qvel_arm: np.ndarray):
+        """Reference for `hand_state`: one state through mj_kinematics and mj_jacSite."""
         d = self._data
         d.qpos[:] = self.model.qpos0
         d.qvel[:] = 0.0
@@ -209,10 +262,7 @@ class Engine:
         rows = np.where((r > 0)[:, None], states[np.arange(n), last], self._initial_state)
         qpos = rows[:, self._qoff + self._qadr]
         qvel = rows[:, self._voff + self._vadr]
-        pos = np.empty((n, 2))
-        vel = np.empty((n, 2))
-        for b in range(n):
-            pos[b], vel[b] = self._hand_state(qpos[b], qvel[b])
+        pos, vel = self.hand_state(qpos, qvel)
         hits, surfaces, flight = dmc_dart.ballistic_hit(pos, vel, self.gravity)
         distances = np.linalg.norm(hits - target, axis=1)
         result = RolloutResult(

@@ -82,3 +82,14 @@ def test_engine_refuses_bad_input(engine):
         engine.simulate(np.zeros((2, 5)), (2.0, 1.0))
     with pytest.raises(ValueError, match="finite"):
         engine.simulate(np.full(37, np.nan), (2.0, 1.0))
+
+
+def test_closed_form_hand_kinematics_match_mujoco(engine):
+    rng = np.random.default_rng(9)
+    q = rng.uniform(-3, 3, (20, 3))
+    qd = rng.uniform(-30, 30, (20, 3))
+    pos, vel = engine.hand_state(q, qd)
+    for b in range(20):
+        p_ref, v_ref = engine.mujoco_hand_state(q[b], qd[b])
+        np.testing.assert_allclose(pos[b], p_ref, atol=1e-12)
+        np.testing.assert_allclose(vel[b], v_ref, atol=1e-10)
