@@ -342,8 +342,11 @@ def reproduce(config_source, overrides, seeds, out, recordings_dir, workers, for
         command_line=command_line(),
     )
     if not quiet:
-        total = sum(v.get("wall_s", 0.0) for v in metrics.get("elapsed_s", {}).values())
-        click.echo(f"report written to {os.path.join(out, 'REPORT.md')} ({total:.0f} s)")
+        total = metrics.get("elapsed_s", {}).get("total", {}).get("wall_s", float("nan"))
+        click.echo(
+            f"report written to {os.path.join(out, 'REPORT.md')} "
+            f"(learning and evaluation {total:.0f} s)"
+        )
 
 
 @main.command()
