@@ -134,6 +134,8 @@ def cross_validate(
 ) -> dict:
     """Task-grouped K-fold CV of the skill (see the module docstring)."""
     finals = np.flatnonzero(dataset.source == "final")
+    if folds < 2:
+        return {"folds": 0, "note": "cross-validation off"}
     if finals.size < 4:
         return {"folds": 0, "note": "fewer than 4 solved tasks: no cross-validation"}
     folds = min(folds, finals.size)

@@ -65,6 +65,28 @@ def test_same_seed_same_content_other_seed_differs(smoke_run, tmp_path):
     assert rec.message_digest(other) != rec.message_digest(path)
 
 
+def test_same_seed_same_skill(smoke_run, tmp_path):
+    from repro.fitting import fit_skill
+
+    path, _ = smoke_run
+    again = tmp_path / "again.mcap"
+    run_experiment(load_config("smoke", SMOKE), 0, again)
+    grid = dmc_dart_surface(25)
+    preds = []
+    for p in (path, again):
+        skill, summary = fit_skill([rec.read_recording(p, load_trajectories=False)], cv_folds=0)
+        preds.append((skill.predict(grid), skill.predict_chart(grid), summary["n_charts"]))
+    np.testing.assert_array_equal(preds[0][0], preds[1][0])
+    np.testing.assert_array_equal(preds[0][1], preds[1][1])
+    assert preds[0][2] == preds[1][2]
+
+
+def dmc_dart_surface(n):
+    import dmc_dart
+
+    return dmc_dart.surface_point(np.linspace(0.05, 9.95, n))
+
+
 def test_existing_output_is_never_overwritten(smoke_run):
     path, _ = smoke_run
     before = path.read_bytes()
