@@ -9,7 +9,8 @@ spread over both walls and the ceiling, so release times are realistic) are thro
 
 each for about `seconds` of wall time, in the same process, one after the other; the figures are
 rollouts per second and their ratio. Recording: the paper-size run (configs/paper.toml) with
-recording on and off, same seed, in the same process.
+recording on and off, same seed, in the same process, alternated three times (medians; one run
+takes about a second, so single timings are noisy).
 """
 
 from __future__ import annotations
@@ -81,22 +82,26 @@ def time_dm_control(batches, seconds: float) -> tuple[float, int]:
     return n / elapsed, n
 
 
-def time_recording(seed: int = 0) -> dict:
+def time_recording(seed: int = 0, repeats: int = 3) -> dict:
+    """The paper-size run with recording off and on, alternated `repeats` times (medians)."""
     config = load_config("paper")
     engine = Engine()
+    t_off, t_on = [], []
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "bench.mcap")
-        t0 = time.perf_counter()
-        off = run_experiment(config, seed, None, engine=engine)
-        t_off = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        on = run_experiment(config, seed, path, engine=engine)
-        t_on = time.perf_counter() - t0
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            off = run_experiment(config, seed, None, engine=engine)
+            t_off.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            on = run_experiment(config, seed, path, engine=engine, force=True)
+            t_on.append(time.perf_counter() - t0)
         size = os.path.getsize(path)
+    off_s, on_s = float(np.median(t_off)), float(np.median(t_on))
     return {
-        "paper_run_s_recording_off": t_off,
-        "paper_run_s_recording_on": t_on,
-        "recording_overhead": t_on / t_off - 1.0,
+        "paper_run_s_recording_off": off_s,
+        "paper_run_s_recording_on": on_s,
+        "recording_overhead": on_s / off_s - 1.0,
         "paper_run_rollouts": on["rollouts"],
         "paper_run_solved": on["solved"],
         "paper_run_tasks": on["tasks"],
@@ -135,7 +140,7 @@ def run_benchmarks(seconds: float = 3.0, with_recording: bool = True, echo: bool
         rec = time_recording()
         result.update(rec)
         say(
-            f"paper run ({rec['paper_run_tasks']} tasks, {rec['paper_run_rollouts']} rollouts, "
+            f"paper run, median of 3 ({rec['paper_run_tasks']} tasks, {rec['paper_run_rollouts']} rollouts, "
             f"{rec['paper_run_solved']} solved): recording off "
             f"{rec['paper_run_s_recording_off']:.2f} s, "
             f"on {rec['paper_run_s_recording_on']:.2f} s, overhead "

@@ -280,15 +280,18 @@ class Engine:
             result.joint_traj = []
             result.traj_dt = traj_stride * self.dmp.config.dt
             q0 = self._initial_state[0, self._qoff + self._qadr]
+            # Samples at steps 0, stride, 2 stride, ... and the release step r itself; the state
+            # at step k >= 1 is row k - 1 of the rollout's output.
+            q_all = states[:, :, self._qoff + self._qadr]
             for b in range(n):
-                if r[b] == 0:
-                    q = q0[None]
-                else:
-                    q = np.vstack([q0, states[b, : r[b]][:, self._qoff + self._qadr]])
-                idx = np.arange(0, q.shape[0], traj_stride)
-                if idx[-1] != q.shape[0] - 1:
-                    idx = np.append(idx, q.shape[0] - 1)
-                result.joint_traj.append(q[idx])
+                rb = int(r[b])
+                steps = np.arange(traj_stride, rb + 1, traj_stride)
+                if rb > 0 and (steps.size == 0 or steps[-1] != rb):
+                    steps = np.append(steps, rb)
+                q = np.empty((steps.size + 1, 3))
+                q[0] = q0
+                q[1:] = q_all[b, steps - 1]
+                result.joint_traj.append(q)
         return result
 
 

@@ -83,6 +83,7 @@ from typing import Any
 import numpy as np
 import zstandard
 from google.protobuf.message import DecodeError
+from mcap.records import MessageIndex
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from repro import __version__ as _REPRO_VERSION
@@ -935,7 +936,6 @@ class RecordingWriter:
         A chunk is closed once it holds this many uncompressed bytes (and at every task).
     fsync : bool
         Also ``os.fsync`` at every task (survives power loss, not only a killed process).
-
     Raises
     ------
     RecordingExistsError
@@ -1023,6 +1023,68 @@ class RecordingWriter:
 
     # -- writing --------------------------------------------------------------------------------
 
+    def _fast_state(self):
+        """mcap's private writer state used by `_add_many`, or None if it is not as expected."""
+        w = self._mcap
+        builder = getattr(w, "_Writer__chunk_builder", None)
+        stats = getattr(w, "_Writer__statistics", None)
+        buf = getattr(getattr(builder, "record_writer", None), "_buffer", None)
+        chunk_size = getattr(w, "_Writer__chunk_size", None)
+        finalize = getattr(w, "_Writer__maybe_finalize_chunk", None)
+        if None in (builder, stats, buf, chunk_size, finalize):
+            return None
+        if not hasattr(builder, "message_indices") or not hasattr(stats, "message_count"):
+            return None
+        return w, builder, stats, buf, chunk_size
+
+    def _add_many(self, topic: str, log_times: Sequence[int], payloads: Sequence[bytes]) -> None:
+        """Adds messages to the current chunk: what `_add` does, message by message, with less
+        per-message Python.
+
+        The mcap writer's per-message path (a Message dataclass, five struct calls and a seek
+        per record) is most of the recording's cost; here each record is one ``struct.pack``
+        into the same chunk buffer, with the same statistics and message index updates. It
+        reaches into mcap 1.x's private writer state, so it is used only where that state has
+        the expected shape (else it falls back to `_add`), and tests check that a file written
+        either way is byte-identical.
+        """
+        state = self._fast_state() if _FAST_ADD else None
+        if state is None:
+            for t, data in zip(log_times, payloads, strict=True):
+                self._add(topic, t, data)
+            return
+        w, builder, stats, buf, chunk_size = state
+        channel = self._channels[topic]
+        index = builder.message_indices.get(channel)
+        for t, data in zip(log_times, payloads, strict=True):
+            seq = self._n_sequence[channel]
+            self._n_sequence[channel] = seq + 1
+            if stats.message_count == 0:
+                stats.message_start_time = t
+            else:
+                stats.message_start_time = min(t, stats.message_start_time)
+            stats.message_end_time = max(t, stats.message_end_time)
+            stats.channel_message_counts[channel] += 1
+            stats.message_count += 1
+            if builder.num_messages == 0:
+                builder.message_start_time = t
+            else:
+                builder.message_start_time = min(builder.message_start_time, t)
+            builder.message_end_time = max(builder.message_end_time, t)
+            if not index:
+                index = builder.message_indices.get(channel)
+                if not index:
+                    index = MessageIndex(channel_id=channel, records=[])
+                    builder.message_indices[channel] = index
+            index.records.append((t, buf.tell()))
+            builder.num_messages += 1
+            buf.write(_MESSAGE_HEADER.pack(0x05, 22 + len(data), channel, seq, t, t))
+            buf.write(data)
+            if buf.tell() > chunk_size:
+                w._Writer__maybe_finalize_chunk()  # type: ignore[attr-defined]
+                buf = builder.record_writer._buffer  # a finished chunk gets a new buffer
+                index = None
+
     def _add(self, topic: str, log_time: int, data: bytes) -> None:
         channel = self._channels[topic]
         self._mcap.add_message(
@@ -1048,9 +1110,10 @@ class RecordingWriter:
         n = len(batch)
         seq.check_dim(batch.thetas.shape[1], "RolloutBatch.thetas")
         seq.rollouts(batch.task_id, batch.update, index, batch.first_rollout, n)
+
         payloads = _encode_rollouts(batch, index)
-        for i, data in enumerate(payloads):
-            self._add(TOPIC_ROLLOUT, (batch.first_rollout + i) * NS_PER_ROLLOUT, data)
+        times = [(batch.first_rollout + i) * NS_PER_ROLLOUT for i in range(len(payloads))]
+        self._add_many(TOPIC_ROLLOUT, times, payloads)
 
     def write_update(self, rec: UpdateRecord) -> None:
         """Write the /update message that follows its batch's rollouts."""
@@ -1173,6 +1236,10 @@ _OP_NAMES = {
 }
 _SUMMARY_OPS = {0x03, 0x04, 0x08, 0x0A, 0x0B, 0x0D, 0x0E}
 _U16 = struct.Struct("<H")
+_MESSAGE_HEADER = struct.Struct("<BQHIQQ")
+"""An MCAP Message record's opcode, length, channel id, sequence, log and publish time."""
+_FAST_ADD = True
+"""Use `RecordingWriter._add_many`'s fast path (tests switch it off to compare files)."""
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")

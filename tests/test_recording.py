@@ -750,3 +750,25 @@ def test_rerun_cli_decodes_the_protobuf_fields(written, run, tmp_path):
     expected = np.concatenate([b.distances for b in batches])
     got = np.array([distances[i] for i in range(len(expected))], dtype=float)
     np.testing.assert_array_equal(np.nan_to_num(got, nan=-1), np.nan_to_num(expected, nan=-1))
+
+
+@pytest.mark.parametrize("chunk_size", [1 << 20, 2000])
+def test_fast_message_path_writes_the_same_bytes_as_mcap(tmp_path, run, monkeypatch, chunk_size):
+    """RecordingWriter._add_many's fast path equals mcap's own add_message, byte for byte."""
+    info, tasks = run
+    files = []
+    for fast in (True, False):
+        monkeypatch.setattr(recording, "_FAST_ADD", fast)
+        path = tmp_path / f"fast-{fast}.mcap"
+        with RecordingWriter(
+            path, info, provenance={"a": "b"}, attachments={}, chunk_size=chunk_size
+        ) as w:
+            assert w._fast_state() is not None  # the fast path really runs with this mcap
+            for steps, task in tasks:
+                for batch, upd in steps:
+                    w.write_rollouts(batch)
+                    w.write_update(upd)
+                w.write_task(task)
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+    assert read_recording(tmp_path / "fast-True.mcap").complete
