@@ -16,7 +16,10 @@ in four explicit steps:
    noise is comparable across groups. Each group is further divided by the square root of its
    number of columns (``group_weights="equal"``), so that its expected squared-distance
    contribution does not grow with its size: lambda, g and the 35 weights get an equal say.
-   ``"standardize"`` (z-score per column) and ``"raw"`` are offered for comparison.
+   ``"standardize"`` (z-score per column) and ``"raw"`` are offered for comparison. Measured on
+   real recordings (`make reproduce`, the 60 final policies of a seed learned from scratch,
+   seeds 0 and 1): ``"groups"`` finds the two throw families (g > 0 right, g < 0 left) as 2
+   charts for every k in 3, 5, 8, 12; ``"standardize"`` and ``"raw"`` find 1 chart for every k.
 2. **Counting charts** (:func:`count_charts`). scikit-learn's ``Isomap`` silently joins a
    disconnected neighbour graph, so the components are counted here explicitly: a symmetric
    (union) kNN graph, ``scipy.sparse.csgraph.connected_components``, labels ordered so that
