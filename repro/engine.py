@@ -5,9 +5,10 @@ A rollout of policy theta on target tau:
 1. the DMP (closed form, whole batch at once) gives joint 2's desired angle q_d and velocity
    qd_d on the 2 ms grid, and the release step r (first step with phase s <= lambda);
 2. the PD actuator's input sequence ``ctrl_i = q_d[i] + (kv / kp) qd_d[i]`` is open-loop (it
-   depends on the policy only), so `mujoco.rollout` integrates all rollouts of the batch in C,
-   with the same MJCF (dmc_dart/dart.xml), integrator and time step as the dm_control task, for
-   max(r) steps;
+   depends on the policy only), so `mujoco.rollout` integrates each rollout in C, with the same
+   MJCF (dmc_dart/dart.xml, less the non-interacting free dart), integrator and time step as the
+   dm_control task, for exactly its own r steps (so a rollout's result does not depend on the
+   rest of its batch), on `nthread` worker threads;
 3. at step r the hand's position and velocity are the dart's release state; the drag-free
    flight to the first wall, ceiling or floor crossing is solved in closed form
    (`dmc_dart.ballistic_hit`).
@@ -183,11 +184,6 @@ class Engine:
 
     def __exit__(self, *exc):
         self.close()
-
-    def controls(self, thetas) -> tuple[np.ndarray, np.ndarray]:
-        """The PD actuator's inputs (B, max_steps + 1) and release steps (B,) of a batch."""
-        q_d, qd_d = self.dmp.trajectory(thetas)
-        return q_d + self._kv_over_kp * qd_d, self.dmp.release_steps(thetas)
 
     def hand_state(self, qpos_arm: np.ndarray, qvel_arm: np.ndarray):
         """Hand positions (B, 2) and velocities (B, 2) from arm angles and velocities (B, 3).
