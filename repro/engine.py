@@ -56,8 +56,8 @@ class RolloutResult:
     flight_times: np.ndarray
     """(B,) time (s) from release to the hit."""
     joint_traj: list[np.ndarray] | None = None
-    """Per rollout, the joint angles (T_b, 3) from t = 0 to release, every `traj_dt` seconds
-    (the release instant always included as the last row); None unless requested."""
+    """Per rollout, the joint angles (T_b, 3), float32, from t = 0 to release, every `traj_dt`
+    seconds (the release instant always included as the last row); None unless requested."""
     traj_dt: float = 0.0
     """Time between trajectory samples (s)."""
 
@@ -242,7 +242,7 @@ class Engine:
         nstep = int(r.max())
         q_d, qd_d = self.dmp.trajectory(thetas, n_steps=nstep)
         ctrl = np.ascontiguousarray(q_d + self._kv_over_kp * qd_d)
-        states = np.empty((n, max(nstep, 1), self._nstate))
+        states = np.zeros((n, max(nstep, 1), self._nstate))
         if self._pool is None:
             self._integrate(0, ctrl, r, range(n), states)
         else:
@@ -275,19 +275,21 @@ class Engine:
         if trajectories:
             result.joint_traj = []
             result.traj_dt = traj_stride * self.dmp.config.dt
-            q0 = self._initial_state[0, self._qoff + self._qadr]
+            q0 = self._initial_state[:, self._qoff + self._qadr].astype(np.float32)
             # Samples at steps 0, stride, 2 stride, ... and the release step r itself; the state
-            # at step k >= 1 is row k - 1 of the rollout's output.
-            q_all = states[:, :, self._qoff + self._qadr]
+            # at step k >= 1 is row k - 1 of the rollout's output. One gather on the common
+            # grid of steps, then per rollout a prefix of it (and its release row).
+            qcols = self._qoff + self._qadr
+            grid = np.arange(traj_stride, nstep + 1, traj_stride)
+            on_grid = states[:, grid - 1][:, :, qcols].astype(np.float32)
+            last = states[np.arange(n), np.maximum(r - 1, 0)][:, qcols].astype(np.float32)
             for b in range(n):
                 rb = int(r[b])
-                steps = np.arange(traj_stride, rb + 1, traj_stride)
-                if rb > 0 and (steps.size == 0 or steps[-1] != rb):
-                    steps = np.append(steps, rb)
-                q = np.empty((steps.size + 1, 3))
-                q[0] = q0
-                q[1:] = q_all[b, steps - 1]
-                result.joint_traj.append(q)
+                k = rb // traj_stride
+                parts = [q0, on_grid[b, :k]]
+                if rb % traj_stride:
+                    parts.append(last[b : b + 1])
+                result.joint_traj.append(np.concatenate(parts))
         return result
 
 
