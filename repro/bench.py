@@ -140,7 +140,8 @@ def run_benchmarks(seconds: float = 3.0, with_recording: bool = True, echo: bool
         rec = time_recording()
         result.update(rec)
         say(
-            f"paper run, median of 3 ({rec['paper_run_tasks']} tasks, {rec['paper_run_rollouts']} rollouts, "
+            f"paper run, median of 3 ({rec['paper_run_tasks']} tasks, "
+            f"{rec['paper_run_rollouts']} rollouts, "
             f"{rec['paper_run_solved']} solved): recording off "
             f"{rec['paper_run_s_recording_off']:.2f} s, "
             f"on {rec['paper_run_s_recording_on']:.2f} s, overhead "
