@@ -75,8 +75,14 @@ def fast_model() -> mujoco.MjModel:
     return spec.compile()
 
 
-def _planar_chain(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-    """Base (x, z) and segment lengths (shoulder->elbow, elbow->wrist, wrist->hand)."""
+def planar_chain(model: mujoco.MjModel | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Base (x, z) and segment lengths (shoulder->elbow, elbow->wrist, wrist->hand) of the arm.
+
+    Read from the compiled MJCF (default: dmc_dart's); links hang along -z in the zero pose, so
+    link 2's body offset is link 1's length, link 3's offset link 2's, the hand site's link 3's.
+    """
+    if model is None:
+        model = fast_model()
     base = model.body("base").pos[[0, 2]] + model.body("link1").pos[[0, 2]]
     lengths = np.array(
         [
@@ -140,7 +146,7 @@ class Engine:
         self._kv_over_kp = kv / kp
         self._jac = np.zeros((3, self.model.nv))
         self.gravity = float(-self.model.opt.gravity[2])
-        self._base, self._lengths = _planar_chain(self.model)
+        self._base, self._lengths = planar_chain(self.model)
         self._check_kinematics()
 
     def _check_kinematics(self) -> None:

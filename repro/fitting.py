@@ -191,7 +191,7 @@ def fit_skill(
     """Fits the skill on recordings and returns it with a JSON-able summary."""
     dataset = training_set(recordings, max_tasks=max_tasks, reuse=reuse)
     skill, analysis = fit_dataset(dataset, n_neighbors)
-    labels = sample_charts(dataset, analysis)
+    labels = skill.chart_ids_[skill.chart_labels_]  # the sample_charts labels it was fitted on
     finals = dataset.subset(dataset.source == "final")
     feats = charts_mod.policy_features(finals.policies)
     sweep_rows = [

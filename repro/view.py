@@ -184,21 +184,14 @@ class ArmGeometry:
 
 
 def arm_geometry() -> ArmGeometry:
-    """Read the base position and link lengths from dmc_dart's MJCF (via MuJoCo's compiler).
+    """The base position and link lengths of dmc_dart's MJCF (`repro.engine.planar_chain`)."""
+    from repro.engine import planar_chain
 
-    Links hang along -z in the zero pose: link 2's body offset is link 1's length, link 3's
-    body offset link 2's, the ``hand`` site's offset link 3's.
-    """
-    import mujoco
-
-    model = mujoco.MjModel.from_xml_string(dmc_dart.get_model_and_assets()[0])
-    base = model.body("base").pos
-    lengths = (
-        -float(model.body("link2").pos[2]),
-        -float(model.body("link3").pos[2]),
-        -float(model.site("hand").pos[2]),
+    base, lengths = planar_chain()
+    return ArmGeometry(
+        base=(float(base[0]), float(base[1])),
+        lengths=(float(lengths[0]), float(lengths[1]), float(lengths[2])),
     )
-    return ArmGeometry(base=(float(base[0]), float(base[2])), lengths=lengths)
 
 
 def forward_kinematics(q: Any, geometry: ArmGeometry | None = None) -> np.ndarray:
