@@ -84,10 +84,6 @@ class SkillDataset:
         )
 
 
-def _on_target_surface(hits: np.ndarray, surfaces: np.ndarray) -> np.ndarray:
-    return surfaces != dmc_dart.FLOOR
-
-
 def _evenly(idx: np.ndarray, k: int) -> np.ndarray:
     if idx.size <= k:
         return idx
@@ -168,7 +164,7 @@ def _reuse_samples(rec, chosen, rules: ReuseRules):
         rows = rows[(rows >= 0) & (rows < len(table))]
         if rules.source == "updates":
             rows = rows[table.index[rows] == 0]
-        keep = rows[_on_target_surface(table.hits[rows], table.surfaces[rows])]
+        keep = rows[table.surfaces[rows] != dmc_dart.FLOOR]  # landed on a target surface
         same = np.all(table.thetas[keep] == t.final_policy, axis=1)
         same |= np.all(table.thetas[keep] == t.initial_policy, axis=1)
         keep = keep[~same]
