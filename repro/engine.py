@@ -229,6 +229,30 @@ class Engine:
         v = self._jac @ d.qvel
         return d.site_xpos[self._site][[0, 2]].copy(), v[[0, 2]]
 
+    def _joint_samples(self, states: np.ndarray, r: np.ndarray, stride: int) -> list[np.ndarray]:
+        """Per rollout, its joint angles at steps 0, stride, 2 stride, ... and at its release
+        step r itself, float32 (T_b, 3) views of one array.
+
+        The state after step k >= 1 is row k - 1 of the rollout's output (`states`); step 0 is
+        the initial state. Gathered for the whole batch at once: one slice on the common grid
+        of steps, then every rollout's prefix of it and its release row put in place.
+        """
+        qcols = self._qoff + self._qadr
+        k = r // stride  # grid samples before (or at) release
+        has_last = (r % stride) != 0
+        counts = 1 + k + has_last
+        starts = np.concatenate([[0], np.cumsum(counts)])
+        out = np.empty((int(starts[-1]), 3), np.float32)
+        out[starts[:-1]] = self._initial_state[0, qcols]
+        grid = states[:, stride - 1 : int(k.max(initial=0)) * stride : stride][:, :, qcols]
+        valid = np.arange(grid.shape[1]) < k[:, None]
+        rows = (starts[:-1, None] + 1 + np.arange(grid.shape[1]))[valid]
+        out[rows] = grid[valid]
+        b = np.flatnonzero(has_last)
+        out[starts[b] + 1 + k[b]] = states[b, r[b] - 1][:, qcols]
+        bounds = starts.tolist()
+        return [out[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
     def simulate(
         self, thetas, target, *, trajectories: bool = False, traj_stride: int = 5
     ) -> RolloutResult:
@@ -279,23 +303,8 @@ class Engine:
             flight_times=flight,
         )
         if trajectories:
-            result.joint_traj = []
             result.traj_dt = traj_stride * self.dmp.config.dt
-            q0 = self._initial_state[:, self._qoff + self._qadr].astype(np.float32)
-            # Samples at steps 0, stride, 2 stride, ... and the release step r itself; the state
-            # at step k >= 1 is row k - 1 of the rollout's output. One gather on the common
-            # grid of steps, then per rollout a prefix of it (and its release row).
-            qcols = self._qoff + self._qadr
-            grid = np.arange(traj_stride, nstep + 1, traj_stride)
-            on_grid = states[:, grid - 1][:, :, qcols].astype(np.float32)
-            last = states[np.arange(n), np.maximum(r - 1, 0)][:, qcols].astype(np.float32)
-            for b in range(n):
-                rb = int(r[b])
-                k = rb // traj_stride
-                parts = [q0, on_grid[b, :k]]
-                if rb % traj_stride:
-                    parts.append(last[b : b + 1])
-                result.joint_traj.append(np.concatenate(parts))
+            result.joint_traj = self._joint_samples(states, r, traj_stride)
         return result
 
 

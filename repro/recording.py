@@ -60,6 +60,7 @@ Choices
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.metadata
 import math
@@ -83,10 +84,12 @@ from typing import Any
 import numpy as np
 import zstandard
 from google.protobuf.message import DecodeError
+from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from repro import __version__ as _REPRO_VERSION
+from repro import wire
 from repro.schemas import TOPIC_SCHEMAS, Surface, descriptor_set_bytes, message_class
 
 __all__ = [
@@ -630,14 +633,23 @@ _VERSION_PACKAGES = {
 
 def library_versions() -> dict[str, str]:
     """Versions for `RunInfo.versions`: repro, python, numpy, mujoco, dm_control, scikit-learn,
-    mcap, protobuf (installed distribution metadata; nothing is imported)."""
+    mcap, protobuf (installed distribution metadata; nothing is imported).
+
+    Read once per process (reading the metadata costs about 10 ms, as much as recording a
+    tenth of the paper run): the modules a process has imported do not change version under it.
+    """
+    return dict(_library_versions())
+
+
+@functools.cache
+def _library_versions() -> tuple[tuple[str, str], ...]:
     out = {"python": platform.python_version()}
     for key, dist in _VERSION_PACKAGES.items():
         try:
             out[key] = importlib.metadata.version(dist)
         except importlib.metadata.PackageNotFoundError:
             out[key] = "not installed"
-    return dict(sorted(out.items()))
+    return tuple(sorted(out.items()))
 
 
 def make_provenance(argv: Sequence[str] | None = None) -> dict[str, str]:
@@ -694,6 +706,17 @@ def _media_type(name: str) -> str:
 # ----------------------------------------------------------------------------------------------
 # Order rules shared by writer and reader
 # ----------------------------------------------------------------------------------------------
+
+
+class _PackedMessageIndex(MessageIndex):
+    """An mcap MessageIndex record that packs its entries with one ``struct.pack`` (mcap's
+    own writes two struct calls per entry); same bytes (tests compare files)."""
+
+    def write(self, stream: Any) -> None:
+        flat = [v for entry in self.records for v in entry]
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write(struct.pack(f"<HI{len(flat)}Q", self.channel_id, 8 * len(flat), *flat))
+        stream.finish_record()
 
 
 class _OrderError(ValueError):
@@ -842,44 +865,14 @@ def _encode_task(rec: TaskRecord) -> bytes:
 
 
 def _encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
-    """One serialized /rollout message per row; ``first_index`` is row 0's batch position."""
-    thetas = batch.thetas.tolist()
-    returns = batch.returns.tolist()
-    hits = batch.hits.tolist()
-    distances = batch.distances.tolist()
-    surfaces = batch.surfaces.tolist()
-    steps = batch.release_steps.tolist()
-    times = batch.release_times.tolist()
-    pos = batch.release_pos.tolist()
-    vel = batch.release_vel.tolist()
-    trajs = batch.joint_traj or []
-    out = []
-    for i in range(len(thetas)):
-        q1, q2, q3 = trajs[i].T.tolist()
-        msg = _RolloutMsg(
-            task_id=batch.task_id,
-            update=batch.update,
-            index=first_index + i,
-            rollout=batch.first_rollout + i,
-            theta=thetas[i],
-            episode_return=returns[i],
-            hit_x=hits[i][0],
-            hit_z=hits[i][1],
-            distance=distances[i],
-            surface=surfaces[i],
-            release_step=steps[i],
-            release_time=times[i],
-            release_x=pos[i][0],
-            release_z=pos[i][1],
-            release_vx=vel[i][0],
-            release_vz=vel[i][1],
-            traj_dt=batch.traj_dt,
-            q1=q1,
-            q2=q2,
-            q3=q3,
-        )
-        out.append(msg.SerializeToString(deterministic=True))
-    return out
+    """One serialized /rollout message per row; ``first_index`` is row 0's batch position.
+
+    `repro.wire.encode_rollouts` lays the bytes out with numpy; it is byte-identical to
+    protobuf's own serialization (`repro.wire.encode_rollouts_reference`, used when
+    ``_FAST_ENCODE`` is off; tests compare the two)."""
+    if _FAST_ENCODE:
+        return wire.encode_rollouts(batch, first_index)
+    return wire.encode_rollouts_reference(batch, first_index)
 
 
 def _decode_run_info(msg: Any) -> RunInfo:
@@ -1042,10 +1035,14 @@ class RecordingWriter:
         per-message Python.
 
         The mcap writer's per-message path (a Message dataclass, five struct calls and a seek
-        per record) is most of the recording's cost; here each record is one ``struct.pack``
-        into the same chunk buffer, with the same statistics and message index updates. It
-        reaches into mcap 1.x's private writer state, so it is used only where that state has
-        the expected shape (else it falls back to `_add`), and tests check that a file written
+        per record, then two struct calls per message index entry) was most of the
+        recording's cost once encoding got fast. Here the messages that fit in the current
+        chunk are appended with one write, their header records packed with one
+        ``struct.pack`` each, and the statistics, message index and chunk bounds updated once
+        per group, exactly as mcap would have updated them message by message (a chunk is
+        still closed right after the message that takes it past ``chunk_size``). It reaches
+        into mcap 1.x's private writer state, so it is used only where that state has the
+        expected shape (else it falls back to `_add`), and tests check that a file written
         either way is byte-identical.
         """
         state = self._fast_state() if _FAST_ADD else None
@@ -1055,35 +1052,51 @@ class RecordingWriter:
             return
         w, builder, stats, buf, chunk_size = state
         channel = self._channels[topic]
-        index = builder.message_indices.get(channel)
-        for t, data in zip(log_times, payloads, strict=True):
+        pack = _MESSAGE_HEADER.pack
+        n, start = len(payloads), 0
+        if len(log_times) != n:
+            raise ValueError("log_times and payloads differ in length")
+        while start < n:
+            pos = buf.tell()
+            parts, records = [], []
             seq = self._n_sequence[channel]
-            self._n_sequence[channel] = seq + 1
+            stop = start
+            while stop < n:
+                t, data = log_times[stop], payloads[stop]
+                records.append((t, pos))
+                parts.append(pack(0x05, 22 + len(data), channel, seq, t, t))
+                parts.append(data)
+                pos += 31 + len(data)
+                seq += 1
+                stop += 1
+                if pos > chunk_size:
+                    break
+            self._n_sequence[channel] = seq
+            group = log_times[start:stop]
+            t_min, t_max = min(group), max(group)
             if stats.message_count == 0:
-                stats.message_start_time = t
+                stats.message_start_time = t_min
             else:
-                stats.message_start_time = min(t, stats.message_start_time)
-            stats.message_end_time = max(t, stats.message_end_time)
-            stats.channel_message_counts[channel] += 1
-            stats.message_count += 1
+                stats.message_start_time = min(t_min, stats.message_start_time)
+            stats.message_end_time = max(t_max, stats.message_end_time)
+            stats.channel_message_counts[channel] += stop - start
+            stats.message_count += stop - start
             if builder.num_messages == 0:
-                builder.message_start_time = t
+                builder.message_start_time = t_min
             else:
-                builder.message_start_time = min(builder.message_start_time, t)
-            builder.message_end_time = max(builder.message_end_time, t)
+                builder.message_start_time = min(builder.message_start_time, t_min)
+            builder.message_end_time = max(builder.message_end_time, t_max)
+            index = builder.message_indices.get(channel)
             if not index:
-                index = builder.message_indices.get(channel)
-                if not index:
-                    index = MessageIndex(channel_id=channel, records=[])
-                    builder.message_indices[channel] = index
-            index.records.append((t, buf.tell()))
-            builder.num_messages += 1
-            buf.write(_MESSAGE_HEADER.pack(0x05, 22 + len(data), channel, seq, t, t))
-            buf.write(data)
+                index = _PackedMessageIndex(channel_id=channel, records=[])
+                builder.message_indices[channel] = index
+            index.records.extend(records)
+            builder.num_messages += stop - start
+            buf.write(b"".join(parts))
             if buf.tell() > chunk_size:
                 w._Writer__maybe_finalize_chunk()  # type: ignore[attr-defined]
                 buf = builder.record_writer._buffer  # a finished chunk gets a new buffer
-                index = None
+            start = stop
 
     def _add(self, topic: str, log_time: int, data: bytes) -> None:
         channel = self._channels[topic]
@@ -1122,7 +1135,7 @@ class RecordingWriter:
             raise ValueError(f"write_update needs an UpdateRecord, got {type(rec).__name__}")
         self._seq.check_dim(rec.theta.shape[0], "UpdateRecord.theta")
         self._seq.update_msg(rec.task_id, rec.update, rec.rollout)
-        self._add(TOPIC_UPDATE, rec.rollout * NS_PER_ROLLOUT, _encode_update(rec))
+        self._add_many(TOPIC_UPDATE, [rec.rollout * NS_PER_ROLLOUT], [_encode_update(rec)])
 
     def write_task(self, rec: TaskRecord) -> None:
         """Write the /task message of a finished task, then flush the file (crash-safe point)."""
@@ -1132,7 +1145,7 @@ class RecordingWriter:
         self._seq.check_dim(rec.initial_policy.shape[0], "TaskRecord.initial_policy")
         self._seq.check_dim(rec.final_policy.shape[0], "TaskRecord.final_policy")
         self._seq.task_msg(rec.task_id, rec.first_rollout, rec.last_rollout, rec.rollouts_used)
-        self._add(TOPIC_TASK, rec.last_rollout * NS_PER_ROLLOUT, _encode_task(rec))
+        self._add_many(TOPIC_TASK, [rec.last_rollout * NS_PER_ROLLOUT], [_encode_task(rec)])
         self.flush()
 
     def flush(self) -> None:
@@ -1240,6 +1253,8 @@ _MESSAGE_HEADER = struct.Struct("<BQHIQQ")
 """An MCAP Message record's opcode, length, channel id, sequence, log and publish time."""
 _FAST_ADD = True
 """Use `RecordingWriter._add_many`'s fast path (tests switch it off to compare files)."""
+_FAST_ENCODE = True
+"""Encode /rollout with `repro.wire.encode_rollouts` (tests switch it off to compare files)."""
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")

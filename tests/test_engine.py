@@ -75,6 +75,31 @@ def test_batch_composition_does_not_change_results(engine):
     assert a.traj_dt == pytest.approx(0.01)
 
 
+@pytest.mark.parametrize("stride", [2, 5, 7])
+def test_trajectory_samples_are_every_stride_steps_and_the_release(engine, stride):
+    """Strided trajectories are the every-step trajectory at steps 0, s, 2s, ... plus the
+    release step (two independent gathers of the same simulated states)."""
+    rng = np.random.default_rng(4)
+    th = np.tile(default_policy(), (16, 1))
+    th[:, 2:] += rng.normal(0, 20, (16, 35))
+    th[:, 0] = rng.uniform(0.05, 0.99, 16)
+    th[0, 0] = 1.5  # released at step 0
+    every = engine.simulate(th, (-2.0, 1.0), trajectories=True, traj_stride=1)
+    strided = engine.simulate(th, (-2.0, 1.0), trajectories=True, traj_stride=stride)
+    assert strided.traj_dt == pytest.approx(stride * engine.dmp.config.dt)
+    for b, (full, q) in enumerate(zip(every.joint_traj, strided.joint_traj, strict=True)):
+        r = int(strided.release_steps[b])
+        assert full.shape == (r + 1, 3) and full.dtype == np.float32
+        steps = sorted(set(range(0, r + 1, stride)) | {r})
+        np.testing.assert_array_equal(q, full[steps])
+    assert every.joint_traj[0].shape == (1, 3)
+    np.testing.assert_array_equal(every.joint_traj[0][0], np.zeros(3, np.float32))
+    # the last sample is the released arm: its hand is where the dart left
+    for b in range(1, 16):
+        pos, _ = engine.hand_state(every.joint_traj[b][-1:].astype(float), np.zeros((1, 3)))
+        np.testing.assert_allclose(pos[0], every.release_pos[b], atol=1e-5)
+
+
 def test_engine_refuses_bad_input(engine):
     with pytest.raises(ValueError, match="target"):
         engine.simulate(default_policy(), (0.0, 0.0))

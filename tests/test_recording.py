@@ -754,11 +754,13 @@ def test_rerun_cli_decodes_the_protobuf_fields(written, run, tmp_path):
 
 @pytest.mark.parametrize("chunk_size", [1 << 20, 2000])
 def test_fast_message_path_writes_the_same_bytes_as_mcap(tmp_path, run, monkeypatch, chunk_size):
-    """RecordingWriter._add_many's fast path equals mcap's own add_message, byte for byte."""
+    """The writer's fast paths (`_add_many`, `repro.wire`'s encoder) give the same file, byte
+    for byte, as mcap's own add_message and protobuf's own serialization."""
     info, tasks = run
     files = []
     for fast in (True, False):
         monkeypatch.setattr(recording, "_FAST_ADD", fast)
+        monkeypatch.setattr(recording, "_FAST_ENCODE", fast)
         path = tmp_path / f"fast-{fast}.mcap"
         with RecordingWriter(
             path, info, provenance={"a": "b"}, attachments={}, chunk_size=chunk_size

@@ -1,0 +1,141 @@
+"""repro.wire: the vectorised /rollout encoder gives protobuf's own bytes, row for row."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from repro import wire
+from repro.engine import Engine
+from repro.recording import RolloutBatch
+from repro.schemas import message_class
+
+Rollout = message_class("repro.Rollout")
+
+
+def make_batch(rng, n=6, dim=37, *, task_id=3, update=2, first=40, lengths=None, traj_dt=0.01):
+    if lengths is None:
+        lengths = rng.integers(0, 60, n)  # past 32 samples the packed length needs two bytes
+    return RolloutBatch(
+        task_id=task_id,
+        update=update,
+        first_rollout=first,
+        thetas=rng.normal(size=(n, dim)),
+        returns=rng.random(n),
+        hits=rng.normal(size=(n, 2)),
+        distances=rng.random(n) * 3,
+        surfaces=rng.integers(0, 4, n),
+        release_steps=rng.integers(0, 500, n),
+        release_times=rng.random(n),
+        release_pos=rng.normal(size=(n, 2)),
+        release_vel=rng.normal(size=(n, 2)) * 10,
+        traj_dt=traj_dt,
+        joint_traj=[rng.normal(size=(k, 3)).astype(np.float32) for k in lengths],
+    )
+
+
+def assert_same(batch, first_index=0):
+    fast = wire.encode_rollouts(batch, first_index)
+    reference = wire.encode_rollouts_reference(batch, first_index)
+    assert len(fast) == len(reference) == len(batch)
+    for i, (a, b) in enumerate(zip(fast, reference, strict=True)):
+        assert a == b, f"row {i} differs"
+    return fast
+
+
+def test_random_batches_match_protobuf():
+    rng = np.random.default_rng(0)
+    for k in range(30):
+        batch = make_batch(rng, n=int(rng.integers(1, 25)), task_id=k % 3, update=k % 2)
+        assert_same(batch, first_index=int(rng.integers(0, 3)))
+
+
+def test_decoded_fields_are_the_values_given():
+    rng = np.random.default_rng(1)
+    batch = make_batch(rng, n=4, first=7)
+    for i, data in enumerate(assert_same(batch, first_index=5)):
+        msg = Rollout.FromString(data)
+        assert (msg.task_id, msg.update, msg.index, msg.rollout) == (3, 2, 5 + i, 7 + i)
+        np.testing.assert_array_equal(msg.theta, batch.thetas[i])
+        assert msg.distance == batch.distances[i] and msg.hit_z == batch.hits[i, 1]
+        assert msg.release_step == batch.release_steps[i] and msg.surface == batch.surfaces[i]
+        np.testing.assert_array_equal(np.array(msg.q2, np.float32), batch.joint_traj[i][:, 1])
+
+
+def test_engine_batches_match_protobuf():
+    engine = Engine(nthread=1)
+    rng = np.random.default_rng(2)
+    thetas = np.column_stack([rng.uniform(0.2, 0.8, 20), rng.normal(0, 2, 20)])
+    thetas = np.column_stack([thetas, rng.normal(0, 20, (20, 35))])
+    result = engine.simulate(thetas, (2.0, 1.0), trajectories=True)
+    batch = RolloutBatch(
+        task_id=0,
+        update=0,
+        first_rollout=0,
+        thetas=thetas,
+        returns=result.returns,
+        hits=result.hits,
+        distances=result.distances,
+        surfaces=result.surfaces,
+        release_steps=result.release_steps,
+        release_times=result.release_times,
+        release_pos=result.release_pos,
+        release_vel=result.release_vel,
+        traj_dt=result.traj_dt,
+        joint_traj=result.joint_traj,
+    )
+    assert_same(batch)
+
+
+@pytest.mark.parametrize(
+    "column",
+    ["returns", "distances", "release_times", "hits", "release_pos", "release_vel"],
+)
+@pytest.mark.parametrize("value", [0.0, -0.0, np.nan, np.inf, -np.inf, 5e-324, -1e308])
+def test_awkward_scalars(column, value):
+    rng = np.random.default_rng(3)
+    batch = make_batch(rng, n=5)
+    array = getattr(batch, column)
+    if array.ndim == 2:
+        array[1, 0] = value
+        array[3, 1] = value
+    else:
+        array[1] = value
+        array[4] = value
+    assert_same(batch)
+
+
+@pytest.mark.parametrize("traj_dt", [0.0, -0.0, 0.004])
+def test_traj_dt_and_zero_counters(traj_dt):
+    rng = np.random.default_rng(4)
+    batch = make_batch(rng, n=3, task_id=0, update=0, first=0, traj_dt=traj_dt)
+    batch.surfaces[:] = 0  # LEFT_WALL is proto3's default: not written
+    batch.release_steps[:] = [0, 1, 2**32 - 1]
+    assert_same(batch)
+
+
+def test_large_counters_and_odd_shapes():
+    rng = np.random.default_rng(5)
+    assert_same(make_batch(rng, n=3, task_id=2**32 - 1, update=2**20, first=2**63), 2**31)
+    assert_same(make_batch(rng, n=4, lengths=[0, 0, 0, 0]))  # no trajectories at all
+    assert_same(make_batch(rng, n=4, lengths=[0, 3, 0, 500]))
+    assert_same(make_batch(rng, n=2, dim=0))  # an empty theta is not written
+    assert_same(make_batch(rng, n=2, dim=1))
+
+
+def test_non_finite_joint_angles_and_thetas():
+    rng = np.random.default_rng(6)
+    batch = make_batch(rng, n=5, lengths=[4, 0, 4, 4, 1])
+    batch.joint_traj[0][2, 1] = np.nan
+    batch.joint_traj[3][0, 0] = np.inf
+    batch.thetas[2, 5] = np.nan
+    batch.thetas[4, 0] = -0.0
+    assert_same(batch)
+
+
+def test_varint():
+    assert wire.varint(0) == b"\x00"
+    assert wire.varint(127) == b"\x7f"
+    assert wire.varint(128) == b"\x80\x01"
+    assert wire.varint(300) == b"\xac\x02"
+    assert wire.varint(2**64 - 1) == b"\xff" * 9 + b"\x01"
