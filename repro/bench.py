@@ -9,8 +9,9 @@ spread over both walls and the ceiling, so release times are realistic) are thro
 
 each for about `seconds` of wall time, in the same process, one after the other; the figures are
 rollouts per second and their ratio. Recording: the paper-size run (configs/paper.toml) with
-recording on and off, same seed, in the same process, alternated three times (medians; one run
-takes about a second, so single timings are noisy).
+recording on and off, same seed, in the same process, in 7 adjacent (off, on) pairs; the
+overhead is the median of the pairs' ratios (one run takes under a second and these machines are
+noisy, so single timings are not to be trusted).
 """
 
 from __future__ import annotations
@@ -82,10 +83,16 @@ def time_dm_control(batches, seconds: float) -> tuple[float, int]:
     return n / elapsed, n
 
 
-def time_recording(seed: int = 0, repeats: int = 3) -> dict:
-    """The paper-size run with recording off and on, alternated `repeats` times (medians)."""
+def time_recording(seed: int = 0, repeats: int = 7) -> dict:
+    """The paper-size run with recording off and on, alternated `repeats` times.
+
+    Each repeat is an adjacent (off, on) pair, so a slow spell of the machine hits both runs
+    of a pair; the overhead is the median of the pairs' on/off ratios (less 1), and the
+    spread of those ratios is reported beside it.
+    """
     config = load_config("paper")
     engine = Engine()
+    run_experiment(config, seed, None, engine=engine)  # warm-up: imports, caches
     t_off, t_on = [], []
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "bench.mcap")
@@ -97,11 +104,14 @@ def time_recording(seed: int = 0, repeats: int = 3) -> dict:
             on = run_experiment(config, seed, path, engine=engine, force=True)
             t_on.append(time.perf_counter() - t0)
         size = os.path.getsize(path)
-    off_s, on_s = float(np.median(t_off)), float(np.median(t_on))
+    ratios = np.array(t_on) / np.array(t_off) - 1.0
     return {
-        "paper_run_s_recording_off": off_s,
-        "paper_run_s_recording_on": on_s,
-        "recording_overhead": on_s / off_s - 1.0,
+        "paper_run_s_recording_off": float(np.median(t_off)),
+        "paper_run_s_recording_on": float(np.median(t_on)),
+        "recording_overhead": float(np.median(ratios)),
+        "recording_overhead_min": float(ratios.min()),
+        "recording_overhead_max": float(ratios.max()),
+        "recording_pairs": repeats,
         "paper_run_rollouts": on["rollouts"],
         "paper_run_solved": on["solved"],
         "paper_run_tasks": on["tasks"],
@@ -140,12 +150,15 @@ def run_benchmarks(seconds: float = 3.0, with_recording: bool = True, echo: bool
         rec = time_recording()
         result.update(rec)
         say(
-            f"paper run, median of 3 ({rec['paper_run_tasks']} tasks, "
-            f"{rec['paper_run_rollouts']} rollouts, "
-            f"{rec['paper_run_solved']} solved): recording off "
-            f"{rec['paper_run_s_recording_off']:.2f} s, "
-            f"on {rec['paper_run_s_recording_on']:.2f} s, overhead "
-            f"{100 * rec['recording_overhead']:.1f}% (target <= 25%, run < 60 s), "
+            f"paper run ({rec['paper_run_tasks']} tasks, {rec['paper_run_rollouts']} rollouts, "
+            f"{rec['paper_run_solved']} solved), medians of {rec['recording_pairs']} "
+            f"alternated pairs: recording off {rec['paper_run_s_recording_off']:.2f} s, "
+            f"on {rec['paper_run_s_recording_on']:.2f} s (target < 60 s)"
+        )
+        say(
+            f"recording overhead   {100 * rec['recording_overhead']:10.1f}%  (median of the "
+            f"pairs; range {100 * rec['recording_overhead_min']:.1f}% to "
+            f"{100 * rec['recording_overhead_max']:.1f}%; target <= 25%), "
             f"file {rec['recording_bytes'] / 1e6:.1f} MB"
         )
     return result

@@ -140,6 +140,10 @@ class Engine:
         self._qadr, self._vadr = _arm_indices(self.model)
         self._qoff = 1  # FULLPHYSICS state layout: time, qpos, qvel, ...
         self._voff = 1 + self.model.nq
+        cols = self._qoff + self._qadr
+        contiguous = np.array_equal(cols, np.arange(cols[0], cols[0] + cols.size))
+        # the arm's angles in a state row: a slice (a view, no copy) when they are adjacent
+        self._qcols = slice(int(cols[0]), int(cols[-1]) + 1) if contiguous else cols
         self._site = self.model.site("hand").id
         act = self.model.actuator("elbow_motor")
         kp, kv = float(act.gainprm[0]), float(-act.biasprm[2])
@@ -237,7 +241,7 @@ class Engine:
         the initial state. Gathered for the whole batch at once: one slice on the common grid
         of steps, then every rollout's prefix of it and its release row put in place.
         """
-        qcols = self._qoff + self._qadr
+        qcols = self._qcols
         k = r // stride  # grid samples before (or at) release
         has_last = (r % stride) != 0
         counts = 1 + k + has_last

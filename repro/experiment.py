@@ -167,6 +167,13 @@ class TaskRecorder:
 
     Keeps the run's global rollout counter. Without a writer it only counts, so the same loop
     serves recorded and unrecorded runs.
+
+    A task's batches are queued as they come and written together by `finish`, just before
+    the task's message and the flush that makes the task crash-safe. Until that flush a task
+    is not on disk either way; writing its batches in one go keeps the encoder and the MCAP
+    writer warm in the CPU caches instead of running them cold between two simulations (it
+    measured about 2x faster per batch). The messages and their order are exactly those of
+    writing each batch at once (the digest and resume tests check the content).
     """
 
     def __init__(self, writer=None, next_rollout: int = 0, progress: Progress | None = None):
@@ -176,18 +183,27 @@ class TaskRecorder:
         self._task_id = -1
         self._first = next_rollout
         self._max_updates = 0
+        self._pending: list[tuple] = []
 
     def start(self, task_id: int, max_updates: int) -> BatchCallback:
         """Begins a task; returns the `on_batch` callback for `learn_task`."""
         self._task_id, self._first, self._max_updates = task_id, self.next_rollout, max_updates
+        self._pending = []
         return self._on_batch
 
     def _on_batch(self, update, theta_k, policies, result, best) -> None:
-        from repro import recording as rec
-
         first = self.next_rollout
         self.next_rollout += policies.shape[0]
         if self.writer is not None:
+            self._pending.append((update, theta_k, first, policies, result, best))
+        if self.progress is not None:
+            self.progress.batch(self._task_id, update, self._max_updates, best)
+
+    def _write_pending(self) -> None:
+        """Writes the queued batches' /rollout and /update messages, in order."""
+        from repro import recording as rec
+
+        for update, theta_k, first, policies, result, best in self._pending:
             self.writer.write_rollouts(_batch(self._task_id, update, first, policies, result))
             self.writer.write_update(
                 rec.UpdateRecord(
@@ -199,11 +215,10 @@ class TaskRecorder:
                     best_distance_so_far=best,
                     mean_return=float(result.returns.mean()),
                     best_return=float(result.returns.max()),
-                    rollout=self.next_rollout - 1,
+                    rollout=first + policies.shape[0] - 1,
                 )
             )
-        if self.progress is not None:
-            self.progress.batch(self._task_id, update, self._max_updates, best)
+        self._pending = []
 
     def finish(self, target, seed: int, init_rule: str, source: int, theta0, outcome) -> None:
         """Writes the task's /task message (and flushes: the task is now safe on disk)."""
@@ -211,6 +226,7 @@ class TaskRecorder:
 
         if self.writer is None:
             return
+        self._write_pending()
         self.writer.write_task(
             rec.TaskRecord(
                 task_id=self._task_id,

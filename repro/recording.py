@@ -661,6 +661,21 @@ def make_provenance(argv: Sequence[str] | None = None) -> dict[str, str]:
         The command line (default ``sys.argv``).
     """
     argv = list(sys.argv if argv is None else argv)
+    return {
+        "command_line": shlex.join(argv),
+        "git_commit": git_commit(),
+        "hostname": socket.gethostname(),
+        "start_time_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+
+
+@functools.cache
+def git_commit() -> str:
+    """The checkout's commit (``-dirty`` if tracked files differ from it), or "unknown".
+
+    Asked of git once per process (two subprocesses, about 8 ms): a `repro` command records
+    the code it started with, even if files change while it runs.
+    """
     repo = Path(__file__).resolve().parent.parent
     commit = "unknown"
     try:
@@ -684,12 +699,7 @@ def make_provenance(argv: Sequence[str] | None = None) -> dict[str, str]:
                 commit += "-dirty"
     except (OSError, subprocess.SubprocessError):
         pass
-    return {
-        "command_line": shlex.join(argv),
-        "git_commit": commit,
-        "hostname": socket.gethostname(),
-        "start_time_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-    }
+    return commit
 
 
 def _media_type(name: str) -> str:

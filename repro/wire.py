@@ -83,19 +83,53 @@ def _uvarint(n: int) -> bytes:
     return _SMALL[n] if n < 16384 else varint(n)
 
 
-def _block_dtype(names: tuple[str, ...]) -> np.dtype:
-    """Packed (key, value) pairs of double fields, as one numpy record per message."""
-    spec: list[tuple] = []
-    for name in names:
+_DOUBLES = (
+    "episode_return",
+    "hit_x",
+    "hit_z",
+    "distance",
+    "release_time",
+    "release_x",
+    "release_z",
+    "release_vx",
+    "release_vz",
+    "traj_dt",
+)
+"""The scalar doubles in field order. The first four come before ``surface`` and
+``release_step`` (block A of a message), the other six after them (block B)."""
+_N_A = 4
+
+
+def _record_layout() -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int]], int]:
+    """Where the (key, value) pairs of the scalar doubles sit in one row's record: the key
+    byte columns and their values, the 80 value byte columns (10 little-endian doubles in
+    field order), each pair's span, and the width of block A."""
+    key_cols: list[int] = []
+    key_bytes: list[int] = []
+    val_cols: list[int] = []
+    spans = []
+    pos = 0
+    width_a = 0
+    for j, name in enumerate(_DOUBLES):
         key = _key(name, _FIXED64)
-        spec.append((f"k_{name}", "u1", (len(key),)))
-        spec.append((name, "<f8"))
-    return np.dtype(spec)
+        key_cols += range(pos, pos + len(key))
+        key_bytes += key
+        val_cols += range(pos + len(key), pos + len(key) + 8)
+        spans.append((pos, pos + len(key) + 8))
+        pos += len(key) + 8
+        if j == _N_A - 1:
+            width_a = pos
+    return (
+        np.array(key_cols),
+        np.array(key_bytes, np.uint8),
+        np.array(val_cols),
+        spans,
+        width_a,
+    )
 
 
-_BLOCK_A = ("episode_return", "hit_x", "hit_z", "distance")
-_BLOCK_B = ("release_time", "release_x", "release_z", "release_vx", "release_vz", "traj_dt")
-_DTYPE_A, _DTYPE_B = _block_dtype(_BLOCK_A), _block_dtype(_BLOCK_B)
+_KEY_COLS, _KEY_BYTES, _VAL_COLS, _SPANS, _WIDTH_A = _record_layout()
+_WIDTH = _SPANS[-1][1]
 _K_TASK, _K_UPDATE = _key("task_id", _VARINT), _key("update", _VARINT)
 _K_INDEX, _K_ROLLOUT = _key("index", _VARINT), _key("rollout", _VARINT)
 _K_THETA = _key("theta", _LEN)
@@ -104,44 +138,11 @@ _K_Q = (_key("q1", _LEN), _key("q2", _LEN), _key("q3", _LEN))
 _LITTLE_ENDIAN = sys.byteorder == "little"
 
 
-def _template(dtype: np.dtype, names: tuple[str, ...]) -> np.ndarray:
-    """One record of `dtype` with every key filled in (values are set per batch)."""
-    out = np.zeros(1, dtype)
-    for name in names:
-        out[f"k_{name}"] = np.frombuffer(_key(name, _FIXED64), np.uint8)
-    return out
-
-
-def _spans(dtype: np.dtype, names: tuple[str, ...]) -> list[tuple[int, int]]:
-    """Byte span (start, stop) of each (key, value) pair within a record of `dtype`."""
-    fields = dtype.fields
-    assert fields is not None
-    spans = []
-    for name in names:
-        spans.append((fields[f"k_{name}"][1], fields[name][1] + 8))
-    return spans
-
-
-_TEMPLATE_A, _TEMPLATE_B = _template(_DTYPE_A, _BLOCK_A), _template(_DTYPE_B, _BLOCK_B)
-_SPANS_A, _SPANS_B = _spans(_DTYPE_A, _BLOCK_A), _spans(_DTYPE_B, _BLOCK_B)
-
-
-def _block(template: np.ndarray, names: tuple[str, ...], columns: list[np.ndarray]) -> np.ndarray:
-    """The batch's (key, value) records: one record per row."""
-    out = np.repeat(template, columns[0].shape[0])
-    for name, column in zip(names, columns, strict=True):
-        out[name] = column
-    return out
-
-
-def _omitted(columns: np.ndarray) -> np.ndarray:
-    """Which doubles proto3 leaves out: those whose bits are all zero (+0.0, not -0.0)."""
-    return (columns == 0.0) & ~np.signbit(columns)
-
-
-def _strip(record: bytes, spans: list[tuple[int, int]], omit: list[bool]) -> bytes:
-    """A record without the (key, value) pairs of omitted fields."""
-    return b"".join(record[a:b] for (a, b), o in zip(spans, omit, strict=True) if not o)
+def _strip(record: bytes, omit: list[bool]) -> tuple[bytes, bytes]:
+    """Blocks A and B of a row's record without the pairs of the omitted doubles."""
+    kept = [record[a:b] for (a, b), o in zip(_SPANS, omit, strict=True) if not o]
+    n_a = _N_A - sum(omit[:_N_A])
+    return b"".join(kept[:n_a]), b"".join(kept[n_a:])
 
 
 def encode_rollouts_reference(batch: RolloutBatch, first_index: int) -> list[bytes]:
@@ -184,36 +185,35 @@ def encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
     if not _LITTLE_ENDIAN:  # pragma: no cover - every platform we run on is little-endian
         return encode_rollouts_reference(batch, first_index)
     trajs = batch.joint_traj or [np.zeros((0, 3), np.float32)] * n
-    a_cols = [batch.returns, batch.hits[:, 0], batch.hits[:, 1], batch.distances]
-    b_cols = [
-        batch.release_times,
-        batch.release_pos[:, 0],
-        batch.release_pos[:, 1],
-        batch.release_vel[:, 0],
-        batch.release_vel[:, 1],
-        np.full(n, batch.traj_dt),
-    ]
-    lengths = [q.shape[0] for q in trajs]
+    scalars = np.empty((n, len(_DOUBLES)))
+    scalars[:, 0] = batch.returns
+    scalars[:, 1:3] = batch.hits
+    scalars[:, 3] = batch.distances
+    scalars[:, 4] = batch.release_times
+    scalars[:, 5:7] = batch.release_pos
+    scalars[:, 7:9] = batch.release_vel
+    scalars[:, 9] = batch.traj_dt
+    records = np.empty((n, _WIDTH), np.uint8)
+    records[:, _KEY_COLS] = _KEY_BYTES
+    records[:, _VAL_COLS] = scalars.view(np.uint8)
+    record_bytes = records.tobytes()
+    # proto3 leaves out a double whose bits are all zero (+0.0, not -0.0)
+    omit = (scalars == 0.0) & ~np.signbit(scalars)
+    strip = cast(list[bool], omit.any(axis=1).tolist())
     offsets = [0]
-    for k in lengths:
-        offsets.append(offsets[-1] + 4 * k)
+    for q in trajs:
+        offsets.append(offsets[-1] + 4 * q.shape[0])
     joints = np.concatenate(trajs)
+    columns = np.ascontiguousarray(joints.T, "<f4").tobytes()  # all q1, all q2, all q3
+    col = 4 * joints.shape[0]
     # rows with a non-finite angle or theta (NaN payloads may change on protobuf's way through
     # Python floats) are encoded by protobuf itself
-    reference = ~np.isfinite(batch.thetas).all(axis=1)
-    bad_q = ~np.isfinite(joints).all(axis=1)
-    if bad_q.any():
-        cum = np.concatenate([[0], np.cumsum(bad_q)])
+    reference = [False] * n
+    if not (np.isfinite(batch.thetas).all() and np.isfinite(joints).all()):
+        bad = ~np.isfinite(batch.thetas).all(axis=1)
+        cum = np.concatenate([[0], np.cumsum(~np.isfinite(joints).all(axis=1))])
         ends = np.asarray(offsets) // 4
-        reference |= cum[ends[1:]] != cum[ends[:-1]]
-    omit_a = _omitted(np.stack(a_cols, axis=1))
-    omit_b = _omitted(np.stack(b_cols, axis=1))
-    strip_a = cast(list[bool], omit_a.any(axis=1).tolist())
-    strip_b = cast(list[bool], omit_b.any(axis=1).tolist())
-    block_a = _block(_TEMPLATE_A, _BLOCK_A, a_cols).tobytes()
-    block_b = _block(_TEMPLATE_B, _BLOCK_B, b_cols).tobytes()
-    size_a, size_b = _DTYPE_A.itemsize, _DTYPE_B.itemsize
-    q1, q2, q3 = (np.ascontiguousarray(joints[:, j], "<f4").tobytes() for j in range(3))
+        reference = (bad | (cum[ends[1:]] != cum[ends[:-1]])).tolist()
     dim = batch.thetas.shape[1]
     theta_bytes = np.ascontiguousarray(batch.thetas, "<f8").tobytes()
     theta_len = 8 * dim
@@ -226,21 +226,20 @@ def encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
     theta_head = _K_THETA + _uvarint(theta_len) if dim else b""
     surfaces = batch.surfaces.tolist()
     steps = batch.release_steps.tolist()
-    use_reference = reference.tolist()
     k_q1, k_q2, k_q3 = _K_Q
     out = []
     for i in range(n):
-        if use_reference[i]:
+        if reference[i]:
             out.append(_reference_row(batch, first_index, i))
             continue
         index, rollout = first_index + i, batch.first_rollout + i
         surface, step = surfaces[i], steps[i]
-        rec_a = block_a[i * size_a : (i + 1) * size_a]
-        if strip_a[i]:
-            rec_a = _strip(rec_a, _SPANS_A, omit_a[i].tolist())
-        rec_b = block_b[i * size_b : (i + 1) * size_b]
-        if strip_b[i]:
-            rec_b = _strip(rec_b, _SPANS_B, omit_b[i].tolist())
+        lo = i * _WIDTH
+        if strip[i]:
+            rec_a, rec_b = _strip(record_bytes[lo : lo + _WIDTH], omit[i].tolist())
+        else:
+            rec_a = record_bytes[lo : lo + _WIDTH_A]
+            rec_b = record_bytes[lo + _WIDTH_A : lo + _WIDTH]
         parts = [
             head,
             _K_INDEX + _uvarint(index) if index else b"",
@@ -252,9 +251,19 @@ def encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
             _K_STEP + _uvarint(step) if step else b"",
             rec_b,
         ]
-        lo, hi = offsets[i], offsets[i + 1]
-        if hi > lo:
-            size = _uvarint(hi - lo)
-            parts += [k_q1, size, q1[lo:hi], k_q2, size, q2[lo:hi], k_q3, size, q3[lo:hi]]
+        a, b = offsets[i], offsets[i + 1]
+        if b > a:
+            size = _uvarint(b - a)
+            parts += [
+                k_q1,
+                size,
+                columns[a:b],
+                k_q2,
+                size,
+                columns[col + a : col + b],
+                k_q3,
+                size,
+                columns[2 * col + a : 2 * col + b],
+            ]
         out.append(b"".join(parts))
     return out
