@@ -1571,18 +1571,7 @@ def _load_bytes(path: str | os.PathLike[str]) -> bytes:
 # Decoder: messages -> dataclasses, re-checking the order rules
 # ----------------------------------------------------------------------------------------------
 
-_ROLLOUT_FLOATS = (
-    "episode_return",
-    "hit_x",
-    "hit_z",
-    "distance",
-    "release_time",
-    "release_x",
-    "release_z",
-    "release_vx",
-    "release_vz",
-    "traj_dt",
-)
+_ROLLOUT_FLOATS = wire.DOUBLES
 _ROLLOUT_INTS = ("task_id", "update", "index", "rollout", "surface", "release_step")
 
 

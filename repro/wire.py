@@ -83,21 +83,11 @@ def _uvarint(n: int) -> bytes:
     return _SMALL[n] if n < 16384 else varint(n)
 
 
-_DOUBLES = (
-    "episode_return",
-    "hit_x",
-    "hit_z",
-    "distance",
-    "release_time",
-    "release_x",
-    "release_z",
-    "release_vx",
-    "release_vz",
-    "traj_dt",
-)
-"""The scalar doubles in field order. The first four come before ``surface`` and
-``release_step`` (block A of a message), the other six after them (block B)."""
-_N_A = 4
+DOUBLES = tuple(name for name, kind in _ROLLOUT_FIELDS if kind == "double")
+"""The Rollout message's scalar doubles, in field order."""
+_N_A = sum(kind == "double" for _, kind in _ROLLOUT_FIELDS[: _NUMBER["surface"] - 1])
+"""How many of them come before ``surface`` and ``release_step`` (block A of a message), the
+others after them (block B)."""
 
 
 def _record_layout() -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int]], int]:
@@ -110,7 +100,7 @@ def _record_layout() -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[int
     spans = []
     pos = 0
     width_a = 0
-    for j, name in enumerate(_DOUBLES):
+    for j, name in enumerate(DOUBLES):
         key = _key(name, _FIXED64)
         key_cols += range(pos, pos + len(key))
         key_bytes += key
@@ -185,7 +175,7 @@ def encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
     if not _LITTLE_ENDIAN:  # pragma: no cover - every platform we run on is little-endian
         return encode_rollouts_reference(batch, first_index)
     trajs = batch.joint_traj or [np.zeros((0, 3), np.float32)] * n
-    scalars = np.empty((n, len(_DOUBLES)))
+    scalars = np.empty((n, len(DOUBLES)))
     scalars[:, 0] = batch.returns
     scalars[:, 1:3] = batch.hits
     scalars[:, 3] = batch.distances

@@ -7,6 +7,7 @@ import pytest
 
 from repro import wire
 from repro.engine import Engine
+from repro.experiment import _batch
 from repro.recording import RolloutBatch
 from repro.schemas import message_class
 
@@ -68,22 +69,7 @@ def test_engine_batches_match_protobuf():
     thetas = np.column_stack([rng.uniform(0.2, 0.8, 20), rng.normal(0, 2, 20)])
     thetas = np.column_stack([thetas, rng.normal(0, 20, (20, 35))])
     result = engine.simulate(thetas, (2.0, 1.0), trajectories=True)
-    batch = RolloutBatch(
-        task_id=0,
-        update=0,
-        first_rollout=0,
-        thetas=thetas,
-        returns=result.returns,
-        hits=result.hits,
-        distances=result.distances,
-        surfaces=result.surfaces,
-        release_steps=result.release_steps,
-        release_times=result.release_times,
-        release_pos=result.release_pos,
-        release_vel=result.release_vel,
-        traj_dt=result.traj_dt,
-        joint_traj=result.joint_traj,
-    )
+    batch = _batch(0, 0, 0, thetas, result)
     assert_same(batch)
 
 
