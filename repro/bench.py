@@ -9,9 +9,9 @@ spread over both walls and the ceiling, so release times are realistic) are thro
 
 each for about `seconds` of wall time, in the same process, one after the other; the figures are
 rollouts per second and their ratio. Recording: the paper-size run (configs/paper.toml) with
-recording on and off, same seed, in the same process, in 7 adjacent (off, on) pairs; the
-overhead is the median of the pairs' ratios (one run takes under a second and these machines are
-noisy, so single timings are not to be trusted).
+recording on and off, same seed, in the same process, in 7 adjacent pairs (off then on, on then
+off, by turns); the overhead is the median of the pairs' ratios (one run takes under a second
+and these machines are noisy, so single timings are not to be trusted).
 """
 
 from __future__ import annotations
@@ -86,9 +86,10 @@ def time_dm_control(batches, seconds: float) -> tuple[float, int]:
 def time_recording(seed: int = 0, repeats: int = 7) -> dict:
     """The paper-size run with recording off and on, alternated `repeats` times.
 
-    Each repeat is an adjacent (off, on) pair, so a slow spell of the machine hits both runs
-    of a pair; the overhead is the median of the pairs' on/off ratios (less 1), and the
-    spread of those ratios is reported beside it.
+    Each repeat is an adjacent pair of runs, off then on or on then off by turns (so neither
+    gains from always going first), and a slow spell of the machine hits both runs of a pair;
+    the overhead is the median of the pairs' on/off ratios (less 1), and the spread of those
+    ratios is reported beside it.
     """
     config = load_config("paper")
     engine = Engine()
@@ -96,13 +97,15 @@ def time_recording(seed: int = 0, repeats: int = 7) -> dict:
     t_off, t_on = [], []
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "bench.mcap")
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            off = run_experiment(config, seed, None, engine=engine)
-            t_off.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            on = run_experiment(config, seed, path, engine=engine, force=True)
-            t_on.append(time.perf_counter() - t0)
+        for k in range(repeats):
+            for recording in (False, True) if k % 2 == 0 else (True, False):
+                t0 = time.perf_counter()
+                if recording:
+                    on = run_experiment(config, seed, path, engine=engine, force=True)
+                    t_on.append(time.perf_counter() - t0)
+                else:
+                    off = run_experiment(config, seed, None, engine=engine)
+                    t_off.append(time.perf_counter() - t0)
         size = os.path.getsize(path)
     ratios = np.array(t_on) / np.array(t_off) - 1.0
     return {
@@ -120,7 +123,9 @@ def time_recording(seed: int = 0, repeats: int = 7) -> dict:
     }
 
 
-def run_benchmarks(seconds: float = 3.0, with_recording: bool = True, echo: bool = True) -> dict:
+def run_benchmarks(
+    seconds: float = 3.0, with_recording: bool = True, echo: bool = True, pairs: int = 7
+) -> dict:
     """Runs the benchmarks and returns their figures (printing them if `echo`)."""
 
     def say(text: str) -> None:
@@ -147,7 +152,7 @@ def run_benchmarks(seconds: float = 3.0, with_recording: bool = True, echo: bool
     }
     say(f"ratio                {fast / slow:10.1f}x   (targets: >= 5000 rollouts/s, >= 50x)")
     if with_recording:
-        rec = time_recording()
+        rec = time_recording(repeats=pairs)
         result.update(rec)
         say(
             f"paper run ({rec['paper_run_tasks']} tasks, {rec['paper_run_rollouts']} rollouts, "

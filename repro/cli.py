@@ -161,11 +161,20 @@ def inspect(recording, recover_to, as_json):
     show_default=True,
     help="Also time the paper-size run with and without recording.",
 )
-def bench(as_json, seconds, with_recording):
+@click.option(
+    "--pairs",
+    type=click.IntRange(1, 100),
+    default=7,
+    show_default=True,
+    help="Off/on pairs of the paper-size run (about 1.5 s each) for the recording overhead.",
+)
+def bench(as_json, seconds, with_recording, pairs):
     """Speed: fast engine vs dm_control step loop on the same policies; recording cost."""
     from repro.bench import run_benchmarks
 
-    result = run_benchmarks(seconds=seconds, with_recording=with_recording, echo=not as_json)
+    result = run_benchmarks(
+        seconds=seconds, with_recording=with_recording, echo=not as_json, pairs=pairs
+    )
     if as_json:
         click.echo(json.dumps(result))
 

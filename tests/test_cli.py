@@ -152,3 +152,21 @@ def test_view_writes_an_rrd_and_refuses_bad_files(runner, smoke_mcap, tmp_path):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(smoke_mcap.read_bytes()[:200])
     _one_line_error(runner.invoke(main, ["view", str(cut)]), "error:")
+
+
+def test_bench_recording_section(runner):
+    """The recording benchmark's figures (their structure and consistency, not their speed)."""
+    result = runner.invoke(
+        main, ["bench", "--json", "--seconds", "0.2", "--recording", "--pairs", "2"]
+    )
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.output.strip().splitlines()[-1])
+    assert data["recording_pairs"] == 2
+    assert data["paper_run_tasks"] == 60 and data["paper_run_rollouts"] > 60 * 20
+    assert data["same_rollouts_on_and_off"] is True
+    assert data["paper_run_s_recording_on"] > 0 and data["paper_run_s_recording_off"] > 0
+    lo, mid, hi = (data[f"recording_overhead{k}"] for k in ("_min", "", "_max"))
+    assert lo <= mid <= hi
+    assert data["recording_bytes"] > 1e6  # every rollout with its trajectory
+    bad = runner.invoke(main, ["bench", "--pairs", "0"])
+    assert bad.exit_code == 2 and "--pairs" in bad.output
