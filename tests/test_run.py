@@ -142,3 +142,36 @@ def test_resume_refuses_another_config(smoke_run, tmp_path):
     path, _ = smoke_run
     with pytest.raises(ValueError, match="different config"):
         run_experiment(load_config("smoke", ("experiment.n_tasks=5",)), 0, path, resume=True)
+
+
+def test_interrupted_task_leaves_no_partial_data_and_resumes(smoke_run, tmp_path, monkeypatch):
+    """Ctrl-C in the middle of a task: the file keeps every completed task and nothing of the
+    interrupted one (its batches are written only when it ends), and --resume completes it to
+    the uninterrupted content."""
+    from repro import experiment
+
+    path, _ = smoke_run
+    out = tmp_path / "interrupted.mcap"
+    real = experiment.Engine.simulate
+    calls = {"n": 0}
+
+    def simulate(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 9:  # a few batches into a later task
+            raise KeyboardInterrupt
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(experiment.Engine, "simulate", simulate)
+    with pytest.raises(KeyboardInterrupt):
+        run_experiment(load_config("smoke", SMOKE), 0, out)
+    monkeypatch.setattr(experiment.Engine, "simulate", real)
+    partial = rec.read_recording(out)
+    assert not partial.complete
+    done = len(partial.tasks)
+    assert 1 <= done < 4
+    # nothing after the last completed task: no rollouts or updates of the interrupted one
+    assert len(partial.rollouts) == partial.tasks[-1].last_rollout + 1
+    assert partial.updates[-1].task_id == partial.tasks[-1].task_id
+    summary = run_experiment(load_config("smoke", SMOKE), 0, out, resume=True)
+    assert summary["resumed_from_task"] == done
+    assert rec.message_digest(out) == rec.message_digest(path)
