@@ -63,10 +63,12 @@ def test_batch_composition_does_not_change_results(engine):
     np.testing.assert_array_equal(a.hits, b.hits[::-1])
     single = engine.simulate(th[4], (2.0, 1.0))
     np.testing.assert_array_equal(single.hits[0], a.hits[4])
-    # threaded engine: same numbers
+    # threaded engine (each worker gathers its rollouts' joint samples): same numbers
     with Engine(nthread=2) as threaded:
-        c = threaded.simulate(th, (2.0, 1.0))
+        c = threaded.simulate(th, (2.0, 1.0), trajectories=True)
     np.testing.assert_array_equal(a.hits, c.hits)
+    for q_a, q_c in zip(a.joint_traj, c.joint_traj, strict=True):
+        np.testing.assert_array_equal(q_a, q_c)
     # trajectories end at release, sampled every 10 ms
     for b_, q in enumerate(a.joint_traj):
         assert q.shape[1] == 3
