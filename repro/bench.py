@@ -9,9 +9,10 @@ spread over both walls and the ceiling, so release times are realistic) are thro
 
 each for about `seconds` of wall time, in the same process, one after the other; the figures are
 rollouts per second and their ratio. Recording: the paper-size run (configs/paper.toml) with
-recording on and off, same seed, in the same process, in 7 adjacent pairs (off then on, on then
-off, by turns); the overhead is the median of the pairs' ratios (one run takes under a second
-and these machines are noisy, so single timings are not to be trusted).
+recording on and off, same seed, in the same process, in 15 adjacent pairs (off then on, on then
+off, by turns); the overhead is the median of the pairs' ratios, printed with a bootstrap 90%
+interval of that median. One run takes under a second and these machines are noisy (single
+pairs ranged from -12% to +68% in one sitting), so single timings are not to be trusted.
 """
 
 from __future__ import annotations
@@ -83,13 +84,24 @@ def time_dm_control(batches, seconds: float) -> tuple[float, int]:
     return n / elapsed, n
 
 
-def time_recording(seed: int = 0, repeats: int = 7) -> dict:
+def median_interval(values, level: float = 0.9, resamples: int = 2000) -> tuple[float, float]:
+    """Bootstrap interval of the median of `values` (percentile method, fixed seed, so the same
+    timings always give the same interval)."""
+    x = np.asarray(values, dtype=float)
+    rng = np.random.default_rng(0)
+    medians = np.median(x[rng.integers(0, x.size, (resamples, x.size))], axis=1)
+    tail = 100 * (1 - level) / 2
+    lo, hi = np.percentile(medians, [tail, 100 - tail])
+    return float(lo), float(hi)
+
+
+def time_recording(seed: int = 0, repeats: int = 15) -> dict:
     """The paper-size run with recording off and on, alternated `repeats` times.
 
     Each repeat is an adjacent pair of runs, off then on or on then off by turns (so neither
     gains from always going first), and a slow spell of the machine hits both runs of a pair;
-    the overhead is the median of the pairs' on/off ratios (less 1), and the spread of those
-    ratios is reported beside it.
+    the overhead is the median of the pairs' on/off ratios (less 1), reported with a bootstrap
+    90% interval of that median and the spread of the ratios.
     """
     config = load_config("paper")
     engine = Engine()
@@ -108,10 +120,13 @@ def time_recording(seed: int = 0, repeats: int = 7) -> dict:
                     t_off.append(time.perf_counter() - t0)
         size = os.path.getsize(path)
     ratios = np.array(t_on) / np.array(t_off) - 1.0
+    low, high = median_interval(ratios)
     return {
         "paper_run_s_recording_off": float(np.median(t_off)),
         "paper_run_s_recording_on": float(np.median(t_on)),
         "recording_overhead": float(np.median(ratios)),
+        "recording_overhead_90_low": low,
+        "recording_overhead_90_high": high,
         "recording_overhead_min": float(ratios.min()),
         "recording_overhead_max": float(ratios.max()),
         "recording_pairs": repeats,
@@ -124,7 +139,7 @@ def time_recording(seed: int = 0, repeats: int = 7) -> dict:
 
 
 def run_benchmarks(
-    seconds: float = 3.0, with_recording: bool = True, echo: bool = True, pairs: int = 7
+    seconds: float = 3.0, with_recording: bool = True, echo: bool = True, pairs: int = 15
 ) -> dict:
     """Runs the benchmarks and returns their figures (printing them if `echo`)."""
 
@@ -162,7 +177,9 @@ def run_benchmarks(
         )
         say(
             f"recording overhead   {100 * rec['recording_overhead']:10.1f}%  (median of the "
-            f"pairs; range {100 * rec['recording_overhead_min']:.1f}% to "
+            f"pairs, 90% interval {100 * rec['recording_overhead_90_low']:.1f}% to "
+            f"{100 * rec['recording_overhead_90_high']:.1f}%; single pairs "
+            f"{100 * rec['recording_overhead_min']:.1f}% to "
             f"{100 * rec['recording_overhead_max']:.1f}%; target <= 25%), "
             f"file {rec['recording_bytes'] / 1e6:.1f} MB"
         )

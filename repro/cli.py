@@ -164,7 +164,7 @@ def inspect(recording, recover_to, as_json):
 @click.option(
     "--pairs",
     type=click.IntRange(1, 100),
-    default=7,
+    default=15,
     show_default=True,
     help="Off/on pairs of the paper-size run (about 1.5 s each) for the recording overhead.",
 )

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -165,8 +166,22 @@ def test_bench_recording_section(runner):
     assert data["paper_run_tasks"] == 60 and data["paper_run_rollouts"] > 60 * 20
     assert data["same_rollouts_on_and_off"] is True
     assert data["paper_run_s_recording_on"] > 0 and data["paper_run_s_recording_off"] > 0
-    lo, mid, hi = (data[f"recording_overhead{k}"] for k in ("_min", "", "_max"))
-    assert lo <= mid <= hi
+    names = ("_min", "_90_low", "", "_90_high", "_max")
+    lo, low, mid, high, hi = (data[f"recording_overhead{k}"] for k in names)
+    assert lo <= low <= mid <= high <= hi
     assert data["recording_bytes"] > 1e6  # every rollout with its trajectory
     bad = runner.invoke(main, ["bench", "--pairs", "0"])
     assert bad.exit_code == 2 and "--pairs" in bad.output
+
+
+def test_median_interval_is_a_reproducible_bootstrap_of_the_median():
+    from repro.bench import median_interval
+
+    assert median_interval([0.2] * 7) == (0.2, 0.2)
+    rng = np.random.default_rng(1)
+    few, many = rng.normal(0.15, 0.1, 9), rng.normal(0.15, 0.1, 400)
+    lo, hi = median_interval(few)
+    assert lo <= np.median(few) <= hi
+    assert median_interval(few) == (lo, hi)  # fixed seed: same timings, same interval
+    lo_many, hi_many = median_interval(many)
+    assert lo_many <= 0.15 <= hi_many and hi_many - lo_many < hi - lo
