@@ -172,38 +172,22 @@ class Engine:
         if self._pool is not None:
             self._pool.shutdown()
 
-    def _integrate(
-        self, worker: int, ctrl: np.ndarray, r: np.ndarray, rows, states, samples=None
-    ) -> None:
-        """Integrates the batch's `rows` on worker `worker`.
-
-        With `samples` = (out, starts, stride) (see `_sample_layout`) it also copies each
-        rollout's joint samples into `out` right after integrating it, on this worker, while
-        its states are still in this core's cache (done after the whole batch on the calling
-        thread, the gather measured about 20 ms of a paper run's 0.1 s recording cost)."""
+    def _integrate(self, worker: int, ctrl: np.ndarray, r: np.ndarray, rows, states) -> None:
         runner, models, datas = self._workers[worker]
-        if samples is not None:
-            out, starts, stride = samples
-            qcols = self._qcols
         for b in rows:
             n = int(r[b])
-            if n > 0:
-                runner.rollout(
-                    models,
-                    datas,
-                    self._initial_state,
-                    ctrl[b : b + 1, :n, None],
-                    nstep=n,
-                    skip_checks=True,
-                    state=states[b : b + 1, :n],
-                    sensordata=self._empty_sensors[:, :n],
-                )
-            if samples is not None:
-                k = n // stride
-                s0 = starts[b] + 1
-                out[s0 : s0 + k] = states[b, stride - 1 : k * stride : stride, qcols]
-                if n % stride:
-                    out[s0 + k] = states[b, n - 1, qcols]
+            if n == 0:
+                continue
+            runner.rollout(
+                models,
+                datas,
+                self._initial_state,
+                ctrl[b : b + 1, :n, None],
+                nstep=n,
+                skip_checks=True,
+                state=states[b : b + 1, :n],
+                sensordata=self._empty_sensors[:, :n],
+            )
 
     def __enter__(self):
         return self
@@ -249,17 +233,29 @@ class Engine:
         v = self._jac @ d.qvel
         return d.site_xpos[self._site][[0, 2]].copy(), v[[0, 2]]
 
-    def _sample_layout(self, r: np.ndarray, stride: int):
-        """Rows of each rollout's joint samples in one (N, 3) float32 array: rollout b has its
-        angles at steps 0, stride, 2 stride, ... and at its release step r[b] itself (when not
-        on the grid), in rows starts[b] .. starts[b + 1] - 1; step 0 (the initial state) is
-        filled in here, the others by the workers (`_integrate`)."""
-        counts = 1 + r // stride + ((r % stride) != 0)
-        starts = np.zeros(r.size + 1, np.int64)
-        np.cumsum(counts, out=starts[1:])
+    def _joint_samples(self, states: np.ndarray, r: np.ndarray, stride: int) -> list[np.ndarray]:
+        """Per rollout, its joint angles at steps 0, stride, 2 stride, ... and at its release
+        step r itself, float32 (T_b, 3) views of one array.
+
+        The state after step k >= 1 is row k - 1 of the rollout's output (`states`); step 0 is
+        the initial state. Gathered for the whole batch at once: one slice on the common grid
+        of steps, then every rollout's prefix of it and its release row put in place.
+        """
+        qcols = self._qcols
+        k = r // stride  # grid samples before (or at) release
+        has_last = (r % stride) != 0
+        counts = 1 + k + has_last
+        starts = np.concatenate([[0], np.cumsum(counts)])
         out = np.empty((int(starts[-1]), 3), np.float32)
-        out[starts[:-1]] = self._initial_state[0, self._qcols]
-        return out, starts
+        out[starts[:-1]] = self._initial_state[0, qcols]
+        grid = states[:, stride - 1 : int(k.max(initial=0)) * stride : stride][:, :, qcols]
+        valid = np.arange(grid.shape[1]) < k[:, None]
+        rows = (starts[:-1, None] + 1 + np.arange(grid.shape[1]))[valid]
+        out[rows] = grid[valid]
+        b = np.flatnonzero(has_last)
+        out[starts[b] + 1 + k[b]] = states[b, r[b] - 1][:, qcols]
+        bounds = starts.tolist()
+        return [out[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
     def simulate(
         self, thetas, target, *, trajectories: bool = False, traj_stride: int = 5
@@ -281,17 +277,13 @@ class Engine:
         q_d, qd_d = self.dmp.trajectory(thetas, n_steps=nstep)
         ctrl = np.ascontiguousarray(q_d + self._kv_over_kp * qd_d)
         states = np.zeros((n, max(nstep, 1), self._nstate))
-        samples = None
-        if trajectories:
-            out, starts = self._sample_layout(r, traj_stride)
-            samples = (out, starts.tolist(), traj_stride)  # filled in by the workers
         if self._pool is None:
-            self._integrate(0, ctrl, r, range(n), states, samples)
+            self._integrate(0, ctrl, r, range(n), states)
         else:
             order = np.argsort(-r, kind="stable")  # longest first, dealt round-robin
             k = len(self._workers)
             jobs = [
-                self._pool.submit(self._integrate, w, ctrl, r, order[w::k], states, samples)
+                self._pool.submit(self._integrate, w, ctrl, r, order[w::k], states)
                 for w in range(k)
             ]
             for job in jobs:
@@ -314,10 +306,9 @@ class Engine:
             release_vel=vel,
             flight_times=flight,
         )
-        if samples is not None:
+        if trajectories:
             result.traj_dt = traj_stride * self.dmp.config.dt
-            out, bounds, _ = samples
-            result.joint_traj = [out[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+            result.joint_traj = self._joint_samples(states, r, traj_stride)
         return result
 
 

@@ -63,7 +63,7 @@ def test_batch_composition_does_not_change_results(engine):
     np.testing.assert_array_equal(a.hits, b.hits[::-1])
     single = engine.simulate(th[4], (2.0, 1.0))
     np.testing.assert_array_equal(single.hits[0], a.hits[4])
-    # threaded engine (each worker gathers its rollouts' joint samples): same numbers
+    # threaded engine: same numbers and trajectories
     with Engine(nthread=2) as threaded:
         c = threaded.simulate(th, (2.0, 1.0), trajectories=True)
     np.testing.assert_array_equal(a.hits, c.hits)
