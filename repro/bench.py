@@ -12,7 +12,8 @@ rollouts per second and their ratio. Recording: the paper-size run (configs/pape
 recording on and off, same seed, in the same process, in 15 adjacent pairs (off then on, on then
 off, by turns); the overhead is the median of the pairs' ratios, printed with a bootstrap 90%
 interval of that median. One run takes under a second and these machines are noisy (single
-pairs ranged from -12% to +68% in one sitting), so single timings are not to be trusted.
+pairs ranged from about -15% to +60% in one day's bench runs), so single timings are not to be
+trusted.
 """
 
 from __future__ import annotations
