@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 export MUJOCO_GL ?= disable
 
-.PHONY: setup test test-slow lint bench demo view reproduce clean
+.PHONY: setup test test-slow lint bench demo view reproduce calibrate ablation clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -43,6 +43,14 @@ demo: $(STAMP)
 ## reproduce: the paper reproduction (configs/paper.toml, 5 seeds)
 reproduce: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/paper --force
+
+## calibrate: updates from scratch for several sigma_g (the paper's 22 is the target)
+calibrate: $(STAMP)
+	$(BIN)/repro calibrate --config paper --param power.sigma_g --values 0.25,0.3,0.35,0.4,0.5
+
+## ablation: the study once per design choice, into reports/ablation/
+ablation: $(STAMP)
+	$(BIN)/repro ablation --config paper --seeds 5 --out reports/ablation
 
 DEMO_REC := recordings/demo/train-s0.mcap
 

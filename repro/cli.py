@@ -381,6 +381,113 @@ def report(recordings_dir, out):
 
 
 @main.command()
+@config_option
+@set_option
+@click.option("--seeds", type=click.IntRange(1, 100), default=5, show_default=True)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default="reports/ablation",
+    show_default=True,
+    help="Folder for ablation.json, ABLATION.md and each step's metrics.json.",
+)
+@click.option(
+    "--recordings",
+    "recordings_dir",
+    type=click.Path(file_okay=False),
+    default="recordings/ablation",
+    show_default=True,
+    help="Folder for each step's recordings (one sub-folder a step, replaced).",
+)
+@click.option("--workers", type=click.IntRange(1, 64), default=2, show_default=True)
+@click.option("--quiet", is_flag=True, help="No progress output.")
+def ablation(config_source, overrides, seeds, out, recordings_dir, workers, quiet):
+    """Run the study once per design choice: the previous design, each change, exploration.
+
+    Each step is the section-6 study (plain skill, sizes 6, 9, 10, 15, 20, 24) with the step's
+    --set overrides of the base config (default paper; --set applies to every step). Writes
+    OUT/ablation.json and OUT/ABLATION.md (one table, the paper's row on top) and each step's
+    metrics.json. Paper config, 5 seeds: about 10 minutes on 2 cores.
+    """
+    from repro.ablation import run_ablation
+
+    _load_config(config_source, overrides)  # a bad --set fails here, before anything runs
+    log = (lambda _m: None) if quiet else (lambda m: click.echo(m, err=True))
+    run_ablation(
+        out,
+        recordings_dir,
+        base=config_source or "paper",
+        seeds=seeds,
+        workers=workers,
+        extra_overrides=overrides,
+        command_line=command_line(),
+        log=log,
+    )
+    click.echo(f"ablation written to {os.path.join(out, 'ABLATION.md')}")
+
+
+@main.command()
+@config_option
+@set_option
+@click.option(
+    "--param",
+    default="power.sigma_g",
+    show_default=True,
+    help="The setting to calibrate (section.key).",
+)
+@click.option(
+    "--values",
+    default="0.25,0.3,0.35,0.4,0.5",
+    show_default=True,
+    help="Comma-separated values to try.",
+)
+@click.option("--seeds", type=click.IntRange(1, 100), default=5, show_default=True)
+@click.option("--workers", type=click.IntRange(1, 64), default=2, show_default=True)
+@click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON.")
+def calibrate(config_source, overrides, param, values, seeds, workers, as_json):
+    """Updates PoWER needs from scratch on the held-out tasks, for several values of a setting.
+
+    The paper reports 22 updates from scratch but not its exploration widths; this prints, for
+    each value of PARAM, the mean over seeds (95% interval), the median and the number of runs
+    censored at the cap (reproduce.improve_max_updates). Writes nothing. Seconds per value.
+    """
+    from repro.ablation import calibrate as run_calibration
+
+    try:
+        numbers = [float(v) for v in values.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"--values takes comma-separated numbers, got {values!r}") from None
+    if not numbers:
+        raise ValueError("--values needs at least one number")
+    for v in numbers:
+        _load_config(config_source, (*overrides, f"{param}={v!r}"))
+    rows = run_calibration(
+        param,
+        numbers,
+        base=config_source or "paper",
+        seeds=seeds,
+        extra_overrides=overrides,
+        workers=workers,
+    )
+    if as_json:
+        click.echo(json.dumps(rows, indent=1))
+        return
+    click.echo(f"{param:>16}  mean updates [95% CI]   median  censored (cap)")
+    for r in rows:
+        ci = "" if r["ci_low"] != r["ci_low"] else f" [{r['ci_low']:.1f}, {r['ci_high']:.1f}]"
+        click.echo(
+            f"{r['value']:>16g}  {r['mean']:5.1f}{ci:<16}  {r['median']:6.1f}  "
+            f"{r['censored']}/{r['n']} ({r['cap']})"
+        )
+
+
+def _load_config(config_source, overrides):
+    from repro.config import load_config
+
+    return load_config(config_source, overrides)
+
+
+@main.command()
 @click.argument("recording", type=click.Path(dir_okay=False))
 @click.option(
     "--skill",

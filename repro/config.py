@@ -1,9 +1,9 @@
 """Run configuration: TOML files, built-in configs, ``--set`` overrides, validation.
 
-A configuration has four sections; every key, its meaning and default is below (the defaults
-are the paper's protocol, `configs/paper.toml` spells them out). Unknown sections or keys,
-values of the wrong type and out-of-range values are refused with a one-line `ConfigError`
-before anything runs.
+A configuration has six sections (experiment, power, policy, skill, recording, reproduce);
+every key, its meaning and default is below (the defaults are the paper's protocol,
+`configs/paper.toml` spells them out). Unknown sections or keys, values of the wrong type and
+out-of-range values are refused with a one-line `ConfigError` before anything runs.
 
 ``--config`` takes a path to a TOML file or the name of a built-in config (``paper``,
 ``quick``, ``smoke``: files in repro/configs/, shipped with the package). ``--set key=value``
@@ -23,6 +23,9 @@ from typing import Any
 
 INIT_RULES = ("nearest", "previous", "scratch")
 SPLITS = ("train", "test")
+SOLVED_BY = ("rollout", "policy")
+UPDATE_RULES = ("feature", "feature_full", "identity")
+TASK_SCALINGS = ("room", "standardize", "none")
 
 
 class ConfigError(ValueError):
@@ -47,6 +50,11 @@ class ExperimentConfig:
     close to its target (the paper's 5 cm)."""
     max_updates: int = 100
     """Give up on a task after this many policy updates."""
+    solved_by: str = "rollout"
+    """When a task counts as solved: "rollout" (the paper's: the first rollout, perturbed or
+    not, landing within the threshold; its parameters are the task's solution) or "policy" (the
+    first batch whose unperturbed mean policy theta_k lands within the threshold; theta_k is the
+    solution; needs power.include_mean)."""
 
 
 @dataclass(frozen=True)
@@ -59,13 +67,19 @@ class PowerConfig:
     """Importance sampler: the best rollouts of the task's whole history used in an update."""
     include_mean: bool = True
     """Rollout 0 of every batch is the unperturbed current policy."""
-    sigma_lambda: float = 0.05
+    sigma_lambda: float = 0.02
     """Exploration standard deviation of lambda (release phase)."""
-    sigma_g: float = 1.0
-    """Exploration standard deviation of g (rad). With 0.3, right-wall targets got stuck
-    (NOTES.md): the forcing term is multiplied by (g - x0)."""
-    sigma_w: float = 20.0
+    sigma_g: float = 0.35
+    """Exploration standard deviation of g (rad). The start policy's g = +1 throws left; right-wall
+    targets need g < 0, so a small sigma_g makes them slow to reach."""
+    sigma_w: float = 5.0
     """Exploration standard deviation of each DMP weight."""
+    update: str = "feature"
+    """PoWER's update (repro.power): "feature" (the diagonal of the paper's
+    W(s, t) = phi phi^T / (phi^T Sigma phi) summed over the steps before each rollout's
+    release, for the weights; lambda and g weighted 1), "feature_full" (the whole matrix, with
+    a pseudo-inverse) or "identity" (W = I: the return-weighted average of the explored
+    policies)."""
 
 
 @dataclass(frozen=True)
@@ -76,6 +90,17 @@ class PolicyConfig:
     """Release phase of the default policy (release at 0.17 s)."""
     g0: float = 1.0
     """Goal angle (rad) of joint 2 of the default policy."""
+
+
+@dataclass(frozen=True)
+class SkillConfig:
+    """How the parameterized skill reads its task inputs (repro.skill, repro.fitting)."""
+
+    task_scaling: str = "room"
+    """Task inputs (x, z) of the classifier and the SVRs: "room" (divided by the room's width
+    and height, 4 m and 3 m, the same for every training set: a calibration, since the paper
+    gives the SVR's gamma = 5 without units), "standardize" (z-scored over each training set)
+    or "none" (metres)."""
 
 
 @dataclass(frozen=True)
@@ -95,15 +120,20 @@ class ReproduceConfig:
     n_test_tasks: int = 15
     """Held-out tasks (the paper: 15), drawn from the "test" task stream of each seed."""
     train_sizes: list[int] = field(
-        default_factory=lambda: [2, 3, 4, 5, 6, 8, 10, 12, 15, 18, 20, 24, 27, 30]
+        default_factory=lambda: [2, 3, 4, 5, 6, 8, 9, 10, 12, 15, 18, 20, 24, 27, 30]
     )
     """Training-set sizes n: skills are fitted on the first n training tasks."""
     reuse_source: str = "updates"
     """Trajectory reuse source for the "reuse" curves: "updates" or "rollouts"."""
     reuse_max_per_task: int = 20
     """At most this many reused samples per training task."""
-    improve_max_updates: int = 50
-    """Cap on PoWER updates when improving a predicted policy (figure 7)."""
+    improve_max_updates: int = 100
+    """Cap on PoWER updates when learning a held-out task in figure 7: from the predicted policy
+    and from scratch alike (the same cap, so the two counts are censored alike)."""
+    theta_star: str = "policy"
+    """The known good solution theta* of a held-out task (figure 5): "policy" (PoWER's mean
+    policy theta_k once it lands within the threshold itself) or "rollout" (the first
+    exploration rollout within the threshold)."""
 
 
 @dataclass(frozen=True)
@@ -113,6 +143,7 @@ class RunConfig:
     experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
     power: PowerConfig = field(default_factory=PowerConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
+    skill: SkillConfig = field(default_factory=SkillConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     reproduce: ReproduceConfig = field(default_factory=ReproduceConfig)
 
@@ -124,6 +155,27 @@ class RunConfig:
             (e.init in INIT_RULES, f"experiment.init must be one of {', '.join(INIT_RULES)}"),
             (0 < e.threshold < 10, "experiment.threshold must be in (0, 10) metres"),
             (e.max_updates >= 0, "experiment.max_updates must be >= 0"),
+            (
+                e.solved_by in SOLVED_BY,
+                f"experiment.solved_by must be one of {', '.join(SOLVED_BY)}",
+            ),
+            (
+                e.solved_by != "policy" or p.include_mean,
+                'experiment.solved_by = "policy" needs power.include_mean = true',
+            ),
+            (p.update in UPDATE_RULES, f"power.update must be one of {', '.join(UPDATE_RULES)}"),
+            (
+                self.skill.task_scaling in TASK_SCALINGS,
+                f"skill.task_scaling must be one of {', '.join(TASK_SCALINGS)}",
+            ),
+            (
+                self.reproduce.theta_star in SOLVED_BY,
+                f"reproduce.theta_star must be one of {', '.join(SOLVED_BY)}",
+            ),
+            (
+                self.reproduce.theta_star != "policy" or p.include_mean,
+                'reproduce.theta_star = "policy" needs power.include_mean = true',
+            ),
             (p.rollouts_per_update >= 2, "power.rollouts_per_update must be >= 2"),
             (p.n_best >= 1, "power.n_best must be >= 1"),
             (min(p.sigma_lambda, p.sigma_g, p.sigma_w) >= 0, "power.sigma_* must be >= 0"),

@@ -33,11 +33,16 @@ N_BASIS = 35
 N_PARAMS = N_BASIS + 2  # lambda, g, w_1..w_35
 LAMBDA, GOAL = 0, 1
 WEIGHTS = slice(2, N_PARAMS)
+PARAM_NAMES: tuple[str, ...] = ("lambda", "g", *(f"w_{i}" for i in range(1, N_BASIS + 1)))
+"""Names of the policy parameters, in theta's order."""
+ACTIVE_THRESHOLD = 0.01
+"""A basis function counts as active before release when its normalised activation phi_i
+reaches this value at some control step before the release (`DMP.active_basis`)."""
 
 
 @dataclass(frozen=True)
 class DMPConfig:
-    """Settings of the movement primitive (defaults: ../shared/NOTES.md's working design)."""
+    """Settings of the movement primitive (defaults: the domain design documented in README.md)."""
 
     kappa: float = 1.0
     """Temporal scaling factor (s)."""
@@ -169,6 +174,50 @@ class DMP:
         """Release step of each policy in the batch."""
         thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
         return release_steps(thetas[:, LAMBDA], self.config)
+
+    def _basis_sums(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per release step r: sum_{t<r} phi_t phi_t^T / |phi_t|^2 and max_{t<r} phi_t."""
+        if not hasattr(self, "_cum_w"):
+            phi = normalised_basis(self.phase, self.config)  # (max_steps + 1, n_basis)
+            norm2 = np.maximum(np.einsum("ti,ti->t", phi, phi), 1e-300)
+            outer = np.einsum("ti,tj->tij", phi, phi) / norm2[:, None, None]
+            nb = self.config.n_basis
+            self._cum_w = np.concatenate([np.zeros((1, nb, nb)), np.cumsum(outer, axis=0)])
+            self._cum_max = np.concatenate([np.zeros((1, nb)), np.maximum.accumulate(phi, axis=0)])
+        return self._cum_w, self._cum_max
+
+    def power_weighting(self, thetas, full: bool = False) -> np.ndarray:
+        """PoWER's matrices M_j of the paper's feature-weighted update: (B, 37, 37) if `full`,
+        else their diagonals (B, 37) (`repro.power` says why the diagonal is the default).
+
+        For the weights: ``sum_t W_t`` with ``W_t = phi_t phi_t^T / (phi_t^T phi_t)`` over the
+        control steps before the rollout's release (the paper's ``W(s, t)`` with
+        ``Sigma = sigma_w^2 I``; the common factor ``1 / sigma_w^2`` cancels in the update and is
+        left out). For lambda and g, which are not feature weights: 1 on the diagonal. The
+        matrix is block-diagonal, so the three groups are updated independently.
+        """
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        cum_w, _ = self._basis_sums()
+        r = self.release_steps(thetas)
+        if not full:
+            out = np.ones(thetas.shape)
+            out[:, WEIGHTS] = np.einsum("bii->bi", cum_w[r])
+            return out
+        out = np.zeros((thetas.shape[0], thetas.shape[1], thetas.shape[1]))
+        out[:, LAMBDA, LAMBDA] = 1.0
+        out[:, GOAL, GOAL] = 1.0
+        out[:, WEIGHTS, WEIGHTS] = cum_w[r]
+        return out
+
+    def active_basis(self, thetas, threshold: float = ACTIVE_THRESHOLD) -> np.ndarray:
+        """(B, n_basis) bool: basis i reaches ``phi_i >= threshold`` before the release.
+
+        A weight whose basis is not active before its policy's release changes nothing the
+        arm does (the dart has left the hand when that basis switches on).
+        """
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        _, cum_max = self._basis_sums()
+        return cum_max[self.release_steps(thetas)] >= threshold
 
 
 def default_policy(lam: float = 0.5, goal: float = 1.0) -> np.ndarray:

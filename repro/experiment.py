@@ -76,9 +76,22 @@ def learn_task(
     trajectories: bool = False,
     on_batch: BatchCallback | None = None,
 ) -> TaskOutcome:
-    """Learns one target with PoWER from `theta0` until the threshold or `max_updates`."""
+    """Learns one target with PoWER from `theta0` until the threshold or `max_updates`.
+
+    Solved (``experiment.solved_by``): "rollout", by the batch's first rollout within the
+    threshold (the paper's criterion); "policy", by the batch's unperturbed mean policy (row 0).
+    PoWER's update is the config's ``power.update`` ("feature": `DMP.power_weighting`).
+    """
     exp = config.experiment
-    learner = Power(theta0, sigma_vector(config), power_settings(config), rng=rng)
+    weighting = {
+        "identity": None,
+        "feature": engine.dmp.power_weighting,
+        "feature_full": lambda thetas: engine.dmp.power_weighting(thetas, full=True),
+    }[config.power.update]
+    learner = Power(
+        theta0, sigma_vector(config), power_settings(config), rng=rng, weighting=weighting
+    )
+    by_policy = exp.solved_by == "policy"  # row 0 of every batch is then theta_k itself
     best_d, best_theta = np.inf, np.array(theta0, dtype=float)
     thetas: list[np.ndarray] = []
     rollouts = 0
@@ -95,6 +108,8 @@ def learn_task(
         if on_batch is not None:
             on_batch(update, theta_k, policies, result, best_d)
         hits = np.flatnonzero(result.distances <= exp.threshold)
+        if by_policy:
+            hits = hits[:1] if hits.size and hits[0] == 0 else hits[:0]
         if hits.size:
             first = int(hits[0])
             return TaskOutcome(True, update, rollouts, policies[first].copy(), best_d, thetas)

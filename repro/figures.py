@@ -64,6 +64,7 @@ def curve_figure(
     baseline: dict | None = None,
     baseline_label: str = "",
     paper_baseline: float | None = None,
+    paper_label: str = "paper (text)",
 ) -> None:
     """Figures 5-7: metric against the number of training tasks, several curves with bands.
 
@@ -96,7 +97,7 @@ def curve_figure(
         ax.axhline(paper_baseline, color="k", ls=":", label="from scratch (paper)")
     if paper:
         px, py = zip(*paper, strict=True)
-        ax.plot(px, py, "kx", ms=9, mew=2, label="paper (text)")
+        ax.plot(px, py, "kx", ms=9, mew=2, label=paper_label)
     ax.set_xlabel("number of training tasks n")
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)

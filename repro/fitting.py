@@ -21,32 +21,15 @@ import dataclasses
 
 import numpy as np
 
+import dmc_dart
 from repro import charts as charts_mod
+from repro.config import RunConfig
+from repro.config import from_dict as config_from_dict
 from repro.dataset import ReuseRules, SkillDataset, training_set
+from repro.metrics import relative_error
 from repro.skill import ParameterizedSkill
 
 DEFAULT_SWEEP = (3, 4, 5, 6, 8, 10, 12)
-
-
-def relative_error(predicted, truth) -> np.ndarray:
-    """||theta_pred - theta*|| / ||theta*|| per row (figure 5).
-
-    Parameters
-    ----------
-    predicted, truth : array of shape (n, D) or (D,)
-
-    Returns
-    -------
-    (n,) float array
-    """
-    p = np.atleast_2d(np.asarray(predicted, dtype=float))
-    t = np.atleast_2d(np.asarray(truth, dtype=float))
-    if p.shape != t.shape:
-        raise ValueError(f"predicted {p.shape} and truth {t.shape} differ in shape")
-    norm = np.linalg.norm(t, axis=1)
-    if np.any(norm == 0):
-        raise ValueError("a true policy is the zero vector: relative error undefined")
-    return np.linalg.norm(p - t, axis=1) / norm
 
 
 def chart_report(analysis: charts_mod.ChartAnalysis, dataset: SkillDataset) -> list[dict]:
@@ -82,12 +65,56 @@ def _angles(tasks):
     return np.asarray(dmc_dart.target_angle(tasks), dtype=float)
 
 
-def make_skill(n_neighbors: int = charts_mod.DEFAULT_N_NEIGHBORS) -> ParameterizedSkill:
-    """The paper's default skill (linear classifier, one Gaussian SVR of gamma 5 per parameter)."""
-    return ParameterizedSkill(n_neighbors=n_neighbors)
+def chart_scales(config: RunConfig | None) -> tuple[float, ...]:
+    """Scales of the (lambda, g, weights) groups for chart discovery: the run's exploration.
+
+    One unit is then one exploration step of that run in every group
+    (`repro.charts.policy_features`). A group the run did not explore (sigma 0) keeps scale 1:
+    its values are then the same in every solution and add nothing to a distance.
+    """
+    p = (config or RunConfig()).power
+    return tuple(float(s) if s > 0 else 1.0 for s in (p.sigma_lambda, p.sigma_g, p.sigma_w))
 
 
-def fit_dataset(dataset: SkillDataset, n_neighbors: int = charts_mod.DEFAULT_N_NEIGHBORS):
+def task_settings(config: RunConfig | None) -> dict:
+    """ParameterizedSkill's task-input settings for a config's ``skill.task_scaling``."""
+    scaling = (config or RunConfig()).skill.task_scaling
+    if scaling == "room":
+        width = 2 * dmc_dart.ROOM_HALF_WIDTH
+        return {"task_scaling": "fixed", "task_lengths": (width, dmc_dart.ROOM_HEIGHT)}
+    return {"task_scaling": scaling, "task_lengths": None}
+
+
+def make_skill(
+    n_neighbors: int = charts_mod.DEFAULT_N_NEIGHBORS, config: RunConfig | None = None
+) -> ParameterizedSkill:
+    """The paper's skill (linear classifier, one Gaussian SVR of gamma 5 per parameter).
+
+    `config` (the recordings' own; None: the paper config's defaults) sets the task inputs'
+    scaling (``skill.task_scaling``) and the chart features' group scales (`chart_scales`).
+    """
+    return ParameterizedSkill(
+        n_neighbors=n_neighbors, group_scales=chart_scales(config), **task_settings(config)
+    )
+
+
+def recording_config(recordings) -> RunConfig | None:
+    """The config of the first recording (None if it carries none that this version reads)."""
+    import tomllib
+
+    for rec in recordings:
+        try:
+            return config_from_dict(tomllib.loads(rec.run_info.config_toml))
+        except (tomllib.TOMLDecodeError, ValueError):
+            return None
+    return None
+
+
+def fit_dataset(
+    dataset: SkillDataset,
+    n_neighbors: int = charts_mod.DEFAULT_N_NEIGHBORS,
+    config: RunConfig | None = None,
+):
     """Charts and the fitted skill for one dataset: (skill, ChartAnalysis).
 
     The charts are found on the tasks' solutions (the "final" samples: K proper). A reused
@@ -101,9 +128,11 @@ def fit_dataset(dataset: SkillDataset, n_neighbors: int = charts_mod.DEFAULT_N_N
             f"need at least 2 solved tasks to fit a skill, the recordings hold {finals.size}"
         )
     k = min(n_neighbors, finals.size - 1)
-    analysis = charts_mod.analyze_charts(dataset.policies[finals], n_neighbors=k)
+    analysis = charts_mod.analyze_charts(
+        dataset.policies[finals], n_neighbors=k, group_scales=chart_scales(config)
+    )
     labels = sample_charts(dataset, analysis)
-    skill = make_skill(k).fit(dataset.tasks, dataset.policies, charts=labels)
+    skill = make_skill(k, config).fit(dataset.tasks, dataset.policies, charts=labels)
     return skill, analysis
 
 
@@ -131,6 +160,7 @@ def cross_validate(
     folds: int = 5,
     seed: int = 0,
     engine=None,
+    config: RunConfig | None = None,
 ) -> dict:
     """Task-grouped K-fold CV of the skill (see the module docstring)."""
     finals = np.flatnonzero(dataset.source == "final")
@@ -157,7 +187,7 @@ def cross_validate(
         )
         if train.size < 2:
             continue
-        skill = make_skill(min(n_neighbors, train.size - 1))
+        skill = make_skill(min(n_neighbors, train.size - 1), config)
         skill.fit(dataset.tasks[train], dataset.policies[train], charts=labels[train])
         X, Y = dataset.tasks[held], dataset.policies[held]
         chart_ok.extend((skill.predict_chart(X) == labels[held]).tolist())
@@ -190,10 +220,11 @@ def fit_skill(
 ) -> tuple[ParameterizedSkill, dict]:
     """Fits the skill on recordings and returns it with a JSON-able summary."""
     dataset = training_set(recordings, max_tasks=max_tasks, reuse=reuse)
-    skill, analysis = fit_dataset(dataset, n_neighbors)
+    config = recording_config(recordings)
+    skill, analysis = fit_dataset(dataset, n_neighbors, config)
     labels = skill.chart_ids_[skill.chart_labels_]  # the sample_charts labels it was fitted on
     finals = dataset.subset(dataset.source == "final")
-    feats = charts_mod.policy_features(finals.policies)
+    feats = charts_mod.policy_features(finals.policies, group_scales=chart_scales(config))
     sweep_rows = [
         {"n_neighbors": int(k), "n_charts": int(n), "sizes": [int(s) for s in sizes]}
         for k, n, sizes in charts_mod.chart_sweep(feats, [k for k in sweep if k < len(dataset)])
@@ -213,7 +244,7 @@ def fit_skill(
         "reuse": None if reuse is None else dataclasses.asdict(reuse),
     }
     summary["cross_validation"] = cross_validate(
-        dataset, labels, analysis.n_neighbors, cv_folds, engine=engine
+        dataset, labels, analysis.n_neighbors, cv_folds, engine=engine, config=config
     )
     return skill, summary
 

@@ -12,10 +12,27 @@ At iteration ``k`` the learner proposes rollouts ``theta_j = theta_k + eps_j`` w
 ``eps_j ~ N(0, diag(sigma**2))``, one exploration standard deviation per parameter. After the
 rollouts have been run and scored with returns ``R_j >= 0`` the policy becomes
 
-    theta_{k+1} = theta_k + sum_j R_j (theta_j - theta_k) / sum_j R_j ,
+    theta_{k+1} = theta_k + (sum_j R_j M_j)^+ sum_j R_j M_j (theta_j - theta_k) ,
 
-that is, the return-weighted average of the sampled policies. The sum runs over the rollouts
-chosen by the importance sampler (below). If all of them have return 0 the policy is unchanged.
+with ``M_j`` a per-rollout weighting matrix and ``^+`` the pseudo-inverse. The sums run over the
+rollouts chosen by the importance sampler (below). If all of them have return 0 the policy is
+unchanged. Two weightings are offered:
+
+``"identity"`` (``M_j = I``)
+    the return-weighted average of the sampled policies,
+    ``theta_k + sum_j R_j eps_j / sum_j R_j``: the common black-box form of episodic PoWER.
+``"feature"`` and ``"feature_full"`` (``M_j`` from a ``weighting`` function, the paper's form)
+    the caller supplies ``weighting(policies)``, returning the matrices ``(n, D, D)`` or only
+    their diagonals ``(n, D)``; for the dart DMP (`repro.dmp.DMP.power_weighting`) it is the
+    paper's ``W`` summed over the steps before the rollout's release, for the 35 weights, and
+    1 for lambda and g. "feature" keeps the diagonal of that sum: each weight moves by the
+    average of its own explorations, weighted by return and by how long its basis function was
+    active, and a weight whose basis was never active does not move. "feature_full" keeps the
+    whole matrix and inverts it with a pseudo-inverse: in a direction that the rollouts' bases
+    barely reach (eigenvalue ``mu`` of ``sum_j R_j M_j``) the update is amplified by about
+    ``1 / sqrt(mu)`` (measured on the dart policy: weights of barely active basis functions
+    moved by 10^3-10^4 in five updates, against explorations of 20), which is why the diagonal
+    is the default.
 
 Relation to the formula in the paper
 ------------------------------------
@@ -30,14 +47,19 @@ time ``t``. Two facts of the episodic setting reduce it to the form above:
   ``j``, so ``eps_j`` leaves the time sum: ``sum_t W_t eps_j Q_t``;
 * the reward is given once, at the end of the episode (here: where the dart lands), so
   ``Q_t = R_j`` for every ``t`` and both sums become ``M_j R_j`` and ``M_j eps_j R_j`` with
-  ``M_j = sum_t W_t``.
+  ``M_j = sum_t W_t`` over the episode's steps.
 
-For a movement primitive the features ``phi`` depend on the phase, i.e. on time only, so
-``M_j = M`` is the same matrix in every rollout and, when it is invertible (the features
-span every direction over the episode), it cancels:
-``(M <R>)^{-1} M <eps R> = <eps R> / <R>``. This is the identity-weighted form ``W = I``
-commonly used for episodic PoWER; it treats ``theta`` as a black box, which is also what lets
-the parameters that are not feature weights (``lambda``, ``g``) be explored the same way.
+If every episode had the same length and its features spanned every direction, ``M_j = M``
+would be one invertible matrix and would cancel, leaving the identity form. In the dart domain
+neither holds: an episode ends when the dart is released (at a step set by the rollout's own
+lambda), and only the first few of the 35 basis functions are active before that. The identity
+form then lets the weights of never-active basis functions random-walk with the exploration
+(they change no throw, so no return ever pulls them back); the feature form leaves every
+direction that no rollout's features reach exactly where it was (the pseudo-inverse's null
+space), and weighs each rollout's exploration of a basis by how long that basis was active.
+``Sigma`` enters ``W`` as the scalar ``phi^T Sigma phi = sigma_w^2 |phi|^2`` per step; a common
+scalar of all rollouts cancels in the update, so only the ``1 / |phi_t|^2`` normalisation of each
+step stays.
 
 The importance sampler
 ----------------------
@@ -85,11 +107,12 @@ Design choices
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Power", "PowerSettings", "power_update", "select_best"]
+__all__ = ["PINV_RTOL", "Power", "PowerSettings", "power_update", "select_best"]
 
 
 @dataclass(frozen=True)
@@ -174,13 +197,23 @@ def select_best(returns: np.ndarray, n_best: int) -> np.ndarray:
     return order[:n_best]
 
 
+#: Relative cut-off of the pseudo-inverse in the feature-weighted update: directions of
+#: ``sum_j R_j M_j`` whose eigenvalue is below this fraction of the largest are left unchanged.
+PINV_RTOL = 1e-10
+
+
 def power_update(
-    theta: np.ndarray, samples: np.ndarray, returns: np.ndarray, n_best: int
+    theta: np.ndarray,
+    samples: np.ndarray,
+    returns: np.ndarray,
+    n_best: int,
+    weights: np.ndarray | None = None,
 ) -> np.ndarray:
     """One episodic PoWER update, as a pure function.
 
-    Computes ``theta + sum_j R_j (samples_j - theta) / sum_j R_j`` over the ``n_best``
-    highest-return samples (ties favour the earlier row). Nothing is mutated.
+    Computes ``theta + (sum_j R_j M_j)^+ sum_j R_j M_j (samples_j - theta)`` over the ``n_best``
+    highest-return samples (ties favour the earlier row); with ``weights=None`` (``M_j = I``)
+    that is ``theta + sum_j R_j (samples_j - theta) / sum_j R_j``. Nothing is mutated.
 
     Parameters
     ----------
@@ -193,6 +226,11 @@ def power_update(
         Their returns; finite and non-negative.
     n_best : int
         Size of the importance sampler (>= 1).
+    weights : ndarray, shape (n, D) or (n, D, D), optional
+        Per-sample weighting matrices ``M_j`` (symmetric, positive semi-definite), or their
+        diagonals (then each parameter is a weighted average of its own explorations);
+        None: the identity. Directions that no selected sample's ``M_j`` reaches keep their
+        value.
 
     Returns
     -------
@@ -222,9 +260,28 @@ def power_update(
         return theta  # already a fresh copy
     # Scale by the largest return first: same weights, but no overflow of the sum for huge
     # returns and no underflow trouble for tiny ones.
-    weights = r / r_max
-    weights = weights / weights.sum()
-    return theta + weights @ (samples[best] - theta)
+    w = r / r_max
+    w = w / w.sum()
+    eps = samples[best] - theta
+    if weights is None:
+        return theta + w @ eps
+    m = np.asarray(weights, dtype=np.float64)
+    n, dim = samples.shape
+    if m.shape not in ((n, dim), (n, dim, dim)):
+        raise ValueError(
+            f"weights must have shape ({n}, {dim}) (diagonal) or ({n}, {dim}, {dim}), got {m.shape}"
+        )
+    if not np.isfinite(m).all():
+        raise ValueError("weights must be finite")
+    m = m[best]
+    if m.ndim == 2:  # diagonal M_j: a weighted average per parameter, 0 where none reaches it
+        a = w @ m
+        b = np.einsum("j,jk,jk->k", w, m, eps)
+        reached = a > PINV_RTOL * max(float(a.max()), 0.0)
+        return theta + np.where(reached, b / np.where(reached, a, 1.0), 0.0)
+    a = np.einsum("j,jkl->kl", w, m)
+    b = np.einsum("j,jkl,jl->k", w, m, eps)
+    return theta + np.linalg.pinv(a, rtol=PINV_RTOL, hermitian=True) @ b
 
 
 class Power:
@@ -245,6 +302,10 @@ class Power:
         Batch size, importance sampler size and ``include_mean``; defaults to ``PowerSettings()``.
     rng : numpy.random.Generator
         Keyword-only and required: the only source of randomness (there is no hidden seed).
+    weighting : callable, optional
+        Keyword-only. ``weighting(policies (n, D)) -> (n, D, D) or (n, D)``: the matrices
+        ``M_j`` (or their diagonals) of the feature-weighted update, a pure function of each
+        rollout's parameters; None: the identity-weighted update.
 
     Raises
     ------
@@ -261,6 +322,7 @@ class Power:
         settings: PowerSettings | None = None,
         *,
         rng: np.random.Generator,
+        weighting: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         theta = _check_vector(theta0, "theta0")
         sigma_arr = np.array(sigma, dtype=np.float64)
@@ -279,7 +341,10 @@ class Power:
         self._theta = theta
         self._sigma = sigma_arr
         self._settings = settings
+        if weighting is not None and not callable(weighting):
+            raise TypeError("weighting must be a callable or None")
         self._rng = rng
+        self._weighting = weighting
         self._n_updates = 0
         dim = theta.size
         # The importance sampler's history: at most n_best rollouts, best first.
@@ -380,8 +445,14 @@ class Power:
         all_policies = np.vstack([self._best_policies, self._pending])
         all_returns = np.concatenate([self._best_returns, returns])
         n_best = self._settings.n_best
-        self._theta = power_update(self._theta, all_policies, all_returns, n_best)
         keep = select_best(all_returns, n_best)
+        weights = None
+        if self._weighting is not None:
+            # Only the selected rows enter the update; the others get zero matrices.
+            chosen = np.asarray(self._weighting(all_policies[keep]), dtype=np.float64)
+            weights = np.zeros((all_policies.shape[0], *chosen.shape[1:]))
+            weights[keep] = chosen
+        self._theta = power_update(self._theta, all_policies, all_returns, n_best, weights)
         self._best_policies = all_policies[keep]
         self._best_returns = all_returns[keep]
         self._pending = None

@@ -98,6 +98,7 @@ import tomllib
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -105,8 +106,7 @@ import numpy as np
 
 import dmc_dart
 from repro.config import INIT_RULES, RunConfig, from_dict
-from repro.dmp import N_PARAMS as N_POLICY
-from repro.fitting import relative_error
+from repro.metrics import GROUPS, R2_GROUPS, relative_error
 
 __all__ = [
     "EVALUATION_FILE",
@@ -136,7 +136,7 @@ __all__ = [
 
 EVALUATION_FILE = "evaluation.json"
 EVALUATION_FORMAT = "repro-evaluation"
-EVALUATION_VERSION = 1
+EVALUATION_VERSION = 2
 VARIANTS = ("plain", "reuse")
 """Skill variants: "plain" (solved tasks' final policies) and "reuse" (plus PoWER's trajectory)."""
 METRICS = ("param_error", "distance_before_learning_m", "updates_to_threshold")
@@ -159,6 +159,7 @@ FIGURES = {
     "fig3": "fig3_isomap.png",
     "fig4": "fig4_arm_motion.png",
     "fig5": "fig5_param_error.png",
+    "fig5b": "fig5b_motion_error.png",
     "fig6": "fig6_distance_before_learning.png",
     "fig7": "fig7_updates_to_threshold.png",
 }
@@ -256,6 +257,26 @@ def _num(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def _field_mean(field: str, row: dict) -> float:
+    """Mean over the held-out tasks of one evaluation row's per-task `field` (None left out)."""
+    return _nanmean(row[field])
+
+
+def _group_part_mean(group: str, row: dict) -> float:
+    """Mean over the held-out tasks of one group's part of the relative error."""
+    return _nanmean([None if d is None else d[group] for d in row["param_error_by_group"]])
+
+
+def _r2_of_row(group: str, row: dict) -> float:
+    """R^2 of one parameter group over the held-out tasks of one evaluation row."""
+    from repro.metrics import r_squared
+
+    pairs = [d[group] for d in row["sq_error_by_group"] if d is not None]
+    if not pairs:
+        return math.nan
+    return r_squared([a for a, _ in pairs], [b for _, b in pairs])
+
+
 def _nanmean(values) -> float:
     v = np.asarray([np.nan if x is None else x for x in values], dtype=float)
     v = v[np.isfinite(v)]
@@ -334,8 +355,17 @@ def _test_config(config: RunConfig, **changes) -> RunConfig:
     return _with_experiment(config, split="test", n_tasks=config.reproduce.n_test_tasks, **changes)
 
 
-def _improve_config(config: RunConfig) -> RunConfig:
-    return _test_config(config, max_updates=config.reproduce.improve_max_updates)
+def _improve_config(config: RunConfig, **changes) -> RunConfig:
+    """Figure 7's learning of a held-out task (from a prediction or from scratch): the same cap
+    for both, solved by the paper's criterion (the first rollout within the threshold)."""
+    return _test_config(
+        config, max_updates=config.reproduce.improve_max_updates, solved_by="rollout", **changes
+    )
+
+
+def _theta_star_config(config: RunConfig) -> RunConfig:
+    """The held-out tasks' known good solutions: solved by ``reproduce.theta_star``."""
+    return _test_config(config, solved_by=config.reproduce.theta_star)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -433,6 +463,25 @@ def _test_tasks(config: RunConfig, seed: int):
     return task_targets(seed, config.reproduce.n_test_tasks, "test")
 
 
+def scratch_updates_job(config: RunConfig, seed: int) -> list[tuple[int, bool]]:
+    """Figure 7's from-scratch count of every held-out task of one seed, without recording.
+
+    The same learning as the ``test-scratch`` recordings of `reproduce` (same targets, seeds,
+    default policy and cap): (updates to the threshold, solved) per task.
+    """
+    from repro.dmp import default_policy
+    from repro.experiment import learn_task
+
+    cfg = _improve_config(config, init="scratch")
+    targets, seeds = _test_tasks(cfg, seed)
+    theta0 = default_policy(cfg.policy.lambda0, cfg.policy.g0)
+    out = []
+    for target, s in zip(targets, seeds, strict=True):
+        o = learn_task(_engine(), target, theta0, cfg, np.random.default_rng(s))
+        out.append((int(o.updates_used), bool(o.solved)))
+    return out
+
+
 def _job_test(config: RunConfig, seed: int, train_path: str, path: str, command_line: str) -> dict:
     """Held-out tasks of one seed, each from the nearest solved training task's solution."""
     from repro.experiment import initial_policy
@@ -451,7 +500,7 @@ def _job_test(config: RunConfig, seed: int, train_path: str, path: str, command_
         theta0s.append(theta0)
         sources.append(source)
     outcomes = learn_and_record(
-        _test_config(config),
+        _theta_star_config(config),
         seed,
         targets,
         seeds,
@@ -497,6 +546,21 @@ def _job_evaluate(
     )
     dataset = training_set([train], max_tasks=n, reuse=reuse)
     k = len(test.tasks)
+    per_task = (
+        "param_error",
+        "param_error_rollout",
+        "param_error_abs",
+        "param_error_by_group",
+        "sq_error_by_group",
+        "motion_error",
+        "release_pos_error_m",
+        "release_vel_error",
+        "distance_m",
+        "hit",
+        "updates",
+        "improved",
+        "predicted_chart",
+    )
     row: dict[str, Any] = {
         "seed": seed,
         "variant": variant,
@@ -504,12 +568,7 @@ def _job_evaluate(
         "n_solved_train": int(dataset.report["solved"]),
         "n_samples": len(dataset),
         "n_charts": None,
-        "param_error": [None] * k,
-        "distance_m": [None] * k,
-        "hit": [None] * k,
-        "updates": [None] * k,
-        "improved": [None] * k,
-        "predicted_chart": [None] * k,
+        **{key: [None] * k for key in per_task},
         "note": "",
     }
     n_final = int(np.sum(dataset.source == "final"))
@@ -517,14 +576,12 @@ def _job_evaluate(
         row["note"] = f"only {n_final} solved training tasks: no skill"
         row["cpu_s"] = time.process_time() - t0
         return row
-    skill, analysis = fit_dataset(dataset)
+    skill, analysis = fit_dataset(dataset, config=config)
     pred = skill.predict(targets)
     row["n_charts"] = int(analysis.n_charts)
     row["predicted_chart"] = [int(c) for c in skill.predict_chart(targets)]
-    for i, t in enumerate(test.tasks):
-        if t.solved:
-            row["param_error"][i] = float(relative_error(pred[i], t.final_policy)[0])
     engine = _engine()
+    _policy_measures(row, pred, test, dataset, engine, config.experiment.threshold)
     result = engine.simulate(pred, targets[0])  # hit points do not depend on the target
     row["distance_m"] = landing_distances(result.hits, targets).tolist()
     row["hit"] = result.hits.tolist()
@@ -551,6 +608,49 @@ def _job_evaluate(
     row["improved"] = [bool(o.solved) for o in outcomes]
     row["cpu_s"] = time.process_time() - t0
     return row
+
+
+def _first_hit_policy(recording, task, threshold: float) -> np.ndarray | None:
+    """The first recorded rollout of `task` landing within `threshold` (its parameters)."""
+    table = recording.rollouts
+    rows = np.arange(task.first_rollout, task.last_rollout + 1)
+    ok = rows[table.distances[rows] <= threshold]
+    return table.thetas[ok[0]].copy() if ok.size else None
+
+
+def _policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -> None:
+    """Figure 5's error and the measures beside it (`repro.metrics`), into `row` per task."""
+    from repro import metrics as m
+
+    known = [i for i, t in enumerate(test.tasks) if t.solved]
+    if not known:
+        return
+    truth = np.array([test.tasks[i].final_policy for i in known])
+    p = pred[known]
+    mean = dataset.policies[dataset.source == "final"].mean(axis=0)
+    rel = m.relative_error(p, truth)
+    absolute = m.absolute_error(p, truth)
+    parts = m.error_by_group(p, truth)
+    sq = m.squared_errors(p, truth, mean, engine.dmp)
+    motion = m.motion_error(p, truth, engine.dmp)
+    sim_p = engine.simulate(p, (0.0, dmc_dart.ROOM_HEIGHT))
+    sim_t = engine.simulate(truth, (0.0, dmc_dart.ROOM_HEIGHT))
+    pos_err, vel_err = m.release_errors(
+        sim_p.release_pos, sim_p.release_vel, sim_t.release_pos, sim_t.release_vel
+    )
+    for j, i in enumerate(known):
+        row["param_error"][i] = float(rel[j])
+        row["param_error_abs"][i] = float(absolute[j])
+        row["param_error_by_group"][i] = {g: float(parts[g][j]) for g in m.GROUPS}
+        row["sq_error_by_group"][i] = {
+            g: [float(sq[g]["pred"][j]), float(sq[g]["mean"][j])] for g in m.R2_GROUPS
+        }
+        row["motion_error"][i] = float(motion[j])
+        row["release_pos_error_m"][i] = float(pos_err[j])
+        row["release_vel_error"][i] = float(vel_err[j])
+        first = _first_hit_policy(test, test.tasks[i], threshold)
+        if first is not None:
+            row["param_error_rollout"][i] = float(m.relative_error(p[j], first)[0])
 
 
 # ----------------------------------------------------------------------------------------------
@@ -617,6 +717,9 @@ def reproduce(
     quiet: bool = False,
     command_line: str = "",
     log: Callable[[str], None] | None = None,
+    variants: Sequence[str] = VARIANTS,
+    other_rules: bool = True,
+    write_report: bool = True,
 ) -> dict:
     """Reruns the paper's experiments and writes the report (see the module docstring).
 
@@ -640,6 +743,13 @@ def reproduce(
         Recorded as provenance.
     log : callable, optional
         Receives the progress lines instead of stderr.
+    variants : sequence of str
+        Skill variants to evaluate (default both; the ablation uses "plain" only).
+    other_rules : bool
+        Also learn the training tasks under the other initialisation rules (for the chart
+        structure each rule produces; the ablation leaves them out).
+    write_report : bool
+        Write figures and REPORT.md (False: only ``metrics.json``, for the ablation).
 
     Returns
     -------
@@ -656,6 +766,8 @@ def reproduce(
         raise ReproduceError(f"seeds must be a positive count or distinct seeds >= 0, got {seeds}")
     if workers < 1:
         raise ReproduceError(f"workers must be >= 1, got {workers}")
+    if not variants or any(v not in VARIANTS for v in variants):
+        raise ReproduceError(f"variants must be among {', '.join(VARIANTS)}, got {variants}")
     config = config.validate()
     log = log or _log_default(quiet)
     rec_dir = (
@@ -672,7 +784,7 @@ def reproduce(
         (rec_dir / name).unlink()
 
     rule = config.experiment.init
-    other_rules = [r for r in INIT_RULES if r != rule]
+    rules_other = [r for r in INIT_RULES if r != rule] if other_rules else []
     sizes = list(config.reproduce.train_sizes)
     n_fig4 = _figure4_n(sizes)
     stages: dict[str, dict[str, float]] = {}
@@ -693,7 +805,7 @@ def reproduce(
         log(f"  startup   {wall:6.1f} s wall, {cpu:6.1f} s CPU")
 
         jobs: list[tuple[Callable, tuple]] = []
-        for r in other_rules:  # the slower rules first
+        for r in rules_other:  # the slower rules first
             cfg_r = _with_experiment(config, init=r)
             for s in seed_list:
                 jobs.append((_job_train, (cfg_r, s, str(rec_dir / train_name(s, r)), command_line)))
@@ -704,10 +816,11 @@ def reproduce(
         n_unsolved = sum(r["summary"]["tasks"] - r["summary"]["solved"] for r in res)
         log(
             f"  train     {wall:6.1f} s wall, {cpu:6.1f} s CPU: {len(jobs)} runs of "
-            f"{config.experiment.n_tasks} tasks ({len(INIT_RULES)} rules), {n_unsolved} unsolved"
+            f"{config.experiment.n_tasks} tasks ({1 + len(rules_other)} rules), "
+            f"{n_unsolved} unsolved"
         )
 
-        scratch_cfg = _test_config(config, init="scratch")
+        scratch_cfg = _improve_config(config, init="scratch")
         jobs = []
         for s in seed_list:
             jobs.append(
@@ -731,7 +844,7 @@ def reproduce(
 
         jobs = []
         for s in seed_list:
-            for variant in VARIANTS:
+            for variant in variants:
                 for n in sorted(sizes, reverse=True):
                     record = (
                         str(rec_dir / predicted_name(s, n))
@@ -765,7 +878,8 @@ def reproduce(
         "config_toml": config.to_toml(),
         "seeds": seed_list,
         "init_rule": rule,
-        "other_rules": other_rules,
+        "other_rules": rules_other,
+        "variants": list(variants),
         "workers": workers,
         "machine": {"cpus": os.cpu_count(), "load_average_1min_at_start": load_at_start},
         "command_line": command_line,
@@ -783,7 +897,14 @@ def reproduce(
     tmp.write_text(json.dumps(evaluation, indent=1, allow_nan=False))
     os.replace(tmp, rec_dir / EVALUATION_FILE)
     t0 = time.perf_counter()
-    metrics = report(rec_dir, out_dir, log=lambda _m: None)
+    if write_report:
+        metrics = report(rec_dir, out_dir, log=lambda _m: None)
+    else:
+        metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        (Path(out_dir) / "metrics.json").write_text(
+            json.dumps(metrics, indent=1, allow_nan=False) + "\n"
+        )
     log(f"  report    {time.perf_counter() - t0:6.1f} s wall (figures, metrics.json, REPORT.md)")
     log(f"  total     {total + time.perf_counter() - t0:6.1f} s wall; report in {out_dir}")
     return metrics
@@ -828,7 +949,7 @@ def chart_structure(recording, n_neighbors: int | None = None, n_grid: int = 200
     """
     from repro.charts import DEFAULT_N_NEIGHBORS
     from repro.dataset import training_set
-    from repro.fitting import chart_report, fit_dataset
+    from repro.fitting import chart_report, fit_dataset, recording_config
 
     dataset = training_set([recording])
     out: dict[str, Any] = {
@@ -838,7 +959,9 @@ def chart_structure(recording, n_neighbors: int | None = None, n_grid: int = 200
     if len(dataset) < 2:
         out.update(n_charts=None, charts=[], boundaries=[], note="fewer than 2 solved tasks")
         return out
-    skill, analysis = fit_dataset(dataset, n_neighbors or DEFAULT_N_NEIGHBORS)
+    skill, analysis = fit_dataset(
+        dataset, n_neighbors or DEFAULT_N_NEIGHBORS, recording_config([recording])
+    )
     charts = chart_report(analysis, dataset)
     for c, entry in zip(range(analysis.n_charts), charts, strict=True):
         m = analysis.labels == c
@@ -891,23 +1014,58 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
     seeds = evaluation["seeds"]
     rows = evaluation["results"]
     sizes = sorted({r["n"] for r in rows})
+    variants = [v for v in VARIANTS if v in evaluation.get("variants", VARIANTS)]
     per_task_key = {
         "param_error": "param_error",
         "distance_before_learning_m": "distance_m",
         "updates_to_threshold": "updates",
+        "param_error_abs": "param_error_abs",
+        "param_error_vs_first_rollout": "param_error_rollout",
+        "motion_error": "motion_error",
     }
     metrics: dict[str, Any] = {}
     per_seed_values: dict[str, dict[str, dict[int, list[float]]]] = {}
-    for key, field in per_task_key.items():
-        metrics[key] = {}
-        per_seed_values[key] = {}
-        for variant in VARIANTS:
+
+    def curves(value: Callable[[dict], float]) -> tuple[dict, dict]:
+        out, raw = {}, {}
+        for variant in variants:
             by_n: dict[int, list[float]] = {n: [] for n in sizes}
             for r in rows:
                 if r["variant"] == variant:
-                    by_n[r["n"]].append(_nanmean(r[field]))
-            metrics[key][variant] = curve(by_n)
-            per_seed_values[key][variant] = by_n
+                    by_n[r["n"]].append(value(r))
+            out[variant] = curve(by_n)
+            raw[variant] = by_n
+        return out, raw
+
+    for key, field in per_task_key.items():
+        metrics[key], per_seed_values[key] = curves(partial(_field_mean, field))
+    metrics["release_state"] = {
+        "position_m": curves(partial(_field_mean, "release_pos_error_m"))[0],
+        "velocity_rel": curves(partial(_field_mean, "release_vel_error"))[0],
+    }
+    metrics["param_error_by_group"] = {g: curves(partial(_group_part_mean, g))[0] for g in GROUPS}
+    metrics["updates_to_threshold_median"] = {
+        v: [
+            {
+                "n": n,
+                "median": _num(
+                    np.median(
+                        [
+                            u
+                            for r in rows
+                            if r["variant"] == v and r["n"] == n
+                            for u in r["updates"]
+                            if u is not None
+                        ]
+                        or [np.nan]
+                    )
+                ),
+            }
+            for n in sizes
+        ]
+        for v in variants
+    }
+    metrics["param_r2_by_group"] = {g: curves(partial(_r2_of_row, g))[0] for g in R2_GROUPS}
 
     threshold = config.experiment.threshold
     scratch_seed_means: list[float] = []
@@ -915,13 +1073,21 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
     scratch_censored = 0
     for s in seeds:
         counts = _scratch_updates(
-            _read(rec_dir / scratch_name(s)), threshold, config.experiment.max_updates
+            _read(rec_dir / scratch_name(s)), threshold, config.reproduce.improve_max_updates
         )
         scratch_all.extend(c for c, _ in counts)
         scratch_censored += sum(1 for _, ok in counts if not ok)
         scratch_seed_means.append(float(np.mean([c for c, _ in counts])))
     m, lo, hi = t_interval(scratch_seed_means)
-    metrics["updates_from_scratch"] = {"mean": _num(m), "ci_low": _num(lo), "ci_high": _num(hi)}
+    metrics["updates_from_scratch"] = {
+        "mean": _num(m),
+        "ci_low": _num(lo),
+        "ci_high": _num(hi),
+        "median": _num(np.median(scratch_all)) if scratch_all else None,
+        "censored": int(scratch_censored),
+        "n": len(scratch_all),
+        "cap": int(config.reproduce.improve_max_updates),
+    }
 
     structure: dict[str, list[dict]] = {}
     rules = [evaluation["init_rule"], *evaluation["other_rules"]]
@@ -976,7 +1142,7 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
                 )
     censored = {
         v: sum(1 for r in rows if r["variant"] == v for ok in r["improved"] if ok is False)
-        for v in VARIANTS
+        for v in variants
     }
     metrics["counts"] = {
         "test_tasks_per_seed": k_test,
@@ -984,11 +1150,11 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
         "test_tasks_total": k_test * len(seeds),
         "improvements_censored_at_cap": censored,
         "improvements_total": {
-            v: sum(len(r["updates"]) for r in rows if r["variant"] == v) for v in VARIANTS
+            v: sum(len(r["updates"]) for r in rows if r["variant"] == v) for v in variants
         },
         "improve_cap": config.reproduce.improve_max_updates,
         "scratch_censored_at_cap": scratch_censored,
-        "scratch_cap": config.experiment.max_updates,
+        "scratch_cap": config.reproduce.improve_max_updates,
         "skills_not_fitted": sum(1 for r in rows if r["n_charts"] is None),
     }
     samples = {
@@ -996,7 +1162,7 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
             n: float(np.mean([r["n_samples"] for r in rows if r["variant"] == v and r["n"] == n]))
             for n in sizes
         }
-        for v in VARIANTS
+        for v in variants
     }
     extra = {
         "config": config,
@@ -1020,7 +1186,7 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
             v: {
                 n: [r["n_charts"] for r in rows if r["variant"] == v and r["n"] == n] for n in sizes
             }
-            for v in VARIANTS
+            for v in variants
         },
     }
     return metrics, extra
@@ -1139,7 +1305,7 @@ def report(
     """
     from repro import figures
     from repro.dataset import training_set
-    from repro.fitting import fit_dataset
+    from repro.fitting import fit_dataset, recording_config
 
     log = log or _log_default(False)
     rec_dir = Path(recording_dir)
@@ -1152,17 +1318,27 @@ def report(
 
     # Figures 5-7.
     labels = {"plain": "skill (final policies only)", "reuse": "skill + trajectory reuse"}
+    variants = [v for v in VARIANTS if v in evaluation.get("variants", VARIANTS)]
     figures.curve_figure(
         out / FIGURES["fig5"],
-        {labels[v]: metrics["param_error"][v] for v in VARIANTS},
+        {labels[v]: metrics["param_error"][v] for v in variants},
         ylabel="relative policy error (%)",
         title="Figure 5: predicted policy parameter error on held-out tasks",
         scale=100.0,
         paper=[(n, 100 * v) for n, v in PAPER["param_error"]],
     )
     figures.curve_figure(
+        out / FIGURES["fig5b"],
+        {labels[v]: metrics["motion_error"][v] for v in variants},
+        ylabel="relative error of the desired joint trajectory (%)",
+        title="Figure 5b: the predicted motion's error (scale-free; not in the paper)",
+        scale=100.0,
+        paper=[(n, 100 * v) for n, v in PAPER["param_error"]],
+        paper_label="paper's figure 5 claim (parameter error)",
+    )
+    figures.curve_figure(
         out / FIGURES["fig6"],
-        {labels[v]: metrics["distance_before_learning_m"][v] for v in VARIANTS},
+        {labels[v]: metrics["distance_before_learning_m"][v] for v in variants},
         ylabel="distance to target before learning (cm)",
         title="Figure 6: where the predicted policy's dart lands",
         scale=100.0,
@@ -1170,7 +1346,7 @@ def report(
     )
     figures.curve_figure(
         out / FIGURES["fig7"],
-        {labels[v]: metrics["updates_to_threshold"][v] for v in VARIANTS},
+        {labels[v]: metrics["updates_to_threshold"][v] for v in variants},
         ylabel="PoWER updates to reach 5 cm",
         title="Figure 7: updates needed from the predicted policy",
         paper=list(PAPER["updates_to_threshold"]),
@@ -1189,7 +1365,7 @@ def report(
         dataset = training_set([rec])
         if len(dataset) < 2:
             continue
-        skill, analysis = fit_dataset(dataset)
+        skill, analysis = fit_dataset(dataset, config=recording_config([rec]))
         u = np.linspace(0.0, dmc_dart.SURFACE_LENGTH, 801)
         pts = dmc_dart.surface_point(u)
         file = (
@@ -1356,7 +1532,18 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
             )
             comparisons[(key, n)] = (p_plain, p_reuse, n_used, v)
     sc = metrics["updates_from_scratch"]
-    add(f"| updates to threshold from scratch | 22 | {_fmt(sc)} | (same) |")
+    add(
+        f"| updates to threshold from scratch (mean; calibrated) | 22 | {_fmt(sc)} (median "
+        f"{_fmt_num(sc.get('median'))}, {sc.get('censored')} of {sc.get('n')} censored at "
+        f"{sc.get('cap')}) | (same) |"
+    )
+    speed = _speedups(metrics)
+    if speed:
+        add(
+            f"| speed-up over scratch at n = {speed['n']} (mean / mean) | 11 | "
+            f"{_fmt_num(speed['plain_mean'])} (median / median "
+            f"{_fmt_num(speed['plain_median'])}) | {_fmt_num(speed['reuse_mean'])} |"
+        )
     nc = metrics["n_charts"]
     add(
         f"| number of charts (all {config.experiment.n_tasks} training tasks, `{ev['init_rule']}`) "
@@ -1364,6 +1551,63 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
     )
     idim = metrics["intrinsic_dimension"]
     add(f"| intrinsic dimension of a chart | 2 | {idim['per_seed']} (per seed, per chart) | - |")
+    add("")
+    add(
+        "Beside figure 5's relative parameter error, measures that do not depend on how theta "
+        "is scaled (repro.metrics; the paper reports none of them, so its 6% and 3% are shown "
+        "only for orientation):"
+    )
+    add("")
+    add("| measure | n | paper | ours, plain | ours, with trajectory reuse |")
+    add("|---|---|---|---|---|")
+    for key, label, scale, digits, unit, paper in (
+        (
+            "motion_error",
+            "motion error: desired joint trajectory to release",
+            100,
+            1,
+            "%",
+            "6% / 3%",
+        ),
+        ("param_error_abs", "absolute parameter error", 1, 1, "", "-"),
+        (
+            "param_error_vs_first_rollout",
+            "relative error against the first hitting rollout",
+            100,
+            0,
+            "%",
+            "-",
+        ),
+    ):
+        for n in (6, 15):
+            cells = [_fmt(_point(metrics[key][v], n)[0], scale, digits, unit) for v in VARIANTS]
+            add(f"| {label} | {n} | {paper} | {cells[0]} | {cells[1]} |")
+    for key, label, scale, digits, unit in (
+        ("position_m", "release position error", 100, 1, " cm"),
+        ("velocity_rel", "release velocity, relative error", 100, 1, "%"),
+    ):
+        for n in (6, 15):
+            cur = metrics["release_state"][key]
+            add(
+                f"| {label} | {n} | - | {_fmt(_point(cur['plain'], n)[0], scale, digits, unit)} "
+                f"| {_fmt(_point(cur['reuse'], n)[0], scale, digits, unit)} |"
+            )
+    for g in R2_GROUPS:
+        for n in (6, 15):
+            cur = metrics["param_r2_by_group"][g]
+            add(
+                f"| R^2 of {g.replace('_', ' ')} (share of the solutions' variation predicted) "
+                f"| {n} | - | {_fmt(_point(cur['plain'], n)[0], 1, 2)} "
+                f"| {_fmt(_point(cur['reuse'], n)[0], 1, 2)} |"
+            )
+    for g in GROUPS:
+        for n in (6, 15):
+            cur = metrics["param_error_by_group"][g]
+            add(
+                f"| diagnostic: {g}'s part of the relative error | {n} | - | "
+                f"{_fmt(_point(cur['plain'], n)[0], 100, 1, '%')} | "
+                f"{_fmt(_point(cur['reuse'], n)[0], 100, 1, '%')} |"
+            )
     add("")
 
     # --- figures
@@ -1375,7 +1619,7 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
         "text, drawn at their n."
     )
     add("")
-    for key in ("fig5", "fig6", "fig7"):
+    for key in ("fig5", "fig5b", "fig6", "fig7"):
         add(f"![{key}]({FIGURES[key]})")
         add("")
     add(
@@ -1457,15 +1701,27 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
     # --- protocol
     add("## Protocol choices (where the paper is silent)")
     add("")
+    criterion = (
+        "PoWER's mean policy theta_k itself lands within the threshold (the updated policy, "
+        "not one exploration draw)"
+        if config.reproduce.theta_star == "policy"
+        else "the first explored rollout lands within the threshold"
+    )
+    rel_first = _point(metrics["param_error_vs_first_rollout"]["plain"], 15)[0]
+    rel_star = _point(metrics["param_error"]["plain"], 15)[0]
     add(
         f"- Held-out tasks: {config.reproduce.n_test_tasks} per seed, drawn uniformly along the "
         "10 m of walls and ceiling from the seed's test stream (never training tasks). Their known "
-        "good solution theta* is learned like the training tasks (PoWER, 20 rollouts per update, "
-        f"until a throw lands within {100 * config.experiment.threshold:.0f} cm), starting from "
-        "the solution of the nearest solved training task, so that theta* lies in the training "
-        f"data's throw family. {counts['test_tasks_with_known_solution']} of "
-        f"{counts['test_tasks_total']} held-out tasks got one; the others are left out of "
-        "figure 5 only."
+        "good solution theta* is learned with PoWER (20 rollouts per update) from the solution of "
+        "the nearest solved training task, so that theta* lies in the training data's throw "
+        f'family, until {criterion} (`reproduce.theta_star = "{config.reproduce.theta_star}"`).'
+        f" {counts['test_tasks_with_known_solution']} of {counts['test_tasks_total']} held-out "
+        "tasks got one within the cap; the others are left out of figure 5 only. The first "
+        "rollout within the threshold is one draw of N(theta_k, Sigma) around the policy PoWER "
+        "has learned, so it carries a full exploration step the task does not determine; "
+        "figure 5 measured against it instead reads "
+        f"{_fmt(rel_first, 100, 0, '%')} at n = 15 (against {_fmt(rel_star, 100, 0, '%')} with "
+        "the figures' theta*)."
     )
     add(
         "- Every learning on a held-out task (its theta*, from scratch, from each prediction) uses "
@@ -1494,9 +1750,43 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
         + "."
     )
     add(
-        "- Skill: charts from the kNN graph of the policies (k = 5), a logistic-regression chart "
-        "classifier and one Gaussian SVR (gamma = 5) per policy parameter and chart "
-        "(repro.skill), as in the paper; nothing was tuned to match the paper's numbers."
+        "- Skill: charts from the kNN graph of the policies (k = 5; each parameter group scaled "
+        "by the run's own exploration width), a logistic-regression chart classifier and one "
+        "Gaussian SVR (gamma = 5) per policy parameter and chart (repro.skill), as in the paper."
+    )
+    add(
+        f'- PoWER\'s update: `power.update = "{config.power.update}"` (repro.power: the '
+        "paper's W(s, t) summed over the steps before each rollout's release, diagonal, for "
+        "the 35 weights; lambda and g weighted 1)."
+    )
+    add("")
+    add("## Calibrations (settings the paper does not give)")
+    add("")
+    p = config.power
+    add(
+        f"- **Exploration widths** sigma_lambda = {p.sigma_lambda:g}, sigma_g = {p.sigma_g:g} "
+        f"rad, sigma_w = {p.sigma_w:g}: sigma_g is calibrated so that learning a held-out task "
+        "from scratch takes the paper's 22 updates on average over 5 seeds (`make calibrate` "
+        "prints the from-scratch count for sigma_g = 0.25 ... 0.5); sigma_lambda and sigma_w "
+        "are fixed beside it (sigma_w sets the scale of the weights, and with it the relative "
+        "parameter error). `make ablation` (reports/ablation/"
+        "ABLATION.md) shows how the headline numbers move with sigma_g and with sigma_w at "
+        "three values."
+    )
+    add(
+        f'- **Task inputs of the skill** (`skill.task_scaling = "{config.skill.task_scaling}"`):'
+        ' the paper gives the SVR\'s gamma = 5 without units. "room" divides x and z by the '
+        "room's width and height (4 m, 3 m), the same for every training set, so the kernel is "
+        "about 1.3 m by 0.95 m wide; z-scoring each training subset instead made it about 0.5 m "
+        "by 0.3 m, narrower than the 1 m between 10 training targets, and changed it with n."
+    )
+    add(
+        "- **The ablation** runs the study once per choice (the previous design, each change "
+        "added one at a time: room-scaled inputs, the feature-weighted update, theta* as the "
+        "mean policy with one cap for both learning curves, the calibrated exploration; then "
+        "sigma_w and sigma_g varied), with its numbers in "
+        "[reports/ablation/ABLATION.md](../ablation/ABLATION.md). Nothing else was tuned to "
+        "match the paper's numbers."
     )
     add("")
 
@@ -1519,6 +1809,31 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
         add(f"| {name} | {t['wall_s']:.1f} | {t['cpu_s']:.1f} | {t['cpu_per_wall']:.2f} |")
     add("")
     return "\n".join(lines)
+
+
+def _fmt_num(x: float | None, digits: int = 1) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _speedups(metrics: dict, n: int = 20) -> dict | None:
+    """Figure 7's saving at n: from-scratch updates over updates from the prediction."""
+    sc = metrics["updates_from_scratch"]
+    out: dict[str, Any] = {}
+    for v in metrics["updates_to_threshold"]:
+        p, n_used = _point(metrics["updates_to_threshold"][v], n)
+        if p is None or p["mean"] is None or sc["mean"] is None:
+            return None
+        out["n"] = n_used
+        out[f"{v}_mean"] = sc["mean"] / max(p["mean"], 1e-9)
+    med = metrics.get("updates_to_threshold_median", {}).get("plain")
+    pm = next((p for p in med or [] if p["n"] == out["n"]), None)
+    out["plain_median"] = (
+        sc["median"] / max(pm["median"], 1e-9)
+        if pm and pm["median"] is not None and sc.get("median") is not None
+        else None
+    )
+    out.setdefault("reuse_mean", None)
+    return out
 
 
 def _mean_over(points: list[dict], n_min: int) -> float | None:
@@ -1562,6 +1877,16 @@ def _falls(points: list[dict]) -> bool | None:
     return None if len(pts) < 2 else pts[-1] < pts[0]
 
 
+def _paper_like_split(entry: dict, tolerance: float = 0.35) -> bool:
+    """2 charts, each holding targets on one side of the arm, split within `tolerance` rad of
+    straight above the arm (pi/2): the paper's structure."""
+    if entry.get("n_charts") != 2:
+        return False
+    one_side = all(min(ch["left_of_arm"], ch["right_of_arm"]) == 0 for ch in entry["charts"])
+    near_top = [b for b in entry["boundaries"] if abs(b["angle"] - math.pi / 2) <= tolerance]
+    return one_side and len(entry["boundaries"]) == 1 and bool(near_top)
+
+
 def _summary(metrics, extra, ev) -> str:
     """One paragraph: what agrees with the paper and what does not (from the numbers)."""
     agree, differ = [], []
@@ -1591,13 +1916,28 @@ def _summary(metrics, extra, ev) -> str:
         )
     late = _mean_over(metrics["param_error"]["plain"], 15)
     if late is not None and late > 2 * 0.03:
-        differ.append(f"the policy error stays near {100 * late:.0f}%, not 3%")
-    scratch = extra["structure"].get("scratch")
+        differ.append(
+            f"the relative parameter error stays near {100 * late:.0f}%, not 3% (a measure "
+            "that depends on theta's scale, see below)"
+        )
+    for n, bound in ((6, 0.06), (15, 0.03)):
+        p, _ = _point(metrics["motion_error"]["plain"], n)
+        if p is not None and p["mean"] is not None:
+            (agree if p["mean"] <= bound else differ).append(
+                f"the predicted motion is within {100 * p['mean']:.1f}% of theta*'s at n = {n} "
+                f"(paper's claim: {100 * bound:.0f}%)"
+            )
+    structure = extra["structure"]
+    scratch = structure.get("scratch")
     if scratch and all(e["n_charts"] == 2 for e in scratch):
         agree.append("learned from scratch, the policies form 2 charts split near the top")
-    main = metrics["n_charts"]["per_seed"]
-    if any(k != 2 for k in main):
-        differ.append(f"under the figures' `{ev['init_rule']}` rule the chart count is {main}")
+    main = structure.get(ev["init_rule"], [])
+    paper_like = sum(1 for e in main if _paper_like_split(e))
+    (agree if paper_like >= 4 else differ).append(
+        f"under the protocol's `{ev['init_rule']}` rule, {paper_like} of {len(main)} seeds show "
+        "the paper's 2 charts split near straight above the arm (charts per seed "
+        f"{metrics['n_charts']['per_seed']})"
+    )
     return (
         "**In short.** Agrees with the paper: "
         + ("; ".join(agree) if agree else "nothing measured here")
@@ -1607,63 +1947,76 @@ def _summary(metrics, extra, ev) -> str:
     )
 
 
+def _holds(value: float | None, bound: float) -> str:
+    """ "meets" / "misses" a paper bound, from a measured value (None: not measured)."""
+    if value is None:
+        return "was not measured"
+    return "meets" if value <= bound else "misses"
+
+
+def _figure5_paragraph(metrics, extra, comparisons, config) -> str:
+    """Which of the paper's figure 5 claims survive, and under which measure."""
+    rel = {n: _point(metrics["param_error"]["plain"], n)[0] for n in (6, 15)}
+    mot = {n: _point(metrics["motion_error"]["plain"], n)[0] for n in (6, 15)}
+    ab = {n: _point(metrics["param_error_abs"]["plain"], n)[0] for n in (6, 15)}
+    r2 = {g: _point(metrics["param_r2_by_group"][g]["plain"], 15)[0] for g in R2_GROUPS}
+    parts = {g: _point(metrics["param_error_by_group"][g]["plain"], 15)[0] for g in GROUPS}
+
+    def mean(p):
+        return None if p is None else p["mean"]
+
+    text = (
+        "**Policy error (figure 5).** The paper's claim is that the predicted policy is within "
+        "6% of a known good solution after 6 training tasks and about 3% after 15. In the "
+        f"paper's own measure, the relative parameter error, ours is {_fmt(rel[6], 100, 1, '%')} "
+        f"at n = 6 and {_fmt(rel[15], 100, 1, '%')} at n = 15: it {_holds(mean(rel[6]), 0.06)} "
+        f"the 6% and {_holds(mean(rel[15]), 0.03)} the 3%. That measure depends on how theta is "
+        "scaled and offset, which the paper does not give: the relative error divides by "
+        "||theta*||, so larger weights (a larger exploration width sigma_w, `make ablation`) or "
+        "a goal g further past the joint range lower it without any change in the throw, and "
+        "the weights whose basis function is not active before the release enter the norm but "
+        "not the motion. So the paper's 6% cannot be compared one to one. "
+        "Measured where it is scale-free, on what the policy asks the arm to do (the desired "
+        "joint trajectory up to theta*'s release), the error is "
+        f"{_fmt(mot[6], 100, 1, '%')} at n = 6 and {_fmt(mot[15], 100, 1, '%')} at n = 15: it "
+        f"{_holds(mean(mot[6]), 0.06)} the paper's 6% and {_holds(mean(mot[15]), 0.03)} its 3%. "
+        f"The absolute parameter error is {_fmt(ab[6], 1, 1)} and {_fmt(ab[15], 1, 1)}. "
+    )
+    falls = _falls(metrics["motion_error"]["plain"])
+    if falls is not None:
+        text += (
+            "The motion error falls with n, as the paper's curve does. "
+            if falls
+            else "The motion error does not fall steadily with n, unlike the paper's curve. "
+        )
+    r2_txt = ", ".join(
+        f"{g.replace('_', ' ')} {_fmt(r2[g], 1, 2)}" for g in R2_GROUPS if r2[g] is not None
+    )
+    parts_txt = ", ".join(
+        f"{g} {_fmt(parts[g], 100, 1, '%')}" for g in GROUPS if parts[g] is not None
+    )
+    text += (
+        f"Share of the solutions' task-driven variation the skill predicts at n = 15 (R^2, "
+        f"1 is perfect, 0 is no better than the training solutions' mean): {r2_txt}. "
+        f"The relative error at n = 15 splits by group (each group's part, their squares add "
+        f"up): {parts_txt}."
+    )
+    moved = extra["theta_star_moved"]
+    if moved:
+        text += (
+            f" theta* ({config.reproduce.theta_star!s} criterion) moved a median "
+            f"{100 * float(np.median(moved)):.0f}% of its norm from the training solution it "
+            f"started from, in a median of {float(np.median(extra['theta_star_updates'])):.0f} "
+            "update(s)."
+        )
+    return text
+
+
 def _differences(metrics, extra, comparisons, ev, config) -> list[str]:
     """Plain statements, written from the measured numbers."""
     out = [_summary(metrics, extra, ev)]
     # Figure 5.
-    p6, r6, n6, v6 = comparisons[("param_error", 6)]
-    late = _mean_over(metrics["param_error"]["plain"], 15)
-    late_r = _mean_over(metrics["param_error"]["reuse"], 15)
-    text = (
-        f"**Policy error (figure 5).** Ours falls "
-        f"{_trend(metrics['param_error']['plain'], 100, '%')} (plain), as the paper's falls, "
-        f"but stays far above it: at n = {n6} {_fmt(p6, 100, 1, '%')} (paper: {100 * v6:.0f}%), "
-        "averaged over n >= 15 "
-        + (f"{100 * late:.1f}%" if late is not None else "n/a")
-        + (f" ({100 * late_r:.1f}% with reuse)" if late_r is not None else "")
-        + " (paper: about 3%). Likely cause: in our domain a good solution is far from unique. "
-    )
-    moved = extra["theta_star_moved"]
-    if moved:
-        p = config.power
-        sig = math.sqrt(p.sigma_lambda**2 + p.sigma_g**2 + (N_POLICY - 2) * p.sigma_w**2)
-        text += (
-            f"Each held-out task's theta* was learned from the nearest training solution; it "
-            f"differs from that starting policy by a median {100 * float(np.median(moved)):.0f}% "
-            f"of its norm after a median of "
-            f"{float(np.median(extra['theta_star_updates'])):.0f} update(s) (0 means one of the "
-            "first batch's perturbed rollouts already landed within 5 cm, and that perturbed "
-            "policy became theta*, as the protocol prescribes). One exploration step alone has "
-            f"an expected norm of about {sig:.0f} (sigma_w = {p.sigma_w:g} on each of "
-            f"{N_POLICY - 2} weights) against a median |theta*| of "
-            f"{float(np.median(extra['theta_star_norm'])):.0f}. So relative errors of this size "
-            "separate policies that are equally good by the paper's own 5 cm criterion. "
-        )
-    gap = extra["solution_gap"]
-    if gap:
-        same = [g["rel"] for g in gap if g["same_family"]]
-        text += (
-            f"Two good solutions of the same held-out task (warm-started and from scratch) "
-            f"differ by a median {100 * float(np.median([g['rel'] for g in gap])):.0f}%"
-            + (
-                f" ({100 * float(np.median(same)):.0f}% for the {len(same)} of {len(gap)} "
-                "pairs in the same g-family)"
-                if same
-                else ""
-            )
-            + ". "
-        )
-    g = np.abs(np.asarray(extra["train_g"]))
-    lo, hi = extra["elbow_range"]
-    if g.size:
-        text += (
-            f"The DMP goal g of the training solutions has a median |g| of {np.median(g):.1f} "
-            f"rad, beyond the elbow's range [{lo:.1f}, {hi:.1f}] rad where the desired "
-            "trajectory is clipped, so g (and with it the weights it multiplies) is only weakly "
-            "determined by the throw. The paper gives neither its exploration nor its weight "
-            "scale, so how unique its solutions were cannot be checked."
-        )
-    out.append(text)
+    out.append(_figure5_paragraph(metrics, extra, comparisons, config))
 
     # Figure 6.
     parts = []
@@ -1697,26 +2050,39 @@ def _differences(metrics, extra, comparisons, ev, config) -> list[str]:
         + (f"; mean over n >= 20: {late_u:.1f} (paper: 2)" if late_u is not None else "")
         + ". "
     )
-    if sc is not None and late_u is not None:
+    sc_all = metrics["updates_from_scratch"]
+    speed = _speedups(metrics)
+    if speed is not None:
         text += (
-            f"The paper's skill saves a factor 22 / 2 = 11 over learning from scratch; ours "
-            f"saves a factor {sc / max(late_u, 1e-9):.1f}"
+            f"The exploration widths were calibrated so that learning from scratch takes the "
+            f"paper's 22 updates on average (`make calibrate`: sigma_g = "
+            f"{config.power.sigma_g:g}); the paper's skill then saves a factor 22 / 2 = 11, ours "
+            f"a factor {_fmt_num(speed['plain_mean'])} at n = {speed['n']} (mean over mean"
             + (
-                " (the predicted policy needs at least as many updates as the default one)"
-                if late_u >= sc
+                f"; {_fmt_num(speed['reuse_mean'])} with reuse"
+                if speed.get("reuse_mean") is not None
                 else ""
             )
-            + ". Likely cause: our from-scratch learning is already fast, because PoWER's "
-            f"exploration (sigma_g = {config.power.sigma_g:g}, sigma_w = {config.power.sigma_w:g})"
-            " and its importance sampler over the 10 best rollouts were chosen so that every "
-            "target is reachable from the default policy (NOTES.md); the paper gives neither, so "
-            "absolute counts are not comparable."
+            + "). "
         )
-        if extra["theta_star_updates"]:
+        if sc_all.get("censored"):
             text += (
-                " For scale: a warm start from the nearest of all training solutions (how theta* "
-                f"was learned) needed a mean of {np.mean(extra['theta_star_updates']):.1f} "
-                "update(s)."
+                f"The from-scratch mean is censored: {sc_all['censored']} of {sc_all['n']} runs "
+                f"hit the cap of {sc_all['cap']} updates without reaching the threshold (targets "
+                "in the middle of the ceiling, where every throw of the default policy lands on "
+                "the floor about 3 m away and the reward exp(-10 d) is nearly flat) and count as "
+                f"{sc_all['cap']}; their true count is larger, so the mean "
+                f"{_fmt_num(sc_all['mean'])} and the speed-up are lower bounds. The median, "
+                f"which censoring does not move while fewer than half the runs are censored, is "
+                f"{_fmt_num(sc_all['median'])}"
+                + (
+                    f" from scratch, a median-over-median speed-up of "
+                    f"{_fmt_num(speed['plain_median'])}"
+                    if speed.get("plain_median") is not None
+                    else " from scratch (the prediction's median is 0 updates, so a "
+                    "median-over-median speed-up is unbounded)"
+                )
+                + ". "
             )
     out.append(text)
 

@@ -27,7 +27,12 @@ Scaling decisions (the paper gives only ``gamma``):
   epsilon = 0.1 and C = 1 mean "a tenth of / one standard deviation of that parameter". On a
   smooth synthetic 37-D skill this cut the training RMS error of lambda from 0.66 to 0.06 of its
   standard deviation, and of the weights from 0.21 to 0.07.
-* **Inputs.** With ``task_scaling="standardize"`` (default) the task parameters are z-scored
+* **Inputs.** With ``task_scaling="fixed"`` every task parameter is divided by a fixed length
+  ``task_lengths`` (the same for every training set); the dart study uses the room's width and
+  height (4 m, 3 m: `repro.fitting.make_skill`), so gamma = 5 is a kernel of length scale
+  ``1/sqrt(2 gamma)`` = 0.32 room units, 1.3 m along x and 0.95 m along z, wide enough to
+  interpolate between 10 training targets about 1 m apart. With ``task_scaling="standardize"``
+  (the estimator's generic default) the task parameters are z-scored
   once, over the whole training set, before both the classifier and the regressors (and before
   user-supplied ones). For targets spread over the dart room's walls and ceiling the standard
   deviations are about 1.7 m (x) and 1.0 m (z), so gamma = 5 in standardized units keeps the
@@ -128,9 +133,11 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
         Per-group scales for "groups"; None means PoWER's exploration sigma (0.05, 1.0, 20).
     group_weights : "equal", sequence of float or None, default "equal"
         Per-group weights for "groups" (see :func:`repro.charts.policy_features`).
-    task_scaling : {"standardize", "none"}, default "standardize"
-        Whether task parameters are z-scored (over the whole training set) before the
-        classifier and the regressors.
+    task_scaling : {"standardize", "fixed", "none"}, default "standardize"
+        Task parameters before the classifier and the regressors: z-scored over the whole
+        training set, divided by ``task_lengths``, or unchanged.
+    task_lengths : sequence of float or None, default None
+        One positive length per task parameter, for ``task_scaling="fixed"``.
     classifier : classifier or None, default None
         Template for chi (cloned); None means ``LogisticRegression(C=100, max_iter=1000)``.
     regressor : regressor or None, default None
@@ -163,7 +170,8 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
     stray_indices_ : int array
         Training samples that were in a too-small component and were attached to a chart.
     task_mean_, task_scale_ : float arrays of shape (n_features_in_,)
-        Task-parameter scaling (zeros and ones with ``task_scaling="none"``).
+        Task-parameter scaling: ``(X - task_mean_) / task_scale_`` (zeros and
+        ``task_lengths`` with "fixed", zeros and ones with "none").
     classifier_ : classifier or None
         Fitted chi; None when there is one chart.
     regressors_ : list of regressors
@@ -181,7 +189,8 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
         groups: Sequence[Sequence[int]] | None = None,
         group_scales: Sequence[float] | None = None,
         group_weights: Literal["equal"] | Sequence[float] | None = "equal",
-        task_scaling: Literal["standardize", "none"] = "standardize",
+        task_scaling: Literal["standardize", "fixed", "none"] = "standardize",
+        task_lengths: Sequence[float] | None = None,
         classifier: Any = None,
         regressor: Any = None,
         svr_gamma: float = 5.0,
@@ -195,6 +204,7 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
         self.group_scales = group_scales
         self.group_weights = group_weights
         self.task_scaling = task_scaling
+        self.task_lengths = task_lengths
         self.classifier = classifier
         self.regressor = regressor
         self.svr_gamma = svr_gamma
@@ -263,10 +273,20 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
             raise ValueError(f"n_neighbors must be a positive integer, got {self.n_neighbors!r}")
         if self.n_neighbors < 1:
             raise ValueError(f"n_neighbors must be a positive integer, got {self.n_neighbors!r}")
-        if self.task_scaling not in ("standardize", "none"):
+        if self.task_scaling not in ("standardize", "fixed", "none"):
             raise ValueError(
-                f"unknown task_scaling {self.task_scaling!r}; expected 'standardize' or 'none'"
+                f"unknown task_scaling {self.task_scaling!r}; expected 'standardize', 'fixed' "
+                "or 'none'"
             )
+        if self.task_scaling == "fixed":
+            lengths = np.asarray(
+                [] if self.task_lengths is None else self.task_lengths, dtype=float
+            )
+            if lengths.shape != (X.shape[1],) or not np.all(np.isfinite(lengths) & (lengths > 0)):
+                raise ValueError(
+                    f"task_scaling='fixed' needs task_lengths: {X.shape[1]} positive lengths, "
+                    f"got {self.task_lengths!r}"
+                )
         self.n_neighbors_ = max(1, min(int(self.n_neighbors), n - 1))
 
         # Step 1: charts.
@@ -299,6 +319,9 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
             self.task_mean_ = X.mean(axis=0)
             std = X.std(axis=0)
             self.task_scale_ = np.where(std > 0, std, 1.0)
+        elif self.task_scaling == "fixed":
+            self.task_mean_ = np.zeros(X.shape[1])
+            self.task_scale_ = lengths
         else:
             self.task_mean_ = np.zeros(X.shape[1])
             self.task_scale_ = np.ones(X.shape[1])

@@ -17,7 +17,7 @@ def recording(tmp_path_factory):
     path = tmp_path_factory.mktemp("ds") / "r.mcap"
     # a tight update budget so that some tasks stay unsolved
     run_experiment(
-        load_config("smoke", ("experiment.n_tasks=8", "experiment.max_updates=3")), 1, path
+        load_config("smoke", ("experiment.n_tasks=8", "experiment.max_updates=5")), 1, path
     )
     return rec.read_recording(path, load_trajectories=False)
 

@@ -63,3 +63,45 @@ def test_truncated_trajectory_is_a_prefix():
 def test_config_refuses_nonzero_start():
     with pytest.raises(ValueError, match="x0"):
         DMPConfig(x0=0.3)
+
+
+def test_power_weighting_sums_the_papers_w_over_the_steps_before_release() -> None:
+    from repro.dmp import DMP, DMPConfig, default_policy, normalised_basis, phase
+
+    cfg = DMPConfig()
+    dmp = DMP(cfg)
+    thetas = np.array([default_policy(0.5), default_policy(0.8)])
+    m = dmp.power_weighting(thetas, full=True)
+    np.testing.assert_allclose(dmp.power_weighting(thetas), np.einsum("bii->bi", m))
+    r = dmp.release_steps(thetas)
+    phi = normalised_basis(phase(cfg), cfg)
+    for j in range(2):
+        expected = sum(np.outer(p, p) / (p @ p) for p in phi[: r[j]])
+        np.testing.assert_allclose(m[j, 2:, 2:], expected, atol=1e-12)
+        assert m[j, 0, 0] == 1.0 and m[j, 1, 1] == 1.0
+        assert np.all(m[j, :2, 2:] == 0.0) and m[j, 0, 1] == 0.0
+    # An earlier release (larger lambda) activates fewer basis functions.
+    active = dmp.active_basis(thetas)
+    assert 0 < active[1].sum() < active[0].sum() < 35
+    assert np.all(np.diag(m[1, 2:, 2:])[~active[1]] < 0.01 * r[1])
+
+
+def test_feature_weighted_power_keeps_never_active_weights_at_their_start() -> None:
+    from repro.config import load_config
+    from repro.dmp import DMP
+    from repro.engine import Engine
+    from repro.experiment import learn_task
+
+    engine = Engine(nthread=0)
+    target = (2.0, 1.0)
+    theta0 = np.zeros(37)
+    theta0[:2] = 0.5, 1.0
+    theta0[2:] = 3.0
+    for update, frozen in (("feature", True), ("identity", False)):
+        cfg = load_config("paper", (f"power.update={update}", "experiment.max_updates=5"))
+        out = learn_task(engine, target, theta0, cfg, np.random.default_rng(0))
+        inactive = ~DMP().active_basis(np.array(out.thetas), threshold=1e-12).any(axis=0)
+        assert inactive.sum() > 10
+        last = out.thetas[-1][2:]
+        assert np.all(last[inactive] == 3.0) == frozen
+        assert np.all(np.abs(last - 3.0) < 200.0)  # bounded by the explorations

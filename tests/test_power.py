@@ -339,3 +339,96 @@ def test_theta_property_is_a_copy() -> None:
     learner = Power(theta0, np.ones(2), rng=np.random.default_rng(0))
     theta0[0] = 7.0
     assert learner.theta[0] == 1.0
+
+
+# --- the feature-weighted update ------------------------------------------------------------
+
+
+def test_feature_update_with_identity_matrices_equals_the_identity_update() -> None:
+    rng = np.random.default_rng(3)
+    theta = rng.normal(size=4)
+    samples = theta + rng.normal(size=(6, 4))
+    returns = rng.uniform(0.1, 1.0, 6)
+    eye = np.broadcast_to(np.eye(4), (6, 4, 4))
+    np.testing.assert_allclose(
+        power_update(theta, samples, returns, 4, eye), power_update(theta, samples, returns, 4)
+    )
+
+
+def test_feature_update_hand_checked_diagonal() -> None:
+    # Two rollouts, two parameters; M_1 = diag(1, 0), M_2 = diag(3, 1), returns 1 and 1.
+    # Parameter 0: (1*1*e10 + 1*3*e20) / (1*1 + 1*3); parameter 1: only rollout 2 counts.
+    theta = np.array([0.0, 0.0])
+    samples = np.array([[1.0, 5.0], [2.0, -1.0]])
+    m = np.array([np.diag([1.0, 0.0]), np.diag([3.0, 1.0])])
+    new = power_update(theta, samples, np.array([1.0, 1.0]), 2, m)
+    np.testing.assert_allclose(new, [(1.0 + 6.0) / 4.0, -1.0])
+    # The same given as diagonals (n, D).
+    diag = power_update(theta, samples, np.array([1.0, 1.0]), 2, np.array([[1.0, 0.0], [3, 1]]))
+    np.testing.assert_allclose(diag, new)
+
+
+def test_diagonal_feature_update_is_a_bounded_average_per_parameter() -> None:
+    rng = np.random.default_rng(2)
+    theta = np.zeros(5)
+    eps = rng.normal(size=(9, 5))
+    m = rng.uniform(0.0, 1.0, (9, 5)) ** 6  # some nearly unreached parameters
+    m[:, 4] = 0.0
+    new = power_update(theta, theta + eps, rng.uniform(0.1, 1.0, 9), 9, m)
+    assert new[4] == 0.0
+    assert np.all(np.abs(new[:4]) <= np.abs(eps[:, :4]).max(axis=0) + 1e-12)
+
+
+def test_feature_update_leaves_directions_no_rollout_reaches_unchanged() -> None:
+    rng = np.random.default_rng(0)
+    theta = np.array([0.5, 1.0, 7.0])
+    samples = theta + rng.normal(size=(8, 3))
+    m = np.zeros((8, 3, 3))
+    m[:, 0, 0] = 1.0
+    m[:, 1, 1] = rng.uniform(0.5, 2.0, 8)  # parameter 2 is never active
+    new = power_update(theta, samples, rng.uniform(0.1, 1.0, 8), 8, m)
+    assert new[2] == theta[2]
+    assert not np.allclose(new[:2], theta[:2])
+
+
+def test_feature_update_full_matrix_solves_the_weighted_normal_equations() -> None:
+    rng = np.random.default_rng(5)
+    d, n = 3, 7
+    theta = rng.normal(size=d)
+    samples = theta + rng.normal(size=(n, d))
+    returns = rng.uniform(0.2, 1.0, n)
+    a = rng.normal(size=(n, d, d))
+    m = np.einsum("jik,jlk->jil", a, a)  # symmetric positive definite per rollout
+    new = power_update(theta, samples, returns, n, m)
+    lhs = np.einsum("j,jkl->kl", returns, m)
+    rhs = np.einsum("j,jkl,jl->k", returns, m, samples - theta)
+    np.testing.assert_allclose(lhs @ (new - theta), rhs, atol=1e-10)
+
+
+def test_feature_update_rejects_bad_weights() -> None:
+    with pytest.raises(ValueError, match="weights must have shape"):
+        power_update(np.zeros(2), np.ones((2, 2)), np.ones(2), 2, np.ones((2, 3, 3)))
+    with pytest.raises(ValueError, match="weights must be finite"):
+        power_update(np.zeros(2), np.ones((2, 2)), np.ones(2), 2, np.full((2, 2, 2), np.nan))
+
+
+def test_learner_with_weighting_solves_a_quadratic_and_keeps_dead_parameters() -> None:
+    target = np.array([1.0, -2.0, 0.5, 3.0])
+
+    def weighting(policies: np.ndarray) -> np.ndarray:
+        m = np.zeros((policies.shape[0], 4, 4))
+        m[:, :3, :3] = np.eye(3)  # parameter 3 never reaches the "motion"
+        return m
+
+    learner = Power(np.zeros(4), np.full(4, 0.5), rng=np.random.default_rng(1), weighting=weighting)
+    for _ in range(60):
+        policies = learner.ask()
+        returns = np.exp(-np.sum((policies[:, :3] - target[:3]) ** 2, axis=1))
+        theta = learner.tell(policies, returns)
+    assert np.linalg.norm(theta[:3] - target[:3]) < 0.2
+    assert theta[3] == 0.0  # identity PoWER would let it random-walk
+
+
+def test_learner_rejects_a_weighting_that_is_not_callable() -> None:
+    with pytest.raises(TypeError, match="weighting"):
+        Power(np.zeros(2), np.ones(2), rng=np.random.default_rng(0), weighting=3)  # type: ignore[arg-type]

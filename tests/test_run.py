@@ -152,12 +152,14 @@ def test_interrupted_task_leaves_no_partial_data_and_resumes(smoke_run, tmp_path
 
     path, _ = smoke_run
     out = tmp_path / "interrupted.mcap"
+    full = rec.read_recording(path, load_trajectories=False)
+    first_task_batches = int(full.rollouts.update[full.tasks[0].last_rollout]) + 1
     real = experiment.Engine.simulate
     calls = {"n": 0}
 
     def simulate(self, *args, **kwargs):
         calls["n"] += 1
-        if calls["n"] == 9:  # a few batches into a later task
+        if calls["n"] == first_task_batches + 2:  # a few batches into a later task
             raise KeyboardInterrupt
         return real(self, *args, **kwargs)
 

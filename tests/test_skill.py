@@ -240,3 +240,21 @@ def test_save_rejects_bad_input(tmp_path: Path) -> None:
         save_skill(skill, tmp_path / "s.skops", {"x": object()})
     with pytest.raises(ValueError, match="ParameterizedSkill"):
         save_skill(clone(LogisticRegression()), tmp_path / "s.skops", {})  # type: ignore[arg-type]
+
+
+def test_fixed_task_lengths_set_the_kernel_width_in_task_units(two_family_data) -> None:
+    _, tau, theta = two_family_data
+    fixed = ParameterizedSkill(task_scaling="fixed", task_lengths=(4.0, 3.0)).fit(tau, theta)
+    np.testing.assert_array_equal(fixed.task_scale_, [4.0, 3.0])
+    # The same as dividing the inputs by the lengths and using raw inputs.
+    raw = ParameterizedSkill(task_scaling="none").fit(tau / [4.0, 3.0], theta)
+    np.testing.assert_allclose(fixed.predict(tau), raw.predict(tau / [4.0, 3.0]), atol=1e-9)
+    # Unlike "standardize", the scaling does not depend on which tasks are in the training set.
+    half = ParameterizedSkill(task_scaling="fixed", task_lengths=(4.0, 3.0)).fit(
+        tau[:20], theta[:20]
+    )
+    np.testing.assert_array_equal(half.task_scale_, fixed.task_scale_)
+    with pytest.raises(ValueError, match="task_lengths"):
+        ParameterizedSkill(task_scaling="fixed").fit(tau, theta)
+    with pytest.raises(ValueError, match="task_lengths"):
+        ParameterizedSkill(task_scaling="fixed", task_lengths=(4.0, -1.0)).fit(tau, theta)

@@ -1,0 +1,345 @@
+"""`repro ablation` and `repro calibrate`: what each design choice does to the paper's numbers.
+
+The ablation
+------------
+`run_ablation` runs the section-6 study (`repro.reproduce.reproduce`, plain skill only, the
+protocol's initialisation rule only, training-set sizes 6, 9, 10, 15, 20, 24: the ones the
+paper's text reads) once per named configuration of `STEPS`: the previous design, then each
+change of the fidelity work added one at a time, then today's paper config, then the
+exploration width of the weights at three values and of the goal at two more (how the paper's
+relative error and the updates follow them). Each step is a list of ``--set`` overrides of the
+base config (``paper``). It writes
+
+``OUT/ablation.json``
+    a list of ``{"name", "overrides", "headline": {...}}`` (`HEADLINE_KEYS`, each
+    ``{mean, ci_low, ci_high}`` over seeds with a 95 % t-interval, ``n_charts_per_seed`` a
+    list), plus the paper's row;
+``OUT/ABLATION.md``
+    one table, the paper's row on top;
+``OUT/<step>/metrics.json``
+    each step's full metrics, and its recordings under ``recordings/ablation/<step>/``.
+
+The calibration
+---------------
+The paper gives no exploration widths. `calibrate` learns every held-out task of every seed
+from the default policy (figure 7's dashed line) for each of several values of one setting and
+reports the mean, median and censored count of the updates needed: the paper's 22 is the target
+of ``power.sigma_g`` (``make calibrate``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from repro.config import RunConfig, load_config
+
+__all__ = [
+    "STEPS",
+    "ABLATION_SIZES",
+    "HEADLINE_KEYS",
+    "headline",
+    "run_ablation",
+    "ablation_markdown",
+    "calibrate",
+]
+
+ABLATION_SIZES = (6, 9, 10, 15, 20, 24)
+"""Training-set sizes of the ablation: those at which the paper's text reads its figures."""
+
+_PREVIOUS = (
+    "power.update=identity",
+    "skill.task_scaling=standardize",
+    "reproduce.theta_star=rollout",
+    "reproduce.improve_max_updates=50",
+    "power.sigma_lambda=0.05",
+    "power.sigma_g=1.0",
+    "power.sigma_w=20.0",
+)
+"""The design before the fidelity work, as overrides of today's paper config."""
+
+
+def _without(overrides: Sequence[str], *keys: str) -> tuple[str, ...]:
+    return tuple(o for o in overrides if o.split("=", 1)[0] not in keys)
+
+
+STEPS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("previous design", _PREVIOUS),
+    ("+ room-scaled task inputs", _without(_PREVIOUS, "skill.task_scaling")),
+    (
+        "+ feature-weighted PoWER",
+        _without(_PREVIOUS, "skill.task_scaling", "power.update"),
+    ),
+    (
+        "+ theta* = PoWER's mean policy, one cap",
+        _without(
+            _PREVIOUS,
+            "skill.task_scaling",
+            "power.update",
+            "reproduce.theta_star",
+            "reproduce.improve_max_updates",
+        ),
+    ),
+    ("+ calibrated exploration (paper config)", ()),
+    ("sigma_w = 1", ("power.sigma_w=1.0",)),
+    ("sigma_w = 20", ("power.sigma_w=20.0",)),
+    ("sigma_w = 50", ("power.sigma_w=50.0",)),
+    ("sigma_g x 0.7", ("power.sigma_g=SCALE:0.7",)),
+    ("sigma_g x 1.4", ("power.sigma_g=SCALE:1.4",)),
+)
+"""Named configurations of the ablation: ``--set`` overrides of the paper config. A value
+``SCALE:f`` multiplies the paper config's own value by f."""
+
+HEADLINE_KEYS = (
+    "param_error_6",
+    "param_error_15",
+    "motion_error_6",
+    "motion_error_15",
+    "distance_10_m",
+    "distance_24_m",
+    "updates_9",
+    "updates_20",
+    "updates_from_scratch_mean",
+    "updates_from_scratch_median",
+    "n_charts_per_seed",
+)
+
+PAPER_HEADLINE: dict[str, Any] = {
+    "param_error_6": 0.06,
+    "param_error_15": 0.03,
+    "motion_error_6": None,
+    "motion_error_15": None,
+    "distance_10_m": 0.70,
+    "distance_24_m": 0.30,
+    "updates_9": 4.0,
+    "updates_20": 2.0,
+    "updates_from_scratch_mean": 22.0,
+    "updates_from_scratch_median": None,
+    "n_charts_per_seed": [2],
+}
+"""The paper's values of the headline (text of section 6; figure 5's 6 % and 3 % are its
+relative parameter error; it reports no motion error and no median)."""
+
+
+def _at(curve_points: list[dict], n: int) -> dict | None:
+    for p in curve_points:
+        if p["n"] == n:
+            return {k: p[k] for k in ("mean", "ci_low", "ci_high")}
+    return None
+
+
+def headline(metrics: dict) -> dict[str, Any]:
+    """The ablation's headline numbers from one metrics.json (plain skill)."""
+    plain = {k: v["plain"] for k, v in metrics.items() if isinstance(v, dict) and "plain" in v}
+    scratch = metrics["updates_from_scratch"]
+    return {
+        "param_error_6": _at(plain["param_error"], 6),
+        "param_error_15": _at(plain["param_error"], 15),
+        "motion_error_6": _at(plain["motion_error"], 6),
+        "motion_error_15": _at(plain["motion_error"], 15),
+        "distance_10_m": _at(plain["distance_before_learning_m"], 10),
+        "distance_24_m": _at(plain["distance_before_learning_m"], 24),
+        "updates_9": _at(plain["updates_to_threshold"], 9),
+        "updates_20": _at(plain["updates_to_threshold"], 20),
+        "updates_from_scratch_mean": {k: scratch[k] for k in ("mean", "ci_low", "ci_high")},
+        "updates_from_scratch_median": scratch["median"],
+        "n_charts_per_seed": list(metrics["n_charts"]["per_seed"]),
+    }
+
+
+def _resolve(base: RunConfig, overrides: Sequence[str]) -> tuple[str, ...]:
+    """Overrides with ``SCALE:f`` values turned into numbers (f times the base config's value)."""
+    out = []
+    for item in overrides:
+        key, value = item.split("=", 1)
+        if value.startswith("SCALE:"):
+            section, name = key.split(".", 1)
+            old = getattr(getattr(base, section), name)
+            value = repr(round(float(old) * float(value[len("SCALE:") :]), 6))
+        out.append(f"{key}={value}")
+    return tuple(out)
+
+
+def _slug(name: str) -> str:
+    keep = "".join(c if c.isalnum() else "-" for c in name.lower())
+    return "-".join(p for p in keep.split("-") if p)
+
+
+def run_ablation(
+    out_dir: str | os.PathLike = "reports/ablation",
+    recordings_dir: str | os.PathLike = "recordings/ablation",
+    *,
+    base: str = "paper",
+    seeds: int = 5,
+    steps: Sequence[tuple[str, Sequence[str]]] = STEPS,
+    sizes: Sequence[int] = ABLATION_SIZES,
+    workers: int = 2,
+    extra_overrides: Sequence[str] = (),
+    command_line: str = "",
+    log: Callable[[str], None] = lambda _m: None,
+) -> list[dict]:
+    """Runs every step of the ablation and writes ablation.json and ABLATION.md (see above)."""
+    from repro.reproduce import reproduce
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    base_config = load_config(base, tuple(extra_overrides))
+    size_override = "reproduce.train_sizes=[" + ", ".join(str(n) for n in sizes) + "]"
+    entries: list[dict] = []
+    for name, overrides in steps:
+        resolved = _resolve(base_config, overrides)
+        config = load_config(base, (*extra_overrides, *resolved, size_override))
+        slug = _slug(name)
+        log(f"ablation: {name} ({', '.join(resolved) or 'no overrides'})")
+        metrics = reproduce(
+            config,
+            seeds,
+            out / slug,
+            Path(recordings_dir) / slug,
+            workers=workers,
+            force=True,
+            quiet=True,
+            command_line=command_line,
+            variants=("plain",),
+            other_rules=False,
+            write_report=False,
+        )
+        entries.append(
+            {
+                "name": name,
+                "overrides": list(resolved),
+                "dir": slug,
+                "headline": headline(metrics),
+                "elapsed_s": metrics["elapsed_s"]["total"]["wall_s"],
+            }
+        )
+        _write(out, base, seeds, entries)
+    return entries
+
+
+def _write(out: Path, base: str, seeds: int, entries: list[dict]) -> None:
+    doc = {
+        "base_config": base,
+        "seeds": list(range(seeds)),
+        "paper": {"name": "paper (reported in its text)", "headline": PAPER_HEADLINE},
+        "steps": entries,
+    }
+    tmp = out / "ablation.json.tmp"
+    tmp.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    os.replace(tmp, out / "ablation.json")
+    tmp = out / "ABLATION.md.tmp"
+    tmp.write_text(ablation_markdown(doc))
+    os.replace(tmp, out / "ABLATION.md")
+
+
+def _cell(v: Any, scale: float = 1.0, digits: int = 0, unit: str = "") -> str:
+    if v is None:
+        return ""
+    if isinstance(v, list):
+        return ", ".join(str(x) for x in v)
+    if isinstance(v, int | float):
+        return f"{v * scale:.{digits}f}{unit}"
+    if v.get("mean") is None:
+        return "n/a"
+    text = f"{v['mean'] * scale:.{digits}f}{unit}"
+    if v.get("ci_low") is not None:
+        text += f" [{v['ci_low'] * scale:.{digits}f}, {v['ci_high'] * scale:.{digits}f}]"
+    return text
+
+
+_COLUMNS = (
+    ("param_error_6", "policy error n=6 (%)", 100.0, 0),
+    ("param_error_15", "policy error n=15 (%)", 100.0, 0),
+    ("motion_error_6", "motion error n=6 (%)", 100.0, 1),
+    ("motion_error_15", "motion error n=15 (%)", 100.0, 1),
+    ("distance_10_m", "distance n=10 (cm)", 100.0, 0),
+    ("distance_24_m", "distance n=24 (cm)", 100.0, 0),
+    ("updates_9", "updates n=9", 1.0, 1),
+    ("updates_20", "updates n=20", 1.0, 1),
+    ("updates_from_scratch_mean", "from scratch, mean", 1.0, 1),
+    ("updates_from_scratch_median", "from scratch, median", 1.0, 1),
+    ("n_charts_per_seed", "charts per seed", 1.0, 0),
+)
+
+
+def ablation_markdown(doc: dict) -> str:
+    """ABLATION.md: one table, the paper's row on top (95 % t-intervals over seeds)."""
+    head = "| configuration | overrides | " + " | ".join(c[1] for c in _COLUMNS) + " |"
+    rule = "|" + "---|" * (len(_COLUMNS) + 2)
+    lines = [
+        "# Ablation: what each design choice does to the paper's numbers",
+        "",
+        f"Written by `repro ablation` (`make ablation`): the section-6 study on the "
+        f"`{doc['base_config']}` config with seeds {doc['seeds'][0]}-{doc['seeds'][-1]}, plain "
+        "skill, one configuration a row. Each cell is the mean over seeds with a 95 % "
+        "t-interval; the policy error is the paper's relative error "
+        "||theta_pred - theta*|| / ||theta*||, the motion error the relative error of the "
+        "desired joint trajectory up to theta*'s release; updates are PoWER updates to 5 cm.",
+        "",
+        head,
+        rule,
+    ]
+    rows = [doc["paper"], *doc["steps"]]
+    for row in rows:
+        h = row["headline"]
+        cells = [_cell(h.get(k), scale, digits) for k, _, scale, digits in _COLUMNS]
+        over = ", ".join(f"`{o}`" for o in row.get("overrides", [])) or (
+            "" if row is doc["paper"] else "(none: the paper config)"
+        )
+        lines.append(f"| {row['name']} | {over} | " + " | ".join(cells) + " |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def calibrate(
+    key: str,
+    values: Sequence[float],
+    *,
+    base: str = "paper",
+    seeds: int = 5,
+    extra_overrides: Sequence[str] = (),
+    workers: int = 2,
+) -> list[dict]:
+    """Figure 7's from-scratch learning of the held-out tasks for each value of `key`.
+
+    Returns one row a value: ``{value, mean, ci_low, ci_high, median, censored, n, cap}``
+    (updates to the threshold; the mean is over seeds of the per-seed means, censored runs
+    counted at the cap).
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    from repro.reproduce import scratch_updates_job, t_interval
+
+    configs = [load_config(base, (*extra_overrides, f"{key}={v!r}")) for v in values]
+    jobs = [(c, s) for c in configs for s in range(seeds)]
+    if workers > 1:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+            results = list(pool.map(scratch_updates_job, *zip(*jobs, strict=True)))
+    else:
+        results = [scratch_updates_job(c, s) for c, s in jobs]
+    rows = []
+    for i, (value, config) in enumerate(zip(values, configs, strict=True)):
+        per_seed = results[i * seeds : (i + 1) * seeds]
+        counts = [c for r in per_seed for c, _ in r]
+        m, lo, hi = t_interval([np.mean([c for c, _ in r]) for r in per_seed])
+        rows.append(
+            {
+                "value": float(value),
+                "mean": m,
+                "ci_low": lo,
+                "ci_high": hi,
+                "median": float(np.median(counts)),
+                "censored": int(sum(1 for r in per_seed for _, ok in r if not ok)),
+                "n": len(counts),
+                "cap": int(config.reproduce.improve_max_updates),
+            }
+        )
+    return rows
