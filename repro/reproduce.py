@@ -22,7 +22,9 @@ Stages (each timed, wall and CPU seconds; jobs run on a pool of worker processes
     The held-out tasks of each seed (``reproduce.n_test_tasks``, the paper's 15, drawn uniformly
     from the seed's "test" task stream, disjoint from the training stream), solved the way the
     training tasks were, so that each has a known good solution theta*: PoWER until the 5 cm
-    threshold, each task initialised from the solution of the *nearest solved training task*
+    threshold (``reproduce.theta_star``: "policy", the mean policy itself lands there; or
+    "rollout", the first rollout does), each task initialised from the solution of the
+    *nearest solved training task*
     (``test-s<seed>.mcap``). Initialising from training solutions, rather than from earlier test
     tasks, keeps theta* in the same throw family as the skill's training data: with warm starts the
     family a solution belongs to is inherited, and a theta* from another family would measure the
@@ -65,8 +67,22 @@ Report folder: the figures (`FIGURES`), ``REPORT.md`` and ``metrics.json`` with
     each ``{"plain": [...], "reuse": [...]}``, a list of ``{n, mean, ci_low, ci_high}``
     (relative error as a fraction, distance in metres, updates as a count; ``ci_*`` None with
     one seed);
+``param_error_abs``, ``param_error_vs_first_rollout``, ``motion_error``
+    the same curves for the measures beside figure 5 (repro.metrics): the absolute parameter
+    error, the relative error against the first hitting rollout instead of theta*, and the
+    relative error of the desired joint trajectory up to theta*'s release;
+``release_state``
+    ``{position_m, velocity_rel}``, each ``{"plain", "reuse"}`` curves: the dart's release
+    position error (m) and relative release velocity error;
+``param_error_by_group``, ``param_r2_by_group``
+    per parameter group (lambda, g, weights; lambda, g, active and inactive weights), curves of
+    each group's part of the relative error (a diagnostic) and of R^2, the share of the
+    training solutions' variation around theta* that the skill predicts;
+``updates_to_threshold_median``
+    per variant, ``{n, median}`` over all held-out tasks of all seeds;
 ``updates_from_scratch``
-    ``{mean, ci_low, ci_high}``, held-out tasks learned from the default policy;
+    ``{mean, ci_low, ci_high, median, censored, n, cap}``, held-out tasks learned from the
+    default policy (censored: runs that hit the cap, counted as the cap);
 ``n_charts``
     ``{per_seed, most_common, init_rule}``: charts of the skill fitted on each seed's whole
     training set (the protocol's rule);

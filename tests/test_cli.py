@@ -9,7 +9,18 @@ from click.testing import CliRunner
 from repro import recording as rec
 from repro.cli import main
 
-COMMANDS = ["run", "inspect", "fit", "predict", "bench", "view", "reproduce", "report"]
+COMMANDS = [
+    "run",
+    "inspect",
+    "fit",
+    "predict",
+    "bench",
+    "view",
+    "reproduce",
+    "report",
+    "calibrate",
+    "ablation",
+]
 
 
 @pytest.fixture(scope="module")
@@ -185,3 +196,33 @@ def test_median_interval_is_a_reproducible_bootstrap_of_the_median():
     assert median_interval(few) == (lo, hi)  # fixed seed: same timings, same interval
     lo_many, hi_many = median_interval(many)
     assert lo_many <= 0.15 <= hi_many and hi_many - lo_many < hi - lo
+
+
+def test_calibrate_prints_the_from_scratch_counts(runner):
+    result = runner.invoke(
+        main,
+        ["calibrate", "--config", "smoke", "--values", "0.35,1.0", "--seeds", "1"]
+        + ["--workers", "1", "--json"],
+    )
+    assert result.exit_code == 0, result.output
+    rows = json.loads(result.output)
+    assert [r["value"] for r in rows] == [0.35, 1.0]
+    for r in rows:
+        assert r["n"] == 3 and 0 <= r["censored"] <= 3 and r["cap"] == 10
+        assert 0 <= r["median"] <= r["cap"] and 0 <= r["mean"] <= r["cap"]
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["calibrate", "--values", "a,b"], "--values takes comma-separated numbers"),
+        (["calibrate", "--param", "power.nope"], "unknown key power.nope"),
+        (["calibrate", "--param", "power.sigma_g", "--values", "-1"], "power.sigma_*"),
+        (["ablation", "--set", "power.nope=1"], "unknown key power.nope"),
+    ],
+)
+def test_calibrate_and_ablation_refuse_bad_input_in_one_line(runner, args, match, tmp_path):
+    result = runner.invoke(main, [*args])
+    assert result.exit_code == 2
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and match in lines[0], result.output

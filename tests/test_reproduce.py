@@ -290,3 +290,69 @@ def test_chart_structure_reports_the_split(smoke):
     assert len(s["boundaries"]) >= s["n_charts"] - 1
     for b in s["boundaries"]:
         assert 0 <= b["u"] <= 10 and b["from_chart"] != b["to_chart"]
+
+
+def test_measures_beside_figure_5_are_in_range_and_consistent(smoke):
+    m = smoke["metrics"]
+    sizes = smoke["config"].reproduce.train_sizes
+    ev = json.loads((smoke["rec"] / rp.EVALUATION_FILE).read_text())
+    for variant in rp.VARIANTS:
+        _check_curve(m["motion_error"][variant], sizes, 0.0, 5.0)
+        _check_curve(m["param_error_abs"][variant], sizes, 0.0, 1e4)
+        _check_curve(m["release_state"]["position_m"][variant], sizes, 0.0, 3.0)
+        for group in ("lambda", "g", "weights"):
+            _check_curve(m["param_error_by_group"][group][variant], sizes, 0.0, 5.0)
+        for group in ("lambda", "g", "active_weights", "inactive_weights"):
+            for p in m["param_r2_by_group"][group][variant]:
+                assert p["mean"] is None or p["mean"] <= 1.0
+    # each task's group parts add up (in squares) to its relative error
+    for row in ev["results"]:
+        for rel, parts in zip(row["param_error"], row["param_error_by_group"], strict=True):
+            if rel is not None:
+                assert math.sqrt(sum(v**2 for v in parts.values())) == pytest.approx(rel)
+    sc = m["updates_from_scratch"]
+    assert sc["n"] == SEEDS * smoke["config"].reproduce.n_test_tasks
+    assert (
+        0 <= sc["censored"] <= sc["n"]
+        and sc["cap"] == smoke["config"].reproduce.improve_max_updates
+    )
+    assert 0 <= sc["median"] <= sc["cap"]
+    text = (smoke["out"] / "REPORT.md").read_text()
+    assert "## Calibrations (settings the paper does not give)" in text
+    assert "motion error: desired joint trajectory to release" in text
+
+
+def test_ablation_headline_and_table(smoke, tmp_path):
+    from repro import ablation
+
+    h = ablation.headline(smoke["metrics"])
+    assert set(h) == set(ablation.HEADLINE_KEYS)
+    # the smoke sizes are 2, 3, 4: the paper's n are not among them
+    assert h["param_error_6"] is None
+    assert (
+        h["updates_from_scratch_mean"]["mean"] == smoke["metrics"]["updates_from_scratch"]["mean"]
+    )
+    assert h["n_charts_per_seed"] == smoke["metrics"]["n_charts"]["per_seed"]
+    doc = {
+        "base_config": "smoke",
+        "seeds": [0, 1],
+        "paper": {"name": "paper", "headline": ablation.PAPER_HEADLINE},
+        "steps": [{"name": "a step", "overrides": ["power.sigma_w=1.0"], "headline": h}],
+    }
+    text = ablation.ablation_markdown(doc)
+    rows = [line for line in text.splitlines() if line.startswith("| ")]
+    assert len(rows) == 3 and rows[1].startswith("| paper |") and "`power.sigma_w=1.0`" in rows[2]
+
+
+def test_ablation_steps_resolve_against_the_paper_config():
+    from repro import ablation
+    from repro.config import load_config
+
+    paper = load_config("paper")
+    resolved = ablation._resolve(paper, ("power.sigma_g=SCALE:2", "power.update=identity"))
+    assert resolved == (f"power.sigma_g={paper.power.sigma_g * 2!r}", "power.update=identity")
+    names = [name for name, _ in ablation.STEPS]
+    assert names[0] == "previous design" and len(set(names)) == len(names)
+    for _, overrides in ablation.STEPS:  # every step is a valid config
+        load_config("paper", ablation._resolve(paper, overrides))
+    assert dict(ablation.STEPS)["+ calibrated exploration (paper config)"] == ()
