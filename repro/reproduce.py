@@ -822,7 +822,11 @@ def reproduce(
 
         jobs: list[tuple[Callable, tuple]] = []
         for r in rules_other:  # the slower rules first
-            cfg_r = _with_experiment(config, init=r)
+            # Only their tasks are read (chart structure, figure 2): no joint trajectories.
+            cfg_r = dataclasses.replace(
+                _with_experiment(config, init=r),
+                recording=dataclasses.replace(config.recording, trajectories=False),
+            )
             for s in seed_list:
                 jobs.append((_job_train, (cfg_r, s, str(rec_dir / train_name(s, r)), command_line)))
         for s in seed_list:
