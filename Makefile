@@ -52,7 +52,7 @@ $(DEMO_REC):
 ## view: a Rerun view of the demo's first training recording, with its fitted skill
 view: $(STAMP) $(DEMO_REC)
 	$(BIN)/repro fit $(DEMO_REC) --out recordings/demo/skill.skops --force
-	$(BIN)/repro view $(DEMO_REC) --skill recordings/demo/skill.skops --out recordings/demo/view.rrd
+	$(BIN)/repro view $(DEMO_REC) --skill recordings/demo/skill.skops --out recordings/demo/view.rrd --force
 
 clean:
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache .mypy_cache

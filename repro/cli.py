@@ -7,22 +7,54 @@ user as one line on stderr and exit code 2, never a traceback.
 
 from __future__ import annotations
 
+import errno
 import json
+import math
 import os
 import shlex
+import signal
 import sys
+import threading
 
 import click
 
+from repro.safeio import describe_error
+
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, FileExistsError, FileNotFoundError)
+USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, MemoryError)
+"""What becomes one ``error:`` line and exit code 2 (OSError covers permission denied, disk
+full, a name too long, a path under a regular file, a directory where a file is expected)."""
+
+EXIT_USER_ERROR = 2
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM, optionally with what was kept (the message of its one line)."""
+
+    def __init__(self, message: str = "", exit_code: int = EXIT_INTERRUPTED) -> None:
+        super().__init__(message)
+        self.message = message
+        self.exit_code = exit_code
+
+
+def _on_sigterm(signum, frame):
+    raise Interrupted("terminated", EXIT_TERMINATED)
 
 
 class ReproGroup(click.Group):
-    """Turns the library's user errors and click's usage errors into one line and exit code 2."""
+    """Turns the library's user errors and click's usage errors into one line and exit code 2;
+    Ctrl-C into one line and exit code 130 (SIGTERM: 143)."""
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        previous = {}
+        if threading.current_thread() is threading.main_thread():
+            # `ulimit -f`: a write past the limit raises OSError(EFBIG) instead of killing us
+            if hasattr(signal, "SIGXFSZ"):
+                previous[signal.SIGXFSZ] = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+            previous[signal.SIGTERM] = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
             code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except click.ClickException as exc:
@@ -31,6 +63,9 @@ class ReproGroup(click.Group):
         except click.Abort:
             click.echo("error: aborted", err=True)
             sys.exit(1)
+        finally:
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
         if not standalone_mode:
             return code
         sys.exit(code if isinstance(code, int) else 0)
@@ -38,10 +73,40 @@ class ReproGroup(click.Group):
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
-        except USER_ERRORS as exc:
-            message = str(exc).strip().splitlines()[0] if str(exc).strip() else repr(exc)
+        except KeyboardInterrupt as exc:
+            message = getattr(exc, "message", "") or "interrupted"
             click.echo(f"error: {message}", err=True)
-            ctx.exit(2)
+            ctx.exit(getattr(exc, "exit_code", EXIT_INTERRUPTED))
+        except USER_ERRORS as exc:
+            click.echo(f"error: {describe_error(exc)}", err=True)
+            ctx.exit(EXIT_USER_ERROR)
+
+
+def _positive_seconds(value: float) -> float:
+    if not (math.isfinite(value) and 0 < value <= 600):
+        raise click.BadParameter(f"must be a number of seconds in (0, 600], got {value}")
+    return value
+
+
+REPORT_FILES = ("REPORT.md", "metrics.json", "fig*.png")
+"""What `repro reproduce` and `repro report` write into their --out folder."""
+
+
+def _check_report_folder(out: str, force: bool) -> None:
+    """Refuses a report folder that holds a report (without --force) or cannot be written."""
+    import glob
+
+    from repro import safeio
+
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise NotADirectoryError(errno.ENOTDIR, "exists and is not a folder", out)
+    found = sorted(f for pattern in REPORT_FILES for f in glob.glob(os.path.join(out, pattern)))
+    if found and not force:
+        raise FileExistsError(
+            f"{out} already holds a report ({os.path.basename(found[0])}, ...); pass --force to "
+            "replace it"
+        )
+    safeio.check_folder_writable(out)
 
 
 def command_line() -> str:
@@ -77,7 +142,13 @@ set_option = click.option(
 @main.command()
 @config_option
 @set_option
-@click.option("--seed", type=int, default=0, show_default=True, help="Root seed of the run.")
+@click.option(
+    "--seed",
+    type=click.IntRange(0, 2**63 - 1),
+    default=0,
+    show_default=True,
+    help="Root seed of the run.",
+)
 @click.option(
     "--out",
     type=click.Path(dir_okay=False),
@@ -103,7 +174,6 @@ def run(config_source, overrides, seed, out, resume, force, quiet):
     config = load_config(config_source, overrides)
     if resume and force:
         raise ValueError("--resume and --force exclude each other")
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     summary = run_experiment(
         config,
         seed,
@@ -132,28 +202,39 @@ def run(config_source, overrides, seed, out, resume, force, quiet):
     help="Write every readable complete task to this new file.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def inspect(recording, recover_to, as_json):
-    """Summarise and validate (CRC-checked) a recording; optionally recover a damaged one."""
+@click.option("--force", is_flag=True, help="With --recover: overwrite an existing file.")
+def inspect(recording, recover_to, as_json, force):
+    """Summarise and validate (CRC-checked) a recording; optionally recover a damaged one.
+
+    Exits with code 2 when the file is damaged or holds no readable run (also with --json).
+    """
     from repro import recording as rec
 
     if not os.path.isfile(recording):
         raise FileNotFoundError(f"no such recording: {recording}")
     if recover_to is not None:
-        counts = rec.recover(recording, recover_to)
+        counts = rec.recover(recording, recover_to, overwrite=force)
         click.echo(f"recovered {counts} -> {recover_to}")
         return
     summary = rec.summarize(recording)
     if as_json:
         click.echo(json.dumps(summary, indent=2, default=str))
-        return
-    click.echo(rec.format_summary(summary))
-    if summary["status"] == "damaged":
+    else:
+        click.echo(rec.format_summary(summary))
+    if summary["status"] == "damaged" or summary["n_tasks"] is None:
         sys.exit(2)
 
 
 @main.command()
 @click.option("--json", "as_json", is_flag=True, help="Print the figures as one JSON object.")
-@click.option("--seconds", type=float, default=3.0, show_default=True, help="Time per path.")
+@click.option(
+    "--seconds",
+    type=float,
+    default=3.0,
+    show_default=True,
+    callback=lambda ctx, param, value: _positive_seconds(value),
+    help="Time per path (0 < S <= 600).",
+)
 @click.option(
     "--recording/--no-recording",
     "with_recording",
@@ -201,14 +282,23 @@ def bench(as_json, seconds, with_recording, pairs):
 )
 @click.option(
     "--max-per-task",
-    type=int,
+    type=click.IntRange(1, 10_000),
     default=20,
     show_default=True,
     help="With --reuse-trajectories: at most this many reused samples per task.",
 )
-@click.option("--n-neighbors", type=int, default=5, show_default=True, help="kNN graph neighbours.")
 @click.option(
-    "--max-tasks", type=int, default=None, help="Use only each recording's first N tasks."
+    "--n-neighbors",
+    type=click.IntRange(1, 1000),
+    default=5,
+    show_default=True,
+    help="kNN graph neighbours.",
+)
+@click.option(
+    "--max-tasks",
+    type=click.IntRange(2, 10_000),
+    default=None,
+    help="Use only each recording's first N tasks.",
 )
 @click.option("--force", is_flag=True, help="Overwrite an existing skill file.")
 def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
@@ -220,21 +310,37 @@ def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
     Costs a few seconds for 60 tasks; more with --reuse-trajectories rollouts.
     """
     from repro import recording as rec
+    from repro import safeio
     from repro.dataset import ReuseRules
     from repro.engine import Engine
     from repro.fitting import fit_skill, format_summary
     from repro.skill import save_skill
 
-    if n_neighbors < 1:
-        raise ValueError("--n-neighbors must be >= 1")
-    if max_tasks is not None and max_tasks < 2:
-        raise ValueError("--max-tasks must be >= 2")
-    if os.path.exists(out) and not force:
-        raise FileExistsError(f"{out} exists; pass --force to overwrite it")
+    meta = out + ".json"
     for path in recordings:
         if not os.path.isfile(path):
             raise FileNotFoundError(f"no such recording: {path}")
+    for i, a in enumerate(recordings):
+        for b in recordings[:i]:
+            if safeio.same_file(a, b):
+                raise ValueError(f"{a} is given twice (as {b}); give each recording once")
+    safeio.check_output(out, force=force, inputs=recordings)
+    safeio.check_output(meta, force=force, inputs=recordings)
     loaded = [rec.read_recording(p, load_trajectories=False) for p in recordings]
+    for i, r in enumerate(loaded):
+        for j in range(i):
+            if r.run_info == loaded[j].run_info:
+                raise ValueError(
+                    f"{recordings[i]} and {recordings[j]} hold the same run (same seed and "
+                    "config); give each recording once"
+                )
+        if not r.complete or len(r.tasks) < r.run_info.n_tasks:
+            click.echo(
+                f"warning: {recordings[i]} is incomplete ({len(r.tasks)} of "
+                f"{r.run_info.n_tasks} tasks, {'interrupted' if not r.complete else 'unfinished'}"
+                " run): fitting on its completed tasks",
+                err=True,
+            )
     rules = None if reuse is None else ReuseRules(source=reuse, max_per_task=max_per_task)
     with Engine() as engine:
         skill, summary = fit_skill(
@@ -242,10 +348,12 @@ def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
         )
     summary["recordings"] = [os.path.abspath(p) for p in recordings]
     summary["command_line"] = command_line()
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    save_skill(skill, out, metadata=summary)
-    with open(out + ".json", "w") as f:
-        json.dump(summary, f, indent=2)
+    with (
+        safeio.atomic_output(out, force=force, inputs=recordings) as tmp_skill,
+        safeio.atomic_output(meta, force=force, inputs=recordings) as tmp_meta,
+    ):
+        save_skill(skill, tmp_skill, metadata=summary)
+        tmp_meta.write_text(json.dumps(summary, indent=2))
     click.echo(format_summary(summary, out))
 
 
@@ -298,7 +406,7 @@ def predict(skill_file, target, as_json):
 @set_option
 @click.option(
     "--seeds",
-    type=int,
+    type=click.IntRange(1, 100),
     default=5,
     show_default=True,
     help="Number of root seeds (0..N-1); every curve is averaged over them with a 95% band.",
@@ -318,7 +426,11 @@ def predict(skill_file, target, as_json):
     help="Folder for the recordings it makes. Default: recordings/<name of OUT>.",
 )
 @click.option(
-    "--workers", type=int, default=2, show_default=True, help="Processes (1: in-process)."
+    "--workers",
+    type=click.IntRange(1, 64),
+    default=2,
+    show_default=True,
+    help="Processes (1: in-process).",
 )
 @click.option("--force", is_flag=True, help="Replace an earlier reproduction in these folders.")
 @click.option("--quiet", is_flag=True, help="No progress output.")
@@ -333,6 +445,7 @@ def reproduce(config_source, overrides, seeds, out, recordings_dir, workers, for
     evaluation.json) so `repro report` can redraw everything. Paper config, 5 seeds: a few
     minutes on 2 cores.
     """
+    from repro import safeio
     from repro.config import load_config
     from repro.reproduce import default_recordings_dir
     from repro.reproduce import reproduce as run_reproduction
@@ -340,16 +453,27 @@ def reproduce(config_source, overrides, seeds, out, recordings_dir, workers, for
     if seeds < 1:
         raise ValueError("--seeds must be >= 1")
     config = load_config(config_source, overrides)
-    metrics = run_reproduction(
-        config,
-        seeds,
-        out,
-        recordings_dir or default_recordings_dir(out),
-        workers=workers,
-        force=force,
-        quiet=quiet,
-        command_line=command_line(),
-    )
+    rec_dir = recordings_dir or default_recordings_dir(out)
+    # both folders must be writable before minutes of learning start
+    _check_report_folder(out, force)
+    safeio.check_folder_writable(rec_dir)
+    try:
+        metrics = run_reproduction(
+            config,
+            seeds,
+            out,
+            rec_dir,
+            workers=workers,
+            force=force,
+            quiet=quiet,
+            command_line=command_line(),
+        )
+    except KeyboardInterrupt as exc:
+        raise Interrupted(
+            f"{getattr(exc, 'message', '') or 'interrupted'}: the recordings made so far are "
+            f"in {rec_dir} (an incomplete reproduction: run again with --force to start over)",
+            getattr(exc, "exit_code", EXIT_INTERRUPTED),
+        ) from None
     if not quiet:
         total = metrics.get("elapsed_s", {}).get("total", {}).get("wall_s", float("nan"))
         click.echo(
@@ -366,7 +490,8 @@ def reproduce(config_source, overrides, seeds, out, recordings_dir, workers, for
     required=True,
     help="Folder for the redrawn figures, metrics.json and REPORT.md.",
 )
-def report(recordings_dir, out):
+@click.option("--force", is_flag=True, help="Replace an earlier report in OUT.")
+def report(recordings_dir, out, force):
     """Redraw every figure, metrics.json and REPORT.md from a reproduction's saved recordings.
 
     Reads only RECORDINGS_DIR (the MCAP files and evaluation.json that `repro reproduce`
@@ -376,6 +501,7 @@ def report(recordings_dir, out):
 
     if not os.path.isdir(recordings_dir):
         raise FileNotFoundError(f"no such folder: {recordings_dir}")
+    _check_report_folder(out, force)
     redraw(recordings_dir, out)
     click.echo(f"report written to {os.path.join(out, 'REPORT.md')}")
 
@@ -412,7 +538,8 @@ def report(recordings_dir, out):
     default=None,
     help="Also save a headless screenshot of the default layout (needs a Vulkan driver).",
 )
-def view(recording, skill_file, task, animate, out, spawn, serve, screenshot):
+@click.option("--force", is_flag=True, help="Overwrite an existing OUT or screenshot file.")
+def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, force):
     """Write a Rerun recording: replay the throws, PoWER's progress, the manifold, the skill.
 
     Writes OUT (.rrd) with a default layout (tabs Overview, PoWER, Policy, Manifold, Skill);
@@ -421,6 +548,7 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot):
     """
     import warnings
 
+    from repro import safeio
     from repro import view as rview
 
     if not os.path.isfile(recording):
@@ -429,31 +557,45 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot):
         raise FileNotFoundError(f"no such skill file: {skill_file}")
     if spawn and serve:
         raise ValueError("--spawn and --serve exclude each other")
+    if task is not None and task < 0:
+        raise ValueError(f"--task must be >= 0, got {task}")
     out = out or os.path.splitext(recording)[0] + ".rrd"
+    inputs = [p for p in (recording, skill_file) if p is not None]
+    safeio.check_output(out, force=force, inputs=inputs)
+    if screenshot:
+        if safeio.same_file(screenshot, out) or os.path.abspath(screenshot) == os.path.abspath(out):
+            raise ValueError("--screenshot and --out name the same file")
+        safeio.check_output(screenshot, force=force, inputs=[*inputs, out])
+    if spawn and not rview.display_available():
+        raise ValueError(rview.NO_DISPLAY)  # before anything is written
     with warnings.catch_warnings(record=True):
         warnings.simplefilter("always", rview.ViewWarning)
         summary = rview.write_view(
-            recording, out, skill=skill_file, task=task, animate=animate, overwrite=True
+            recording, out, skill=skill_file, task=task, animate=animate, overwrite=force
         )
     for warning in summary.warnings:
         click.echo(f"warning: {warning}", err=True)
     click.echo(summary.line())
     click.echo(f"open it: rerun {out}   (web: rerun --serve-web {out} --bind 127.0.0.1)")
-    if screenshot:
-        try:
+    try:
+        if screenshot:
             rview.screenshot(out, screenshot)
-        except RuntimeError as exc:
-            raise ValueError(f"screenshot failed: {exc}") from None
-        click.echo(f"screenshot -> {screenshot}")
-    if spawn:
-        rview.spawn_viewer(out)
-    if serve:
-        proc = rview.serve_web(out, bind="127.0.0.1")
-        click.echo("serving the web viewer on 127.0.0.1 (Ctrl-C stops)")
-        try:
-            proc.wait()
-        except KeyboardInterrupt:
-            proc.terminate()
+            click.echo(f"screenshot -> {screenshot}")
+        if spawn:
+            proc = rview.spawn_viewer(out)
+            click.echo(f"native viewer started (pid {proc.pid})")
+        if serve:
+            web = rview.serve_web(out, bind="127.0.0.1")
+            click.echo(f"serving the web viewer at {web.url} (Ctrl-C stops)")
+            try:
+                web.process.wait()
+            except KeyboardInterrupt:
+                web.terminate()
+                click.echo("stopped the web viewer", err=True)
+                return
+            raise rview.ViewerError(f"the web viewer exited with code {web.process.returncode}")
+    except RuntimeError as exc:  # ViewerError, screenshot failures
+        raise ValueError(str(exc)) from None
 
 
 if __name__ == "__main__":

@@ -146,12 +146,38 @@ class RunConfig:
         for ok, message in checks:
             if not ok:
                 raise ConfigError(f"invalid config: {message}")
+        self._check_bounds()
         for section in dataclasses.fields(self):
             for f in dataclasses.fields(getattr(self, section.name)):
                 v = getattr(getattr(self, section.name), f.name)
                 if isinstance(v, float) and not math.isfinite(v):
                     raise ConfigError(f"invalid config: {section.name}.{f.name} is not finite")
         return self
+
+    def _check_bounds(self) -> None:
+        """Upper (and lower) bounds that fit the domain and the machine: refused before
+        anything is allocated, with the allowed range in the message."""
+        e, p, r, q = self.experiment, self.power, self.recording, self.reproduce
+        bounds = [
+            ("experiment.n_tasks", e.n_tasks, 1, 10_000, ""),
+            ("experiment.max_updates", e.max_updates, 0, 10_000, ""),
+            ("power.rollouts_per_update", p.rollouts_per_update, 2, 1000, ""),
+            ("power.n_best", p.n_best, 1, 10_000, ""),
+            ("power.sigma_lambda", p.sigma_lambda, 0, 1, ""),
+            ("power.sigma_g", p.sigma_g, 0, 10, " rad"),
+            ("power.sigma_w", p.sigma_w, 0, 1000, ""),
+            ("policy.g0", self.policy.g0, -10, 10, " rad"),
+            ("recording.traj_stride", r.traj_stride, 1, 1000, ""),
+            ("reproduce.n_test_tasks", q.n_test_tasks, 1, 1000, ""),
+            ("reproduce.train_sizes", max(q.train_sizes, default=2), 2, 1000, ""),
+            ("reproduce.reuse_max_per_task", q.reuse_max_per_task, 1, 10_000, ""),
+            ("reproduce.improve_max_updates", q.improve_max_updates, 0, 10_000, ""),
+        ]
+        for name, value, lo, hi, unit in bounds:
+            if not lo <= value <= hi:
+                raise ConfigError(
+                    f"invalid config: {name} must be in [{lo:g}, {hi:g}]{unit}, got {value!r}"
+                )
 
     def to_toml(self) -> str:
         """The resolved configuration as TOML text (what recordings carry)."""

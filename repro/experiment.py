@@ -17,6 +17,7 @@ The learner never writes files: `learn_task` reports every batch to a callback, 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import sys
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import dmc_dart
+from repro import safeio
 from repro.config import SPLITS, RunConfig
 from repro.dmp import N_PARAMS, default_policy
 from repro.engine import Engine, RolloutResult
@@ -308,7 +310,6 @@ def run_experiment(
 
     exp = config.experiment
     targets, seeds = task_targets(root_seed, exp.n_tasks, exp.split)
-    engine = engine or Engine()
     record = out is not None and config.recording.trajectories
     solved: list[tuple[int, np.ndarray, np.ndarray]] = []
     outcomes: list[TaskOutcome] = []
@@ -316,75 +317,118 @@ def run_experiment(
     writer = None
     final_path = Path(out) if out is not None else None
     write_path = final_path
+    mode = "none"  # "new": writes final_path itself; "force" / "resume": a temporary file
     t0 = time.perf_counter()
-    if final_path is not None:
-        if final_path.exists() and resume:
-            prefix = rec.completed_prefix(final_path)
-            if prefix.run_info.config_toml != config.to_toml():
-                raise ValueError(
-                    f"cannot resume {final_path}: it was recorded with a different config"
+    with contextlib.ExitStack() as stack:
+        if final_path is not None:
+            if final_path.exists() or final_path.is_symlink():
+                safeio.check_output(final_path, force=True)
+                stack.enter_context(safeio.exclusive_lock(final_path))  # for the whole run
+                if not resume and not force:
+                    raise FileExistsError(
+                        f"{final_path} exists; pass --force to overwrite it or --resume to "
+                        "continue it"
+                    )
+                safeio.remove_stale_temporaries(final_path)
+                prefix = rec.completed_prefix(final_path) if resume else None
+                if prefix is not None:
+                    if prefix.run_info.config_toml != config.to_toml():
+                        raise ValueError(
+                            f"cannot resume {final_path}: it was recorded with a different config"
+                        )
+                    if prefix.run_info.root_seed != root_seed:
+                        raise ValueError(
+                            f"cannot resume {final_path}: it was recorded with seed "
+                            f"{prefix.run_info.root_seed}, not {root_seed}"
+                        )
+                write_path = stack.enter_context(safeio.temporary_beside(final_path))
+                if prefix is not None:
+                    mode = "resume"
+                    writer = open_writer(
+                        write_path,
+                        config,
+                        root_seed,
+                        seeds,
+                        command_line=prefix.provenance.get("command_line", ""),
+                        overwrite=True,
+                        provenance={**prefix.provenance, "resumed_by": command_line},
+                    )
+                    writer.copy_from(prefix)
+                    for t in prefix.tasks:
+                        if t.solved:
+                            solved.append(
+                                (t.task_id, np.array([t.target_x, t.target_z]), t.final_policy)
+                            )
+                        next_rollout = max(next_rollout, t.last_rollout + 1)
+                    start_task = len(prefix.tasks)
+                else:
+                    mode = "force"
+                    writer = open_writer(
+                        write_path,
+                        config,
+                        root_seed,
+                        seeds,
+                        command_line=command_line,
+                        overwrite=True,
+                    )
+            else:
+                # A new recording is its own crash-safe journal: written in place, flushed at
+                # every task, so a kill leaves every completed task for --resume.
+                safeio.check_output(final_path)
+                final_path.parent.mkdir(parents=True, exist_ok=True)
+                stack.enter_context(safeio.create_locked(final_path))
+                mode = "new"
+                try:
+                    writer = open_writer(
+                        final_path,
+                        config,
+                        root_seed,
+                        seeds,
+                        command_line=command_line,
+                        overwrite=True,
+                    )
+                except BaseException:
+                    final_path.unlink(missing_ok=True)
+                    raise
+        engine = engine or Engine()
+        progress = Progress(exp.n_tasks, quiet=quiet)
+        progress.done = start_task
+        recorder = TaskRecorder(writer, next_rollout, progress)
+        written = 0  # tasks learned and recorded by this process
+        try:
+            for task_id in range(start_task, exp.n_tasks):
+                target = targets[task_id]
+                theta0, source = initial_policy(exp.init, target, solved, config)
+                outcome = learn_task(
+                    engine,
+                    target,
+                    theta0,
+                    config,
+                    np.random.default_rng(seeds[task_id]),
+                    trajectories=record,
+                    on_batch=recorder.start(task_id, exp.max_updates),
                 )
-            if prefix.run_info.root_seed != root_seed:
-                raise ValueError(
-                    f"cannot resume {final_path}: it was recorded with seed "
-                    f"{prefix.run_info.root_seed}, not {root_seed}"
-                )
-            write_path = final_path.with_name(final_path.name + ".resume-tmp")
-            writer = open_writer(
-                write_path,
-                config,
-                root_seed,
-                seeds,
-                command_line=prefix.provenance.get("command_line", ""),
-                overwrite=True,
-                provenance={**prefix.provenance, "resumed_by": command_line},
-            )
-            writer.copy_from(prefix)
-            for t in prefix.tasks:
-                if t.solved:
-                    solved.append((t.task_id, np.array([t.target_x, t.target_z]), t.final_policy))
-                next_rollout = max(next_rollout, t.last_rollout + 1)
-            start_task = len(prefix.tasks)
-        elif final_path.exists() and not force:
-            raise FileExistsError(
-                f"{final_path} exists; pass --force to overwrite it or --resume to continue it"
-            )
-        else:
-            writer = open_writer(
-                final_path, config, root_seed, seeds, command_line=command_line, overwrite=force
-            )
-    progress = Progress(exp.n_tasks, quiet=quiet)
-    progress.done = start_task
-    recorder = TaskRecorder(writer, next_rollout, progress)
-    try:
-        for task_id in range(start_task, exp.n_tasks):
-            target = targets[task_id]
-            theta0, source = initial_policy(exp.init, target, solved, config)
-            outcome = learn_task(
-                engine,
-                target,
-                theta0,
-                config,
-                np.random.default_rng(seeds[task_id]),
-                trajectories=record,
-                on_batch=recorder.start(task_id, exp.max_updates),
-            )
-            outcomes.append(outcome)
-            if outcome.solved:
-                solved.append((task_id, target, outcome.final_policy))
-            rule = exp.init if source >= 0 else "scratch"
-            recorder.finish(target, seeds[task_id], rule, source, theta0, outcome)
-            progress.task_done(task_id, target, outcome)
-        if writer is not None:
-            writer.close()
-            writer = None
-            if write_path is not None and final_path is not None and write_path != final_path:
-                os.replace(write_path, final_path)
-    finally:
-        if writer is not None:
-            # Interrupted (an exception, Ctrl-C): leave the file as a kill would, without a
-            # footer, every completed task readable; `--resume` continues it.
-            writer.abort()
+                outcomes.append(outcome)
+                if outcome.solved:
+                    solved.append((task_id, target, outcome.final_policy))
+                rule = exp.init if source >= 0 else "scratch"
+                recorder.finish(target, seeds[task_id], rule, source, theta0, outcome)
+                written += writer is not None
+                progress.task_done(task_id, target, outcome)
+            if writer is not None:
+                writer.close()
+                writer = None
+                if mode in ("force", "resume"):
+                    assert write_path is not None and final_path is not None
+                    safeio.commit(write_path, final_path, force=True)
+        except BaseException as exc:
+            if writer is not None:
+                # leave the file as a kill would: no footer, every completed task readable
+                with contextlib.suppress(OSError):
+                    writer.abort()
+            raise _stopped(
+                exc, mode, final_path, write_path, start_task + written, written, exp.n_tasks
+            ) from exc
     elapsed = time.perf_counter() - t0
     updates = [o.updates_used for o in outcomes]
     return {
@@ -399,6 +443,60 @@ def run_experiment(
         "updates_max": int(max(updates)) if updates else 0,
         "elapsed_s": elapsed,
     }
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or SIGTERM) during `run_experiment`; ``message`` says what was kept."""
+
+    def __init__(self, message: str, exit_code: int = 130) -> None:
+        super().__init__(message)
+        self.message = message
+        self.exit_code = exit_code
+
+
+class RunFailed(ValueError):
+    """`run_experiment` failed (disk full, ...); the message says why and what was kept."""
+
+
+def _stopped(exc, mode, final_path, write_path, done, written, n_tasks) -> BaseException:
+    """What `run_experiment` raises when stopped by ``exc``; settles the output file first.
+
+    new: the recording keeps its completed tasks (resumable), or is removed if it has none.
+    resume: interrupted, a temporary file that holds more completed tasks than the original
+    replaces it (still resumable); failed, the original is kept as it was. force: the old file
+    is kept as it was. Temporary files are removed by their context managers.
+    """
+    interrupted = isinstance(exc, KeyboardInterrupt)
+    if final_path is None:
+        return exc
+    if mode == "new":
+        if written == 0:
+            final_path.unlink(missing_ok=True)
+            kept = f"nothing was recorded, {final_path} was removed"
+        else:
+            kept = (
+                f"{done} of {n_tasks} tasks are recorded in {final_path}; run the same command "
+                "with --resume to continue"
+            )
+    elif mode == "resume" and interrupted and written > 0:
+        try:
+            safeio.commit(write_path, final_path, force=True)
+            kept = (
+                f"{done} of {n_tasks} tasks are recorded in {final_path}; run the same "
+                "command again to continue"
+            )
+        except OSError:
+            kept = f"{final_path} is unchanged"
+    elif mode == "none":
+        return exc
+    else:
+        kept = f"{final_path} is unchanged"
+    if interrupted:
+        what = getattr(exc, "message", "") or "interrupted"
+        return RunInterrupted(f"{what}: {kept}", getattr(exc, "exit_code", 130))
+    if isinstance(exc, Exception):
+        return RunFailed(f"{safeio.describe_error(exc)} ({kept})")
+    return exc
 
 
 def _batch(task_id: int, update: int, first: int, policies: np.ndarray, result: RolloutResult):

@@ -41,7 +41,10 @@ def _param_name(j: int) -> str:
 
 
 def _save(fig: Figure, path: str | os.PathLike) -> None:
-    fig.savefig(path, dpi=DPI)
+    from repro.safeio import atomic_output
+
+    with atomic_output(path, force=True) as tmp:  # never a half-written figure
+        fig.savefig(tmp, dpi=DPI, format=os.path.splitext(path)[1][1:] or "png")
 
 
 def _series(points: Sequence[dict], scale: float):

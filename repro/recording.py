@@ -136,6 +136,10 @@ MJCF_ATTACHMENT = "dart.xml"
 RECOVER_HINT = "repro inspect {src} --recover NEW.mcap"
 """How `summarize` tells a user to salvage a file (``{src}`` is replaced by the path)."""
 
+MAX_RECORDING_BYTES = 2 << 30
+"""Larger files are refused by every reader (they are read into memory; a paper-size run is
+2 MB, the largest run the config bounds allow in reasonable time some hundred MB)."""
+
 _MAX_CHUNK_BYTES = 1 << 30  # an uncompressed chunk claiming more than this is damage, not data
 _MAGIC = b"\x89MCAP0\r\n"
 
@@ -1350,6 +1354,7 @@ class _Scan:
         self.provenance: dict[str, str] = {}
         self.attachments: dict[str, bytes] = {}
         self.topics: dict[int, str] = {}
+        self.library: str | None = None  # the Header's library field, once read
         self._schemas: dict[int, tuple[str, str]] = {}  # id -> (name, encoding)
         self._decompressor = zstandard.ZstdDecompressor()
         # Only a finished file ends with the magic bytes: a record running past the end of such
@@ -1392,7 +1397,7 @@ class _Scan:
                     if opcode != 0x01:
                         raise _Malformed("the first record is not a Header")
                     cur.string()  # profile
-                    cur.string()  # library
+                    self.library = cur.string()
                     cur.done()
                     phase = "data"
                 elif phase == "data" and opcode == 0x06:
@@ -1552,6 +1557,15 @@ class _Scan:
 def _load_bytes(path: str | os.PathLike[str]) -> bytes:
     """The file's bytes; RecordingError if it is missing or is not an MCAP file."""
     p = Path(path)
+    try:
+        size = p.stat().st_size
+    except FileNotFoundError:
+        raise RecordingError(f"{p}: no such file") from None
+    if size > MAX_RECORDING_BYTES:
+        raise RecordingError(
+            f"{p}: {size / 2**30:.1f} GiB is more than the {MAX_RECORDING_BYTES / 2**30:.0f} GiB "
+            "a recording may have (this reader holds a file in memory)"
+        )
     try:
         data = p.read_bytes()
     except FileNotFoundError:
@@ -1766,6 +1780,15 @@ def _load(path: str | os.PathLike[str], *, load_trajectories: bool, strict: bool
             loaded.problem = f"inconsistent recording: {err}"
             loaded.damaged = True
             break
+    if (
+        loaded.decoder.run_info is None
+        and scan.library is not None
+        and not scan.library.startswith("repro ")
+    ):
+        raise RecordingError(
+            f"{Path(path)}: not a repro recording (an MCAP file written by "
+            f"{scan.library or 'an unnamed program'!r})"
+        )
     if not loaded.damaged and scan.state == "damaged":
         loaded.problem, loaded.damaged = f"damaged: {scan.problem}", True
     if loaded.damaged:
@@ -1996,11 +2019,14 @@ def recover(
     RecordingError
         ``src`` is not an MCAP file or its /run/info is unreadable.
     """
+    from repro import safeio
+
     src_p, dst_p = Path(src), Path(dst)
     if dst_p.exists() and src_p.exists() and os.path.samefile(src_p, dst_p):
         raise ValueError(f"recover would overwrite its source {src_p}; give another destination")
     if dst_p.exists() and not overwrite:
         raise RecordingExistsError(f"{dst_p} already exists (refusing to overwrite it)")
+    safeio.check_output(dst_p, force=overwrite, inputs=[src_p])
     loaded = _load(src_p, load_trajectories=True, strict=False)
     if loaded.decoder.run_info is None:
         raise RecordingError(
@@ -2018,13 +2044,16 @@ def recover(
     provenance = dict(prefix.provenance)
     provenance["recovered_from"] = str(src_p)
     status = "damaged" if loaded.damaged else loaded.scan.state
-    with RecordingWriter(
-        dst_p,
-        prefix.run_info,
-        provenance=provenance,
-        attachments=attachments,
-        overwrite=overwrite,
-    ) as writer:
+    with (
+        safeio.atomic_output(dst_p, force=overwrite, inputs=[src_p]) as tmp,
+        RecordingWriter(
+            tmp,
+            prefix.run_info,
+            provenance=provenance,
+            attachments=attachments,
+            overwrite=True,
+        ) as writer,
+    ):
         writer.copy_from(prefix)
     return {
         "source_status": status,

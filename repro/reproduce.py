@@ -686,7 +686,11 @@ def reproduce(
     if workers == 1:
         pool: Executor = _InProcess()
     else:
-        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        from repro.safeio import ignore_sigint, stop_workers
+
+        pool = ProcessPoolExecutor(
+            workers, mp_context=multiprocessing.get_context("spawn"), initializer=ignore_sigint
+        )
     try:
         _, wall, cpu = _run_stage(pool, [(_job_warm, ())] * workers)
         stages["startup"] = _stage_entry(wall, cpu)
@@ -752,6 +756,10 @@ def reproduce(
         rows, wall, cpu = _run_stage(pool, jobs)
         stages["evaluate"] = _stage_entry(wall, cpu)
         log(f"  evaluate  {wall:6.1f} s wall, {cpu:6.1f} s CPU: {len(jobs)} fitted skills")
+    except KeyboardInterrupt:
+        if not isinstance(pool, _InProcess):
+            stop_workers(pool)  # Ctrl-C: the workers ignore it, the parent stops them
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     total = time.perf_counter() - t_start
@@ -779,9 +787,9 @@ def reproduce(
         "elapsed_s": stages,
         "results": [{k: v for k, v in r.items() if k != "cpu_s"} for r in rows],
     }
-    tmp = rec_dir / (EVALUATION_FILE + ".tmp")
-    tmp.write_text(json.dumps(evaluation, indent=1, allow_nan=False))
-    os.replace(tmp, rec_dir / EVALUATION_FILE)
+    from repro.safeio import write_text
+
+    write_text(rec_dir / EVALUATION_FILE, json.dumps(evaluation, indent=1, allow_nan=False))
     t0 = time.perf_counter()
     metrics = report(rec_dir, out_dir, log=lambda _m: None)
     log(f"  report    {time.perf_counter() - t0:6.1f} s wall (figures, metrics.json, REPORT.md)")
@@ -1137,7 +1145,7 @@ def report(
     dict
         The metrics written to ``metrics.json``.
     """
-    from repro import figures
+    from repro import figures, safeio
     from repro.dataset import training_set
     from repro.fitting import fit_dataset
 
@@ -1249,7 +1257,7 @@ def report(
     figures.arm_motion_figure(out / FIGURES["fig4"], panels)
 
     metrics_text = json.dumps(metrics, indent=1, allow_nan=False, sort_keys=False)
-    (out / "metrics.json").write_text(metrics_text + "\n")
+    safeio.write_text(out / "metrics.json", metrics_text + "\n")
     text = _report_markdown(
         evaluation,
         metrics,
@@ -1261,7 +1269,7 @@ def report(
         rec_dir,
         out,
     )
-    (out / "REPORT.md").write_text(text)
+    safeio.write_text(out / "REPORT.md", text)
     log(f"report written to {out}")
     return metrics
 

@@ -546,4 +546,21 @@ def load_skill(
         raise SkillFileError(f"{p}: skill metadata is not valid JSON ({_one_line(exc)})") from exc
     if not isinstance(metadata, dict):
         raise SkillFileError(f"{p}: skill metadata is not a JSON object")
+    _check_usable(payload["skill"], p)
     return payload["skill"], metadata
+
+
+def _check_usable(skill: ParameterizedSkill, p: Path) -> None:
+    """Refuses a loaded skill whose fitted parts were edited out: it must predict finite
+    policies and charts for tasks around its training tasks, with every chart's regressor."""
+    try:
+        check_is_fitted(skill)
+        X = skill.task_mean_[None, :] + np.linspace(-2.0, 2.0, 9)[:, None] * skill.task_scale_
+        ok = np.isfinite(skill.predict(X)).all() and np.isfinite(skill.predict_chart(X)).all()
+        Xs = skill._scaled(X)
+        for model in skill.regressors_:
+            ok = ok and np.isfinite(np.asarray(model.predict(Xs), dtype=float)).all()
+    except Exception as exc:
+        raise SkillFileError(f"{p}: skill file is incomplete or edited ({_one_line(exc)})") from exc
+    if not ok:
+        raise SkillFileError(f"{p}: skill file is edited (it predicts non-finite policies)")

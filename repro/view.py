@@ -79,15 +79,20 @@ Choices
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import math
 import os
+import re
 import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import tomllib
+import urllib.parse
+import urllib.request
 import uuid
 import warnings
 from collections.abc import Iterable, Sequence
@@ -98,6 +103,7 @@ from typing import Any
 import numpy as np
 
 import dmc_dart
+from repro import safeio
 from repro.recording import Recording, RecordingError, read_recording
 
 __all__ = [
@@ -111,7 +117,10 @@ __all__ = [
     "RrdEntity",
     "ViewSummary",
     "ViewWarning",
+    "ViewerError",
+    "WebViewer",
     "arm_geometry",
+    "display_available",
     "flight_path",
     "forward_kinematics",
     "param_index",
@@ -1562,8 +1571,8 @@ def write_view(
     """
     t_start = time.perf_counter()
     out = Path(out_rrd)
-    if out.exists() and not overwrite:
-        raise FileExistsError(f"{out} exists; pass --force to overwrite it")
+    inputs = [p for p in (recording, skill) if isinstance(p, str | os.PathLike)]
+    safeio.check_output(out, force=overwrite, inputs=inputs)
     param_ids = [param_index(p) for p in params]
     if animate not in ANIMATE_CHOICES:
         raise ValueError(
@@ -1596,24 +1605,28 @@ def write_view(
     )
     stream.set_log_time_enabled(False)
     stream.set_log_tick_enabled(False)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    stream.save(out, default_blueprint=_blueprint(run, charts, param_ids, swept is not None))
-    log = _Log(stream)
-    _log_description(log, run, charts, swept, animated, task, animate)
-    _log_room(log)
-    _log_targets(log, run)
-    _log_stills(log, run)
-    frames, t_end = _film(log, "world", _recorded_throws(run, animated), 0)
-    _log_progress(log, run)
-    _log_policy(log, run, param_ids)
-    _log_manifold(log, run, charts, swept, fitted, param_ids)
-    if swept is not None:
-        _log_z_up(log, "skill")
-        _log_skill(log, swept)
-        more, _ = _film(log, "skill", _sweep_throws(swept), t_end + int(0.5e9))
-        frames += more
-    stream.flush()
-    stream.disconnect()
+    # written to a temporary file beside OUT, renamed into place only once complete
+    with safeio.atomic_output(out, force=overwrite, inputs=inputs) as tmp:
+        blueprint = _blueprint(run, charts, param_ids, swept is not None)
+        stream.save(tmp, default_blueprint=blueprint)
+        log = _Log(stream)
+        _log_description(log, run, charts, swept, animated, task, animate)
+        _log_room(log)
+        _log_targets(log, run)
+        _log_stills(log, run)
+        frames, t_end = _film(log, "world", _recorded_throws(run, animated), 0)
+        _log_progress(log, run)
+        _log_policy(log, run, param_ids)
+        _log_manifold(log, run, charts, swept, fitted, param_ids)
+        if swept is not None:
+            _log_z_up(log, "skill")
+            _log_skill(log, swept)
+            more, _ = _film(log, "skill", _sweep_throws(swept), t_end + int(0.5e9))
+            frames += more
+        stream.flush()
+        stream.disconnect()
+        if tmp.stat().st_size == 0:
+            raise OSError(errno.EIO, "rerun wrote nothing", str(out))
     return ViewSummary(
         path=out,
         tasks=run.n_tasks,
@@ -1739,9 +1752,85 @@ def _check_rrd(rrd: str | os.PathLike[str]) -> Path:
     return p
 
 
-def spawn_viewer(rrd: str | os.PathLike[str]) -> subprocess.Popen[bytes]:
-    """Open the native viewer on ``rrd`` (``rerun FILE.rrd``); returns the process."""
-    return subprocess.Popen([rerun_executable(), str(_check_rrd(rrd))])
+NO_DISPLAY = (
+    "no display for the native viewer (DISPLAY and WAYLAND_DISPLAY are not set); use --serve "
+    "for the web viewer, or open the .rrd on a machine with a display"
+)
+
+
+class ViewerError(RuntimeError):
+    """The Rerun viewer could not start or serve (one line saying why)."""
+
+
+def display_available() -> bool:
+    """Whether a native window can open (an X11 or Wayland display, or macOS / Windows)."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return any(os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"))
+
+
+def _last_line(log: Any) -> str:
+    log.seek(0)
+    text = log.read().decode(errors="replace")
+    text = re.sub(r"\x1b\[[0-9;]*m", "", text)
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    errors = [line for line in lines if line.startswith("Error")]
+    return (errors or lines or ["no output"])[-1]
+
+
+def _start(cmd: list[str]) -> tuple[subprocess.Popen[bytes], Any]:
+    log = tempfile.TemporaryFile()
+    env = {**os.environ, "RERUN_APP_ONLY": "true"}
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=log, env=env)
+    return proc, log
+
+
+def _exited(proc: subprocess.Popen[bytes], log: Any) -> ViewerError:
+    return ViewerError(f"the rerun viewer exited with code {proc.returncode}: {_last_line(log)}")
+
+
+def spawn_viewer(rrd: str | os.PathLike[str], *, startup: float = 3.0) -> subprocess.Popen[bytes]:
+    """Open the native viewer on ``rrd``; returns the process once it has run ``startup`` s.
+
+    The viewer's own gRPC server listens on 127.0.0.1 on a free port (never 0.0.0.0, and never
+    an existing viewer's port 9876, which would receive the recording instead).
+
+    Raises
+    ------
+    ViewerError
+        No display is available, or the viewer exited during start-up (its error line).
+    """
+    src = _check_rrd(rrd)
+    if not display_available():
+        raise ViewerError(NO_DISPLAY)
+    cmd = [rerun_executable(), str(src), "--bind", "127.0.0.1", "--port", str(_free_port())]
+    proc, log = _start(cmd)
+    deadline = time.monotonic() + startup
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise _exited(proc, log)
+        time.sleep(0.1)
+    log.close()
+    return proc
+
+
+@dataclass
+class WebViewer:
+    """A running ``rerun --serve-web`` process and the address it serves."""
+
+    process: subprocess.Popen[bytes]
+    url: str
+    web_port: int
+    grpc_port: int
+
+    def terminate(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
 
 
 def serve_web(
@@ -1750,19 +1839,50 @@ def serve_web(
     *,
     web_port: int | None = None,
     grpc_port: int | None = None,
-) -> subprocess.Popen[bytes]:
-    """Serve ``rrd`` to a browser: ``rerun --serve-web FILE.rrd --bind BIND``.
+    timeout: float = 30.0,
+) -> WebViewer:
+    """Serve ``rrd`` to a browser: ``rerun --serve-web FILE.rrd --bind BIND``, checked.
 
-    Rerun binds 0.0.0.0 unless told, hence the explicit loopback default. The web viewer is
-    at ``http://BIND:WEB_PORT`` (default port 9090), the gRPC server it reads from on
-    ``grpc_port`` (default 9876). Returns the process; stop it with ``terminate()``.
+    Rerun binds 0.0.0.0 unless told, hence the explicit loopback default; ports default to free
+    ones (rerun's 9090 and 9876 may be taken). Returns once the web viewer answers HTTP; stop
+    it with ``terminate()``.
+
+    Raises
+    ------
+    ViewerError
+        The viewer exited (a busy port, ...) or did not answer within ``timeout`` seconds.
     """
-    cmd = [rerun_executable(), "--serve-web", str(_check_rrd(rrd)), "--bind", bind]
-    if web_port is not None:
-        cmd += ["--web-viewer-port", str(int(web_port))]
-    if grpc_port is not None:
-        cmd += ["--port", str(int(grpc_port))]
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    src = _check_rrd(rrd)
+    web_port = _free_port() if web_port is None else int(web_port)
+    grpc_port = _free_port() if grpc_port is None else int(grpc_port)
+    cmd = [rerun_executable(), "--serve-web", str(src), "--bind", bind]
+    cmd += ["--web-viewer-port", str(web_port), "--port", str(grpc_port)]
+    proc, log = _start(cmd)
+    host = f"[{bind}]" if ":" in bind else bind
+    base = f"http://{host}:{web_port}"
+    proxy = urllib.parse.quote(f"rerun+http://{host}:{grpc_port}/proxy", safe="")
+    deadline = time.monotonic() + timeout
+    try:
+        while True:
+            if proc.poll() is not None:
+                raise _exited(proc, log)
+            try:
+                with urllib.request.urlopen(base + "/", timeout=2) as response:
+                    if response.status == 200 and proc.poll() is None:
+                        break
+            except OSError:
+                pass
+            if time.monotonic() > deadline:
+                raise ViewerError(f"the rerun web viewer did not answer at {base} in {timeout:g} s")
+            time.sleep(0.2)
+    except BaseException:
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait()
+        log.close()
+        raise
+    log.close()
+    return WebViewer(proc, f"{base}/?url={proxy}", web_port, grpc_port)
 
 
 def _free_port() -> int:
@@ -1800,7 +1920,6 @@ def screenshot(
     from rerun.experimental import ViewerClient
 
     src, out = _check_rrd(rrd).resolve(), Path(png).resolve()
-    out.unlink(missing_ok=True)
     port = _free_port()
     cmd = [
         rerun_executable(),
@@ -1856,8 +1975,9 @@ def screenshot(
                 raise RuntimeError(f"rerun viewer kept changing for {timeout:.0f} s")
             time.sleep(0.5)
             previous, image = image, client.take_screenshot()
-        out.write_bytes(image)
-    except RuntimeError:
+        with safeio.atomic_output(out, force=True, inputs=[src]) as tmp:
+            tmp.write_bytes(image)
+    except (RuntimeError, OSError):
         raise
     except Exception as exc:
         raise RuntimeError(f"rerun screenshot failed: {str(exc).strip().splitlines()[0]}") from exc

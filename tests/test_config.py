@@ -53,3 +53,34 @@ def test_invalid_toml_is_one_line(tmp_path):
     p.write_text("[experiment\nn_tasks = 3\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_config(str(p))
+
+
+# Issue 12: every value has an upper bound that fits the domain and the machine.
+ABSURD = [
+    ("experiment.n_tasks=1000000000", r"experiment.n_tasks must be in \[1, 10000\]"),
+    ("experiment.max_updates=100000000", r"experiment.max_updates must be in \[0, 10000\]"),
+    ("power.rollouts_per_update=1000000000", r"rollouts_per_update must be in \[2, 1000\]"),
+    ("power.n_best=1000000000", r"power.n_best must be in \[1, 10000\]"),
+    ("recording.traj_stride=100000000000000000000", r"traj_stride must be in \[1, 1000\]"),
+    ("power.sigma_w=1e308", r"power.sigma_w must be in \[0, 1000\]"),
+    ("power.sigma_g=1e9", r"power.sigma_g must be in \[0, 10\] rad"),
+    ("power.sigma_lambda=5", r"power.sigma_lambda must be in \[0, 1\]"),
+    ("policy.g0=1e308", r"policy.g0 must be in \[-10, 10\] rad"),
+    ("policy.g0=-1e308", r"policy.g0 must be in \[-10, 10\] rad"),
+    ("reproduce.n_test_tasks=100000000", r"n_test_tasks must be in \[1, 1000\]"),
+    ("reproduce.train_sizes=[2, 100000000]", r"train_sizes must be in \[2, 1000\]"),
+    ("reproduce.reuse_max_per_task=100000000", r"reuse_max_per_task must be in \[1, 10000\]"),
+    ("reproduce.improve_max_updates=100000000", r"improve_max_updates must be in \[0, 10000\]"),
+]
+
+
+@pytest.mark.parametrize("override,match", ABSURD)
+def test_absurd_values_refused_with_the_allowed_range(override, match):
+    with pytest.raises(ConfigError, match=match) as info:
+        load_config("smoke", (override,))
+    assert "\n" not in str(info.value)
+
+
+def test_the_shipped_configs_are_within_the_bounds():
+    for name in ("paper", "quick", "smoke"):
+        load_config(name)

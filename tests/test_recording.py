@@ -667,10 +667,11 @@ def test_missing_run_info_is_refused(tmp_path):
         cid = w.register_channel("/rollout", "protobuf", sid)
         w.add_message(cid, log_time=0, data=b"", publish_time=0)
         w.finish()
-    with pytest.raises(RecordingError, match="missing /run/info") as err:
-        read_recording(path)
-    assert "\n" not in str(err.value)
-    assert summarize(path)["recoverable_tasks"] == 0
+    # written by another program (mcap's own writer): not ours, whatever its channels hold
+    for fn in (read_recording, summarize):
+        with pytest.raises(RecordingError, match="not a repro recording .*mcap-python") as err:
+            fn(path)
+        assert "\n" not in str(err.value)
 
 
 def test_summarize_a_complete_file(written, run):

@@ -5,8 +5,6 @@ from __future__ import annotations
 import glob
 import os
 import shutil
-import socket
-import time
 import urllib.request
 import warnings
 
@@ -337,24 +335,16 @@ def test_serve_web_serves_on_loopback(full_view):
         rerun_executable()
     except FileNotFoundError:
         pytest.skip("the rerun viewer executable is not installed")
-    ports = []
-    for _ in range(2):
-        with socket.socket() as sock:
-            sock.bind(("127.0.0.1", 0))
-            ports.append(sock.getsockname()[1])
-    proc = serve_web(full_view[0].path, web_port=ports[0], grpc_port=ports[1])
+    web = serve_web(full_view[0].path)  # returns once the web viewer answers
     try:
-        deadline, status = time.monotonic() + 30, None
-        while status is None and time.monotonic() < deadline and proc.poll() is None:
-            try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{ports[0]}/", timeout=2) as r:
-                    status = r.status
-            except OSError:
-                time.sleep(0.3)
-        assert status == 200, f"web viewer not reachable (exit code {proc.poll()})"
+        assert web.url.startswith(f"http://127.0.0.1:{web.web_port}/?url=")
+        assert f"127.0.0.1%3A{web.grpc_port}" in web.url
+        with urllib.request.urlopen(f"http://127.0.0.1:{web.web_port}/", timeout=5) as r:
+            assert r.status == 200
+        assert web.process.poll() is None
     finally:
-        proc.terminate()
-        proc.wait(timeout=10)
+        web.terminate()
+    assert web.process.poll() is not None
 
 
 def test_every_entity_is_documented(full_view):
