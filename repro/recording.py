@@ -2025,7 +2025,9 @@ def recover(
     if dst_p.exists() and src_p.exists() and os.path.samefile(src_p, dst_p):
         raise ValueError(f"recover would overwrite its source {src_p}; give another destination")
     if dst_p.exists() and not overwrite:
-        raise RecordingExistsError(f"{dst_p} already exists (refusing to overwrite it)")
+        raise RecordingExistsError(
+            f"{dst_p} already exists (refusing to overwrite it; pass --force to replace it)"
+        )
     safeio.check_output(dst_p, force=overwrite, inputs=[src_p])
     loaded = _load(src_p, load_trajectories=True, strict=False)
     if loaded.decoder.run_info is None:
