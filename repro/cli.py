@@ -1,13 +1,17 @@
 """The `repro` command line: a thin shell over the library (see README.md for every command).
 
 Heavy imports happen inside the commands so that ``repro --help`` is instant. Every expected
-failure (bad config, bad target, unreadable recording or skill file, existing output) reaches the
-user as one line on stderr and exit code 2, never a traceback.
+failure (bad config, bad target, unreadable recording or skill file, existing output, any
+OSError: permission denied, disk full, a name too long...) reaches the user as one line on
+stderr and exit code 2, never a traceback; Ctrl-C is one line and exit code 130 (SIGTERM 143).
+Writing outputs safely (refusals, atomic replace, locks) lives in `repro.safeio`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import fnmatch
 import json
 import math
 import os
@@ -90,6 +94,16 @@ def _positive_seconds(value: float) -> float:
 
 REPORT_FILES = ("REPORT.md", "metrics.json", "fig*.png")
 """What `repro reproduce` and `repro report` write into their --out folder."""
+
+
+def _report_file(name: str) -> bool:
+    return any(fnmatch.fnmatch(name, pattern) for pattern in REPORT_FILES)
+
+
+def _reproduction_file(name: str) -> bool:
+    from repro.reproduce import _ours
+
+    return _ours(name)
 
 
 def _check_report_folder(out: str, force: bool) -> None:
@@ -458,20 +472,29 @@ def reproduce(config_source, overrides, seeds, out, recordings_dir, workers, for
     _check_report_folder(out, force)
     safeio.check_folder_writable(rec_dir)
     try:
-        metrics = run_reproduction(
-            config,
-            seeds,
-            out,
-            rec_dir,
-            workers=workers,
-            force=force,
-            quiet=quiet,
-            command_line=command_line(),
-        )
+        with contextlib.ExitStack() as stack:
+            if force:  # the earlier reproduction comes back if this one fails
+                stack.enter_context(safeio.replacing_files(rec_dir, _reproduction_file))
+                stack.enter_context(safeio.replacing_files(out, _report_file))
+            metrics = run_reproduction(
+                config,
+                seeds,
+                out,
+                rec_dir,
+                workers=workers,
+                force=force,
+                quiet=quiet,
+                command_line=command_line(),
+            )
     except KeyboardInterrupt as exc:
         raise Interrupted(
-            f"{getattr(exc, 'message', '') or 'interrupted'}: the recordings made so far are "
-            f"in {rec_dir} (an incomplete reproduction: run again with --force to start over)",
+            f"{getattr(exc, 'message', '') or 'interrupted'}: "
+            + (
+                f"{rec_dir} and {out} are as they were"
+                if force
+                else f"the recordings made so far are in {rec_dir} (an incomplete reproduction: "
+                "run again with --force to start over)"
+            ),
             getattr(exc, "exit_code", EXIT_INTERRUPTED),
         ) from None
     if not quiet:
@@ -497,12 +520,14 @@ def report(recordings_dir, out, force):
     Reads only RECORDINGS_DIR (the MCAP files and evaluation.json that `repro reproduce`
     kept); learns nothing. Seconds.
     """
+    from repro import safeio
     from repro.reproduce import report as redraw
 
     if not os.path.isdir(recordings_dir):
         raise FileNotFoundError(f"no such folder: {recordings_dir}")
     _check_report_folder(out, force)
-    redraw(recordings_dir, out)
+    with safeio.replacing_files(out, _report_file) if force else contextlib.nullcontext():
+        redraw(recordings_dir, out)
     click.echo(f"report written to {os.path.join(out, 'REPORT.md')}")
 
 

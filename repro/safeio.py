@@ -29,7 +29,7 @@ import os
 import signal
 import stat
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 __all__ = [
@@ -43,6 +43,7 @@ __all__ = [
     "exclusive_lock",
     "ignore_sigint",
     "remove_stale_temporaries",
+    "replacing_files",
     "same_file",
     "stop_workers",
     "temporary_beside",
@@ -303,6 +304,47 @@ def atomic_output(
     with exclusive_lock(p), temporary_beside(p) as tmp:
         yield tmp
         commit(tmp, p, force=force, fsync=fsync)
+
+
+@contextlib.contextmanager
+def replacing_files(
+    folder: str | os.PathLike[str], belongs: Callable[[str], bool]
+) -> Iterator[list[str]]:
+    """For a command that replaces a set of files of ``folder`` (the names ``belongs`` accepts).
+
+    The existing ones are moved into a hidden folder ``.repro-replaced.XXXXXXXX`` inside
+    ``folder`` (a rename: instant, nothing copied) for the duration of the block. When the block
+    succeeds they are deleted; when it fails or is interrupted, the files it made that
+    ``belongs`` accepts are removed and the old ones put back, exactly as they were. Yields the
+    names moved aside. (A process killed with SIGKILL leaves the old files in the hidden folder.)
+    """
+    p = Path(folder)
+    old = (
+        sorted(f.name for f in p.iterdir() if f.is_file() and belongs(f.name)) if p.is_dir() else []
+    )
+    if not old:
+        yield old
+        return
+    stash = Path(tempfile.mkdtemp(dir=p, prefix=".repro-replaced."))
+    moved: list[str] = []
+    try:
+        for name in old:
+            os.rename(p / name, stash / name)
+            moved.append(name)
+        yield old
+    except BaseException:
+        for f in p.iterdir():
+            if f.is_file() and belongs(f.name) and f.name not in moved:
+                f.unlink()
+        for name in moved:
+            with contextlib.suppress(FileNotFoundError):
+                (p / name).unlink()
+            os.rename(stash / name, p / name)
+        stash.rmdir()
+        raise
+    for name in moved:
+        (stash / name).unlink()
+    stash.rmdir()
 
 
 def write_text(

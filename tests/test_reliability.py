@@ -753,3 +753,71 @@ def test_ctrl_c_of_reproduce_with_workers_is_one_line(tmp_path):
             break
         assert time.monotonic() < deadline, f"processes left running: {ps.stdout}"
         time.sleep(0.5)
+
+
+@pytest.mark.parametrize("outcome", ["failure", "ctrl-c", "success"])
+def test_reproduce_force_puts_the_earlier_reproduction_back_unless_it_succeeds(
+    runner, tmp_path, monkeypatch, outcome
+):
+    from repro import reproduce
+
+    recs, rep = tmp_path / "recs", tmp_path / "rep"
+    recs.mkdir()
+    rep.mkdir()
+    for name in ("train-s0.mcap", "test-s0.mcap", "evaluation.json", "notes.txt"):
+        (recs / name).write_text(f"old {name}")
+    for name in ("REPORT.md", "metrics.json", "fig5_param_error.png"):
+        (rep / name).write_text(f"old {name}")
+    before = snapshot(tmp_path)
+
+    def fake(config, seeds, out_dir, rec_dir, **kwargs):
+        assert kwargs["force"]
+        assert not (Path(rec_dir) / "train-s0.mcap").exists()  # moved aside meanwhile
+        (Path(rec_dir) / "train-s0.mcap").write_text("new, half written")
+        (Path(rec_dir) / "predicted-s0-n4.mcap").write_text("new")
+        (Path(out_dir) / "REPORT.md").write_text("new")
+        if outcome == "failure":
+            raise OSError(errno.ENOSPC, "No space left on device", str(rec_dir))
+        if outcome == "ctrl-c":
+            raise KeyboardInterrupt
+        return {}
+
+    monkeypatch.setattr(reproduce, "reproduce", fake)
+    args = ["reproduce", *SMOKE, "--out", str(rep), "--recordings", str(recs), "--force"]
+    result = runner.invoke(main, [*args, "--quiet"])
+    if outcome == "success":
+        assert result.exit_code == 0, result.output
+        assert sorted(p.name for p in recs.iterdir()) == [
+            "notes.txt",
+            "predicted-s0-n4.mcap",
+            "train-s0.mcap",
+        ]
+        assert sorted(p.name for p in rep.iterdir()) == ["REPORT.md"]
+    else:
+        pattern = "No space left" if outcome == "failure" else "are as they were"
+        one_line_error(result, pattern, code=2 if outcome == "failure" else 130)
+        assert snapshot(tmp_path) == before
+    assert not [p for p in tmp_path.rglob(".repro-replaced*")]
+
+
+def test_report_force_keeps_the_old_report_when_redrawing_fails(runner, tmp_path, monkeypatch):
+    from repro import reproduce
+
+    rep = tmp_path / "rep"
+    rep.mkdir()
+    (rep / "REPORT.md").write_text("old")
+    (rep / "fig2_policy_vs_angle.png").write_text("old")
+
+    def fake(rec_dir, out_dir, **kwargs):
+        (Path(out_dir) / "fig2_policy_vs_angle.png").write_text("new")
+        raise OSError(errno.ENOSPC, "No space left on device", str(out_dir))
+
+    monkeypatch.setattr(reproduce, "report", fake)
+    before = snapshot(tmp_path)
+    one_line_error(runner.invoke(main, ["report", str(tmp_path), "--out", str(rep)]), "--force")
+    one_line_error(
+        runner.invoke(main, ["report", str(tmp_path), "--out", str(rep), "--force"]),
+        "No space left",
+    )
+    assert snapshot(tmp_path) == before
+    assert not [p for p in tmp_path.rglob(".repro-replaced*")]
