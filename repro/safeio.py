@@ -301,9 +301,11 @@ def atomic_output(
     """
     p = check_output(path, force=force, inputs=inputs)
     p.parent.mkdir(parents=True, exist_ok=True)
-    with exclusive_lock(p), temporary_beside(p) as tmp:
-        yield tmp
-        commit(tmp, p, force=force, fsync=fsync)
+    with exclusive_lock(p):
+        remove_stale_temporaries(p)
+        with temporary_beside(p) as tmp:
+            yield tmp
+            commit(tmp, p, force=force, fsync=fsync)
 
 
 @contextlib.contextmanager

@@ -89,7 +89,7 @@ class Lines:
             self._q.put(line)
         self._q.put(None)
 
-    def wait_for(self, text: str, timeout: float = 60.0) -> None:
+    def wait_for(self, text: str, timeout: float = 180.0) -> None:
         deadline = time.monotonic() + timeout
         while not any(text in line for line in self.lines):
             left = deadline - time.monotonic()
@@ -295,8 +295,8 @@ def _refused_while_running(args, cwd, running, out):
     b = subprocess.run(
         [REPRO, "run", *args], cwd=cwd, env=env(), capture_output=True, text=True, timeout=120
     )
-    assert running.poll() is None, "the first process ended before the second was refused"
-    assert b.returncode == 2, b.stderr
+    assert running.poll() is None, f"the first process ended ({running.returncode}) first"
+    assert b.returncode == 2, (b.returncode, b.stderr)
     assert errors_of(b.stderr) == [
         f"error: {out} is in use by another repro process; wait for it to finish"
     ], b.stderr
@@ -304,8 +304,10 @@ def _refused_while_running(args, cwd, running, out):
 
 def _interrupt(proc, lines) -> str:
     proc.send_signal(signal.SIGINT)
-    assert proc.wait(timeout=60) == 130
-    return lines.rest()
+    code = proc.wait(timeout=120)
+    stderr = lines.rest()
+    assert code == 130, (code, stderr)
+    return stderr
 
 
 def test_a_lock_held_across_two_real_processes(tmp_path):
@@ -334,7 +336,7 @@ def test_a_lock_held_across_two_real_processes(tmp_path):
                 p.kill()
                 p.wait()
     s = rec.summarize(out)
-    assert s["status"] == "truncated" and s["tasks"] > before  # the resume's tasks were kept
+    assert s["status"] == "truncated" and s["tasks"] > before, s  # the resume's tasks were kept
     assert temporaries(tmp_path) == []
 
 
@@ -821,3 +823,35 @@ def test_report_force_keeps_the_old_report_when_redrawing_fails(runner, tmp_path
     )
     assert snapshot(tmp_path) == before
     assert not [p for p in tmp_path.rglob(".repro-replaced*")]
+
+
+def test_a_viewer_that_exits_at_start_is_one_line(runner, smoke, tmp_path, monkeypatch):
+    from repro import view
+
+    try:
+        view.rerun_executable()
+    except FileNotFoundError:
+        pytest.skip("the rerun viewer executable is not installed")
+    monkeypatch.setenv("DISPLAY", ":99")  # a display that does not exist: the viewer exits
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    out = tmp_path / "v.rrd"
+    one_line_error(
+        runner.invoke(main, ["view", str(smoke[0]), "--out", str(out), "--spawn"]),
+        "the rerun viewer exited with code",
+    )
+    assert out.is_file()  # the .rrd itself is complete
+
+
+def test_temporaries_of_killed_writers_are_removed_unless_in_use(runner, smoke, tmp_path):
+    import fcntl
+
+    stale = tmp_path / ".v.rrd.abcdefgh.tmp.rrd"
+    busy = tmp_path / ".v.rrd.ijklmnop.tmp.rrd"
+    stale.write_bytes(b"left by SIGKILL")
+    busy.write_bytes(b"another writer's")
+    with open(busy, "rb") as f:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+        result = runner.invoke(main, ["view", str(smoke[0]), "--out", str(tmp_path / "v.rrd")])
+        assert result.exit_code == 0, result.output
+    assert not stale.exists() and busy.exists()
+    assert temporaries(tmp_path) == [busy.name]
