@@ -180,11 +180,14 @@ def run(config_source, overrides, seed, out, resume, force, quiet):
     result). Costs about a second per 2000 rollouts; the paper-size run (60 tasks) takes
     seconds. See docs/RECORDING.md for what the file holds.
     """
+    from repro import safeio
     from repro.config import load_config
     from repro.experiment import run_experiment
 
     if seed < 0:
         raise ValueError("--seed must be >= 0")
+    if config_source is not None and safeio.same_file(out, config_source):
+        raise ValueError(f"{out} is also an input of this command (its config); write elsewhere")
     config = load_config(config_source, overrides)
     if resume and force:
         raise ValueError("--resume and --force exclude each other")

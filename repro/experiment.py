@@ -353,7 +353,12 @@ def run_experiment(
                         overwrite=True,
                         provenance={**prefix.provenance, "resumed_by": command_line},
                     )
-                    writer.copy_from(prefix)
+                    try:
+                        writer.copy_from(prefix)
+                    except BaseException:
+                        with contextlib.suppress(OSError):
+                            writer.abort()
+                        raise
                     for t in prefix.tasks:
                         if t.solved:
                             solved.append(
@@ -390,12 +395,12 @@ def run_experiment(
                 except BaseException:
                     final_path.unlink(missing_ok=True)
                     raise
-        engine = engine or Engine()
         progress = Progress(exp.n_tasks, quiet=quiet)
         progress.done = start_task
         recorder = TaskRecorder(writer, next_rollout, progress)
         written = 0  # tasks learned and recorded by this process
         try:
+            engine = engine or Engine()
             for task_id in range(start_task, exp.n_tasks):
                 target = targets[task_id]
                 theta0, source = initial_policy(exp.init, target, solved, config)

@@ -187,7 +187,7 @@ def test_every_writing_command_refuses_an_existing_output(runner, smoke, tmp_pat
 
 @pytest.mark.parametrize(
     "command",
-    ["view --out", "view --skill", "view --screenshot", "fit", "inspect --recover"],
+    ["view --out", "view --skill", "view --screenshot", "fit", "inspect --recover", "run"],
 )
 def test_no_command_writes_over_its_own_input_even_with_force(runner, smoke, tmp_path, command):
     rec_path, skill = (tmp_path / "in.mcap", tmp_path / "in.skops")
@@ -206,7 +206,9 @@ def test_no_command_writes_over_its_own_input_even_with_force(runner, smoke, tmp
         ],
         "fit": ["fit", str(rec_path), "--out", str(rec_path)],
         "inspect --recover": ["inspect", str(rec_path), "--recover", str(rec_path)],
+        "run": ["run", "--config", str(tmp_path / "in.toml"), "--out", str(tmp_path / "in.toml")],
     }[command]
+    (tmp_path / "in.toml").write_text("[experiment]\nn_tasks = 2\n")
     before = snapshot(tmp_path)
     message = one_line_error(runner.invoke(main, [*args, "--force"]), "in.")
     assert "input" in message or "source" in message
