@@ -857,3 +857,45 @@ def test_temporaries_of_killed_writers_are_removed_unless_in_use(runner, smoke, 
         assert result.exit_code == 0, result.output
     assert not stale.exists() and busy.exists()
     assert temporaries(tmp_path) == [busy.name]
+
+
+def test_ctrl_c_during_fit_is_one_line_and_writes_nothing(runner, smoke, tmp_path, monkeypatch):
+    from repro import fitting
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(fitting, "fit_skill", interrupted)
+    out = tmp_path / "s.skops"
+    one_line_error(
+        runner.invoke(main, ["fit", str(smoke[0]), "--out", str(out)]), "interrupted", 130
+    )
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_spawn_binds_the_viewer_to_loopback_on_a_free_port(smoke, tmp_path, monkeypatch):
+    from repro import view
+
+    started = []
+
+    class Alive:
+        pid, returncode = 12345, None
+
+        def poll(self):
+            return None
+
+    def fake_start(cmd):
+        started.append(cmd)
+        return Alive(), open(os.devnull, "rb")
+
+    rrd = tmp_path / "v.rrd"
+    rrd.write_bytes(b"x")
+    monkeypatch.setattr(view, "display_available", lambda: True)
+    monkeypatch.setattr(view, "_start", fake_start)
+    view.spawn_viewer(rrd, startup=0.1)
+    (cmd,) = started
+    assert cmd[cmd.index("--bind") + 1] == "127.0.0.1"
+    port = int(cmd[cmd.index("--port") + 1])
+    assert port != 9876
+    with socket.socket() as sock:  # it was free when chosen
+        sock.bind(("127.0.0.1", port))
