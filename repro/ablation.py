@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from repro import safeio
 from repro.config import RunConfig, load_config
 
 __all__ = [
@@ -229,12 +230,8 @@ def _write(out: Path, base: str, seeds: int, entries: list[dict]) -> None:
         "paper": {"name": "paper (reported in its text)", "headline": PAPER_HEADLINE},
         "steps": entries,
     }
-    tmp = out / "ablation.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
-    os.replace(tmp, out / "ablation.json")
-    tmp = out / "ABLATION.md.tmp"
-    tmp.write_text(ablation_markdown(doc))
-    os.replace(tmp, out / "ABLATION.md")
+    safeio.write_text(out / "ablation.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    safeio.write_text(out / "ABLATION.md", ablation_markdown(doc))
 
 
 def _cell(v: Any, scale: float = 1.0, digits: int = 0, unit: str = "") -> str:

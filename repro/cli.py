@@ -554,8 +554,9 @@ def report(recordings_dir, out, force):
     help="Folder for each step's recordings (one sub-folder a step, replaced).",
 )
 @click.option("--workers", type=click.IntRange(1, 64), default=2, show_default=True)
+@click.option("--force", is_flag=True, help="Replace an earlier ablation in these folders.")
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def ablation(config_source, overrides, seeds, out, recordings_dir, workers, quiet):
+def ablation(config_source, overrides, seeds, out, recordings_dir, workers, force, quiet):
     """Run the study once per design choice: the previous design, each change, exploration.
 
     Each step is the section-6 study (plain skill, sizes 6, 9, 10, 15, 20, 24) with the step's
@@ -563,9 +564,17 @@ def ablation(config_source, overrides, seeds, out, recordings_dir, workers, quie
     OUT/ablation.json and OUT/ABLATION.md (one table, the paper's row on top) and each step's
     metrics.json. Paper config, 5 seeds: about 10 minutes on 2 cores.
     """
+    from repro import safeio
     from repro.ablation import run_ablation
 
     _load_config(config_source, overrides)  # a bad --set fails here, before anything runs
+    # both folders must be writable, and an earlier ablation is kept unless --force
+    if os.path.exists(os.path.join(out, "ablation.json")) and not force:
+        raise FileExistsError(
+            f"{out} already holds an ablation (ablation.json); pass --force to replace it"
+        )
+    safeio.check_folder_writable(out)
+    safeio.check_folder_writable(recordings_dir)
     log = (lambda _m: None) if quiet else (lambda m: click.echo(m, err=True))
     run_ablation(
         out,

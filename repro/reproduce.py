@@ -930,8 +930,8 @@ def reproduce(
     else:
         metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
         Path(out_dir).mkdir(parents=True, exist_ok=True)
-        (Path(out_dir) / "metrics.json").write_text(
-            json.dumps(metrics, indent=1, allow_nan=False) + "\n"
+        write_text(
+            Path(out_dir) / "metrics.json", json.dumps(metrics, indent=1, allow_nan=False) + "\n"
         )
     log(f"  report    {time.perf_counter() - t0:6.1f} s wall (figures, metrics.json, REPORT.md)")
     log(f"  total     {total + time.perf_counter() - t0:6.1f} s wall; report in {out_dir}")

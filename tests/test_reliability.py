@@ -159,6 +159,19 @@ def _writers(smoke, d: Path):
             ],
             d / "rep" / "metrics.json",
         ),
+        "ablation": (
+            [
+                "ablation",
+                *SMOKE,
+                "--seeds",
+                "1",
+                "--out",
+                str(d / "abl"),
+                "--recordings",
+                str(d / "abl-recs"),
+            ],
+            d / "abl" / "ablation.json",
+        ),
     }
 
 
@@ -171,6 +184,7 @@ WRITERS = [
     "view --screenshot",
     "report",
     "reproduce",
+    "ablation",
 ]
 
 
@@ -379,7 +393,7 @@ def _file_size_limit(limit: int):
 def test_disk_full_through_a_file_size_limit(smoke, tmp_path):
     good = tmp_path / "good.mcap"
     shutil.copy(smoke[0], good)
-    limit = 60_000
+    limit = good.stat().st_size * 3 // 4  # room for its first task (over half the file), not all
     assert good.stat().st_size > limit
     run = [REPRO, "run", *SMOKE, "--quiet"]
     kw = dict(cwd=tmp_path, env=env(), capture_output=True, text=True, timeout=120)
