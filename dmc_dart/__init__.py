@@ -10,8 +10,18 @@ dm_control's own ``suite.load`` only finds dm_control's domains, hence this pack
 
 from __future__ import annotations
 
-from dmc_dart import dart
+from dmc_dart import dart, geometry
 from dmc_dart.dart import (
+    JOINTS,
+    Physics,
+    Throw,
+    get_model_and_assets,
+    surface_coordinate,
+    surface_point,
+    target_angle,
+    validate_target,
+)
+from dmc_dart.geometry import (
     BASE_POSITION,
     CEILING,
     FLOOR,
@@ -23,14 +33,8 @@ from dmc_dart.dart import (
     SUCCESS_RADIUS,
     SURFACE_LENGTH,
     SURFACE_NAMES,
-    Physics,
-    Throw,
     ballistic_hit,
-    get_model_and_assets,
-    surface_coordinate,
-    surface_point,
-    target_angle,
-    validate_target,
+    reward,
 )
 
 _DOMAINS = {"dart": dart}
@@ -41,6 +45,7 @@ __all__ = [
     "BASE_POSITION",
     "CEILING",
     "FLOOR",
+    "JOINTS",
     "LEFT_WALL",
     "REWARD_SCALE",
     "RIGHT_WALL",
@@ -53,7 +58,9 @@ __all__ = [
     "Throw",
     "ballistic_hit",
     "get_model_and_assets",
+    "geometry",
     "load",
+    "reward",
     "surface_coordinate",
     "surface_point",
     "target_angle",

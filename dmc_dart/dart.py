@@ -37,7 +37,6 @@ Flight
 from __future__ import annotations
 
 import collections
-import os
 
 import mujoco
 import numpy as np
@@ -47,20 +46,23 @@ from dm_control.suite import base
 from dm_control.utils import containers
 from dm_env import specs
 
+from dmc_dart import geometry
+from dmc_dart.geometry import (
+    BASE_POSITION,
+    CEILING,
+    FLOOR,
+    LEFT_WALL,
+    RIGHT_WALL,
+    ROOM_HALF_WIDTH,
+    ROOM_HEIGHT,
+    SURFACE_LENGTH,
+)
+
 _DEFAULT_TIME_LIMIT = 5.0  # (seconds) release happens by 2 s, the longest flight takes < 2 s.
 _CONTROL_TIMESTEP = 0.002  # (seconds) one control step per physics step.
 
-ROOM_HALF_WIDTH = 2.0  # (metres) walls at x = -2 and x = +2.
-ROOM_HEIGHT = 3.0  # (metres) floor at z = 0, ceiling at z = 3.
-BASE_POSITION = (0.0, 1.5)  # (metres) the arm's base on the back wall, (x, z).
-SURFACE_LENGTH = 10.0  # (metres) left wall 3 + ceiling 4 + right wall 3.
-SUCCESS_RADIUS = 0.05  # (metres) the paper's minimum performance threshold.
-REWARD_SCALE = 10.0  # (1/metre) reward exp(-10 d): 0.61 at 5 cm, 0.37 at 10 cm, 0.0067 at 50 cm.
 _TOLERANCE = 1e-6  # (metres) how far off a surface a target may be and still be on it.
 
-# Surfaces, as recorded in `surface` fields.
-LEFT_WALL, CEILING, RIGHT_WALL, FLOOR = 0, 1, 2, 3
-SURFACE_NAMES = ("left_wall", "ceiling", "right_wall", "floor")
 
 # Layout of MjData.userdata (see dart.xml).
 _RELEASED, _HIT, _HIT_X, _HIT_Z, _SURFACE, _RELEASE_TIME, _PREV_X, _PREV_Z = range(8)
@@ -72,9 +74,7 @@ SUITE = containers.TaggedTasks()
 
 def get_model_and_assets() -> tuple[str, dict]:
     """Returns the model XML string and its (empty) assets dictionary."""
-    path = os.path.join(os.path.dirname(__file__), "dart.xml")
-    with open(path) as f:
-        return f.read(), {}
+    return geometry.model_xml(), {}
 
 
 @SUITE.add("benchmarking")
@@ -161,44 +161,6 @@ def validate_target(target) -> np.ndarray:
         z = ROOM_HEIGHT
         x = min(max(x, -ROOM_HALF_WIDTH), ROOM_HALF_WIDTH)
     return np.array([x, z])
-
-
-def ballistic_hit(position, velocity, gravity: float = 9.81):
-    """Where drag-free darts first cross a wall, the ceiling or the floor.
-
-    Parameters
-    ----------
-    position, velocity : array (..., 2)
-        Release positions (x, z) inside the room and velocities (vx, vz).
-    gravity : float
-        Downward acceleration (m/s^2).
-
-    Returns
-    -------
-    hit : array (..., 2), surface : int array (...), flight_time : array (...)
-    """
-    p = np.asarray(position, dtype=float)
-    v = np.asarray(velocity, dtype=float)
-    x0, z0, vx, vz = p[..., 0], p[..., 1], v[..., 0], v[..., 1]
-    inf = np.inf
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_left = np.where(vx < 0, (-ROOM_HALF_WIDTH - x0) / vx, inf)
-        t_right = np.where(vx > 0, (ROOM_HALF_WIDTH - x0) / vx, inf)
-        disc_c = vz**2 - 2 * gravity * (ROOM_HEIGHT - z0)
-        t_ceiling = np.where(
-            (vz > 0) & (disc_c >= 0), (vz - np.sqrt(np.maximum(disc_c, 0))) / gravity, inf
-        )
-        t_floor = (vz + np.sqrt(vz**2 + 2 * gravity * z0)) / gravity
-    times = np.stack([t_left, t_ceiling, t_right, t_floor], axis=-1)
-    surface = np.argmin(times, axis=-1)
-    t = np.take_along_axis(times, surface[..., None], axis=-1)[..., 0]
-    hit = np.stack([x0 + vx * t, z0 + vz * t - 0.5 * gravity * t**2], axis=-1)
-    # Snap the coordinate that defines the surface exactly onto it.
-    hit[..., 0] = np.where(surface == LEFT_WALL, -ROOM_HALF_WIDTH, hit[..., 0])
-    hit[..., 0] = np.where(surface == RIGHT_WALL, ROOM_HALF_WIDTH, hit[..., 0])
-    hit[..., 1] = np.where(surface == CEILING, ROOM_HEIGHT, hit[..., 1])
-    hit[..., 1] = np.where(surface == FLOOR, 0.0, hit[..., 1])
-    return hit, surface, t
 
 
 def segment_exit(a, b):
@@ -403,7 +365,7 @@ class Throw(base.Task):
     def get_reward(self, physics: Physics) -> float:
         if not physics.dart_hit():
             return 0.0
-        return float(np.exp(-REWARD_SCALE * physics.distance_to_target(self._target)))
+        return float(geometry.reward(physics.distance_to_target(self._target)))
 
     def get_termination(self, physics: Physics):
         if physics.dart_hit():

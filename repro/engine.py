@@ -29,7 +29,8 @@ import mujoco.rollout
 import numpy as np
 
 import dmc_dart
-from dmc_dart import dart as dart_domain
+from dmc_dart import geometry
+from dmc_dart.dart import JOINTS
 from repro.dmp import DMP, DMPConfig
 
 
@@ -75,28 +76,9 @@ def fast_model() -> mujoco.MjModel:
     return spec.compile()
 
 
-def planar_chain(model: mujoco.MjModel | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Base (x, z) and segment lengths (shoulder->elbow, elbow->wrist, wrist->hand) of the arm.
-
-    Read from the compiled MJCF (default: dmc_dart's); links hang along -z in the zero pose, so
-    link 2's body offset is link 1's length, link 3's offset link 2's, the hand site's link 3's.
-    """
-    if model is None:
-        model = fast_model()
-    base = model.body("base").pos[[0, 2]] + model.body("link1").pos[[0, 2]]
-    lengths = np.array(
-        [
-            -model.body("link2").pos[2],
-            -model.body("link3").pos[2],
-            -model.site("hand").pos[2],
-        ]
-    )
-    return base.astype(float), lengths
-
-
 def _arm_indices(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-    qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in dart_domain.JOINTS])
-    vadr = np.array([model.jnt_dofadr[model.joint(n).id] for n in dart_domain.JOINTS])
+    qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in JOINTS])
+    vadr = np.array([model.jnt_dofadr[model.joint(n).id] for n in JOINTS])
     return qadr, vadr
 
 
@@ -150,7 +132,9 @@ class Engine:
         self._kv_over_kp = kv / kp
         self._jac = np.zeros((3, self.model.nv))
         self.gravity = float(-self.model.opt.gravity[2])
-        self._base, self._lengths = planar_chain(self.model)
+        if self.gravity != geometry.GRAVITY:
+            raise ValueError("the model's gravity differs from dmc_dart.geometry.GRAVITY")
+        self._geometry = geometry.arm_geometry(self.model)
         self._check_kinematics()
 
     def _check_kinematics(self) -> None:
@@ -198,27 +182,11 @@ class Engine:
     def hand_state(self, qpos_arm: np.ndarray, qvel_arm: np.ndarray):
         """Hand positions (B, 2) and velocities (B, 2) from arm angles and velocities (B, 3).
 
-        Planar forward kinematics in closed form, vectorised over the batch: with cumulative
-        angles phi_i = q_1 + .. + q_i, each segment of length L_i points along
-        (sin phi_i, -cos phi_i) (hinge axes along -y, 0 = hanging down). The segment lengths
-        and the base come from the model, and `__init__` checks the formula against MuJoCo's
-        own kinematics (`mujoco_hand_state`), so a changed MJCF cannot silently break it.
+        `dmc_dart.geometry.hand_state` on this model's base and link lengths; `__init__` checks
+        it against MuJoCo's own kinematics (`mujoco_hand_state`), so a changed MJCF cannot
+        silently break it.
         """
-        phi = np.cumsum(qpos_arm, axis=1)
-        dphi = np.cumsum(qvel_arm, axis=1)
-        s, c = np.sin(phi) * self._lengths, np.cos(phi) * self._lengths
-        # Sums written out (not a matrix product, whose rounding may depend on the batch size):
-        # a rollout's result must not depend on the other rollouts of its batch.
-        pos = np.stack(
-            [
-                self._base[0] + s[:, 0] + s[:, 1] + s[:, 2],
-                self._base[1] - c[:, 0] - c[:, 1] - c[:, 2],
-            ],
-            axis=1,
-        )
-        vc, vs = c * dphi, s * dphi
-        vel = np.stack([vc[:, 0] + vc[:, 1] + vc[:, 2], vs[:, 0] + vs[:, 1] + vs[:, 2]], axis=1)
-        return pos, vel
+        return geometry.hand_state(qpos_arm, qvel_arm, self._geometry)
 
     def mujoco_hand_state(self, qpos_arm: np.ndarray, qvel_arm: np.ndarray):
         """Reference for `hand_state`: one state through mj_kinematics and mj_jacSite."""
@@ -299,7 +267,7 @@ class Engine:
             hits=hits,
             surfaces=surfaces.astype(np.int64),
             distances=distances,
-            returns=np.exp(-dmc_dart.REWARD_SCALE * distances),
+            returns=geometry.reward(distances),
             release_steps=r,
             release_times=r * self.dmp.config.dt,
             release_pos=pos,

@@ -121,6 +121,7 @@ from typing import Any
 import numpy as np
 
 import dmc_dart
+from dmc_dart import geometry
 from repro.config import INIT_RULES, RunConfig, from_dict
 from repro.metrics import GROUPS, R2_GROUPS, relative_error
 
@@ -1245,42 +1246,13 @@ def _mode(values):
 def arm_points(mjcf_xml: str, joint_traj) -> np.ndarray:
     """Positions (T, 4, 2) of the shoulder, elbow, wrist and hand, (x, z), for joint angles (T, 3).
 
-    Forward kinematics by MuJoCo on the MJCF the recording carries (its ``dart.xml`` attachment),
-    so the drawing uses the recorded arm, whatever its link lengths.
+    `dmc_dart.geometry.forward_kinematics` on the arm of the MJCF the recording carries (its
+    ``dart.xml`` attachment), so the drawing uses the recorded arm, whatever its link lengths.
     """
-    import mujoco
-
-    from dmc_dart.dart import JOINTS
-
-    model = mujoco.MjModel.from_xml_string(mjcf_xml)
-    data = mujoco.MjData(model)
     q = np.atleast_2d(np.asarray(joint_traj, dtype=float))
-    if q.ndim != 2 or q.shape[1] != len(JOINTS):
-        raise ValueError(f"joint trajectory must be (T, {len(JOINTS)}), got {q.shape}")
-    qadr = [model.jnt_qposadr[model.joint(j).id] for j in JOINTS]
-    bodies = [model.body(b).id for b in ("link1", "link2", "link3")]
-    site = model.site("hand").id
-    out = np.empty((q.shape[0], 4, 2))
-    for i, row in enumerate(q):
-        data.qpos[:] = model.qpos0
-        data.qpos[qadr] = row
-        mujoco.mj_kinematics(model, data)
-        for j, b in enumerate(bodies):
-            out[i, j] = data.xpos[b][[0, 2]]
-        out[i, 3] = data.site_xpos[site][[0, 2]]
-    return out
-
-
-def _flight(pos, vel, hit, gravity: float, n: int = 60) -> np.ndarray:
-    """Points (n, 2) of the drag-free flight from release to the hit."""
-    pos, vel, hit = (np.asarray(a, dtype=float) for a in (pos, vel, hit))
-    if abs(vel[0]) > 1e-9:
-        t_end = (hit[0] - pos[0]) / vel[0]
-    else:  # straight up and down: the later root of z(t) = hit_z
-        a, b, c = -0.5 * gravity, vel[1], pos[1] - hit[1]
-        t_end = (-b - math.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a)
-    t = np.linspace(0.0, max(t_end, 0.0), n)
-    return np.stack([pos[0] + vel[0] * t, pos[1] + vel[1] * t - 0.5 * gravity * t * t], axis=1)
+    if q.ndim != 2 or q.shape[1] != len(dmc_dart.JOINTS):
+        raise ValueError(f"joint trajectory must be (T, {len(dmc_dart.JOINTS)}), got {q.shape}")
+    return geometry.forward_kinematics(q, geometry.arm_geometry(mjcf_xml))
 
 
 def _throw(recording, task, row: int | None = None):
@@ -1293,12 +1265,12 @@ def _throw(recording, task, row: int | None = None):
         same = np.flatnonzero(np.all(table.thetas[rows] == task.final_policy, axis=1))
         row = int(rows[same[0]]) if same.size else int(rows[np.argmin(table.distances[rows])])
     xml = recording.attachments["dart.xml"].decode()
-    import mujoco
-
-    gravity = float(-mujoco.MjModel.from_xml_string(xml).opt.gravity[2])
+    gravity = geometry.gravity_of(xml)
+    pos, vel = table.release_pos[row][None], table.release_vel[row][None]
+    _, _, flight_time = geometry.ballistic_hit(pos, vel, gravity)
     return ArmThrow(
         arm=arm_points(xml, table.joint_traj(row)),
-        flight=_flight(table.release_pos[row], table.release_vel[row], table.hits[row], gravity),
+        flight=geometry.flight_path(pos, vel, flight_time, n_points=60, gravity=gravity)[0],
         target=np.array([task.target_x, task.target_z]),
         hit=table.hits[row].copy(),
         distance=float(table.distances[row]),

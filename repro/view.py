@@ -103,6 +103,13 @@ from typing import Any
 import numpy as np
 
 import dmc_dart
+from dmc_dart.geometry import (
+    GRAVITY,
+    ArmGeometry,
+    arm_geometry,
+    flight_path,
+    forward_kinematics,
+)
 from repro import safeio
 from repro.recording import Recording, RecordingError, read_recording
 
@@ -144,7 +151,6 @@ DEFAULT_PARAMS = ("lambda", "g", "w01", "w12", "w24", "w35")
 """Policy parameters plotted by default: the release phase, the goal and four DMP weights."""
 
 APPLICATION_ID = "repro"
-GRAVITY = 9.81  # (m/s^2) the model's gravity, as in dart.xml and dmc_dart.ballistic_hit.
 
 _FPS = 50.0  # (frames per simulated second) of the replay film
 _HOLD = 0.4  # (seconds) the last frame of a throw stays this long before the next one
@@ -180,101 +186,6 @@ class ViewWarning(UserWarning):
 # ----------------------------------------------------------------------------------------------
 # Pure geometry
 # ----------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ArmGeometry:
-    """The arm as the MJCF defines it: base position and link lengths in the x-z plane."""
-
-    base: tuple[float, float]
-    """(x, z) of the shoulder joint (m)."""
-    lengths: tuple[float, float, float]
-    """Lengths (m) of link 1 (shoulder to elbow), link 2 (elbow to wrist), link 3 (to the hand)."""
-
-
-def arm_geometry() -> ArmGeometry:
-    """The base position and link lengths of dmc_dart's MJCF (`repro.engine.planar_chain`)."""
-    from repro.engine import planar_chain
-
-    base, lengths = planar_chain()
-    return ArmGeometry(
-        base=(float(base[0]), float(base[1])),
-        lengths=(float(lengths[0]), float(lengths[1]), float(lengths[2])),
-    )
-
-
-def forward_kinematics(q: Any, geometry: ArmGeometry | None = None) -> np.ndarray:
-    """Positions of the shoulder, elbow, wrist and hand for joint angles ``q``.
-
-    Angles are 0 with the arm hanging down; the hinge axes point along -y, so a link at
-    cumulative angle ``phi = q1 + ... + qk`` points along ``(sin phi, -cos phi)`` in (x, z).
-
-    Parameters
-    ----------
-    q : array of shape (..., 3)
-        Joint angles (q1, q2, q3) in radians.
-    geometry : ArmGeometry, optional
-        Base and link lengths; default `arm_geometry()`.
-
-    Returns
-    -------
-    array of shape (..., 4, 2)
-        (x, z) of shoulder (the base), elbow, wrist and hand, in metres.
-    """
-    geo = geometry or _default_geometry()
-    q = np.asarray(q, dtype=np.float64)
-    if q.shape[-1:] != (3,):
-        raise ValueError(f"joint angles must have shape (..., 3), got {q.shape}")
-    phi = np.cumsum(q, axis=-1)
-    steps = np.stack([np.sin(phi), -np.cos(phi)], axis=-1) * np.asarray(geo.lengths)[:, None]
-    out = np.empty(q.shape[:-1] + (4, 2))
-    out[..., 0, :] = geo.base
-    out[..., 1:, :] = np.asarray(geo.base) + np.cumsum(steps, axis=-2)
-    return out
-
-
-_GEOMETRY: ArmGeometry | None = None
-
-
-def _default_geometry() -> ArmGeometry:
-    global _GEOMETRY
-    if _GEOMETRY is None:
-        _GEOMETRY = arm_geometry()
-    return _GEOMETRY
-
-
-def flight_path(
-    release_pos: Any,
-    release_vel: Any,
-    flight_time: Any,
-    n_points: int = _FLIGHT_POINTS,
-    gravity: float = GRAVITY,
-) -> np.ndarray:
-    """Points of drag-free flights from release until ``flight_time``.
-
-    Parameters
-    ----------
-    release_pos, release_vel : arrays of shape (n, 2)
-        Position (m) and velocity (m/s) at release, (x, z).
-    flight_time : array of shape (n,) or (n, k)
-        Flight duration (s) of each dart, or ``k`` end times per dart.
-    n_points : int
-        Samples per flight, evenly spaced in time from release to the end time.
-
-    Returns
-    -------
-    array of shape (n, n_points, 2), or (n, k, n_points, 2) for 2-D ``flight_time``
-    """
-    p = np.asarray(release_pos, dtype=np.float64)
-    v = np.asarray(release_vel, dtype=np.float64)
-    t_end = np.asarray(flight_time, dtype=np.float64)
-    s = np.linspace(0.0, 1.0, n_points)
-    extra = t_end.ndim - 1
-    shape = p.shape[:1] + (1,) * extra
-    t = t_end[..., None] * s  # (n[, k], n_points)
-    px = p[:, 0].reshape(shape + (1,)) + v[:, 0].reshape(shape + (1,)) * t
-    pz = p[:, 1].reshape(shape + (1,)) + v[:, 1].reshape(shape + (1,)) * t - 0.5 * gravity * t**2
-    return np.stack([px, pz], axis=-1)
 
 
 def param_index(name: str) -> int:

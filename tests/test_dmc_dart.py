@@ -194,3 +194,31 @@ def test_target_angle_is_monotonic_along_the_surface():
     a = dmc_dart.target_angle(dmc_dart.surface_point(u))
     assert np.all(np.diff(a) > 0)
     np.testing.assert_allclose(dmc_dart.target_angle([0.0, 3.0]), np.pi / 2)
+
+
+def test_the_reward_is_one_function_for_the_task_and_the_engine(monkeypatch):
+    """Changing dmc_dart.geometry.reward changes both the dm_control task and the engine."""
+    import numpy as np
+
+    from dmc_dart import geometry
+    from repro.dmp import default_policy
+    from repro.engine import Engine, run_dm_control
+
+    monkeypatch.setattr(geometry, "reward", lambda d: 0.25 + 0.0 * np.asarray(d))
+    theta, target = default_policy(), (2.0, 1.0)
+    with Engine(nthread=0) as engine:
+        assert engine.simulate(theta[None], target).returns.tolist() == [0.25]
+    assert run_dm_control(theta, target)[3] == 0.25
+
+
+def test_geometry_reads_gravity_and_the_arm_from_the_mjcf():
+    from dmc_dart import geometry
+
+    xml = geometry.model_xml()
+    assert geometry.GRAVITY == geometry.gravity_of(xml) == 9.81
+    heavier = xml.replace('gravity="0 0 -9.81"', 'gravity="0 0 -20"')
+    assert geometry.gravity_of(heavier) == 20.0
+    geo = geometry.arm_geometry()
+    assert geo.base == (0.0, 1.5) and all(v > 0 for v in geo.lengths)
+    hand = geometry.forward_kinematics([[0.0, 0.0, 0.0]])[0, -1]
+    assert hand[0] == 0.0 and abs(hand[1] - (1.5 - sum(geo.lengths))) < 1e-12
