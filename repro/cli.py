@@ -152,6 +152,44 @@ def inspect(recording, recover_to, as_json):
 
 
 @main.command()
+@click.argument("recording", type=click.Path(dir_okay=False))
+@click.option(
+    "--keep",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Also keep the re-run's recording in this file (overwritten).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+@click.option("--quiet", is_flag=True, help="No progress output of the re-run.")
+def verify(recording, keep, as_json, quiet):
+    """Re-run a recording's own config and seed and check that the messages are the same.
+
+    Compares the re-run with RECORDING message by message (the same message digest means the
+    same content, byte for byte); if they differ, names the first differing message (task,
+    update, rollout, fields). Also says which package versions differ from the recorded ones.
+    Exit code 0 when equal, 1 when they differ, 2 on bad input. Costs as much as the run.
+    """
+    from repro.verify import verify_recording
+
+    if not os.path.isfile(recording):
+        raise FileNotFoundError(f"no such recording: {recording}")
+    if keep is not None and os.path.abspath(keep) == os.path.abspath(recording):
+        raise ValueError("--keep would overwrite the recording being verified")
+    result = verify_recording(recording, quiet=quiet or as_json, keep=keep)
+    if as_json:
+        click.echo(json.dumps(result.to_dict(), indent=1, default=str))
+    else:
+        click.echo(
+            f"{recording}: re-ran {result.n_tasks} tasks with seed {result.root_seed} "
+            f"in {result.elapsed_s:.1f} s"
+        )
+        for line in result.lines():
+            click.echo(line)
+    if not result.equal:
+        sys.exit(1)
+
+
+@main.command()
 @click.option("--json", "as_json", is_flag=True, help="Print the figures as one JSON object.")
 @click.option("--seconds", type=float, default=3.0, show_default=True, help="Time per path.")
 @click.option(

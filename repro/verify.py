@@ -1,0 +1,400 @@
+"""`repro verify`: re-run a recording's own config and seed and compare the messages.
+
+A recording carries its resolved config (``RunInfo.config_toml``) and its root seed, and the
+same config and seed give the same messages (logical timestamps, deterministic serialization:
+see `repro.recording`). `verify_recording` therefore runs the experiment again into a temporary
+file and compares the two files message by message:
+
+* **equal**: every message is the same, byte for byte (the same `message_digest`);
+* **equal apart from versions**: the only difference is the package versions stored in
+  /run/info (the run itself is the same; the versions that differ are listed);
+* **differs**: the first message that differs is named by its topic, task, update and rollout,
+  with the fields that differ and both values.
+
+A truncated recording (an interrupted run) is compared with the beginning of the re-run: its
+messages must equal the re-run's first ones. Package versions and the git commit of the
+recording are compared with the current ones and reported either way.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import struct
+import tempfile
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from repro import recording as rec
+from repro.config import ConfigError, RunConfig, from_dict
+from repro.schemas import TOPIC_SCHEMAS, message_class
+
+__all__ = ["Difference", "VerifyResult", "recorded_config", "verify_recording"]
+
+_Message = tuple[str, int, int, bytes]
+
+
+@dataclass
+class Difference:
+    """The first message where the re-run differs from the recording."""
+
+    index: int
+    """Position of the message in the file (0 is /run/info)."""
+    topic: str
+    task_id: int | None = None
+    update: int | None = None
+    rollout: int | None = None
+    """The global rollout index (for /rollout messages; the last rollout covered for others)."""
+    batch_index: int | None = None
+    """The rollout's index in its batch (for /rollout messages)."""
+    fields: dict[str, tuple[Any, Any]] = field(default_factory=dict)
+    """Field name -> (recorded value, re-run value), for the fields that differ."""
+    reason: str = ""
+    """Set when the messages cannot be compared field by field (a missing message, another
+    topic)."""
+
+    def where(self) -> str:
+        """'/rollout of task 3, update 2, rollout 187 (#7 of its batch)' and the like."""
+        parts = []
+        if self.task_id is not None:
+            parts.append(f"task {self.task_id}")
+        if self.update is not None:
+            parts.append(f"update {self.update}")
+        if self.rollout is not None:
+            r = f"rollout {self.rollout}"
+            if self.batch_index is not None:
+                r += f" (#{self.batch_index} of its batch)"
+            parts.append(r)
+        return f"{self.topic} of " + ", ".join(parts) if parts else self.topic
+
+    def line(self) -> str:
+        head = f"first difference at message {self.index}: {self.where()}"
+        if self.reason:
+            return f"{head}: {self.reason}"
+        shown = [
+            f"{k} recorded {_short(a)}, re-run {_short(b)}" for k, (a, b) in self.fields.items()
+        ]
+        return f"{head}: " + "; ".join(shown[:4]) + (" ..." if len(shown) > 4 else "")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "index": self.index,
+            "topic": self.topic,
+            "task_id": self.task_id,
+            "update": self.update,
+            "rollout": self.rollout,
+            "batch_index": self.batch_index,
+            "fields": {k: [_jsonable(a), _jsonable(b)] for k, (a, b) in self.fields.items()},
+            "reason": self.reason or None,
+        }
+
+
+@dataclass
+class VerifyResult:
+    """What `verify_recording` found."""
+
+    path: str
+    verdict: str
+    """"equal", "equal apart from versions" or "differs"."""
+    recorded_digest: str
+    rerun_digest: str
+    messages: int
+    """Messages compared (those of the recording)."""
+    rerun_messages: int
+    truncated: bool
+    """The recording is an interrupted run: compared with the beginning of the re-run."""
+    root_seed: int
+    n_tasks: int
+    versions_differ: dict[str, tuple[str, str]]
+    """Package -> (recorded version, current version), for those that differ."""
+    recorded_commit: str
+    current_commit: str
+    first_difference: Difference | None
+    elapsed_s: float
+
+    @property
+    def equal(self) -> bool:
+        return self.verdict != "differs"
+
+    def lines(self) -> list[str]:
+        """What `repro verify` prints."""
+        out = []
+        what = (
+            f"the recording's {self.messages} messages equal the re-run's first {self.messages} "
+            f"(the recording is an interrupted run; the re-run has {self.rerun_messages})"
+            if self.truncated
+            else f"the re-run's {self.rerun_messages} messages equal the recording's "
+            f"{self.messages}"
+        )
+        if self.verdict == "equal":
+            out.append(f"equal: {what} (message digest {self.recorded_digest[:16]})")
+        elif self.verdict == "equal apart from versions":
+            out.append(
+                f"equal apart from the package versions in /run/info: {what}; message digest "
+                f"recorded {self.recorded_digest[:16]}, re-run {self.rerun_digest[:16]}"
+            )
+        else:
+            out.append(
+                f"DIFFERS: message digest recorded {self.recorded_digest[:16]}, "
+                f"re-run {self.rerun_digest[:16]}"
+            )
+            assert self.first_difference is not None
+            out.append(self.first_difference.line())
+        if self.versions_differ:
+            out.append(
+                "package versions differ from the recording's: "
+                + ", ".join(
+                    f"{k} {now} (recorded {was})"
+                    for k, (was, now) in sorted(self.versions_differ.items())
+                )
+            )
+        else:
+            out.append("package versions: the same as the recording's")
+        if self.recorded_commit != self.current_commit:
+            out.append(
+                f"git commit: recorded {self.recorded_commit or 'unknown'}, "
+                f"now {self.current_commit}"
+            )
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "path": self.path,
+            "verdict": self.verdict,
+            "equal": self.equal,
+            "recorded_digest": self.recorded_digest,
+            "rerun_digest": self.rerun_digest,
+            "messages": self.messages,
+            "rerun_messages": self.rerun_messages,
+            "truncated": self.truncated,
+            "root_seed": self.root_seed,
+            "n_tasks": self.n_tasks,
+            "versions_differ": {
+                k: {"recorded": a, "current": b} for k, (a, b) in self.versions_differ.items()
+            },
+            "recorded_commit": self.recorded_commit,
+            "current_commit": self.current_commit,
+            "first_difference": None
+            if self.first_difference is None
+            else self.first_difference.to_dict(),
+            "elapsed_s": self.elapsed_s,
+        }
+
+
+def recorded_config(recording: rec.Recording | str | os.PathLike[str]) -> RunConfig:
+    """The resolved config a recording was made with, validated (ConfigError if this version
+    of repro cannot run it)."""
+    if not isinstance(recording, rec.Recording):
+        recording = rec.read_recording(recording, load_trajectories=False)
+    try:
+        data = tomllib.loads(recording.run_info.config_toml)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"the recording's config is not valid TOML: {exc}") from None
+    return from_dict(data)
+
+
+def raw_messages(path: str | os.PathLike[str]) -> tuple[list[_Message], str]:
+    """Every message ``(topic, log_time, publish_time, payload)`` of a file, and its state
+    ("complete" or "truncated"). RecordingError on a damaged file."""
+    scan = rec._Scan(rec._load_bytes(path))
+    messages = [(t, lt, pt, bytes(p)) for t, lt, pt, p in scan.messages()]
+    if scan.state == "damaged":
+        raise rec.RecordingError(f"{Path(path)}: damaged: {scan.problem}")
+    return messages, scan.state
+
+
+def _digest(messages: list[_Message]) -> str:
+    """The same hash as `repro.recording.message_digest`, over a list of messages."""
+    h = hashlib.sha256()
+    for topic, log_time, publish_time, payload in messages:
+        t = topic.encode()
+        h.update(struct.pack("<I", len(t)))
+        h.update(t)
+        h.update(struct.pack("<QQQ", log_time, publish_time, len(payload)))
+        h.update(payload)
+    return h.hexdigest()
+
+
+def verify_recording(
+    path: str | os.PathLike[str],
+    *,
+    quiet: bool = True,
+    keep: str | os.PathLike[str] | None = None,
+    engine=None,
+) -> VerifyResult:
+    """Re-run a recording's config and seed and compare the messages (module docstring).
+
+    Parameters
+    ----------
+    path : the recording (MCAP) to verify.
+    quiet : no progress output of the re-run on stderr.
+    keep : also keep the re-run's recording at this path (overwritten).
+    engine : a `repro.engine.Engine` to reuse (default: a new one).
+
+    Raises
+    ------
+    RecordingError : the file is not a readable recording (damaged: recover it first).
+    ConfigError : its config cannot be run by this version of repro.
+    """
+    import time
+
+    from repro.engine import Engine
+    from repro.experiment import run_experiment
+
+    t0 = time.perf_counter()
+    recorded = rec.read_recording(path, load_trajectories=False)
+    config = recorded_config(recorded)
+    info = recorded.run_info
+    old, state = raw_messages(path)
+    own_engine = engine is None
+    engine = engine or Engine()
+    try:
+        with tempfile.TemporaryDirectory(prefix="repro-verify-") as tmp:
+            out = Path(tmp) / "rerun.mcap"
+            run_experiment(
+                config,
+                info.root_seed,
+                out,
+                force=True,
+                quiet=quiet,
+                command_line=f"repro verify {path}",
+                engine=engine,
+            )
+            new, _ = raw_messages(out)
+            if keep is not None:
+                shutil.copyfile(out, keep)
+    finally:
+        if own_engine:
+            engine.close()
+    truncated = state != "complete"
+    compared_new = new[: len(old)] if truncated else new
+    current_versions = rec.library_versions()
+    versions_differ = {
+        k: (info.versions.get(k, "absent"), current_versions.get(k, "absent"))
+        for k in sorted(set(info.versions) | set(current_versions))
+        if info.versions.get(k) != current_versions.get(k)
+    }
+    difference, only_versions = _first_difference(old, compared_new)
+    if difference is None:
+        verdict = "equal apart from versions" if only_versions else "equal"
+    else:
+        verdict = "differs"
+    return VerifyResult(
+        path=str(path),
+        verdict=verdict,
+        recorded_digest=_digest(old),
+        rerun_digest=_digest(compared_new),
+        messages=len(old),
+        rerun_messages=len(new),
+        truncated=truncated,
+        root_seed=info.root_seed,
+        n_tasks=info.n_tasks,
+        versions_differ=versions_differ,
+        recorded_commit=recorded.provenance.get("git_commit", ""),
+        current_commit=rec.git_commit(),
+        first_difference=difference,
+        elapsed_s=time.perf_counter() - t0,
+    )
+
+
+_CLASSES: dict[str, Callable[[bytes], Any]] = {}
+
+
+def _decode(topic: str, payload: bytes) -> dict[str, Any] | None:
+    if topic not in TOPIC_SCHEMAS:
+        return None
+    if topic not in _CLASSES:
+        _CLASSES[topic] = message_class(TOPIC_SCHEMAS[topic]).FromString
+    return rec._message_to_dict(_CLASSES[topic](payload))
+
+
+def _first_difference(old: list[_Message], new: list[_Message]) -> tuple[Difference | None, bool]:
+    """The first differing message (None if none) and whether /run/info differed only in its
+    versions."""
+    only_versions = False
+    for i in range(max(len(old), len(new))):
+        if i >= len(old) or i >= len(new):
+            have = old[i] if i < len(old) else new[i]
+            d = _locate(i, have[0], _decode(have[0], have[3]) or {})
+            d.reason = (
+                "the re-run has more messages than the recording from here on"
+                if i >= len(old)
+                else "the re-run ends here; the recording has more messages"
+            )
+            return d, only_versions
+        if old[i] == new[i]:
+            continue
+        (t_old, lt_old, pt_old, p_old), (t_new, lt_new, pt_new, p_new) = old[i], new[i]
+        a = _decode(t_old, p_old) or {}
+        if t_old != t_new:
+            d = _locate(i, t_old, a)
+            d.reason = f"the recording has a {t_old} message, the re-run a {t_new} message"
+            return d, only_versions
+        b = _decode(t_new, p_new) or {}
+        diff = {
+            k: (a.get(k), b.get(k))
+            for k in sorted(set(a) | set(b))
+            if not _values_equal(a.get(k), b.get(k))
+        }
+        if lt_old != lt_new:
+            diff["log_time"] = (lt_old, lt_new)
+        if pt_old != pt_new:
+            diff["publish_time"] = (pt_old, pt_new)
+        if t_old == rec.TOPIC_RUN_INFO and set(diff) == {"versions"}:
+            only_versions = True
+            continue
+        d = _locate(i, t_old, a)
+        d.fields = diff
+        if not diff:
+            d.reason = "the payloads differ in bytes but decode to equal fields"
+        return d, only_versions
+    return None, only_versions
+
+
+def _locate(index: int, topic: str, fields: dict[str, Any]) -> Difference:
+    d = Difference(index=index, topic=topic)
+    if topic == rec.TOPIC_ROLLOUT:
+        d.task_id, d.update = fields.get("task_id"), fields.get("update")
+        d.rollout, d.batch_index = fields.get("rollout"), fields.get("index")
+    elif topic == rec.TOPIC_UPDATE:
+        d.task_id, d.update, d.rollout = (
+            fields.get("task_id"),
+            fields.get("update"),
+            fields.get("rollout"),
+        )
+    elif topic == rec.TOPIC_TASK:
+        d.task_id = fields.get("task_id")
+    return d
+
+
+def _values_equal(a: Any, b: Any) -> bool:
+    """Equal, with NaN equal to NaN and -0.0 different from 0.0 (as the bytes are)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return (a != a and b != b) or (a == b and np.signbit(a) == np.signbit(b))
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_values_equal(x, y) for x, y in zip(a, b, strict=True))
+    return bool(a == b)
+
+
+def _short(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, list):
+        if len(v) > 4:
+            return "[" + ", ".join(_short(x) for x in v[:3]) + f", ... ({len(v)} values)]"
+        return "[" + ", ".join(_short(x) for x in v) + "]"
+    if isinstance(v, str) and len(v) > 40:
+        return repr(v[:37] + "...")
+    return repr(v)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, float) and v != v:
+        return None
+    return v
