@@ -132,12 +132,27 @@ def run(config_source, overrides, seed, out, resume, force, quiet):
     help="Write every readable complete task to this new file.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def inspect(recording, recover_to, as_json):
-    """Summarise and validate (CRC-checked) a recording; optionally recover a damaged one."""
+@click.option(
+    "--config",
+    "as_config",
+    is_flag=True,
+    help="Print only the recording's resolved config as TOML (ready for `repro run --config`).",
+)
+def inspect(recording, recover_to, as_json, as_config):
+    """Summarise and validate (CRC-checked) a recording; optionally recover a damaged one.
+
+    Prints the status, the counts, a per-task table (target, solved, updates, rollouts, best
+    distance) and the resolved config; --config prints only the config as a TOML file.
+    """
     from repro import recording as rec
 
     if not os.path.isfile(recording):
         raise FileNotFoundError(f"no such recording: {recording}")
+    if sum([recover_to is not None, as_json, as_config]) > 1:
+        raise ValueError("--recover, --json and --config exclude each other")
+    if as_config:
+        click.echo(rec.config_file_text(rec.summarize(recording)), nl=False)
+        return
     if recover_to is not None:
         counts = rec.recover(recording, recover_to)
         click.echo(f"recovered {counts} -> {recover_to}")

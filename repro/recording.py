@@ -107,6 +107,8 @@ __all__ = [
     "UpdateRecord",
     "bench_writer",
     "completed_prefix",
+    "config_file_text",
+    "format_task_table",
     "iter_messages",
     "library_versions",
     "make_provenance",
@@ -1898,10 +1900,11 @@ def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:
     batches = Counter(u.task_id for u in dec.updates)
     batches_per = np.array([batches[t.task_id] for t in tasks], dtype=float)
 
-    def stats(x: np.ndarray) -> dict[str, float] | None:
+    def stats(x: np.ndarray) -> dict[str, float | int] | None:
+        # counts: the max is a count (an int); the mean and median need not be whole numbers
         if x.size == 0:
             return None
-        return {"mean": float(x.mean()), "median": float(np.median(x)), "max": float(x.max())}
+        return {"mean": float(x.mean()), "median": float(np.median(x)), "max": int(x.max())}
 
     n_rollouts_done = tasks[-1].last_rollout + 1 if tasks else 0
     n_updates_done = int(batches_per.sum())
@@ -1953,6 +1956,8 @@ def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:
         "per_task": [
             {
                 "task_id": t.task_id,
+                "target_x": t.target_x,
+                "target_z": t.target_z,
                 "target_u": t.target_u,
                 "solved": t.solved,
                 "updates": t.updates_used,
@@ -2177,9 +2182,7 @@ def format_summary(summary: dict[str, Any]) -> str:
     if upt:
         lines.append(
             "policy updates per task: "
-            + ", ".join(
-                f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}" for k, v in upt.items()
-            )
+            + ", ".join(f"{k} {v:.1f}" if k == "mean" else f"{k} {v:g}" for k, v in upt.items())
         )
     if s.get("partial_task"):
         p = s["partial_task"]
@@ -2196,9 +2199,42 @@ def format_summary(summary: dict[str, Any]) -> str:
         lines.append(f"git commit: {prov['git_commit']}")
     if s.get("versions"):
         lines.append("versions: " + ", ".join(f"{k} {v}" for k, v in sorted(s["versions"].items())))
+    if s.get("per_task"):
+        lines.append("")
+        lines.extend(format_task_table(s["per_task"]))
     if s.get("config_toml"):
-        lines.append("config:")
+        lines.append("")
+        lines.append("config (resolved; `repro inspect FILE --config` prints it as a TOML file):")
         lines.extend("  " + line for line in s["config_toml"].strip().splitlines())
     if s.get("advice"):
         lines.append(s["advice"])
     return "\n".join(lines)
+
+
+def format_task_table(per_task: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The per-task table of `repro inspect`: target, solved, updates, rollouts, best distance."""
+    head = f"{'task':>4}  {'target x, z (m)':>15}  {'u (m)':>5}  {'solved':<6}  {'updates':>7}"
+    head += f"  {'rollouts':>8}  {'best (cm)':>9}"
+    rows = [head]
+    for t in per_task:
+        target = f"{t['target_x']:+.2f}, {t['target_z']:.2f}"
+        rows.append(
+            f"{t['task_id']:>4}  {target:>15}  {t['target_u']:5.2f}  "
+            f"{'yes' if t['solved'] else 'NO':<6}  {t['updates']:>7}  {t['rollouts']:>8}  "
+            f"{100 * t['best_distance']:9.1f}"
+        )
+    return rows
+
+
+def config_file_text(summary: Mapping[str, Any]) -> str:
+    """The recording's resolved config as a TOML file for ``--config`` (what
+    ``repro inspect FILE --config`` prints), headed by comments saying how to re-run it."""
+    if not summary.get("config_toml"):
+        raise RecordingError(f"{summary['path']}: no readable /run/info, so no config")
+    seed = summary["root_seed"]
+    head = (
+        f"# The resolved config of {summary['path']} (root seed {seed}).\n"
+        f"# The same run again: repro run --config THIS_FILE.toml --seed {seed} --out NEW.mcap\n"
+        f"# (or check the recording directly: repro verify {summary['path']})\n\n"
+    )
+    return head + summary["config_toml"].strip() + "\n"
