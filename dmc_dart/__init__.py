@@ -10,8 +10,9 @@ dm_control's own ``suite.load`` only finds dm_control's domains, hence this pack
 
 from __future__ import annotations
 
-from dmc_dart import dart
-from dmc_dart.dart import (
+import importlib
+
+from dmc_dart.geometry import (
     BASE_POSITION,
     CEILING,
     FLOOR,
@@ -23,8 +24,6 @@ from dmc_dart.dart import (
     SUCCESS_RADIUS,
     SURFACE_LENGTH,
     SURFACE_NAMES,
-    Physics,
-    Throw,
     ballistic_hit,
     get_model_and_assets,
     surface_coordinate,
@@ -33,8 +32,26 @@ from dmc_dart.dart import (
     validate_target,
 )
 
-_DOMAINS = {"dart": dart}
-ALL_TASKS = tuple(("dart", name) for name in dart.SUITE)
+# The dm_control parts (the `dart` module, `Physics`, `Throw`, the registry) are imported on
+# first use: importing dm_control's suite costs about a second, and the geometry above (all
+# that `repro.engine` and `repro predict` need) does not depend on it.
+_LAZY = {"dart", "Physics", "Throw", "ALL_TASKS"}
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module 'dmc_dart' has no attribute {name!r}")
+    dart = importlib.import_module("dmc_dart.dart")
+
+    values = {
+        "dart": dart,
+        "Physics": dart.Physics,
+        "Throw": dart.Throw,
+        "ALL_TASKS": tuple(("dart", task) for task in dart.SUITE),
+    }
+    globals().update(values)
+    return values[name]
+
 
 __all__ = [
     "ALL_TASKS",
@@ -73,6 +90,7 @@ def load(task_name: str = "throw", task_kwargs=None, environment_kwargs=None):
     environment_kwargs : dict, optional
         Passed to ``dm_control.rl.control.Environment``.
     """
+    dart = importlib.import_module("dmc_dart.dart")
     if task_name not in dart.SUITE:
         raise ValueError(f"unknown task {task_name!r}; the dart domain has {sorted(dart.SUITE)}")
     task_kwargs = dict(task_kwargs or {})

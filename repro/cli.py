@@ -276,6 +276,7 @@ def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
     from repro.dataset import ReuseRules
     from repro.engine import Engine
     from repro.fitting import fit_skill, format_summary
+    from repro.predictor import save_compiled
     from repro.skill import save_skill
 
     if n_neighbors < 1:
@@ -297,6 +298,7 @@ def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
     summary["command_line"] = command_line()
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     save_skill(skill, out, metadata=summary)
+    save_compiled(skill, out)  # OUT.predict.npz: `repro predict` without scikit-learn
     with open(out + ".json", "w") as f:
         json.dump(summary, f, indent=2)
     click.echo(format_summary(summary, out))
@@ -304,46 +306,66 @@ def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
 
 @main.command()
 @click.argument("skill_file", type=click.Path(dir_okay=False))
-@click.option("--target", nargs=2, type=float, required=True, metavar="X Z", help="Target (m).")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def predict(skill_file, target, as_json):
-    """Predict the policy for a target, throw it (simulated) and report where it lands."""
-    import dmc_dart
-    from repro.engine import Engine
-    from repro.skill import load_skill
+@click.option(
+    "--target",
+    "targets",
+    nargs=2,
+    type=float,
+    multiple=True,
+    metavar="X Z",
+    help="Target (m); repeatable.",
+)
+@click.option(
+    "--targets",
+    "targets_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="A file of targets, one 'X Z' (or 'X,Z') a line; '#' starts a comment; '-' is stdin.",
+)
+@click.option(
+    "--threshold",
+    type=float,
+    default=0.05,
+    show_default=True,
+    help="Distance (m) within which a throw counts as a hit (within_threshold).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object per target a line.")
+def predict(skill_file, targets, targets_file, threshold, as_json):
+    """Predict the policy for each target, throw it (simulated) and report where it lands.
 
-    tgt = dmc_dart.validate_target(target)
+    With --json, one JSON object per target and line (target, target_u, chart, policy keyed by
+    parameter name, parameter_names, units, hit, surface, distance, threshold,
+    within_threshold). Under a second for one target; many targets cost little more.
+    """
+    from repro.predictor import predict_targets, read_targets
+
+    all_targets = list(targets)
+    if targets_file is not None:
+        all_targets += read_targets(targets_file)
+    if not all_targets:
+        raise click.UsageError("give a target: --target X Z (repeatable) or --targets FILE")
+    if not 0 < threshold < 10:
+        raise ValueError("--threshold must be in (0, 10) metres")
     if not os.path.isfile(skill_file):
         raise FileNotFoundError(f"no such skill file: {skill_file}")
-    skill, _ = load_skill(skill_file)
-    policy = skill.predict(tgt[None])[0]
-    chart = int(skill.predict_chart(tgt[None])[0])
-    with Engine(nthread=0) as engine:
-        result = engine.simulate(policy, tgt)
-    hit = result.hits[0]
-    distance = float(result.distances[0])
+    rows, _ = predict_targets(skill_file, all_targets, threshold=threshold)
     if as_json:
-        click.echo(
-            json.dumps(
-                {
-                    "chart": chart,
-                    "policy": [float(v) for v in policy],
-                    "hit": [float(hit[0]), float(hit[1])],
-                    "distance": distance,
-                    "surface": dmc_dart.SURFACE_NAMES[int(result.surfaces[0])],
-                }
-            )
-        )
+        for row in rows:
+            click.echo(json.dumps(row))
         return
-    click.echo(f"target ({tgt[0]:+.3f}, {tgt[1]:.3f}) m -> chart {chart}")
-    click.echo(
-        f"policy: lambda {policy[0]:.4f}, g {policy[1]:+.4f}, weights "
-        + " ".join(f"{w:+.1f}" for w in policy[2:])
-    )
-    click.echo(
-        f"thrown: dart hits the {dmc_dart.SURFACE_NAMES[int(result.surfaces[0])].replace('_', ' ')}"
-        f" at ({hit[0]:+.3f}, {hit[1]:.3f}) m, {100 * distance:.1f} cm from the target"
-    )
+    for row in rows:
+        tgt, hit, pol = row["target"], row["hit"], list(row["policy"].values())
+        click.echo(f"target ({tgt[0]:+.3f}, {tgt[1]:.3f}) m -> chart {row['chart']}")
+        click.echo(
+            f"policy: lambda {pol[0]:.4f}, g {pol[1]:+.4f}, weights "
+            + " ".join(f"{w:+.1f}" for w in pol[2:])
+        )
+        verdict = "within" if row["within_threshold"] else "outside"
+        click.echo(
+            f"thrown: dart hits the {row['surface'].replace('_', ' ')} at ({hit[0]:+.3f}, "
+            f"{hit[1]:.3f}) m, {100 * row['distance']:.1f} cm from the target ({verdict} "
+            f"the {100 * threshold:g} cm threshold)"
+        )
 
 
 @main.command()

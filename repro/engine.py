@@ -29,7 +29,7 @@ import mujoco.rollout
 import numpy as np
 
 import dmc_dart
-from dmc_dart import dart as dart_domain
+from dmc_dart import geometry as dart_domain
 from repro.dmp import DMP, DMPConfig
 
 
