@@ -22,7 +22,9 @@ Stages (each timed, wall and CPU seconds; jobs run on a pool of worker processes
     The held-out tasks of each seed (``reproduce.n_test_tasks``, the paper's 15, drawn uniformly
     from the seed's "test" task stream, disjoint from the training stream), solved the way the
     training tasks were, so that each has a known good solution theta*: PoWER until the 5 cm
-    threshold, each task initialised from the solution of the *nearest solved training task*
+    threshold (``reproduce.theta_star``: "policy", the mean policy itself lands there; or
+    "rollout", the first rollout does), each task initialised from the solution of the
+    *nearest solved training task*
     (``test-s<seed>.mcap``). Initialising from training solutions, rather than from earlier test
     tasks, keeps theta* in the same throw family as the skill's training data: with warm starts the
     family a solution belongs to is inherited, and a theta* from another family would measure the
@@ -65,8 +67,22 @@ Report folder: the figures (`FIGURES`), ``REPORT.md`` and ``metrics.json`` with
     each ``{"plain": [...], "reuse": [...]}``, a list of ``{n, mean, ci_low, ci_high}``
     (relative error as a fraction, distance in metres, updates as a count; ``ci_*`` None with
     one seed);
+``param_error_abs``, ``param_error_vs_first_rollout``, ``motion_error``
+    the same curves for the measures beside figure 5 (repro.metrics): the absolute parameter
+    error, the relative error against the first hitting rollout instead of theta*, and the
+    relative error of the desired joint trajectory up to theta*'s release;
+``release_state``
+    ``{position_m, velocity_rel}``, each ``{"plain", "reuse"}`` curves: the dart's release
+    position error (m) and relative release velocity error;
+``param_error_by_group``, ``param_r2_by_group``
+    per parameter group (lambda, g, weights; lambda, g, active and inactive weights), curves of
+    each group's part of the relative error (a diagnostic) and of R^2, the share of the
+    training solutions' variation around theta* that the skill predicts;
+``updates_to_threshold_median``
+    per variant, ``{n, median}`` over all held-out tasks of all seeds;
 ``updates_from_scratch``
-    ``{mean, ci_low, ci_high}``, held-out tasks learned from the default policy;
+    ``{mean, ci_low, ci_high, median, censored, n, cap}``, held-out tasks learned from the
+    default policy (censored: runs that hit the cap, counted as the cap);
 ``n_charts``
     ``{per_seed, most_common, init_rule}``: charts of the skill fitted on each seed's whole
     training set (the protocol's rule);
@@ -798,7 +814,11 @@ def reproduce(
     if workers == 1:
         pool: Executor = _InProcess()
     else:
-        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        from repro.safeio import ignore_sigint, stop_workers
+
+        pool = ProcessPoolExecutor(
+            workers, mp_context=multiprocessing.get_context("spawn"), initializer=ignore_sigint
+        )
     try:
         _, wall, cpu = _run_stage(pool, [(_job_warm, ())] * workers)
         stages["startup"] = _stage_entry(wall, cpu)
@@ -806,7 +826,11 @@ def reproduce(
 
         jobs: list[tuple[Callable, tuple]] = []
         for r in rules_other:  # the slower rules first
-            cfg_r = _with_experiment(config, init=r)
+            # Only their tasks are read (chart structure, figure 2): no joint trajectories.
+            cfg_r = dataclasses.replace(
+                _with_experiment(config, init=r),
+                recording=dataclasses.replace(config.recording, trajectories=False),
+            )
             for s in seed_list:
                 jobs.append((_job_train, (cfg_r, s, str(rec_dir / train_name(s, r)), command_line)))
         for s in seed_list:
@@ -865,6 +889,10 @@ def reproduce(
         rows, wall, cpu = _run_stage(pool, jobs)
         stages["evaluate"] = _stage_entry(wall, cpu)
         log(f"  evaluate  {wall:6.1f} s wall, {cpu:6.1f} s CPU: {len(jobs)} fitted skills")
+    except KeyboardInterrupt:
+        if not isinstance(pool, _InProcess):
+            stop_workers(pool)  # Ctrl-C: the workers ignore it, the parent stops them
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     total = time.perf_counter() - t_start
@@ -893,9 +921,9 @@ def reproduce(
         "elapsed_s": stages,
         "results": [{k: v for k, v in r.items() if k != "cpu_s"} for r in rows],
     }
-    tmp = rec_dir / (EVALUATION_FILE + ".tmp")
-    tmp.write_text(json.dumps(evaluation, indent=1, allow_nan=False))
-    os.replace(tmp, rec_dir / EVALUATION_FILE)
+    from repro.safeio import write_text
+
+    write_text(rec_dir / EVALUATION_FILE, json.dumps(evaluation, indent=1, allow_nan=False))
     t0 = time.perf_counter()
     if write_report:
         metrics = report(rec_dir, out_dir, log=lambda _m: None)
@@ -1303,7 +1331,7 @@ def report(
     dict
         The metrics written to ``metrics.json``.
     """
-    from repro import figures
+    from repro import figures, safeio
     from repro.dataset import training_set
     from repro.fitting import fit_dataset, recording_config
 
@@ -1425,7 +1453,7 @@ def report(
     figures.arm_motion_figure(out / FIGURES["fig4"], panels)
 
     metrics_text = json.dumps(metrics, indent=1, allow_nan=False, sort_keys=False)
-    (out / "metrics.json").write_text(metrics_text + "\n")
+    safeio.write_text(out / "metrics.json", metrics_text + "\n")
     text = _report_markdown(
         evaluation,
         metrics,
@@ -1437,7 +1465,7 @@ def report(
         rec_dir,
         out,
     )
-    (out / "REPORT.md").write_text(text)
+    safeio.write_text(out / "REPORT.md", text)
     log(f"report written to {out}")
     return metrics
 
