@@ -261,11 +261,12 @@ def inspect(recording, recover_to, as_json, as_config, force):
     "--keep",
     type=click.Path(dir_okay=False),
     default=None,
-    help="Also keep the re-run's recording in this file (overwritten).",
+    help="Also keep the re-run's recording in this file (refused if it exists, unless --force).",
 )
+@click.option("--force", is_flag=True, help="With --keep: overwrite an existing file.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 @click.option("--quiet", is_flag=True, help="No progress output of the re-run.")
-def verify(recording, keep, as_json, quiet):
+def verify(recording, keep, force, as_json, quiet):
     """Re-run a recording's own config and seed and check that the messages are the same.
 
     Compares the re-run with RECORDING message by message (the same message digest means the
@@ -277,9 +278,7 @@ def verify(recording, keep, as_json, quiet):
 
     if not os.path.isfile(recording):
         raise FileNotFoundError(f"no such recording: {recording}")
-    if keep is not None and os.path.abspath(keep) == os.path.abspath(recording):
-        raise ValueError("--keep would overwrite the recording being verified")
-    result = verify_recording(recording, quiet=quiet or as_json, keep=keep)
+    result = verify_recording(recording, quiet=quiet or as_json, keep=keep, force=force)
     if as_json:
         click.echo(json.dumps(result.to_dict(), indent=1, default=str))
     else:

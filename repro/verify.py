@@ -226,6 +226,7 @@ def verify_recording(
     *,
     quiet: bool = True,
     keep: str | os.PathLike[str] | None = None,
+    force: bool = False,
     engine=None,
 ) -> VerifyResult:
     """Re-run a recording's config and seed and compare the messages (module docstring).
@@ -234,7 +235,9 @@ def verify_recording(
     ----------
     path : the recording (MCAP) to verify.
     quiet : no progress output of the re-run on stderr.
-    keep : also keep the re-run's recording at this path (overwritten).
+    keep : also keep the re-run's recording at this path (written atomically; an existing
+        file is refused unless `force`).
+    force : replace an existing `keep` file.
     engine : a `repro.engine.Engine` to reuse (default: a new one).
 
     Raises
@@ -247,7 +250,11 @@ def verify_recording(
     from repro.engine import Engine
     from repro.experiment import run_experiment
 
+    from repro import safeio
+
     t0 = time.perf_counter()
+    if keep is not None:  # before minutes of re-running
+        safeio.check_output(keep, force=force, inputs=[path])
     recorded = rec.read_recording(path, load_trajectories=False)
     config = recorded_config(recorded)
     info = recorded.run_info
@@ -268,7 +275,8 @@ def verify_recording(
             )
             new, _ = raw_messages(out)
             if keep is not None:
-                shutil.copyfile(out, keep)
+                with safeio.atomic_output(keep, force=force, inputs=[path]) as tmp_keep:
+                    shutil.copyfile(out, tmp_keep)
     finally:
         if own_engine:
             engine.close()

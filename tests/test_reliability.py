@@ -141,6 +141,7 @@ def _writers(smoke, d: Path):
             d / "new.skops.json",
         ),
         "view --out": (["view", str(rec_path), "--out", str(x)], x),
+        "verify --keep": (["verify", str(rec_path), "--keep", str(x)], x),
         "view --screenshot": (
             ["view", str(rec_path), "--out", str(d / "new.rrd"), "--screenshot", str(x)],
             x,
@@ -168,6 +169,7 @@ WRITERS = [
     "fit",
     "fit (its .json)",
     "view --out",
+    "verify --keep",
     "view --screenshot",
     "report",
     "reproduce",
@@ -187,7 +189,15 @@ def test_every_writing_command_refuses_an_existing_output(runner, smoke, tmp_pat
 
 @pytest.mark.parametrize(
     "command",
-    ["view --out", "view --skill", "view --screenshot", "fit", "inspect --recover", "run"],
+    [
+        "view --out",
+        "view --skill",
+        "view --screenshot",
+        "fit",
+        "inspect --recover",
+        "run",
+        "verify --keep",
+    ],
 )
 def test_no_command_writes_over_its_own_input_even_with_force(runner, smoke, tmp_path, command):
     rec_path, skill = (tmp_path / "in.mcap", tmp_path / "in.skops")
@@ -206,6 +216,7 @@ def test_no_command_writes_over_its_own_input_even_with_force(runner, smoke, tmp
         ],
         "fit": ["fit", str(rec_path), "--out", str(rec_path)],
         "inspect --recover": ["inspect", str(rec_path), "--recover", str(rec_path)],
+        "verify --keep": ["verify", str(rec_path), "--keep", str(rec_path)],
         "run": ["run", "--config", str(tmp_path / "in.toml"), "--out", str(tmp_path / "in.toml")],
     }[command]
     (tmp_path / "in.toml").write_text("[experiment]\nn_tasks = 2\n")

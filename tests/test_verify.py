@@ -132,3 +132,16 @@ def test_verify_compares_every_rollout_field(recorded, tmp_path):
 def test_verify_has_help(runner):
     result = runner.invoke(main, ["verify", "--help"])
     assert result.exit_code == 0 and "message digest" in result.output
+
+
+def test_keep_refuses_an_existing_file_and_replaces_it_with_force(runner, recorded, tmp_path):
+    kept = tmp_path / "kept.mcap"
+    kept.write_bytes(b"precious")
+    refused = runner.invoke(main, ["verify", str(recorded), "--quiet", "--keep", str(kept)])
+    assert refused.exit_code == 2 and "--force" in refused.output
+    assert kept.read_bytes() == b"precious"
+    args = ["verify", str(recorded), "--quiet", "--keep", str(kept), "--force"]
+    result = runner.invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert rec.message_digest(kept) == rec.message_digest(recorded)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.mcap"]  # no temporaries left
