@@ -247,10 +247,9 @@ def verify_recording(
     """
     import time
 
+    from repro import safeio
     from repro.engine import Engine
     from repro.experiment import run_experiment
-
-    from repro import safeio
 
     t0 = time.perf_counter()
     if keep is not None:  # before minutes of re-running
