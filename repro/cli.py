@@ -219,16 +219,29 @@ def run(config_source, overrides, seed, out, resume, force, quiet):
     help="Write every readable complete task to this new file.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@click.option(
+    "--config",
+    "as_config",
+    is_flag=True,
+    help="Print only the recording's resolved config as TOML (ready for `repro run --config`).",
+)
 @click.option("--force", is_flag=True, help="With --recover: overwrite an existing file.")
-def inspect(recording, recover_to, as_json, force):
+def inspect(recording, recover_to, as_json, as_config, force):
     """Summarise and validate (CRC-checked) a recording; optionally recover a damaged one.
 
+    Prints the status, the counts, a per-task table (target, solved, updates, rollouts, best
+    distance) and the resolved config; --config prints only the config as a TOML file.
     Exits with code 2 when the file is damaged or holds no readable run (also with --json).
     """
     from repro import recording as rec
 
     if not os.path.isfile(recording):
         raise FileNotFoundError(f"no such recording: {recording}")
+    if sum([recover_to is not None, as_json, as_config]) > 1:
+        raise ValueError("--recover, --json and --config exclude each other")
+    if as_config:
+        click.echo(rec.config_file_text(rec.summarize(recording)), nl=False)
+        return
     if recover_to is not None:
         counts = rec.recover(recording, recover_to, overwrite=force)
         click.echo(f"recovered {counts} -> {recover_to}")
@@ -240,6 +253,43 @@ def inspect(recording, recover_to, as_json, force):
         click.echo(rec.format_summary(summary))
     if summary["status"] == "damaged" or summary["n_tasks"] is None:
         sys.exit(2)
+
+
+@main.command()
+@click.argument("recording", type=click.Path(dir_okay=False))
+@click.option(
+    "--keep",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Also keep the re-run's recording in this file (refused if it exists, unless --force).",
+)
+@click.option("--force", is_flag=True, help="With --keep: overwrite an existing file.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+@click.option("--quiet", is_flag=True, help="No progress output of the re-run.")
+def verify(recording, keep, force, as_json, quiet):
+    """Re-run a recording's own config and seed and check that the messages are the same.
+
+    Compares the re-run with RECORDING message by message (the same message digest means the
+    same content, byte for byte); if they differ, names the first differing message (task,
+    update, rollout, fields). Also says which package versions differ from the recorded ones.
+    Exit code 0 when equal, 1 when they differ, 2 on bad input. Costs as much as the run.
+    """
+    from repro.verify import verify_recording
+
+    if not os.path.isfile(recording):
+        raise FileNotFoundError(f"no such recording: {recording}")
+    result = verify_recording(recording, quiet=quiet or as_json, keep=keep, force=force)
+    if as_json:
+        click.echo(json.dumps(result.to_dict(), indent=1, default=str))
+    else:
+        click.echo(
+            f"{recording}: re-ran {result.n_tasks} tasks with seed {result.root_seed} "
+            f"in {result.elapsed_s:.1f} s"
+        )
+        for line in result.lines():
+            click.echo(line)
+    if not result.equal:
+        sys.exit(1)
 
 
 @main.command()
@@ -331,6 +381,7 @@ def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
     from repro.dataset import ReuseRules
     from repro.engine import Engine
     from repro.fitting import fit_skill, format_summary
+    from repro.predictor import save_compiled
     from repro.skill import save_skill
 
     meta = out + ".json"
@@ -371,51 +422,72 @@ def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
     ):
         save_skill(skill, tmp_skill, metadata=summary)
         tmp_meta.write_text(json.dumps(summary, indent=2))
+    save_compiled(skill, out)  # OUT.predict.npz (tied to the skill file by its sha256)
     click.echo(format_summary(summary, out))
 
 
 @main.command()
 @click.argument("skill_file", type=click.Path(dir_okay=False))
-@click.option("--target", nargs=2, type=float, required=True, metavar="X Z", help="Target (m).")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def predict(skill_file, target, as_json):
-    """Predict the policy for a target, throw it (simulated) and report where it lands."""
-    import dmc_dart
-    from repro.engine import Engine
-    from repro.skill import load_skill
+@click.option(
+    "--target",
+    "targets",
+    nargs=2,
+    type=float,
+    multiple=True,
+    metavar="X Z",
+    help="Target (m); repeatable.",
+)
+@click.option(
+    "--targets",
+    "targets_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="A file of targets, one 'X Z' (or 'X,Z') a line; '#' starts a comment; '-' is stdin.",
+)
+@click.option(
+    "--threshold",
+    type=float,
+    default=0.05,
+    show_default=True,
+    help="Distance (m) within which a throw counts as a hit (within_threshold).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object per target a line.")
+def predict(skill_file, targets, targets_file, threshold, as_json):
+    """Predict the policy for each target, throw it (simulated) and report where it lands.
 
-    tgt = dmc_dart.validate_target(target)
+    With --json, one JSON object per target and line (target, target_u, chart, policy keyed by
+    parameter name, parameter_names, units, hit, surface, distance, threshold,
+    within_threshold). Under a second for one target; many targets cost little more.
+    """
+    from repro.predictor import predict_targets, read_targets
+
+    all_targets = list(targets)
+    if targets_file is not None:
+        all_targets += read_targets(targets_file)
+    if not all_targets:
+        raise click.UsageError("give a target: --target X Z (repeatable) or --targets FILE")
+    if not 0 < threshold < 10:
+        raise ValueError("--threshold must be in (0, 10) metres")
     if not os.path.isfile(skill_file):
         raise FileNotFoundError(f"no such skill file: {skill_file}")
-    skill, _ = load_skill(skill_file)
-    policy = skill.predict(tgt[None])[0]
-    chart = int(skill.predict_chart(tgt[None])[0])
-    with Engine(nthread=0) as engine:
-        result = engine.simulate(policy, tgt)
-    hit = result.hits[0]
-    distance = float(result.distances[0])
+    rows, _ = predict_targets(skill_file, all_targets, threshold=threshold)
     if as_json:
-        click.echo(
-            json.dumps(
-                {
-                    "chart": chart,
-                    "policy": [float(v) for v in policy],
-                    "hit": [float(hit[0]), float(hit[1])],
-                    "distance": distance,
-                    "surface": dmc_dart.SURFACE_NAMES[int(result.surfaces[0])],
-                }
-            )
-        )
+        for row in rows:
+            click.echo(json.dumps(row))
         return
-    click.echo(f"target ({tgt[0]:+.3f}, {tgt[1]:.3f}) m -> chart {chart}")
-    click.echo(
-        f"policy: lambda {policy[0]:.4f}, g {policy[1]:+.4f}, weights "
-        + " ".join(f"{w:+.1f}" for w in policy[2:])
-    )
-    click.echo(
-        f"thrown: dart hits the {dmc_dart.SURFACE_NAMES[int(result.surfaces[0])].replace('_', ' ')}"
-        f" at ({hit[0]:+.3f}, {hit[1]:.3f}) m, {100 * distance:.1f} cm from the target"
-    )
+    for row in rows:
+        tgt, hit, pol = row["target"], row["hit"], list(row["policy"].values())
+        click.echo(f"target ({tgt[0]:+.3f}, {tgt[1]:.3f}) m -> chart {row['chart']}")
+        click.echo(
+            f"policy: lambda {pol[0]:.4f}, g {pol[1]:+.4f}, weights "
+            + " ".join(f"{w:+.1f}" for w in pol[2:])
+        )
+        verdict = "within" if row["within_threshold"] else "outside"
+        click.echo(
+            f"thrown: dart hits the {row['surface'].replace('_', ' ')} at ({hit[0]:+.3f}, "
+            f"{hit[1]:.3f}) m, {100 * row['distance']:.1f} cm from the target ({verdict} "
+            f"the {100 * threshold:g} cm threshold)"
+        )
 
 
 @main.command()

@@ -30,7 +30,7 @@ import numpy as np
 
 import dmc_dart
 from dmc_dart import geometry
-from dmc_dart.dart import JOINTS
+from dmc_dart.geometry import JOINTS
 from repro.dmp import DMP, DMPConfig
 
 
