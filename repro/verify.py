@@ -33,7 +33,9 @@ import numpy as np
 
 from repro import recording as rec
 from repro.config import ConfigError, RunConfig, from_dict
-from repro.schemas import TOPIC_SCHEMAS, message_class
+from repro.recording.codec import _message_to_dict
+from repro.recording.scan import _load_bytes, _Scan
+from repro.recording.schemas import TOPIC_SCHEMAS, message_class
 
 __all__ = ["Difference", "VerifyResult", "recorded_config", "verify_recording"]
 
@@ -202,7 +204,7 @@ def recorded_config(recording: rec.Recording | str | os.PathLike[str]) -> RunCon
 def raw_messages(path: str | os.PathLike[str]) -> tuple[list[_Message], str]:
     """Every message ``(topic, log_time, publish_time, payload)`` of a file, and its state
     ("complete" or "truncated"). RecordingError on a damaged file."""
-    scan = rec._Scan(rec._load_bytes(path))
+    scan = _Scan(_load_bytes(path))
     messages = [(t, lt, pt, bytes(p)) for t, lt, pt, p in scan.messages()]
     if scan.state == "damaged":
         raise rec.RecordingError(f"{Path(path)}: damaged: {scan.problem}")
@@ -318,7 +320,7 @@ def _decode(topic: str, payload: bytes) -> dict[str, Any] | None:
         return None
     if topic not in _CLASSES:
         _CLASSES[topic] = message_class(TOPIC_SCHEMAS[topic]).FromString
-    return rec._message_to_dict(_CLASSES[topic](payload))
+    return _message_to_dict(_CLASSES[topic](payload))
 
 
 def _first_difference(old: list[_Message], new: list[_Message]) -> tuple[Difference | None, bool]:

@@ -38,7 +38,7 @@ from repro.recording import (
     recover,
     summarize,
 )
-from repro.schemas import MESSAGE_FIELDS, TOPIC_SCHEMAS, descriptor_set_bytes
+from repro.recording.schemas import MESSAGE_FIELDS, TOPIC_SCHEMAS, descriptor_set_bytes
 
 ROOT = Path(__file__).resolve().parent.parent
 MJCF = b"<mujoco model='dart'><worldbody/></mujoco>\n"
@@ -649,7 +649,7 @@ def test_not_an_mcap_file_gives_a_one_line_error(tmp_path):
 def test_unknown_format_version_is_refused(tmp_path, run, monkeypatch):
     info, tasks = run
     path = tmp_path / "future.mcap"
-    monkeypatch.setattr(recording, "FORMAT_VERSION", FORMAT_VERSION + 1)
+    monkeypatch.setattr(recording.codec, "FORMAT_VERSION", FORMAT_VERSION + 1)
     write_run(path, info, tasks[:1])
     monkeypatch.undo()
     for fn in (read_recording, summarize):
@@ -760,8 +760,8 @@ def test_fast_message_path_writes_the_same_bytes_as_mcap(tmp_path, run, monkeypa
     info, tasks = run
     files = []
     for fast in (True, False):
-        monkeypatch.setattr(recording, "_FAST_ADD", fast)
-        monkeypatch.setattr(recording, "_FAST_ENCODE", fast)
+        monkeypatch.setattr(recording.writer, "_FAST_ADD", fast)
+        monkeypatch.setattr(recording.codec, "_FAST_ENCODE", fast)
         path = tmp_path / f"fast-{fast}.mcap"
         with RecordingWriter(
             path, info, provenance={"a": "b"}, attachments={}, chunk_size=chunk_size

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro import wire
 from repro.engine import Engine
 from repro.experiment import _batch
-from repro.recording import RolloutBatch
-from repro.schemas import message_class
+from repro.recording import RolloutBatch, wire
+from repro.recording.schemas import message_class
 
 Rollout = message_class("repro.Rollout")
 

@@ -1,6 +1,6 @@
 """A vectorised encoder of ``repro.Rollout`` messages in protobuf's wire format.
 
-Why: `recording.RecordingWriter` writes one /rollout message per rollout (3240 in the paper
+Why: `RecordingWriter` writes one /rollout message per rollout (3240 in the paper
 run). Building a protobuf message object per rollout (``tolist()`` of every array, then
 ``SerializeToString``) cost about 12 us a message, most of the recording's overhead. Here the
 fixed-width fields of a whole batch are laid out with numpy in one go, and each message is a
@@ -15,20 +15,18 @@ values) and omitted when empty. A row with a zero double (a throw that hits the 
 hit_z = 0) gets that field's (key, value) pair cut out. A row with a non-finite joint angle or
 policy parameter (a NaN's payload may change on protobuf's way through Python floats) is
 encoded by protobuf itself (`encode_rollouts_reference`). The Rollout fields are checked at
-import against `repro.schemas.MESSAGE_FIELDS`, the layout this encoder was written for.
+import against `repro.recording.schemas.MESSAGE_FIELDS`, the layout this encoder was written for.
 """
 
 from __future__ import annotations
 
 import sys
-from typing import TYPE_CHECKING, cast
+from typing import cast
 
 import numpy as np
 
-from repro.schemas import MESSAGE_FIELDS, TOPIC_SCHEMAS, message_class
-
-if TYPE_CHECKING:
-    from repro.recording import RolloutBatch
+from repro.recording.records import RolloutBatch
+from repro.recording.schemas import MESSAGE_FIELDS, TOPIC_SCHEMAS, message_class
 
 __all__ = ["encode_rollouts", "encode_rollouts_reference", "varint"]
 

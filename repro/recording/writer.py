@@ -1,0 +1,364 @@
+"""RecordingWriter: writes a run to MCAP, flushing per task (crash-safe)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from repro import __version__ as _REPRO_VERSION
+from repro.recording.codec import _encode_rollouts, _encode_run_info, _encode_task, _encode_update
+from repro.recording.order import _PackedMessageIndex, _Sequence
+from repro.recording.provenance import _media_type
+from repro.recording.records import (
+    DEFAULT_CHUNK_SIZE,
+    MJCF_ATTACHMENT,
+    NS_PER_ROLLOUT,
+    PROVENANCE_METADATA,
+    TOPIC_ROLLOUT,
+    TOPIC_RUN_INFO,
+    TOPIC_TASK,
+    TOPIC_UPDATE,
+    Recording,
+    RecordingExistsError,
+    RolloutBatch,
+    RunInfo,
+    TaskRecord,
+    UpdateRecord,
+    _str_map,
+    _values_equal,
+)
+from repro.recording.scan import _MESSAGE_HEADER
+from repro.recording.schemas import TOPIC_SCHEMAS, descriptor_set_bytes
+
+__all__ = ["RecordingWriter"]
+
+_FAST_ADD = True
+
+
+class RecordingWriter:
+    """Writes one run to an MCAP file; call the write methods in the order the run happens.
+
+    Per task: ``write_rollouts(batch)`` then ``write_update(rec)`` for each update (a batch may
+    also be given in several ``write_rollouts`` calls before its update), then
+    ``write_task(rec)``, which makes everything so far survive a crash. ``close()`` (or leaving
+    a ``with`` block normally) writes the summary and footer.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to create.
+    run_info : RunInfo
+        Written first, as /run/info at log time 0.
+    provenance : dict of str to str
+        Stored as the ``provenance`` metadata record (not a message; see `make_provenance`).
+    attachments : dict of str to bytes
+        Stored as MCAP attachments; ``dart.xml`` must match ``run_info.mjcf_sha256``.
+    overwrite : bool
+        Replace an existing file instead of refusing with `RecordingExistsError`.
+    chunk_size : int
+        A chunk is closed once it holds this many uncompressed bytes (and at every task).
+    fsync : bool
+        Also ``os.fsync`` at every task (survives power loss, not only a killed process).
+    Raises
+    ------
+    RecordingExistsError
+        ``path`` exists and ``overwrite`` is False.
+    ValueError
+        Bad arguments, or a write that breaks the order rules (the message says which).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        run_info: RunInfo,
+        *,
+        provenance: Mapping[str, str],
+        attachments: Mapping[str, bytes],
+        overwrite: bool = False,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        fsync: bool = False,
+    ) -> None:
+        if not isinstance(run_info, RunInfo):
+            raise ValueError(f"run_info must be a RunInfo, got {type(run_info).__name__}")
+        provenance = _str_map(provenance, "provenance")
+        attachments = dict(attachments)
+        for name, blob in attachments.items():
+            if not isinstance(name, str) or not isinstance(blob, bytes | bytearray):
+                raise ValueError(f"attachments must map str to bytes, got {name!r}")
+        mjcf = attachments.get(MJCF_ATTACHMENT)
+        if mjcf is not None and hashlib.sha256(mjcf).hexdigest() != run_info.mjcf_sha256:
+            raise ValueError(f"attachment {MJCF_ATTACHMENT} does not match RunInfo.mjcf_sha256")
+        if chunk_size < 1:
+            raise ValueError(f"chunk_size must be positive, got {chunk_size}")
+        self.path = Path(path)
+        self.run_info = run_info
+        self._fsync = fsync
+        self._closed = False
+        self._seq = _Sequence(run_info.n_tasks)
+        self._n_sequence: Counter[int] = Counter()
+        try:
+            self._file = open(self.path, "wb" if overwrite else "xb")
+        except FileExistsError:
+            raise RecordingExistsError(
+                f"{self.path} already exists (refusing to overwrite it)"
+            ) from None
+        except OSError as err:
+            raise ValueError(f"cannot create {self.path}: {err.strerror}") from None
+        try:
+            self._mcap = Writer(
+                self._file,
+                chunk_size=chunk_size,
+                compression=CompressionType.ZSTD,
+                enable_crcs=True,
+                enable_data_crcs=True,
+            )
+            self._mcap.start(profile="", library=f"repro {_REPRO_VERSION}; {LIBRARY_IDENTIFIER}")
+            self._mcap.add_metadata(PROVENANCE_METADATA, provenance)
+            for name, blob in attachments.items():
+                self._mcap.add_attachment(
+                    create_time=0,
+                    log_time=0,
+                    name=name,
+                    media_type=_media_type(name),
+                    data=bytes(blob),
+                )
+            schema_data = descriptor_set_bytes()
+            self._channels: dict[str, int] = {}
+            for topic, schema_name in TOPIC_SCHEMAS.items():
+                schema_id = self._mcap.register_schema(schema_name, "protobuf", schema_data)
+                self._channels[topic] = self._mcap.register_channel(topic, "protobuf", schema_id)
+            self._add(TOPIC_RUN_INFO, 0, _encode_run_info(run_info))
+            self._mcap.flush()
+        except BaseException:
+            self._file.close()
+            raise
+
+    # -- context manager ------------------------------------------------------------------------
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+    # -- writing --------------------------------------------------------------------------------
+
+    def _fast_state(self):
+        """mcap's private writer state used by `_add_many`, or None if it is not as expected."""
+        w = self._mcap
+        builder = getattr(w, "_Writer__chunk_builder", None)
+        stats = getattr(w, "_Writer__statistics", None)
+        buf = getattr(getattr(builder, "record_writer", None), "_buffer", None)
+        chunk_size = getattr(w, "_Writer__chunk_size", None)
+        finalize = getattr(w, "_Writer__maybe_finalize_chunk", None)
+        if None in (builder, stats, buf, chunk_size, finalize):
+            return None
+        if not hasattr(builder, "message_indices") or not hasattr(stats, "message_count"):
+            return None
+        return w, builder, stats, buf, chunk_size
+
+    def _add_many(self, topic: str, log_times: Sequence[int], payloads: Sequence[bytes]) -> None:
+        """Adds messages to the current chunk: what `_add` does, message by message, with less
+        per-message Python.
+
+        The mcap writer's per-message path (a Message dataclass, five struct calls and a seek
+        per record, then two struct calls per message index entry) was most of the
+        recording's cost once encoding got fast. Here the messages that fit in the current
+        chunk are appended with one write, their header records packed with one
+        ``struct.pack`` each, and the statistics, message index and chunk bounds updated once
+        per group, exactly as mcap would have updated them message by message (a chunk is
+        still closed right after the message that takes it past ``chunk_size``). It reaches
+        into mcap 1.x's private writer state, so it is used only where that state has the
+        expected shape (else it falls back to `_add`), and tests check that a file written
+        either way is byte-identical.
+        """
+        state = self._fast_state() if _FAST_ADD else None
+        if state is None:
+            for t, data in zip(log_times, payloads, strict=True):
+                self._add(topic, t, data)
+            return
+        w, builder, stats, buf, chunk_size = state
+        channel = self._channels[topic]
+        pack = _MESSAGE_HEADER.pack
+        n, start = len(payloads), 0
+        if len(log_times) != n:
+            raise ValueError("log_times and payloads differ in length")
+        while start < n:
+            pos = buf.tell()
+            parts, records = [], []
+            seq = self._n_sequence[channel]
+            stop = start
+            while stop < n:
+                t, data = log_times[stop], payloads[stop]
+                records.append((t, pos))
+                parts.append(pack(0x05, 22 + len(data), channel, seq, t, t))
+                parts.append(data)
+                pos += 31 + len(data)
+                seq += 1
+                stop += 1
+                if pos > chunk_size:
+                    break
+            self._n_sequence[channel] = seq
+            group = log_times[start:stop]
+            t_min, t_max = min(group), max(group)
+            if stats.message_count == 0:
+                stats.message_start_time = t_min
+            else:
+                stats.message_start_time = min(t_min, stats.message_start_time)
+            stats.message_end_time = max(t_max, stats.message_end_time)
+            stats.channel_message_counts[channel] += stop - start
+            stats.message_count += stop - start
+            if builder.num_messages == 0:
+                builder.message_start_time = t_min
+            else:
+                builder.message_start_time = min(builder.message_start_time, t_min)
+            builder.message_end_time = max(builder.message_end_time, t_max)
+            index = builder.message_indices.get(channel)
+            if not index:
+                index = _PackedMessageIndex(channel_id=channel, records=[])
+                builder.message_indices[channel] = index
+            index.records.extend(records)
+            builder.num_messages += stop - start
+            buf.write(b"".join(parts))
+            if buf.tell() > chunk_size:
+                w._Writer__maybe_finalize_chunk()  # type: ignore[attr-defined]
+                buf = builder.record_writer._buffer  # a finished chunk gets a new buffer
+            start = stop
+
+    def _add(self, topic: str, log_time: int, data: bytes) -> None:
+        channel = self._channels[topic]
+        self._mcap.add_message(
+            channel,
+            log_time=log_time,
+            data=data,
+            publish_time=log_time,
+            sequence=self._n_sequence[channel],
+        )
+        self._n_sequence[channel] += 1
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise ValueError(f"the recording {self.path} is already closed")
+
+    def write_rollouts(self, batch: RolloutBatch) -> None:
+        """Write a batch of rollouts (all or part of one update's batch)."""
+        self._check_open()
+        if not isinstance(batch, RolloutBatch):
+            raise ValueError(f"write_rollouts needs a RolloutBatch, got {type(batch).__name__}")
+        seq = self._seq
+        index = 0 if seq.batch is None else seq.batch[3]
+        n = len(batch)
+        seq.check_dim(batch.thetas.shape[1], "RolloutBatch.thetas")
+        seq.rollouts(batch.task_id, batch.update, index, batch.first_rollout, n)
+
+        payloads = _encode_rollouts(batch, index)
+        times = [(batch.first_rollout + i) * NS_PER_ROLLOUT for i in range(len(payloads))]
+        self._add_many(TOPIC_ROLLOUT, times, payloads)
+
+    def write_update(self, rec: UpdateRecord) -> None:
+        """Write the /update message that follows its batch's rollouts."""
+        self._check_open()
+        if not isinstance(rec, UpdateRecord):
+            raise ValueError(f"write_update needs an UpdateRecord, got {type(rec).__name__}")
+        self._seq.check_dim(rec.theta.shape[0], "UpdateRecord.theta")
+        self._seq.update_msg(rec.task_id, rec.update, rec.rollout)
+        self._add_many(TOPIC_UPDATE, [rec.rollout * NS_PER_ROLLOUT], [_encode_update(rec)])
+
+    def write_task(self, rec: TaskRecord) -> None:
+        """Write the /task message of a finished task, then flush the file (crash-safe point)."""
+        self._check_open()
+        if not isinstance(rec, TaskRecord):
+            raise ValueError(f"write_task needs a TaskRecord, got {type(rec).__name__}")
+        self._seq.check_dim(rec.initial_policy.shape[0], "TaskRecord.initial_policy")
+        self._seq.check_dim(rec.final_policy.shape[0], "TaskRecord.final_policy")
+        self._seq.task_msg(rec.task_id, rec.first_rollout, rec.last_rollout, rec.rollouts_used)
+        self._add_many(TOPIC_TASK, [rec.last_rollout * NS_PER_ROLLOUT], [_encode_task(rec)])
+        self.flush()
+
+    def flush(self) -> None:
+        """Close the current chunk and hand everything to the OS (and fsync if asked)."""
+        self._check_open()
+        self._mcap.flush()
+        if self._fsync:
+            os.fsync(self._file.fileno())
+
+    def copy_from(self, recording: Recording, *, check_run_info: bool = True) -> None:
+        """Write the completed tasks of ``recording`` again (resume support).
+
+        Must be called before any other write. Each task's rollouts, updates and task message
+        go through the normal write methods, so the messages are byte-identical to those of
+        the recording they came from. Rollouts and updates after the last task are skipped.
+
+        Parameters
+        ----------
+        recording : Recording
+            Usually ``completed_prefix(path)``; trajectories must be loaded.
+        check_run_info : bool
+            Refuse (ValueError) when ``recording.run_info`` differs from this writer's.
+        """
+        self._check_open()
+        if self._seq.next_rollout != 0 or self._seq.task != 0:
+            raise ValueError("copy_from must be the first write to a RecordingWriter")
+        if check_run_info and recording.run_info != self.run_info:
+            diff = [
+                f.name
+                for f in fields(RunInfo)
+                if not _values_equal(
+                    getattr(recording.run_info, f.name), getattr(self.run_info, f.name)
+                )
+            ]
+            raise ValueError(
+                f"cannot copy a recording with a different RunInfo ({', '.join(diff)})"
+            )
+        table = recording.rollouts
+        if not table.trajectories_loaded:
+            raise ValueError("copy_from needs a recording read with load_trajectories=True")
+        updates = recording.updates
+        u = 0
+        for task in recording.tasks:
+            start = task.first_rollout
+            while u < len(updates) and updates[u].task_id == task.task_id:
+                upd = updates[u]
+                u += 1
+                stop = upd.rollout + 1
+                # split the batch where traj_dt changes (normally it does not)
+                cuts = np.flatnonzero(np.diff(table.traj_dt[start:stop])) + start + 1
+                for a, b in zip([start, *cuts.tolist()], [*cuts.tolist(), stop], strict=True):
+                    self.write_rollouts(table.batch(a, b))
+                self.write_update(upd)
+                start = stop
+            self.write_task(task)
+
+    def close(self) -> None:
+        """Write the summary and footer and close the file (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._mcap.finish()
+            self._file.flush()
+            if self._fsync:
+                os.fsync(self._file.fileno())
+        finally:
+            self._file.close()
+
+    def abort(self) -> None:
+        """Flush what was written and close the file WITHOUT a footer (marks it interrupted)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._mcap.flush()
+        finally:
+            self._file.close()
