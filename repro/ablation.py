@@ -39,6 +39,7 @@ import numpy as np
 
 from repro import safeio
 from repro.config import RunConfig, load_config
+from repro.paper import paper_headline
 
 __all__ = [
     "STEPS",
@@ -110,21 +111,8 @@ HEADLINE_KEYS = (
     "n_charts_per_seed",
 )
 
-PAPER_HEADLINE: dict[str, Any] = {
-    "param_error_6": 0.06,
-    "param_error_15": 0.03,
-    "motion_error_6": None,
-    "motion_error_15": None,
-    "distance_10_m": 0.70,
-    "distance_24_m": 0.30,
-    "updates_9": 4.0,
-    "updates_20": 2.0,
-    "updates_from_scratch_mean": 22.0,
-    "updates_from_scratch_median": None,
-    "n_charts_per_seed": [2],
-}
-"""The paper's values of the headline (text of section 6; figure 5's 6 % and 3 % are its
-relative parameter error; it reports no motion error and no median)."""
+PAPER_HEADLINE: dict[str, Any] = paper_headline()
+"""The paper's values of the headline (`repro.paper`)."""
 
 
 def _at(curve_points: list[dict], n: int) -> dict | None:

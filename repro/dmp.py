@@ -34,7 +34,22 @@ N_PARAMS = N_BASIS + 2  # lambda, g, w_1..w_35
 LAMBDA, GOAL = 0, 1
 WEIGHTS = slice(2, N_PARAMS)
 PARAM_NAMES: tuple[str, ...] = ("lambda", "g", *(f"w_{i}" for i in range(1, N_BASIS + 1)))
-"""Names of the policy parameters, in theta's order."""
+"""Names of the policy parameters, in theta's order: the one list every module uses."""
+
+
+def param_index(name: str) -> int:
+    """Column of a policy parameter in theta: "lambda" 0, "g" 1, "w_1".."w_35" (also written
+    "w1" or "w01") 2..36; ValueError naming the accepted names otherwise."""
+    if name in ("lambda", "g"):
+        return PARAM_NAMES.index(name)
+    digits = name[1:].lstrip("_")
+    if name.startswith("w") and digits.isdigit() and 1 <= int(digits) <= N_BASIS:
+        return 1 + int(digits)
+    raise ValueError(
+        f"unknown policy parameter {name!r}; expected 'lambda', 'g' or 'w_1'..'w_{N_BASIS}'"
+    )
+
+
 ACTIVE_THRESHOLD = 0.01
 """A basis function counts as active before release when its normalised activation phi_i
 reaches this value at some control step before the release (`DMP.active_basis`)."""

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from matplotlib.figure import Figure
 
+from repro.dmp import PARAM_NAMES
+
 __all__ = [
     "ArmThrow",
     "curve_figure",
@@ -37,7 +39,7 @@ DEFAULT_PARAMS = (0, 1, 6, 16, 26, 36)
 
 
 def _param_name(j: int) -> str:
-    return {0: "lambda (release phase)", 1: "g (goal, rad)"}.get(j, f"w_{j - 1}")
+    return {0: "lambda (release phase)", 1: "g (goal, rad)"}.get(j, PARAM_NAMES[j])
 
 
 def _save(fig: Figure, path: str | os.PathLike) -> None:

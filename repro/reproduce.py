@@ -124,6 +124,7 @@ import dmc_dart
 from dmc_dart import geometry
 from repro.config import INIT_RULES, RunConfig, from_dict
 from repro.metrics import GROUPS, R2_GROUPS, relative_error
+from repro.paper import PAPER
 
 __all__ = [
     "EVALUATION_FILE",
@@ -160,16 +161,6 @@ METRICS = ("param_error", "distance_before_learning_m", "updates_to_threshold")
 """metrics.json keys of the three curves (figures 5, 6 and 7)."""
 FIGURE4_N = 5
 """Training-set size of figure 4c ("a total of five sample trajectories were presented")."""
-
-PAPER: dict[str, Any] = {
-    "param_error": [(6, 0.06), (15, 0.03)],
-    "distance_before_learning_m": [(10, 0.70), (24, 0.30)],
-    "updates_to_threshold": [(9, 4.0), (20, 2.0)],
-    "updates_from_scratch": 22.0,
-    "n_charts": 2,
-    "intrinsic_dimension": 2,
-}
-"""The paper's reported values (section 6): (n, value) points of figures 5-7, and the rest."""
 
 FIGURES = {
     "fig2": "fig2_policy_vs_angle.png",

@@ -111,6 +111,7 @@ from dmc_dart.geometry import (
     forward_kinematics,
 )
 from repro import safeio
+from repro.dmp import param_index
 from repro.recording import Recording, RecordingError, read_recording
 
 __all__ = [
@@ -186,17 +187,6 @@ class ViewWarning(UserWarning):
 # ----------------------------------------------------------------------------------------------
 # Pure geometry
 # ----------------------------------------------------------------------------------------------
-
-
-def param_index(name: str) -> int:
-    """Column of a policy parameter: "lambda" 0, "g" 1, "w1".."w35" (or "w01") 2..36."""
-    if name == "lambda":
-        return 0
-    if name == "g":
-        return 1
-    if name.startswith("w") and name[1:].isdigit() and 1 <= int(name[1:]) <= 35:
-        return 1 + int(name[1:])
-    raise ValueError(f"unknown policy parameter {name!r}; expected 'lambda', 'g' or 'w1'..'w35'")
 
 
 def _param_name(index: int) -> str:

@@ -105,3 +105,14 @@ def test_feature_weighted_power_keeps_never_active_weights_at_their_start() -> N
         last = out.thetas[-1][2:]
         assert np.all(last[inactive] == 3.0) == frozen
         assert np.all(np.abs(last - 3.0) < 200.0)  # bounded by the explorations
+
+
+def test_param_names_and_index_are_one_helper():
+    from repro.dmp import N_PARAMS, PARAM_NAMES, param_index
+
+    assert len(PARAM_NAMES) == N_PARAMS and PARAM_NAMES[:3] == ("lambda", "g", "w_1")
+    assert [param_index(n) for n in PARAM_NAMES] == list(range(N_PARAMS))
+    assert param_index("w1") == param_index("w01") == param_index("w_1") == 2
+    for bad in ("w0", "w_36", "x", "w"):
+        with pytest.raises(ValueError, match="unknown policy parameter"):
+            param_index(bad)

@@ -356,3 +356,13 @@ def test_ablation_steps_resolve_against_the_paper_config():
     for _, overrides in ablation.STEPS:  # every step is a valid config
         load_config("paper", ablation._resolve(paper, overrides))
     assert dict(ablation.STEPS)["+ calibrated exploration (paper config)"] == ()
+
+
+def test_the_paper_numbers_are_one_table(monkeypatch):
+    from repro import paper
+
+    head = paper.paper_headline()
+    assert head["param_error_6"] == 0.06 and head["distance_24_m"] == 0.30
+    assert head["updates_from_scratch_mean"] == paper.PAPER["updates_from_scratch"] == 22.0
+    monkeypatch.setitem(paper.PAPER, "param_error", [(6, 0.5), (15, 0.25)])
+    assert paper.paper_headline()["param_error_15"] == 0.25  # derived, not retyped
