@@ -775,3 +775,22 @@ def test_fast_message_path_writes_the_same_bytes_as_mcap(tmp_path, run, monkeypa
         files.append(path.read_bytes())
     assert files[0] == files[1]
     assert read_recording(tmp_path / "fast-True.mcap").complete
+
+
+def test_each_record_field_is_declared_once_in_the_schema_and_documented():
+    """A record's fields are its schema message's fields (the codec and the checks derive from
+    the schema); every schema field of every message is in docs/RECORDING.md."""
+    import dataclasses
+    import pathlib
+
+    from repro.recording.records import RECORD_MESSAGES
+
+    types = {"RunInfo": RunInfo, "TaskRecord": TaskRecord, "UpdateRecord": UpdateRecord}
+    for record_name, message in RECORD_MESSAGES.items():
+        record = {f.name for f in dataclasses.fields(types[record_name])}
+        schema = {name for name, _ in MESSAGE_FIELDS[message]} - {"format_version"}
+        assert record == schema, (record_name, record ^ schema)
+    docs = (pathlib.Path(__file__).parents[1] / "docs" / "RECORDING.md").read_text()
+    for message, declared in MESSAGE_FIELDS.items():
+        for name, _ in declared:
+            assert f"`{name}`" in docs, f"{message}.{name} is not documented in docs/RECORDING.md"

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import fields
+from typing import Any, TypeVar
+
+import numpy as np
 
 from repro.recording import wire
 from repro.recording.records import (
     FORMAT_VERSION,
+    RECORD_MESSAGES,
     RolloutBatch,
     RunInfo,
     TaskRecord,
@@ -15,57 +19,55 @@ from repro.recording.records import (
     _TaskMsg,
     _UpdateMsg,
 )
+from repro.recording.schemas import MESSAGE_FIELDS
 
 _FAST_ENCODE = True
+_MESSAGE_CLASSES = {
+    "RunInfo": _RunInfoMsg,
+    "TaskRecord": _TaskMsg,
+    "UpdateRecord": _UpdateMsg,
+}
+R = TypeVar("R")
+
+
+def _record_message(record: Any, **extra: Any) -> bytes:
+    """Serializes a record field by field: each dataclass field is the message field of the same
+    name (`repro.recording.records.RECORD_MESSAGES`), arrays as lists; ``extra`` fills fields
+    the record does not carry (RunInfo's ``format_version``)."""
+    cls = _MESSAGE_CLASSES[type(record).__name__]
+    values = {f.name: getattr(record, f.name) for f in fields(record)}
+    values = {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in values.items()}
+    return cls(**values, **extra).SerializeToString(deterministic=True)
 
 
 def _encode_run_info(info: RunInfo) -> bytes:
-    msg = _RunInfoMsg(
-        format_version=FORMAT_VERSION,
-        config_toml=info.config_toml,
-        root_seed=info.root_seed,
-        task_seeds=info.task_seeds,
-        versions=info.versions,
-        n_tasks=info.n_tasks,
-        mjcf_sha256=info.mjcf_sha256,
-    )
-    return msg.SerializeToString(deterministic=True)
+    return _record_message(info, format_version=FORMAT_VERSION)
 
 
 def _encode_update(rec: UpdateRecord) -> bytes:
-    msg = _UpdateMsg(
-        task_id=rec.task_id,
-        update=rec.update,
-        theta=rec.theta.tolist(),
-        best_distance=rec.best_distance,
-        mean_distance=rec.mean_distance,
-        best_distance_so_far=rec.best_distance_so_far,
-        mean_return=rec.mean_return,
-        best_return=rec.best_return,
-        rollout=rec.rollout,
-    )
-    return msg.SerializeToString(deterministic=True)
+    return _record_message(rec)
 
 
 def _encode_task(rec: TaskRecord) -> bytes:
-    msg = _TaskMsg(
-        task_id=rec.task_id,
-        target_x=rec.target_x,
-        target_z=rec.target_z,
-        target_u=rec.target_u,
-        seed=rec.seed,
-        init_rule=rec.init_rule,
-        init_source_task=rec.init_source_task,
-        initial_policy=rec.initial_policy.tolist(),
-        final_policy=rec.final_policy.tolist(),
-        solved=rec.solved,
-        updates_used=rec.updates_used,
-        rollouts_used=rec.rollouts_used,
-        best_distance=rec.best_distance,
-        first_rollout=rec.first_rollout,
-        last_rollout=rec.last_rollout,
-    )
-    return msg.SerializeToString(deterministic=True)
+    return _record_message(rec)
+
+
+def decode_record(record_type: type[R], msg: Any) -> R:
+    """The record of a decoded message: the inverse of the encoding above (repeated fields as
+    lists or float64 arrays, maps as dicts; the record's own checks then run)."""
+    kinds = dict(MESSAGE_FIELDS[RECORD_MESSAGES[record_type.__name__]])
+    values: dict[str, Any] = {}
+    for f in fields(record_type):  # type: ignore[arg-type]
+        value = getattr(msg, f.name)
+        kind = kinds[f.name]
+        if kind == "repeated double":
+            value = np.array(value, dtype=np.float64)
+        elif kind.startswith("repeated "):
+            value = list(value)
+        elif kind.startswith("map<"):
+            value = dict(value)
+        values[f.name] = value
+    return record_type(**values)
 
 
 def _encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
@@ -80,14 +82,7 @@ def _encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
 
 
 def _decode_run_info(msg: Any) -> RunInfo:
-    return RunInfo(
-        config_toml=msg.config_toml,
-        root_seed=msg.root_seed,
-        task_seeds=list(msg.task_seeds),
-        versions=dict(msg.versions),
-        n_tasks=msg.n_tasks,
-        mjcf_sha256=msg.mjcf_sha256,
-    )
+    return decode_record(RunInfo, msg)
 
 
 def _message_to_dict(msg: Any) -> dict[str, Any]:

@@ -11,7 +11,7 @@ import numpy as np
 from google.protobuf.message import DecodeError
 
 from repro.recording import wire
-from repro.recording.codec import _decode_run_info
+from repro.recording.codec import _decode_run_info, decode_record
 from repro.recording.order import _OrderError, _Sequence
 from repro.recording.records import (
     FORMAT_VERSION,
@@ -114,19 +114,7 @@ class _Decoder:
             raise _OrderError(f"/update {m.task_id}.{m.update} at log time {log_time}")
         self.seq.check_dim(len(m.theta), f"/update {m.task_id}.{m.update} theta")
         self.seq.update_msg(m.task_id, m.update, m.rollout)
-        self.updates.append(
-            UpdateRecord(
-                task_id=m.task_id,
-                update=m.update,
-                theta=np.array(m.theta, dtype=np.float64),
-                best_distance=m.best_distance,
-                mean_distance=m.mean_distance,
-                best_distance_so_far=m.best_distance_so_far,
-                mean_return=m.mean_return,
-                best_return=m.best_return,
-                rollout=m.rollout,
-            )
-        )
+        self.updates.append(decode_record(UpdateRecord, m))
 
     def _task(self, log_time: int, payload: bytes) -> None:
         assert self.seq is not None
@@ -136,25 +124,7 @@ class _Decoder:
         self.seq.check_dim(len(m.initial_policy), f"/task {m.task_id} initial_policy")
         self.seq.check_dim(len(m.final_policy), f"/task {m.task_id} final_policy")
         self.seq.task_msg(m.task_id, m.first_rollout, m.last_rollout, m.rollouts_used)
-        self.tasks.append(
-            TaskRecord(
-                task_id=m.task_id,
-                target_x=m.target_x,
-                target_z=m.target_z,
-                target_u=m.target_u,
-                seed=m.seed,
-                init_rule=m.init_rule,
-                init_source_task=m.init_source_task,
-                initial_policy=np.array(m.initial_policy, dtype=np.float64),
-                final_policy=np.array(m.final_policy, dtype=np.float64),
-                solved=m.solved,
-                updates_used=m.updates_used,
-                rollouts_used=m.rollouts_used,
-                best_distance=m.best_distance,
-                first_rollout=m.first_rollout,
-                last_rollout=m.last_rollout,
-            )
-        )
+        self.tasks.append(decode_record(TaskRecord, m))
 
     def table(self) -> RolloutTable:
         """The rollouts decoded so far, as columns."""

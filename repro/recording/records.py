@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from repro.recording.schemas import TOPIC_SCHEMAS, Surface, message_class
+from repro.recording.schemas import MESSAGE_FIELDS, TOPIC_SCHEMAS, Surface, message_class
 
 __all__ = [
     "FORMAT_VERSION",
@@ -144,6 +144,40 @@ def _str_map(value: Mapping[str, str], name: str) -> dict[str, str]:
     return out
 
 
+_COERCE: dict[str, Callable[[Any, str], Any]] = {
+    "uint32": lambda v, name: _uint(v, name, 32),
+    "uint64": lambda v, name: _uint(v, name),
+    "int32": _int32,
+    "double": lambda v, name: float(v),
+    "string": lambda v, name: str(v),
+    "bool": lambda v, name: bool(v),
+    "repeated double": _vector,
+    "repeated uint64": lambda v, name: [_uint(x, name + "[]") for x in v],
+    "map<string,string>": _str_map,
+}
+"""How a record field of each schema type is checked and converted (`coerce_fields`)."""
+
+
+def coerce_fields(record: Any, message: str) -> None:
+    """Checks and converts every dataclass field of ``record`` by its type in the schema
+    message ``message`` (`repro.recording.schemas.MESSAGE_FIELDS`): the one place a record
+    type's field types are spelled out. A field missing from the schema is a programming
+    error (`tests/test_recording.py` checks that every record field is in its message)."""
+    kinds = dict(MESSAGE_FIELDS[message])
+    for f in fields(record):
+        name = f"{type(record).__name__}.{f.name}"
+        setattr(record, f.name, _COERCE[kinds[f.name]](getattr(record, f.name), name))
+
+
+RECORD_MESSAGES: dict[str, str] = {
+    "RunInfo": "RunInfo",
+    "TaskRecord": "Task",
+    "UpdateRecord": "Update",
+}
+"""Record type -> its protobuf message, for the records encoded field by field (`repro.recording.
+codec`); a /rollout batch is laid out column-wise by `repro.recording.wire` instead."""
+
+
 @dataclass(eq=False)
 class RunInfo(_FieldsEqual):
     """What a run is (topic ``/run/info``): everything needed to redo it.
@@ -172,12 +206,7 @@ class RunInfo(_FieldsEqual):
     mjcf_sha256: str
 
     def __post_init__(self) -> None:
-        self.config_toml = str(self.config_toml)
-        self.root_seed = _uint(self.root_seed, "RunInfo.root_seed")
-        self.task_seeds = [_uint(s, "RunInfo.task_seeds[]") for s in self.task_seeds]
-        self.versions = _str_map(self.versions, "RunInfo.versions")
-        self.n_tasks = _uint(self.n_tasks, "RunInfo.n_tasks", 32)
-        self.mjcf_sha256 = str(self.mjcf_sha256)
+        coerce_fields(self, "RunInfo")
         if len(self.task_seeds) != self.n_tasks:
             raise ValueError(
                 f"RunInfo has {len(self.task_seeds)} task_seeds for n_tasks={self.n_tasks}"
@@ -306,18 +335,7 @@ class UpdateRecord(_FieldsEqual):
     rollout: int
 
     def __post_init__(self) -> None:
-        self.task_id = _uint(self.task_id, "UpdateRecord.task_id", 32)
-        self.update = _uint(self.update, "UpdateRecord.update", 32)
-        self.theta = _vector(self.theta, "UpdateRecord.theta")
-        for name in (
-            "best_distance",
-            "mean_distance",
-            "best_distance_so_far",
-            "mean_return",
-            "best_return",
-        ):
-            setattr(self, name, float(getattr(self, name)))
-        self.rollout = _uint(self.rollout, "UpdateRecord.rollout")
+        coerce_fields(self, "Update")
 
 
 @dataclass(eq=False)
@@ -372,21 +390,7 @@ class TaskRecord(_FieldsEqual):
     last_rollout: int
 
     def __post_init__(self) -> None:
-        self.task_id = _uint(self.task_id, "TaskRecord.task_id", 32)
-        self.target_x = float(self.target_x)
-        self.target_z = float(self.target_z)
-        self.target_u = float(self.target_u)
-        self.seed = _uint(self.seed, "TaskRecord.seed")
-        self.init_rule = str(self.init_rule)
-        self.init_source_task = _int32(self.init_source_task, "TaskRecord.init_source_task")
-        self.initial_policy = _vector(self.initial_policy, "TaskRecord.initial_policy")
-        self.final_policy = _vector(self.final_policy, "TaskRecord.final_policy")
-        self.solved = bool(self.solved)
-        self.updates_used = _uint(self.updates_used, "TaskRecord.updates_used", 32)
-        self.rollouts_used = _uint(self.rollouts_used, "TaskRecord.rollouts_used", 32)
-        self.best_distance = float(self.best_distance)
-        self.first_rollout = _uint(self.first_rollout, "TaskRecord.first_rollout")
-        self.last_rollout = _uint(self.last_rollout, "TaskRecord.last_rollout")
+        coerce_fields(self, "Task")
 
 
 @dataclass(eq=False)
