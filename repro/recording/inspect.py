@@ -20,6 +20,7 @@ from repro.recording.records import (
     RECOVER_HINT,
     RecordingError,
     RecordingExistsError,
+    TaskRecord,
 )
 from repro.recording.scan import _U32, _load_bytes, _Scan
 from repro.recording.schemas import TOPIC_SCHEMAS, message_class
@@ -102,44 +103,8 @@ def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:
     status = "damaged" if loaded.damaged else scan.state
     info = dec.run_info
     tasks = dec.tasks
-    updates_per = np.array([t.updates_used for t in tasks], dtype=float)
-    rollouts_per = np.array([t.rollouts_used for t in tasks], dtype=float)
     batches = Counter(u.task_id for u in dec.updates)
-    batches_per = np.array([batches[t.task_id] for t in tasks], dtype=float)
-
-    def stats(x: np.ndarray) -> dict[str, float | int] | None:
-        # counts: the max is a count (an int); the mean and median need not be whole numbers
-        if x.size == 0:
-            return None
-        return {"mean": float(x.mean()), "median": float(np.median(x)), "max": int(x.max())}
-
-    n_rollouts_done = tasks[-1].last_rollout + 1 if tasks else 0
-    n_updates_done = int(batches_per.sum())
-    seq = dec.seq
-    partial = None
-    if seq is not None and (seq.next_rollout > n_rollouts_done or seq.batch is not None):
-        partial = {
-            "task_id": seq.task,
-            "updates": len(dec.updates) - n_updates_done,
-            "rollouts": seq.next_rollout - n_rollouts_done,
-        }
-    if info is None:
-        problem = loaded.problem or f"missing /run/info ({scan.problem or 'no data'})"
-        advice = "nothing can be salvaged: the run information is unreadable"
-    else:
-        problem = loaded.problem or (scan.problem if status != "complete" else "")
-        advice = None
-        hint = RECOVER_HINT.format(src=p)
-        if status == "truncated":
-            advice = (
-                f"interrupted run: {len(tasks)} of {info.n_tasks} tasks complete; resume the run, "
-                f"or `{hint}` writes them to a new valid file"
-            )
-        elif status == "damaged":
-            advice = (
-                f"damaged file: the {len(tasks)} tasks before the damage are intact; "
-                f"`{hint}` writes them to a new valid file"
-            )
+    problem, advice = _diagnosis(loaded, status, p)
     return {
         "path": str(p),
         "file_bytes": scan.size,
@@ -152,28 +117,9 @@ def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:
         "messages": dec.n_messages,
         "format_version": FORMAT_VERSION if info is not None else None,
         "n_tasks": info.n_tasks if info is not None else None,
-        "tasks": len(tasks),
-        "solved": sum(t.solved for t in tasks),
-        "updates": n_updates_done,
-        "rollouts": n_rollouts_done,
-        "updates_per_task": stats(updates_per),
-        "batches_per_task": stats(batches_per),
-        "rollouts_per_task": stats(rollouts_per),
-        "partial_task": partial,
-        "per_task": [
-            {
-                "task_id": t.task_id,
-                "target_x": t.target_x,
-                "target_z": t.target_z,
-                "target_u": t.target_u,
-                "solved": t.solved,
-                "updates": t.updates_used,
-                "batches": batches[t.task_id],
-                "rollouts": t.rollouts_used,
-                "best_distance": t.best_distance,
-            }
-            for t in tasks
-        ],
+        **_task_counts(tasks, batches),
+        "partial_task": _partial_task(dec, tasks, batches),
+        "per_task": [_task_row(t, batches[t.task_id]) for t in tasks],
         "recoverable_tasks": len(tasks) if info is not None else 0,
         "root_seed": info.root_seed if info is not None else None,
         "config_toml": info.config_toml if info is not None else None,
@@ -183,6 +129,76 @@ def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:
         "other_topics": dict(dec.other_topics),
         "advice": advice,
     }
+
+
+def _stats(x: np.ndarray) -> dict[str, float | int] | None:
+    """{mean, median, max} of per-task counts (the max is a count, an int), None when empty."""
+    if x.size == 0:
+        return None
+    return {"mean": float(x.mean()), "median": float(np.median(x)), "max": int(x.max())}
+
+
+def _task_counts(tasks: list[TaskRecord], batches: Counter[int]) -> dict[str, Any]:
+    """Counts over the completed tasks (summary keys tasks .. rollouts_per_task)."""
+    batches_per = np.array([batches[t.task_id] for t in tasks], dtype=float)
+    return {
+        "tasks": len(tasks),
+        "solved": sum(t.solved for t in tasks),
+        "updates": int(batches_per.sum()),
+        "rollouts": tasks[-1].last_rollout + 1 if tasks else 0,
+        "updates_per_task": _stats(np.array([t.updates_used for t in tasks], dtype=float)),
+        "batches_per_task": _stats(batches_per),
+        "rollouts_per_task": _stats(np.array([t.rollouts_used for t in tasks], dtype=float)),
+    }
+
+
+def _partial_task(dec: Any, tasks: list[TaskRecord], batches: Counter[int]) -> dict | None:
+    """The task that was running when the file ends (its updates and rollouts), or None."""
+    n_rollouts_done = tasks[-1].last_rollout + 1 if tasks else 0
+    n_updates_done = sum(batches[t.task_id] for t in tasks)
+    seq = dec.seq
+    if seq is None or not (seq.next_rollout > n_rollouts_done or seq.batch is not None):
+        return None
+    return {
+        "task_id": seq.task,
+        "updates": len(dec.updates) - n_updates_done,
+        "rollouts": seq.next_rollout - n_rollouts_done,
+    }
+
+
+def _task_row(t: TaskRecord, batches: int) -> dict[str, Any]:
+    return {
+        "task_id": t.task_id,
+        "target_x": t.target_x,
+        "target_z": t.target_z,
+        "target_u": t.target_u,
+        "solved": t.solved,
+        "updates": t.updates_used,
+        "batches": batches,
+        "rollouts": t.rollouts_used,
+        "best_distance": t.best_distance,
+    }
+
+
+def _diagnosis(loaded: Any, status: str, p: Path) -> tuple[str, str | None]:
+    """(problem, advice): where the file went wrong and what can be salvaged, and how."""
+    scan, info, n = loaded.scan, loaded.decoder.run_info, len(loaded.decoder.tasks)
+    if info is None:
+        problem = loaded.problem or f"missing /run/info ({scan.problem or 'no data'})"
+        return problem, "nothing can be salvaged: the run information is unreadable"
+    problem = loaded.problem or (scan.problem if status != "complete" else "")
+    hint = RECOVER_HINT.format(src=p)
+    if status == "truncated":
+        return problem, (
+            f"interrupted run: {n} of {info.n_tasks} tasks complete; resume the run, "
+            f"or `{hint}` writes them to a new valid file"
+        )
+    if status == "damaged":
+        return problem, (
+            f"damaged file: the {n} tasks before the damage are intact; "
+            f"`{hint}` writes them to a new valid file"
+        )
+    return problem, None
 
 
 def recover(

@@ -139,40 +139,18 @@ class _Scan:
 
     def messages(self) -> Iterator[tuple[str, int, int, bytes]]:
         """Yield ``(topic, log_time, publish_time, payload)`` in file order."""
-        data, n = self.data, self.size
         off = len(_MAGIC)
         self.intact_bytes = off
-        phase = "header"  # header -> data -> summary -> end
-        while True:
-            if phase == "end":
-                self._stop("complete", "")
+        phase = "header"  # header -> data -> summary -> end (or "stopped")
+        while phase != "end":
+            framed = self._frame(off)
+            if framed is None:
                 return
-            if off + 9 > n:
-                if self.ends_with_magic:
-                    self._stop("damaged", f"no valid footer before the final magic (byte {off})")
-                elif off == n:
-                    self._stop("truncated", f"file ends at byte {n} without a footer")
-                else:
-                    self._stop("truncated", f"file ends inside a record header at byte {off}")
-                return
-            opcode, length = _REC.unpack_from(data, off)
-            name = _OP_NAMES.get(opcode, f"unknown (opcode 0x{opcode:02x})")
-            body, end = off + 9, off + 9 + length
-            if end > n:
-                if self.ends_with_magic:
-                    self._stop("damaged", f"{name} record at byte {off} runs past the end")
-                else:
-                    self._stop("truncated", f"file ends inside a {name} record at byte {off}")
-                return
+            opcode, name, end = framed
             try:
-                cur = _Cursor(self.view, body, end)
+                cur = _Cursor(self.view, off + 9, end)
                 if phase == "header":
-                    if opcode != 0x01:
-                        raise _Malformed("the first record is not a Header")
-                    cur.string()  # profile
-                    self.library = cur.string()
-                    cur.done()
-                    phase = "data"
+                    phase = self._header(opcode, cur)
                 elif phase == "data" and opcode == 0x06:
                     messages = self._chunk(cur)
                     self.chunks_ok += 1
@@ -180,62 +158,102 @@ class _Scan:
                     for msg in messages:
                         self.n_messages += 1
                         yield msg
-                elif phase == "data" and opcode == 0x07:  # MessageIndex (unused, checked)
-                    cur.u16()
-                    size = cur.u32()
-                    if size % 16:
-                        raise _Malformed("bad MessageIndex length")
-                    cur.take(size)
-                    cur.done()
-                elif phase == "data" and opcode == 0x0C:
-                    md_name = cur.string()
-                    md = cur.string_map()
-                    cur.done()
-                    if md_name == PROVENANCE_METADATA:
-                        self.provenance = md
-                elif phase == "data" and opcode == 0x09:
-                    self._attachment(cur, off, end)
-                elif phase == "data" and opcode == 0x0F:
-                    stored = cur.u32()
-                    cur.done()
-                    computed = zlib.crc32(self.view[:off])
-                    if stored != computed:
-                        raise _Malformed(
-                            f"data section CRC mismatch (stored {stored:08x}, "
-                            f"computed {computed:08x})"
-                        )
-                    phase = "summary"
-                elif phase == "summary" and opcode in _SUMMARY_OPS:
-                    pass  # covered by the summary CRC checked at the footer
-                elif phase == "summary" and opcode == 0x02:
-                    summary_start = cur.u64()
-                    cur.u64()  # summary_offset_start
-                    stored = cur.u32()
-                    cur.done()
-                    if not 0 < summary_start <= off:
-                        raise _Malformed("bad summary_start")
-                    computed = zlib.crc32(self.view[summary_start : off + 25])
-                    if stored != computed:
-                        raise _Malformed(
-                            f"summary CRC mismatch (stored {stored:08x}, computed {computed:08x})"
-                        )
-                    trailer = data[end:]
-                    if trailer != _MAGIC:
-                        if len(trailer) < len(_MAGIC) and _MAGIC.startswith(trailer):
-                            self._stop("truncated", f"file ends inside the final magic at byte {n}")
-                            return
-                        raise _Malformed("no MCAP magic after the footer")
-                    phase = "end"
+                elif phase == "data":
+                    phase = self._data_record(opcode, cur, off, end)
                 else:
-                    raise _Malformed(f"unexpected record in the {phase} section")
+                    phase = self._summary_record(opcode, cur, off, end)
             except _Malformed as err:
                 self._stop("damaged", f"{name} record at byte {off}: {err}")
                 return
+            if phase == "stopped":
+                return
             off = end
-            if phase != "end":
-                self.intact_bytes = off
+            self.intact_bytes = off if phase != "end" else self.size
+        self._stop("complete", "")
+
+    def _frame(self, off: int) -> tuple[int, str, int] | None:
+        """(opcode, name, end) of the record at ``off``; None (after `_stop`) when the file
+        ends before the record does."""
+        n = self.size
+        if off + 9 > n:
+            if self.ends_with_magic:
+                self._stop("damaged", f"no valid footer before the final magic (byte {off})")
+            elif off == n:
+                self._stop("truncated", f"file ends at byte {n} without a footer")
             else:
-                self.intact_bytes = n
+                self._stop("truncated", f"file ends inside a record header at byte {off}")
+            return None
+        opcode, length = _REC.unpack_from(self.data, off)
+        name = _OP_NAMES.get(opcode, f"unknown (opcode 0x{opcode:02x})")
+        end = off + 9 + length
+        if end > n:
+            if self.ends_with_magic:
+                self._stop("damaged", f"{name} record at byte {off} runs past the end")
+            else:
+                self._stop("truncated", f"file ends inside a {name} record at byte {off}")
+            return None
+        return opcode, name, end
+
+    def _header(self, opcode: int, cur: _Cursor) -> str:
+        if opcode != 0x01:
+            raise _Malformed("the first record is not a Header")
+        cur.string()  # profile
+        self.library = cur.string()
+        cur.done()
+        return "data"
+
+    def _data_record(self, opcode: int, cur: _Cursor, off: int, end: int) -> str:
+        """A data-section record other than a chunk; the next phase."""
+        if opcode == 0x07:  # MessageIndex (unused, checked)
+            cur.u16()
+            size = cur.u32()
+            if size % 16:
+                raise _Malformed("bad MessageIndex length")
+            cur.take(size)
+            cur.done()
+        elif opcode == 0x0C:
+            md_name = cur.string()
+            md = cur.string_map()
+            cur.done()
+            if md_name == PROVENANCE_METADATA:
+                self.provenance = md
+        elif opcode == 0x09:
+            self._attachment(cur, off, end)
+        elif opcode == 0x0F:
+            stored = cur.u32()
+            cur.done()
+            computed = zlib.crc32(self.view[:off])
+            if stored != computed:
+                raise _Malformed(
+                    f"data section CRC mismatch (stored {stored:08x}, computed {computed:08x})"
+                )
+            return "summary"
+        else:
+            raise _Malformed("unexpected record in the data section")
+        return "data"
+
+    def _summary_record(self, opcode: int, cur: _Cursor, off: int, end: int) -> str:
+        """A summary-section record or the footer (checking the summary CRC); the next phase."""
+        if opcode in _SUMMARY_OPS:
+            return "summary"  # covered by the summary CRC checked at the footer
+        if opcode != 0x02:
+            raise _Malformed("unexpected record in the summary section")
+        summary_start = cur.u64()
+        cur.u64()  # summary_offset_start
+        stored = cur.u32()
+        cur.done()
+        if not 0 < summary_start <= off:
+            raise _Malformed("bad summary_start")
+        computed = zlib.crc32(self.view[summary_start : off + 25])
+        if stored != computed:
+            raise _Malformed(f"summary CRC mismatch (stored {stored:08x}, computed {computed:08x})")
+        trailer = self.data[end:]
+        if trailer != _MAGIC:
+            if len(trailer) < len(_MAGIC) and _MAGIC.startswith(trailer):
+                self._stop("truncated", f"file ends inside the final magic at byte {self.size}")
+                return "stopped"
+            raise _Malformed("no MCAP magic after the footer")
+        return "end"
 
     def _attachment(self, cur: _Cursor, off: int, end: int) -> None:
         cur.u64()  # log_time
