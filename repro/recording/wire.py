@@ -166,13 +166,10 @@ def _reference_row(batch: RolloutBatch, first_index: int, i: int) -> bytes:
     return msg.SerializeToString(deterministic=True)
 
 
-def encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
-    """One serialized /rollout message per row of `batch`; row 0 has batch position
-    ``first_index``. Byte-identical to `encode_rollouts_reference`, several times faster."""
+def _scalar_records(batch: RolloutBatch) -> tuple[bytes, np.ndarray]:
+    """The fixed-width (key, double) records of every row, laid out at once, and which of the
+    doubles proto3 leaves out (bits all zero: +0.0, not -0.0)."""
     n = len(batch)
-    if not _LITTLE_ENDIAN:  # pragma: no cover - every platform we run on is little-endian
-        return encode_rollouts_reference(batch, first_index)
-    trajs = batch.joint_traj or [np.zeros((0, 3), np.float32)] * n
     scalars = np.empty((n, len(DOUBLES)))
     scalars[:, 0] = batch.returns
     scalars[:, 1:3] = batch.hits
@@ -184,24 +181,42 @@ def encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
     records = np.empty((n, _WIDTH), np.uint8)
     records[:, _KEY_COLS] = _KEY_BYTES
     records[:, _VAL_COLS] = scalars.view(np.uint8)
-    record_bytes = records.tobytes()
-    # proto3 leaves out a double whose bits are all zero (+0.0, not -0.0)
-    omit = (scalars == 0.0) & ~np.signbit(scalars)
-    strip = cast(list[bool], omit.any(axis=1).tolist())
+    return records.tobytes(), (scalars == 0.0) & ~np.signbit(scalars)
+
+
+def _joint_columns(trajs: list[np.ndarray]) -> tuple[list[int], bytes, np.ndarray]:
+    """Byte offsets of each row's joint samples, the little-endian float32 columns (all q1,
+    all q2, all q3) and the samples themselves."""
     offsets = [0]
     for q in trajs:
         offsets.append(offsets[-1] + 4 * q.shape[0])
     joints = np.concatenate(trajs)
-    columns = np.ascontiguousarray(joints.T, "<f4").tobytes()  # all q1, all q2, all q3
+    return offsets, np.ascontiguousarray(joints.T, "<f4").tobytes(), joints
+
+
+def _reference_rows(batch: RolloutBatch, joints: np.ndarray, offsets: list[int]) -> list[bool]:
+    """Rows with a non-finite angle or theta (NaN payloads may change on protobuf's way through
+    Python floats): protobuf itself encodes those."""
+    if np.isfinite(batch.thetas).all() and np.isfinite(joints).all():
+        return [False] * len(batch)
+    bad = ~np.isfinite(batch.thetas).all(axis=1)
+    cum = np.concatenate([[0], np.cumsum(~np.isfinite(joints).all(axis=1))])
+    ends = np.asarray(offsets) // 4
+    return cast(list[bool], (bad | (cum[ends[1:]] != cum[ends[:-1]])).tolist())
+
+
+def encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
+    """One serialized /rollout message per row of `batch`; row 0 has batch position
+    ``first_index``. Byte-identical to `encode_rollouts_reference`, several times faster."""
+    n = len(batch)
+    if not _LITTLE_ENDIAN:  # pragma: no cover - every platform we run on is little-endian
+        return encode_rollouts_reference(batch, first_index)
+    trajs = batch.joint_traj or [np.zeros((0, 3), np.float32)] * n
+    record_bytes, omit = _scalar_records(batch)
+    strip = cast(list[bool], omit.any(axis=1).tolist())
+    offsets, columns, joints = _joint_columns(trajs)
     col = 4 * joints.shape[0]
-    # rows with a non-finite angle or theta (NaN payloads may change on protobuf's way through
-    # Python floats) are encoded by protobuf itself
-    reference = [False] * n
-    if not (np.isfinite(batch.thetas).all() and np.isfinite(joints).all()):
-        bad = ~np.isfinite(batch.thetas).all(axis=1)
-        cum = np.concatenate([[0], np.cumsum(~np.isfinite(joints).all(axis=1))])
-        ends = np.asarray(offsets) // 4
-        reference = (bad | (cum[ends[1:]] != cum[ends[:-1]])).tolist()
+    reference = _reference_rows(batch, joints, offsets)
     dim = batch.thetas.shape[1]
     theta_bytes = np.ascontiguousarray(batch.thetas, "<f8").tobytes()
     theta_len = 8 * dim
