@@ -4,7 +4,8 @@
   3 m high, one motor (on the second joint), a dart held at the end of the third link.
 
   Provenance: written for repro from the paper's description. The physical values follow the
-  design measured to work in ../shared/NOTES.md (links, masses, damping, gains); the structure
+  design measured to work while the domain was built (links, masses, damping, gains, below with
+  their reasons); the structure
   follows dm_control's suite (acrobot.xml, reacher.xml): every element named, shared materials,
   two fixed cameras.
 
@@ -70,7 +71,7 @@
     <geom name="target" type="cylinder" pos="0 0 3" size="0.05 0.005" material="target"/>
 
     <!-- The arm. Links 0.5 / 0.4 / 0.3 m, masses 2.0 / 1.2 / 0.6 kg; joint damping
-         0.05 / 0.10 / 0.02 N m s/rad (NOTES.md: lighter links with a stronger motor gave
+         0.05 / 0.10 / 0.02 N m s/rad (measured: lighter links with a stronger motor gave
          20-70 m/s tip speeds and unstable tracking). -->
     <body name="base" pos="0 0 1.5">
       <geom name="base_mount" type="cylinder" fromto="0 0.15 0 0 0.05 0" size="0.06"

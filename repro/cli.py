@@ -92,7 +92,7 @@ def _positive_seconds(value: float) -> float:
     return value
 
 
-REPORT_FILES = ("REPORT.md", "metrics.json", "fig*.png")
+REPORT_FILES = ("REPORT.md", "metrics.json", "fig*.png", "fig*.svg")
 """What `repro reproduce` and `repro report` write into their --out folder."""
 
 
@@ -757,6 +757,7 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, fo
 
     from repro import safeio
     from repro import view as rview
+    from repro.commands import command
 
     if not os.path.isfile(recording):
         raise FileNotFoundError(f"no such recording: {recording}")
@@ -783,7 +784,10 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, fo
     for warning in summary.warnings:
         click.echo(f"warning: {warning}", err=True)
     click.echo(summary.line())
-    click.echo(f"open it: rerun {out}   (web: rerun --serve-web {out} --bind 127.0.0.1)")
+    click.echo(
+        f"open it: {command('rerun', out)}   "
+        f"(web: {command('rerun', '--serve-web', out, '--bind', '127.0.0.1')})"
+    )
     try:
         if screenshot:
             rview.screenshot(out, screenshot)

@@ -266,44 +266,71 @@ class TaskRecorder:
 
 
 class Progress:
-    """Progress on stderr: one line per task, updated in place on a terminal."""
+    """Live progress of a run over its tasks on stderr (`repro.progress.Bar`).
 
-    def __init__(self, n_tasks: int, quiet: bool = False, stream=None):
+    On a terminal: a tqdm bar over tasks (count, elapsed, ETA) whose postfix shows the task being
+    learned, its update and the best distance so far, with one line per finished task printed
+    above it. Not on a terminal (CI logs, pipes): one plain line per finished task with the
+    counts, elapsed time and ETA. With ``quiet``: nothing.
+    """
+
+    def __init__(self, n_tasks: int, quiet: bool = False, stream=None, tty: bool | None = None):
+        from repro.progress import Bar
+
         self.n, self.quiet = n_tasks, quiet
         self.stream = stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.solved = 0
+        self._bar: Bar | None = None
+        self._tty = tty
         self.done = 0
-        self._t0 = time.perf_counter()
 
-    def _bar(self, frac: float, width: int = 20) -> str:
-        k = int(round(frac * width))
-        return "#" * k + "." * (width - k)
+    def _open(self):
+        from repro.progress import Bar
+
+        if self._bar is None:
+            self._bar = Bar(
+                "run",
+                self.n,
+                "tasks",
+                quiet=self.quiet,
+                stream=self.stream,
+                tty=self._tty,
+                every=0.0,  # line mode: a line per task
+                initial=self.done,
+            )
+        return self._bar
+
+    def _postfix(self, extra: str = "") -> str:
+        return ", ".join(p for p in (extra, f"{self.solved} solved") if p)
 
     def batch(self, task_id: int, update: int, max_updates: int, best: float) -> None:
-        if self.quiet or not self.tty:
-            return
-        line = (
-            f"\rtasks [{self._bar(self.done / self.n)}] {self.done}/{self.n} solved {self.solved}"
-            f" | task {task_id} update {update:3d} [{self._bar(update / max(1, max_updates), 10)}]"
-            f" best {best * 100:7.1f} cm"
-        )
-        self.stream.write(line)
-        self.stream.flush()
+        """After each batch of rollouts: `best` is the task's best distance so far (m)."""
+        bar = self._open()
+        if bar.tty and not self.quiet:
+            bar.set_postfix(
+                self._postfix(
+                    f"task {task_id} update {update}/{max_updates}, best so far {best * 100:.1f} cm"
+                )
+            )
 
     def task_done(self, task_id: int, target, outcome: TaskOutcome) -> None:
         self.done += 1
         self.solved += int(outcome.solved)
-        if self.quiet:
-            return
+        bar = self._open()
         status = "solved" if outcome.solved else "NOT solved"
-        line = (
-            f"task {task_id:3d} target ({target[0]:+.2f}, {target[1]:.2f}) {status} after "
-            f"{outcome.updates_used} updates, best {outcome.best_distance * 100:.1f} cm "
-            f"[{self.done}/{self.n}, {self.solved} solved, {time.perf_counter() - self._t0:.1f} s]"
+        text = (
+            f"task {task_id} ({target[0]:+.2f}, {target[1]:.2f}) m {status} after "
+            f"{outcome.updates_used} updates, best {outcome.best_distance * 100:.1f} cm"
         )
-        self.stream.write(("\r\x1b[K" if self.tty else "") + line + "\n")
-        self.stream.flush()
+        if bar.tty:
+            bar.write(text)
+            bar.update(1, postfix=self._postfix())
+        else:
+            bar.update(1, postfix=self._postfix(text))
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
 
 
 def run_experiment(
@@ -435,6 +462,7 @@ def run_experiment(
                 recorder.finish(target, seeds[task_id], rule, source, theta0, outcome)
                 written += writer is not None
                 progress.task_done(task_id, target, outcome)
+            progress.close()
             if writer is not None:
                 writer.close()
                 writer = None
@@ -442,6 +470,7 @@ def run_experiment(
                     assert write_path is not None and final_path is not None
                     safeio.commit(write_path, final_path, force=True)
         except BaseException as exc:
+            progress.close()
             if writer is not None:
                 # leave the file as a kill would: no footer, every completed task readable
                 with contextlib.suppress(OSError):

@@ -135,7 +135,7 @@ TOPIC_ROLLOUT = "/rollout"
 PROVENANCE_METADATA = "provenance"
 MJCF_ATTACHMENT = "dart.xml"
 
-RECOVER_HINT = "repro inspect {src} --recover NEW.mcap"
+RECOVER_HINT = "{repro} inspect {src} --recover NEW.mcap"  # {repro}: commands.program()
 """How `summarize` tells a user to salvage a file (``{src}`` is replaced by the path)."""
 
 MAX_RECORDING_BYTES = 2 << 30
@@ -1945,7 +1945,9 @@ def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:
     else:
         problem = loaded.problem or (scan.problem if status != "complete" else "")
         advice = None
-        hint = RECOVER_HINT.format(src=p)
+        from repro.commands import program
+
+        hint = RECOVER_HINT.format(repro=program(), src=p)
         if status == "truncated":
             advice = (
                 f"interrupted run: {len(tasks)} of {info.n_tasks} tasks complete; resume the run, "
@@ -2262,10 +2264,13 @@ def config_file_text(summary: Mapping[str, Any]) -> str:
     ``repro inspect FILE --config`` prints), headed by comments saying how to re-run it."""
     if not summary.get("config_toml"):
         raise RecordingError(f"{summary['path']}: no readable /run/info, so no config")
+    from repro.commands import command, program
+
     seed = summary["root_seed"]
+    rerun = f"{program()} run --config THIS_FILE.toml --seed {seed} --out NEW.mcap"
     head = (
         f"# The resolved config of {summary['path']} (root seed {seed}).\n"
-        f"# The same run again: repro run --config THIS_FILE.toml --seed {seed} --out NEW.mcap\n"
-        f"# (or check the recording directly: repro verify {summary['path']})\n\n"
+        f"# The same run again: {rerun}\n"
+        f"# (or check the recording directly: {command('repro', 'verify', summary['path'])})\n\n"
     )
     return head + summary["config_toml"].strip() + "\n"

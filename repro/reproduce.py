@@ -102,6 +102,7 @@ jobs first.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -113,7 +114,7 @@ import time
 import tomllib
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -121,8 +122,10 @@ from typing import Any
 import numpy as np
 
 import dmc_dart
+from repro.commands import command, program
 from repro.config import INIT_RULES, RunConfig, from_dict
 from repro.metrics import GROUPS, R2_GROUPS, relative_error
+from repro.progress import Bar
 
 __all__ = [
     "EVALUATION_FILE",
@@ -685,12 +688,30 @@ class _InProcess(Executor):
         return f
 
 
-def _run_stage(pool: Executor, jobs: Iterable[tuple[Callable, tuple]]) -> tuple[list, float, float]:
-    """Runs jobs (function, args) on the pool: (results in order, wall s, CPU s of the jobs)."""
+def _run_stage(
+    pool: Executor,
+    jobs: Iterable[tuple[Callable, tuple]],
+    bar: Callable[[int], Bar] | None = None,
+) -> tuple[list, float, float]:
+    """Runs jobs (function, args) on the pool: (results in order, wall s, CPU s of the jobs).
+
+    `bar(n_jobs)` makes the stage's progress bar, advanced in this process as each job's
+    future completes (in whichever worker process it ran).
+    """
     t0 = time.perf_counter()
     c0 = time.process_time()
-    futures = [pool.submit(fn, *args) for fn, args in jobs]
-    results = [f.result() for f in futures]
+    jobs = list(jobs)
+    with contextlib.ExitStack() as stack:
+        progress = stack.enter_context(bar(len(jobs))) if bar is not None else None
+        futures = []
+        for fn, args in jobs:
+            futures.append(pool.submit(fn, *args))
+            if progress is not None and isinstance(pool, _InProcess):
+                progress.update(1)  # ran at submit
+        if progress is not None and not isinstance(pool, _InProcess):
+            for _ in as_completed(futures):
+                progress.update(1)
+        results = [f.result() for f in futures]
     wall = time.perf_counter() - t0
     parent = time.process_time() - c0
     if isinstance(pool, _InProcess):
@@ -736,6 +757,7 @@ def reproduce(
     variants: Sequence[str] = VARIANTS,
     other_rules: bool = True,
     write_report: bool = True,
+    progress_tty: bool | None = None,
 ) -> dict:
     """Reruns the paper's experiments and writes the report (see the module docstring).
 
@@ -766,6 +788,9 @@ def reproduce(
         structure each rule produces; the ablation leaves them out).
     write_report : bool
         Write figures and REPORT.md (False: only ``metrics.json``, for the ablation).
+    progress_tty : bool, optional
+        Live progress bars (True) or plain lines (False) on stderr for the train, test and
+        evaluate stages; default: bars when stderr is a terminal. Nothing when `quiet`.
 
     Returns
     -------
@@ -794,7 +819,8 @@ def reproduce(
     if existing and not force:
         raise ReproduceError(
             f"{rec_dir} already holds a reproduction ({existing[0]}, ...); pass --force to "
-            "replace it, or `repro report` to redraw its report"
+            f"replace it, or `{command('repro', 'report', rec_dir, '--out', out_dir, '--force')}` "
+            "to redraw its report"
         )
     for name in existing:
         (rec_dir / name).unlink()
@@ -810,6 +836,10 @@ def reproduce(
         f"{workers} worker(s); recordings in {rec_dir}"
     )
     load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+
+    def bar(desc: str, unit: str) -> Callable[[int], Bar]:
+        return partial(Bar, desc, unit=unit, quiet=quiet, tty=progress_tty)
+
     t_start = time.perf_counter()
     if workers == 1:
         pool: Executor = _InProcess()
@@ -835,7 +865,7 @@ def reproduce(
                 jobs.append((_job_train, (cfg_r, s, str(rec_dir / train_name(s, r)), command_line)))
         for s in seed_list:
             jobs.append((_job_train, (config, s, str(rec_dir / train_name(s)), command_line)))
-        res, wall, cpu = _run_stage(pool, jobs)
+        res, wall, cpu = _run_stage(pool, jobs, bar("train", "runs"))
         stages["train"] = _stage_entry(wall, cpu)
         n_unsolved = sum(r["summary"]["tasks"] - r["summary"]["solved"] for r in res)
         log(
@@ -862,7 +892,7 @@ def reproduce(
                     ),
                 )
             )
-        res, wall, cpu = _run_stage(pool, jobs)
+        res, wall, cpu = _run_stage(pool, jobs, bar("test", "runs"))
         stages["test"] = _stage_entry(wall, cpu)
         log(f"  test      {wall:6.1f} s wall, {cpu:6.1f} s CPU: held-out tasks, warm and scratch")
 
@@ -886,7 +916,7 @@ def reproduce(
                         command_line,
                     )
                     jobs.append((_job_evaluate, args))
-        rows, wall, cpu = _run_stage(pool, jobs)
+        rows, wall, cpu = _run_stage(pool, jobs, bar("evaluate", "fitted skills"))
         stages["evaluate"] = _stage_entry(wall, cpu)
         log(f"  evaluate  {wall:6.1f} s wall, {cpu:6.1f} s CPU: {len(jobs)} fitted skills")
     except KeyboardInterrupt:
@@ -947,7 +977,9 @@ def load_evaluation(recording_dir: str | os.PathLike, *, check_hashes: bool = Tr
     rec_dir = Path(recording_dir)
     path = rec_dir / EVALUATION_FILE
     if not path.is_file():
-        raise ReproduceError(f"{rec_dir} holds no {EVALUATION_FILE}: run `repro reproduce` first")
+        raise ReproduceError(
+            f"{rec_dir} holds no {EVALUATION_FILE}: run `{program()} reproduce` first"
+        )
     try:
         ev = json.loads(path.read_text())
     except ValueError as exc:
@@ -1526,8 +1558,9 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
         )
     add("")
     add(
-        f"Recordings: `{rec_dir}`. Redraw this report without learning: "
-        f"`repro report {rec_dir} --out {out}`."
+        f"Recordings: `{rec_dir}`. Redraw this report without learning (from the folder it "
+        "was made in): "
+        f"`{command('repro', 'report', rec_dir, '--out', out, '--force')}`."
     )
     add("")
 

@@ -28,7 +28,8 @@ _PHASE = np.random.default_rng(2).uniform(0.0, 6.0, 35)
 def dart_like_policies(u: np.ndarray, rng: np.random.Generator, w_noise: float) -> np.ndarray:
     """37-D dart-like policies along the target surface (arc length u in [0, 10] m).
 
-    Left targets (u < 5) use g > 0 and right targets g < 0, as NOTES.md describes; the 35
+    Left targets (u < 5) use g > 0 and right targets g < 0 (two throw families split by the sign
+    of g, as the learned charts are: README, Results, "charts"); the 35
     weights are the same smooth function of u for both families plus exploration noise of
     standard deviation ``w_noise``, so the families differ only in (lambda, g).
     """
@@ -105,7 +106,7 @@ def test_policy_features_rejects_bad_arrays() -> None:
 
 
 def test_groups_separate_the_two_throw_families_where_raw_does_not() -> None:
-    """The NOTES.md situation: noisy weights hide the (lambda, g) split from raw/standardize."""
+    """As in learned runs: noisy weights hide the (lambda, g) split from raw/standardize."""
     rng = np.random.default_rng(0)
     u = rng.uniform(0.0, 10.0, 60)
     theta = dart_like_policies(u, rng, w_noise=15.0)

@@ -331,7 +331,7 @@ def test_a_lock_held_across_two_real_processes(tmp_path):
         a = start(["run", *args], tmp_path)
         procs.append(a)
         a_err = Lines(a)
-        a_err.wait_for("task   0")
+        a_err.wait_for("; task 0 (")
         _refused_while_running([*args, "--force"], tmp_path, a, out)
         _interrupt(a, a_err)
         before = rec.summarize(out)["tasks"]
@@ -340,7 +340,7 @@ def test_a_lock_held_across_two_real_processes(tmp_path):
         a = start(["run", *args, "--resume"], tmp_path)
         procs.append(a)
         a_err = Lines(a)
-        a_err.wait_for(f"task {before:3d}")
+        a_err.wait_for(f"; task {before} (")
         _refused_while_running([*args, "--resume"], tmp_path, a, out)
         assert "Traceback" not in _interrupt(a, a_err)
     finally:
@@ -361,7 +361,7 @@ def test_sigint_of_a_real_run_then_resume_reaches_the_uninterrupted_digest(runne
     proc = start(["run", *args, "--out", str(out)], tmp_path)
     lines = Lines(proc)
     try:
-        lines.wait_for("task   1")
+        lines.wait_for("; task 1 (")
         proc.send_signal(signal.SIGINT)
         code = proc.wait(timeout=60)
     finally:
