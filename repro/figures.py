@@ -1,4 +1,4 @@
-"""The paper's figures 2-7 as PNG files, drawn with matplotlib (no display, no OpenGL).
+"""The paper's figures 2-7 as PNG and SVG files, drawn with matplotlib (no display, no OpenGL).
 
 Every function takes plain arrays (or the curve dicts of ``metrics.json``) and a path, draws one
 figure and writes it; none reads recordings or computes a metric (`repro.reproduce` does both),
@@ -7,18 +7,31 @@ so a figure shows exactly the numbers the report states. Figures are built with
 from any process.
 
 Conventions: curves are ``[{"n", "mean", "ci_low", "ci_high"}, ...]`` (None where undefined);
-the mean is a line with markers, the 95 % interval a translucent band, the paper's reported
-values black crosses; figure 7's from-scratch baseline a dashed line with its band.
+the mean is a line with markers, the 95 % interval a translucent band (clipped at zero: every
+measure is non-negative), the paper's reported values black crosses whose legend entry says
+they are the values reported in the paper's text, with the values; figure 7's from-scratch
+baseline a dashed line with its band, both in the legend. Legends sit outside the axes so that
+they never cover a line.
+
+Every figure is written twice, ``NAME.png`` (150 dpi, about 1200 px wide for one panel) and
+``NAME.svg`` (vector, for a paper), with fonts of 11-13 pt (`STYLE`). Each drawing function
+also returns its `matplotlib.figure.Figure`, so tests can check what it drew.
 """
 
 from __future__ import annotations
 
+import functools
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TypeVar
 
+import matplotlib as mpl
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 __all__ = [
     "ArmThrow",
@@ -30,7 +43,20 @@ __all__ = [
 ]
 
 ROOM = (-2.0, 2.0, 0.0, 3.0)  # (metres) x_min, x_max, z_min, z_max of the dart room.
-DPI = 110
+DPI = 150
+FORMATS = ("png", "svg")
+"""Every figure is written in each of these formats (same name, these suffixes)."""
+STYLE = {
+    "font.size": 11,
+    "axes.titlesize": 12,
+    "axes.labelsize": 11,
+    "xtick.labelsize": 10,
+    "ytick.labelsize": 10,
+    "legend.fontsize": 10,
+    "figure.titlesize": 13,
+    "svg.fonttype": "none",  # text stays text in the SVG
+    "svg.hashsalt": "repro",  # the same figure gives the same SVG bytes
+}
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 DEFAULT_PARAMS = (0, 1, 6, 16, 26, 36)
 """Policy parameters shown in figure 2: lambda, g and the weights w_5, w_15, w_25, w_35."""
@@ -40,11 +66,44 @@ def _param_name(j: int) -> str:
     return {0: "lambda (release phase)", 1: "g (goal, rad)"}.get(j, f"w_{j - 1}")
 
 
-def _save(fig: Figure, path: str | os.PathLike) -> None:
+F = TypeVar("F", bound=Callable)
+
+
+def _styled(draw: F) -> F:
+    """Draws under `STYLE` (matplotlib reads its rcParams when each text is created)."""
+
+    @functools.wraps(draw)
+    def wrapper(*args, **kwargs):
+        with mpl.rc_context(STYLE):
+            return draw(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
+
+
+def figure_files(path: str | os.PathLike) -> list[Path]:
+    """The files a figure named `path` is written to: one per `FORMATS` entry."""
+    p = Path(path)
+    return [p.with_suffix("." + ext) for ext in FORMATS]
+
+
+def _save(fig: Figure, path: str | os.PathLike) -> Figure:
     from repro.safeio import atomic_output
 
-    with atomic_output(path, force=True) as tmp:  # never a half-written figure
-        fig.savefig(tmp, dpi=DPI, format=os.path.splitext(path)[1][1:] or "png")
+    for file in figure_files(path):
+        with atomic_output(file, force=True) as tmp:  # never a half-written figure
+            fig.savefig(tmp, dpi=DPI, format=file.suffix[1:], metadata=_metadata(file.suffix))
+    return fig
+
+
+def _metadata(suffix: str) -> dict:
+    # no creation date: the same figure gives the same file
+    return {"Date": None} if suffix == ".svg" else {}
+
+
+def paper_label(points: Sequence[tuple[float, float]], unit: str = "", digits: int = 0) -> str:
+    """'paper, reported in text: 6% at n = 6, 3% at n = 15' for the reference crosses."""
+    values = ", ".join(f"{v:.{digits}f}{unit} at n = {n:g}" for n, v in points)
+    return f"paper, reported in text: {values}" if values else "paper, reported in text"
 
 
 def _series(points: Sequence[dict], scale: float):
@@ -56,6 +115,7 @@ def _series(points: Sequence[dict], scale: float):
     return n, col("mean"), col("ci_low"), col("ci_high")
 
 
+@_styled
 def curve_figure(
     path: str | os.PathLike,
     curves: dict[str, Sequence[dict]],
@@ -67,43 +127,63 @@ def curve_figure(
     baseline: dict | None = None,
     baseline_label: str = "",
     paper_baseline: float | None = None,
-    paper_label: str = "paper (text)",
-) -> None:
+    paper_label: str | None = None,
+    paper_unit: str = "",
+) -> Figure:
     """Figures 5-7: metric against the number of training tasks, several curves with bands.
 
     Parameters
     ----------
-    path : path of the PNG.
+    path : path of the PNG (the SVG goes beside it).
     curves : label -> curve points {n, mean, ci_low, ci_high}.
     ylabel, title : axis label and title.
     scale : factor applied to every value (e.g. 100 for % or cm).
     paper : (n, value) reference marks (already scaled).
     baseline : {mean, ci_low, ci_high} drawn as a dashed horizontal line with its band.
     paper_baseline : the paper's value for the baseline (dotted line).
+    paper_label : legend text of the marks; default `paper_label(paper, paper_unit)`.
     """
-    fig = Figure(figsize=(6.4, 4.2), layout="constrained")
+    fig = Figure(figsize=(8.0, 5.0), layout="constrained")
     ax = fig.add_subplot()
+    handles: list = []
     for (label, pts), color in zip(curves.items(), COLORS, strict=False):
         n, m, lo, hi = _series(pts, scale)
-        ax.plot(n, m, "o-", color=color, label=label, ms=4)
+        (line,) = ax.plot(n, m, "o-", color=color, label=label, ms=5, lw=2)
+        handles.append(line)
         ok = np.isfinite(lo) & np.isfinite(hi)
         if ok.any():
-            ax.fill_between(n[ok], lo[ok], hi[ok], color=color, alpha=0.2, lw=0)
+            ax.fill_between(n[ok], np.maximum(lo[ok], 0.0), hi[ok], color=color, alpha=0.2, lw=0)
+    if any(np.isfinite(_series(pts, scale)[2]).any() for pts in curves.values()):
+        handles.append(Patch(color="0.5", alpha=0.3, label="95% interval over seeds"))
     if baseline is not None and baseline.get("mean") is not None:
         m = baseline["mean"] * scale
-        ax.axhline(m, color="0.3", ls="--", label=baseline_label or "baseline")
+        label = baseline_label or "baseline"
+        handles.append(ax.axhline(m, color="0.25", ls="--", lw=1.8, label=label))
         if baseline.get("ci_low") is not None:
-            ax.axhspan(
-                baseline["ci_low"] * scale, baseline["ci_high"] * scale, color="0.5", alpha=0.12
+            lo_b, hi_b = max(0.0, baseline["ci_low"] * scale), baseline["ci_high"] * scale
+            handles.append(
+                ax.axhspan(
+                    lo_b, hi_b, color="0.5", alpha=0.15, lw=0, label=f"{label}, 95% interval"
+                )
             )
     if paper_baseline is not None:
-        ax.axhline(paper_baseline, color="k", ls=":", label="from scratch (paper)")
+        handles.append(
+            ax.axhline(
+                paper_baseline,
+                color="k",
+                ls=":",
+                lw=1.8,
+                label=f"from scratch, paper, reported in text: {paper_baseline:g}",
+            )
+        )
     if paper:
         px, py = zip(*paper, strict=True)
-        ax.plot(px, py, "kx", ms=9, mew=2, label=paper_label)
+        text = paper_label if paper_label is not None else _paper_text(paper, paper_unit)
+        (marks,) = ax.plot(px, py, "kx", ms=11, mew=2.5, label=text, zorder=5)
+        handles.append(marks)
     ax.set_xlabel("number of training tasks n")
     ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
+    ax.set_title(title)
     # Room for every line (means, baselines, paper marks); bands may be cut at twice that.
     ys = [np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines()]
     top = max((float(np.nanmax(y)) for y in ys if np.isfinite(y).any()), default=1.0)
@@ -111,10 +191,17 @@ def curve_figure(
     band = max((float(np.nanmax(h)) for h in highs if np.isfinite(h).any()), default=0.0)
     ax.set_ylim(0, max(1.15 * top, min(band, 2.0 * top)))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
-    _save(fig, path)
+    # below the axes: never over a line or a band
+    fig.legend(handles=handles, loc="outside lower center", ncols=2, frameon=False)
+    return _save(fig, path)
 
 
+def _paper_text(points: Sequence[tuple[float, float]], unit: str) -> str:
+    digits = 0 if all(float(v).is_integer() for _, v in points) else 1
+    return paper_label(points, unit, digits)
+
+
+@_styled
 def policy_vs_angle_figure(
     path: str | os.PathLike,
     *,
@@ -127,7 +214,7 @@ def policy_vs_angle_figure(
     boundaries: Sequence[float] = (),
     title: str = "",
     params: Sequence[int] = DEFAULT_PARAMS,
-) -> None:
+) -> Figure:
     """Figure 2: selected policy parameters against the target angle, coloured by chart.
 
     Parameters
@@ -135,69 +222,96 @@ def policy_vs_angle_figure(
     angles : (n,) target angle of each training policy (rad).
     policies : (n, D) training policies; labels : (n,) their chart.
     curve_angles, curve_policies, curve_labels : the skill's prediction along the surface
-        (angle, policy, predicted chart), drawn as lines broken where the chart changes.
+        (angle, policy, the chart its classifier picks), drawn as lines broken where the chart
+        changes, each segment in its chart's colour (``gid`` ``skill-chart-<c>``).
     boundaries : angles where the skill's classifier switches chart (dashed verticals).
     params : indices of the parameters to show (one panel each).
     """
     params = [j for j in params if j < policies.shape[1]]
     cols = 3
     rows = max(1, int(np.ceil(len(params) / cols)))
-    fig = Figure(figsize=(4.0 * cols, 3.0 * rows), layout="constrained")
+    fig = Figure(figsize=(5.0 * cols, 3.8 * rows + 0.9), layout="constrained")
     order = np.argsort(curve_angles)
     ca, cp, cl = curve_angles[order], curve_policies[order], curve_labels[order]
     breaks = np.flatnonzero(cl[1:] != cl[:-1]) + 1
     segments = np.split(np.arange(ca.size), breaks)
+    handles: dict[str, object] = {}
     for k, j in enumerate(params):
         ax = fig.add_subplot(rows, cols, k + 1)
         for c in np.unique(labels):
             m = labels == c
-            ax.scatter(
-                angles[m],
-                policies[m, j],
-                s=14,
-                color=COLORS[int(c) % len(COLORS)],
-                label=f"chart {int(c)}",
-                zorder=3,
+            handles[f"chart {int(c)}: solved training tasks"] = ax.scatter(
+                angles[m], policies[m, j], s=18, color=chart_color(c), zorder=3
             )
         for seg in segments:
             if seg.size:
-                ax.plot(ca[seg], cp[seg, j], color="red", lw=1.4, zorder=2)
+                c = int(cl[seg[0]])
+                (line,) = ax.plot(ca[seg], cp[seg, j], color=chart_color(c), lw=2.2, zorder=2)
+                line.set_gid(f"skill-chart-{c}")
+                handles[f"skill's prediction, classifier picks chart {c}"] = line
         for b in boundaries:
-            ax.axvline(b, color="k", ls="--", lw=1)
-        ax.axvline(np.pi / 2, color="0.6", ls=":", lw=1)
-        ax.set_title(_param_name(j), fontsize=9)
-        ax.set_xlabel("target angle (rad; pi/2 = above the arm)", fontsize=8)
-        ax.tick_params(labelsize=7)
-        if k == 0:
-            ax.legend(fontsize=7)
-    fig.suptitle(title + "\nred: fitted skill; dashed: chart boundary", fontsize=10)
-    _save(fig, path)
+            handles["classifier switches chart"] = ax.axvline(b, color="k", ls="--", lw=1.2)
+        ax.axvline(np.pi / 2, color="0.45", ls=":", lw=1.2)
+        ax.text(
+            np.pi / 2,
+            1.0,
+            " pi/2: above the arm",
+            transform=ax.get_xaxis_transform(),
+            ha="left",
+            va="top",
+            fontsize=9,
+            color="0.3",
+        )
+        ax.set_title(_param_name(j))
+        ax.set_xlabel("target angle (rad)")
+        ax.grid(alpha=0.25)
+    fig.legend(
+        handles=list(handles.values()),
+        labels=list(handles.keys()),
+        loc="outside lower center",
+        ncols=3,
+        frameon=False,
+    )
+    fig.suptitle(title)
+    return _save(fig, path)
 
 
+def chart_color(chart) -> str:
+    """The colour of chart `chart` in every figure (points and the skill's line alike)."""
+    return COLORS[int(chart) % len(COLORS)]
+
+
+@_styled
 def isomap_figure(
     path: str | os.PathLike,
     *,
     embedding: np.ndarray | None,
-    heights: np.ndarray,
+    arc_length: np.ndarray,
     residual_variance: np.ndarray,
     intrinsic_dim: int | None,
     title: str = "",
     note: str = "",
-) -> None:
-    """Figure 3: a chart's 2-D ISOMAP embedding coloured by target height, and its residuals.
+) -> Figure:
+    """Figure 3: a chart's 2-D ISOMAP embedding coloured by arc length, and its residuals.
 
     Parameters
     ----------
     embedding : (m, 2) ISOMAP coordinates of the chart's policies, or None (not embeddable).
-    heights : (m,) target height z of each policy's task (lighter = higher, as in the paper).
+    arc_length : (m,) arc length u (m) of each policy's target along the target surface (0 at
+        the foot of the left wall, 3 and 7 at the ceiling's corners, 10 at the foot of the
+        right wall): it varies along any chart, where the height is 3 m for every ceiling task.
     residual_variance : (max_dim,) residual variance for d = 1..max_dim (NaN when undefined).
     intrinsic_dim : the elbow-rule dimension (marked), or None.
     """
-    fig = Figure(figsize=(10.0, 4.0), layout="constrained")
+    fig = Figure(figsize=(12.0, 5.0), layout="constrained")
     ax = fig.add_subplot(1, 2, 1)
     if embedding is not None and embedding.shape[1] >= 2:
-        sc = ax.scatter(embedding[:, 0], embedding[:, 1], c=heights, cmap="viridis", s=22)
-        fig.colorbar(sc, ax=ax, label="target height z (m)")
+        sc = ax.scatter(
+            embedding[:, 0], embedding[:, 1], c=arc_length, cmap="viridis", s=30, vmin=0, vmax=10
+        )
+        bar = fig.colorbar(sc, ax=ax, label="target's arc length u (m)")
+        bar.set_ticks([0, 3, 5, 7, 10])
+        bar.set_ticklabels(["0 floor, left", "3 corner", "5 centre", "7 corner", "10 floor, right"])
         ax.set_xlabel("ISOMAP 1")
         ax.set_ylabel("ISOMAP 2")
     else:
@@ -208,24 +322,23 @@ def isomap_figure(
             ha="center",
             va="center",
             transform=ax.transAxes,
-            fontsize=9,
             wrap=True,
         )
-    ax.set_title("2-D embedding of the chart's policies", fontsize=10)
+    ax.set_title("2-D embedding of the chart's policies")
     ax2 = fig.add_subplot(1, 2, 2)
     rv = np.asarray(residual_variance, dtype=float)
     d = np.arange(1, rv.size + 1)
     if np.isfinite(rv).any():
-        ax2.plot(d, rv, "o-")
+        ax2.plot(d, rv, "o-", lw=2)
         if intrinsic_dim is not None:
             ax2.plot(
                 [intrinsic_dim],
                 [rv[intrinsic_dim - 1]],
                 "r*",
-                ms=14,
+                ms=16,
                 label=f"intrinsic dimension {intrinsic_dim}",
             )
-            ax2.legend(fontsize=8)
+            ax2.legend()
     else:
         ax2.text(0.5, 0.5, "undefined", ha="center", va="center", transform=ax2.transAxes)
     ax2.set_xlabel("embedding dimension d")
@@ -233,9 +346,9 @@ def isomap_figure(
     ax2.set_xticks(d)
     ax2.set_ylim(bottom=0)
     ax2.grid(alpha=0.3)
-    ax2.set_title("ISOMAP residual variance", fontsize=10)
-    fig.suptitle(title, fontsize=10)
-    _save(fig, path)
+    ax2.set_title("ISOMAP residual variance")
+    fig.suptitle(title)
+    return _save(fig, path)
 
 
 @dataclass
@@ -257,62 +370,90 @@ class ArmThrow:
 
 
 def _room(ax) -> None:
+    """The room's walls and ceiling (dark) and floor (light), with axes in metres."""
     x0, x1, z0, z1 = ROOM
     ax.plot([x0, x0, x1, x1], [z0, z1, z1, z0], color="0.4", lw=2)
     ax.plot([x0, x1], [z0, z0], color="0.75", lw=2)
-    ax.set_xlim(x0 - 0.1, x1 + 0.1)
-    ax.set_ylim(z0 - 0.1, z1 + 0.1)
+    ax.set_xlim(x0 - 0.15, x1 + 0.15)
+    ax.set_ylim(z0 - 0.15, z1 + 0.15)
     ax.set_aspect("equal")
-    ax.set_xticks([])
-    ax.set_yticks([])
-    for spine in ax.spines.values():
-        spine.set_visible(False)
+    ax.set_xticks(np.arange(x0, x1 + 0.01, 1.0))
+    ax.set_yticks(np.arange(z0, z1 + 0.01, 1.0))
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("z (m)")
+    ax.grid(alpha=0.2)
 
 
+def _strobe(ax, throw: ArmThrow, n_poses: int, dark: float, light: float, cmap=None) -> None:
+    T = throw.arm.shape[0]
+    idx = np.unique(np.linspace(0, T - 1, min(n_poses, T)).round().astype(int))
+    for i, t in enumerate(idx):
+        f = (i + 1) / len(idx)
+        color = str(light - (light - dark) * f) if cmap is None else cmap(0.25 + 0.6 * f)
+        ax.plot(throw.arm[t, :, 0], throw.arm[t, :, 1], "-", color=color, lw=1.5)
+
+
+@_styled
 def arm_motion_figure(
     path: str | os.PathLike,
     panels: Sequence[tuple[str, ArmThrow, ArmThrow | None]],
     n_poses: int = 12,
-) -> None:
+) -> Figure:
     """Figure 4: the arm's motion (stroboscopic, darker = later) and the dart's flight.
 
     Parameters
     ----------
-    panels : (title, throw, optional second throw) per panel; the second throw's flight is
-        drawn dashed (e.g. the predicted policy's, before learning).
+    panels : (title, throw, optional second throw) per panel; the second throw (e.g. the
+        predicted policy's, before learning) is drawn whole in orange: its arm motion
+        (stroboscopic, lighter), its hand path and its dashed flight.
     n_poses : arm poses drawn per throw.
     """
-    fig = Figure(figsize=(4.2 * len(panels), 3.6), layout="constrained")
+    import matplotlib
+
+    oranges = matplotlib.colormaps["Oranges"]
+    fig = Figure(figsize=(5.2 * len(panels), 5.4), layout="constrained")
     for k, (title, throw, other) in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), k + 1)
         _room(ax)
-        T = throw.arm.shape[0]
-        idx = np.unique(np.linspace(0, T - 1, min(n_poses, T)).round().astype(int))
-        for i, t in enumerate(idx):
-            shade = 0.85 - 0.75 * (i + 1) / len(idx)
-            ax.plot(throw.arm[t, :, 0], throw.arm[t, :, 1], "-", color=str(shade), lw=1.5)
-        ax.plot(throw.arm[:, 3, 0], throw.arm[:, 3, 1], color="tab:blue", lw=0.8, alpha=0.7)
-        ax.plot(throw.arm[-1, :, 0], throw.arm[-1, :, 1], "o-", color="k", lw=2.5, ms=3)
         if other is not None:
-            ax.plot(
-                other.flight[:, 0],
-                other.flight[:, 1],
-                "--",
-                color="tab:orange",
-                lw=1.2,
-                label=f"predicted: {100 * other.distance:.0f} cm off",
-            )
-            ax.plot(*other.hit, "x", color="tab:orange", ms=7)
-        ax.plot(
-            throw.flight[:, 0],
-            throw.flight[:, 1],
-            color="tab:red",
-            lw=1.2,
-            label=f"thrown: {100 * throw.distance:.1f} cm off",
-        )
-        ax.plot(*throw.target, "o", mfc="none", mec="tab:green", ms=12, mew=2)
-        ax.plot(*throw.hit, "x", color="tab:red", ms=7)
-        ax.set_title(title, fontsize=9)
-        ax.legend(fontsize=7, loc="lower center")
-    fig.suptitle("Figure 4: recorded arm motion up to release, and the dart's flight", fontsize=10)
-    _save(fig, path)
+            _strobe(ax, other, n_poses, 0.0, 0.0, cmap=oranges)
+            ax.plot(other.arm[:, 3, 0], other.arm[:, 3, 1], color="tab:orange", lw=1.2, ls=":")
+            ax.plot(other.flight[:, 0], other.flight[:, 1], "--", color="tab:orange", lw=1.6)
+            ax.plot(*other.hit, "x", color="tab:orange", ms=9, mew=2)
+        _strobe(ax, throw, n_poses, dark=0.1, light=0.8)
+        ax.plot(throw.arm[:, 3, 0], throw.arm[:, 3, 1], color="tab:blue", lw=1.2, alpha=0.8)
+        ax.plot(throw.arm[-1, :, 0], throw.arm[-1, :, 1], "o-", color="k", lw=2.5, ms=4)
+        ax.plot(throw.flight[:, 0], throw.flight[:, 1], color="tab:red", lw=1.6)
+        ax.plot(*throw.target, "o", mfc="none", mec="tab:green", ms=14, mew=2.5)
+        ax.plot(*throw.hit, "x", color="tab:red", ms=9, mew=2)
+        text = f"thrown: {100 * throw.distance:.1f} cm off"
+        if other is not None:
+            text = f"predicted: {100 * other.distance:.0f} cm off\n" + text
+        ax.text(0.03, 0.04, text, transform=ax.transAxes, fontsize=10, va="bottom")
+        ax.set_title(title)
+    handles = [
+        Line2D([], [], color="0.45", lw=1.5, label="arm poses to release (darker = later)"),
+        Line2D([], [], color="k", marker="o", ms=4, lw=2.5, label="arm at release"),
+        Line2D([], [], color="tab:blue", lw=1.2, label="hand path"),
+        Line2D([], [], color="tab:red", lw=1.6, label="dart's flight"),
+        Line2D([], [], color="tab:red", marker="x", ls="none", ms=9, mew=2, label="hit"),
+        Line2D(
+            [],
+            [],
+            color="tab:green",
+            marker="o",
+            mfc="none",
+            ls="none",
+            ms=12,
+            mew=2.5,
+            label="target",
+        ),
+    ]
+    if any(other is not None for _, _, other in panels):
+        handles += [
+            Line2D([], [], color=oranges(0.6), lw=1.5, label="predicted policy: arm poses"),
+            Line2D([], [], color="tab:orange", lw=1.6, ls="--", label="predicted: flight, hit"),
+        ]
+    fig.legend(handles=handles, loc="outside lower center", ncols=4, frameon=False)
+    fig.suptitle("Figure 4: recorded arm motion up to release, and the dart's flight")
+    return _save(fig, path)

@@ -3,8 +3,8 @@
 `reproduce` reruns the experiments and leaves two things behind: the **recordings** it made (MCAP,
 one file per learning run) plus an **evaluation file** (``evaluation.json``, the raw value of every
 metric for every seed, training-set size, variant and held-out task), both in the recordings
-folder; and a **report folder** (figures as PNG, ``metrics.json``, ``REPORT.md``). `report` redraws
-the whole report folder from the recordings folder alone, without learning anything again:
+folder; and a **report folder** (figures as PNG and SVG, ``metrics.json``, ``REPORT.md``).
+`report` redraws the whole report folder from the recordings folder alone, without learning anything again:
 `reproduce` itself ends by calling `report`, so the two can never disagree.
 
 Stages (each timed, wall and CPU seconds; jobs run on a pool of worker processes)
@@ -1386,6 +1386,7 @@ def report(
         title="Figure 5: predicted policy parameter error on held-out tasks",
         scale=100.0,
         paper=[(n, 100 * v) for n, v in PAPER["param_error"]],
+        paper_unit="%",
     )
     figures.curve_figure(
         out / FIGURES["fig5b"],
@@ -1394,7 +1395,9 @@ def report(
         title="Figure 5b: the predicted motion's error (scale-free; not in the paper)",
         scale=100.0,
         paper=[(n, 100 * v) for n, v in PAPER["param_error"]],
-        paper_label="paper's figure 5 claim (parameter error)",
+        paper_label=figures.paper_label(
+            [(n, 100 * v) for n, v in PAPER["param_error"]], "% (figure 5's parameter error)"
+        ),
     )
     figures.curve_figure(
         out / FIGURES["fig6"],
@@ -1403,6 +1406,7 @@ def report(
         title="Figure 6: where the predicted policy's dart lands",
         scale=100.0,
         paper=[(n, 100 * v) for n, v in PAPER["distance_before_learning_m"]],
+        paper_unit=" cm",
     )
     figures.curve_figure(
         out / FIGURES["fig7"],
@@ -1410,6 +1414,7 @@ def report(
         ylabel="PoWER updates to reach 5 cm",
         title="Figure 7: updates needed from the predicted policy",
         paper=list(PAPER["updates_to_threshold"]),
+        paper_unit=" updates",
         baseline=metrics["updates_from_scratch"],
         baseline_label="from scratch (ours)",
         paper_baseline=PAPER["updates_from_scratch"],
@@ -1451,11 +1456,10 @@ def report(
         fig2_files[rule] = file
         if rule == evaluation["init_rule"]:
             geom = analysis.charts[0]
-            heights = dataset.tasks[geom.members, 1]
             figures.isomap_figure(
                 out / FIGURES["fig3"],
                 embedding=geom.embedding,
-                heights=heights,
+                arc_length=dmc_dart.surface_coordinate(dataset.tasks[geom.members]),
                 residual_variance=geom.residual_variance,
                 intrinsic_dim=geom.intrinsic_dim,
                 title=f"Figure 3: ISOMAP of chart 0 ({len(geom.members)} policies, seed {seed0})",
@@ -1677,7 +1681,8 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
     add(
         "Figures 5-7: mean over seeds (line) and 95% t-interval (band), plain and with trajectory "
         "reuse, same tasks and seeds; black crosses are the values the paper reports in its "
-        "text, drawn at their n."
+        "text, drawn at their n (the legend gives them). Every figure is also in SVG beside the "
+        "PNG (same name)."
     )
     add("")
     for key in ("fig5", "fig5b", "fig6", "fig7"):
@@ -1695,7 +1700,9 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
         add(f"![fig2 {rule}]({file})")
         add("")
     add(
-        "Figure 3: ISOMAP embedding (2-D) of chart 0's policies, coloured by target height, and "
+        "Figure 3: ISOMAP embedding (2-D) of chart 0's policies, coloured by the target's arc "
+        "length along the surface (0 at the foot of the left wall, 10 m at the foot of the "
+        "right wall), and "
         "the chart's residual variance against embedding dimension"
         + (f" ({fig3_info['note']})" if fig3_info.get("note") else "")
         + "."
@@ -1710,7 +1717,8 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
         f"target ({a.target_x:+.2f}, {a.target_z:.2f}) m, (b) training target "
         f"({b.target_x:+.2f}, {b.target_z:.2f}) m, (c) held-out target ({c.target_x:+.2f}, "
         f"{c.target_z:.2f}) m: the skill fitted on {ev['figure4']['n']} training tasks predicted "
-        f"a throw landing {100 * fig4['c_pred'].distance:.0f} cm away (dashed flight), and "
+        f"a throw landing {100 * fig4['c_pred'].distance:.0f} cm away (orange: its arm motion "
+        f"and dashed flight), and "
         f"PoWER needed {fig4['c_final'].update} update(s) to bring it within "
         f"{100 * config.experiment.threshold:.0f} cm "
         f"(paper: 5 samples, then 2 updates)."

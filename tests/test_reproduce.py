@@ -45,8 +45,11 @@ def test_every_file_is_written(smoke):
     for name in rp.FIGURES.values():
         assert (out / name).stat().st_size > 5000, name
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        svg = (out / name).with_suffix(".svg")  # every figure also as SVG
+        assert svg.stat().st_size > 5000 and "<svg" in svg.read_text()[:2000], svg
     for rule in ("previous", "scratch"):
         assert (out / f"fig2_policy_vs_angle_{rule}.png").is_file()
+        assert (out / f"fig2_policy_vs_angle_{rule}.svg").is_file()
     assert (out / "metrics.json").is_file()
     text = (out / "REPORT.md").read_text()
     assert "| quantity | paper | ours, plain |" in text
