@@ -4,8 +4,8 @@
 one file per learning run) plus an **evaluation file** (``evaluation.json``, the raw value of every
 metric for every seed, training-set size, variant and held-out task), both in the recordings
 folder; and a **report folder** (figures as PNG and SVG, ``metrics.json``, ``REPORT.md``).
-`report` redraws the whole report folder from the recordings folder alone, without learning anything again:
-`reproduce` itself ends by calling `report`, so the two can never disagree.
+`report` redraws the whole report folder from the recordings folder alone, without learning
+anything again: `reproduce` itself ends by calling `report`, so the two can never disagree.
 
 Stages (each timed, wall and CPU seconds; jobs run on a pool of worker processes)
 ---------------------------------------------------------------------------------
