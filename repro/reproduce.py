@@ -3,9 +3,9 @@
 `reproduce` reruns the experiments and leaves two things behind: the **recordings** it made (MCAP,
 one file per learning run) plus an **evaluation file** (``evaluation.json``, the raw value of every
 metric for every seed, training-set size, variant and held-out task), both in the recordings
-folder; and a **report folder** (figures as PNG, ``metrics.json``, ``REPORT.md``). `report` redraws
-the whole report folder from the recordings folder alone, without learning anything again:
-`reproduce` itself ends by calling `report`, so the two can never disagree.
+folder; and a **report folder** (figures as PNG and SVG, ``metrics.json``, ``REPORT.md``).
+`report` redraws the whole report folder from the recordings folder alone, without learning
+anything again: `reproduce` itself ends by calling `report`, so the two can never disagree.
 
 Stages (each timed, wall and CPU seconds; jobs run on a pool of worker processes)
 ---------------------------------------------------------------------------------
@@ -102,6 +102,7 @@ jobs first.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -113,7 +114,7 @@ import time
 import tomllib
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -122,9 +123,11 @@ import numpy as np
 
 import dmc_dart
 from dmc_dart import geometry
+from repro.commands import command, program
 from repro.config import INIT_RULES, RunConfig, from_dict
 from repro.metrics import GROUPS, R2_GROUPS, relative_error
 from repro.paper import PAPER
+from repro.progress import Bar
 
 __all__ = [
     "EVALUATION_FILE",
@@ -677,12 +680,30 @@ class _InProcess(Executor):
         return f
 
 
-def _run_stage(pool: Executor, jobs: Iterable[tuple[Callable, tuple]]) -> tuple[list, float, float]:
-    """Runs jobs (function, args) on the pool: (results in order, wall s, CPU s of the jobs)."""
+def _run_stage(
+    pool: Executor,
+    jobs: Iterable[tuple[Callable, tuple]],
+    bar: Callable[[int], Bar] | None = None,
+) -> tuple[list, float, float]:
+    """Runs jobs (function, args) on the pool: (results in order, wall s, CPU s of the jobs).
+
+    `bar(n_jobs)` makes the stage's progress bar, advanced in this process as each job's
+    future completes (in whichever worker process it ran).
+    """
     t0 = time.perf_counter()
     c0 = time.process_time()
-    futures = [pool.submit(fn, *args) for fn, args in jobs]
-    results = [f.result() for f in futures]
+    jobs = list(jobs)
+    with contextlib.ExitStack() as stack:
+        progress = stack.enter_context(bar(len(jobs))) if bar is not None else None
+        futures = []
+        for fn, args in jobs:
+            futures.append(pool.submit(fn, *args))
+            if progress is not None and isinstance(pool, _InProcess):
+                progress.update(1)  # ran at submit
+        if progress is not None and not isinstance(pool, _InProcess):
+            for _ in as_completed(futures):
+                progress.update(1)
+        results = [f.result() for f in futures]
     wall = time.perf_counter() - t0
     parent = time.process_time() - c0
     if isinstance(pool, _InProcess):
@@ -728,6 +749,7 @@ def reproduce(
     variants: Sequence[str] = VARIANTS,
     other_rules: bool = True,
     write_report: bool = True,
+    progress_tty: bool | None = None,
 ) -> dict:
     """Reruns the paper's experiments and writes the report (see the module docstring).
 
@@ -758,6 +780,9 @@ def reproduce(
         structure each rule produces; the ablation leaves them out).
     write_report : bool
         Write figures and REPORT.md (False: only ``metrics.json``, for the ablation).
+    progress_tty : bool, optional
+        Live progress bars (True) or plain lines (False) on stderr for the train, test and
+        evaluate stages; default: bars when stderr is a terminal. Nothing when `quiet`.
 
     Returns
     -------
@@ -786,7 +811,8 @@ def reproduce(
     if existing and not force:
         raise ReproduceError(
             f"{rec_dir} already holds a reproduction ({existing[0]}, ...); pass --force to "
-            "replace it, or `repro report` to redraw its report"
+            f"replace it, or `{command('repro', 'report', rec_dir, '--out', out_dir, '--force')}` "
+            "to redraw its report"
         )
     for name in existing:
         (rec_dir / name).unlink()
@@ -802,6 +828,10 @@ def reproduce(
         f"{workers} worker(s); recordings in {rec_dir}"
     )
     load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+
+    def bar(desc: str, unit: str) -> Callable[[int], Bar]:
+        return partial(Bar, desc, unit=unit, quiet=quiet, tty=progress_tty)
+
     t_start = time.perf_counter()
     if workers == 1:
         pool: Executor = _InProcess()
@@ -827,7 +857,7 @@ def reproduce(
                 jobs.append((_job_train, (cfg_r, s, str(rec_dir / train_name(s, r)), command_line)))
         for s in seed_list:
             jobs.append((_job_train, (config, s, str(rec_dir / train_name(s)), command_line)))
-        res, wall, cpu = _run_stage(pool, jobs)
+        res, wall, cpu = _run_stage(pool, jobs, bar("train", "runs"))
         stages["train"] = _stage_entry(wall, cpu)
         n_unsolved = sum(r["summary"]["tasks"] - r["summary"]["solved"] for r in res)
         log(
@@ -854,7 +884,7 @@ def reproduce(
                     ),
                 )
             )
-        res, wall, cpu = _run_stage(pool, jobs)
+        res, wall, cpu = _run_stage(pool, jobs, bar("test", "runs"))
         stages["test"] = _stage_entry(wall, cpu)
         log(f"  test      {wall:6.1f} s wall, {cpu:6.1f} s CPU: held-out tasks, warm and scratch")
 
@@ -878,7 +908,7 @@ def reproduce(
                         command_line,
                     )
                     jobs.append((_job_evaluate, args))
-        rows, wall, cpu = _run_stage(pool, jobs)
+        rows, wall, cpu = _run_stage(pool, jobs, bar("evaluate", "fitted skills"))
         stages["evaluate"] = _stage_entry(wall, cpu)
         log(f"  evaluate  {wall:6.1f} s wall, {cpu:6.1f} s CPU: {len(jobs)} fitted skills")
     except KeyboardInterrupt:
@@ -939,7 +969,9 @@ def load_evaluation(recording_dir: str | os.PathLike, *, check_hashes: bool = Tr
     rec_dir = Path(recording_dir)
     path = rec_dir / EVALUATION_FILE
     if not path.is_file():
-        raise ReproduceError(f"{rec_dir} holds no {EVALUATION_FILE}: run `repro reproduce` first")
+        raise ReproduceError(
+            f"{rec_dir} holds no {EVALUATION_FILE}: run `{program()} reproduce` first"
+        )
     try:
         ev = json.loads(path.read_text())
     except ValueError as exc:
@@ -1317,6 +1349,7 @@ def report(
         title="Figure 5: predicted policy parameter error on held-out tasks",
         scale=100.0,
         paper=[(n, 100 * v) for n, v in PAPER["param_error"]],
+        paper_unit="%",
     )
     figures.curve_figure(
         out / FIGURES["fig5b"],
@@ -1325,7 +1358,9 @@ def report(
         title="Figure 5b: the predicted motion's error (scale-free; not in the paper)",
         scale=100.0,
         paper=[(n, 100 * v) for n, v in PAPER["param_error"]],
-        paper_label="paper's figure 5 claim (parameter error)",
+        paper_label=figures.paper_label(
+            [(n, 100 * v) for n, v in PAPER["param_error"]], "% (figure 5's parameter error)"
+        ),
     )
     figures.curve_figure(
         out / FIGURES["fig6"],
@@ -1334,6 +1369,7 @@ def report(
         title="Figure 6: where the predicted policy's dart lands",
         scale=100.0,
         paper=[(n, 100 * v) for n, v in PAPER["distance_before_learning_m"]],
+        paper_unit=" cm",
     )
     figures.curve_figure(
         out / FIGURES["fig7"],
@@ -1341,6 +1377,7 @@ def report(
         ylabel="PoWER updates to reach 5 cm",
         title="Figure 7: updates needed from the predicted policy",
         paper=list(PAPER["updates_to_threshold"]),
+        paper_unit=" updates",
         baseline=metrics["updates_from_scratch"],
         baseline_label="from scratch (ours)",
         paper_baseline=PAPER["updates_from_scratch"],
@@ -1382,11 +1419,10 @@ def report(
         fig2_files[rule] = file
         if rule == evaluation["init_rule"]:
             geom = analysis.charts[0]
-            heights = dataset.tasks[geom.members, 1]
             figures.isomap_figure(
                 out / FIGURES["fig3"],
                 embedding=geom.embedding,
-                heights=heights,
+                arc_length=dmc_dart.surface_coordinate(dataset.tasks[geom.members]),
                 residual_variance=geom.residual_variance,
                 intrinsic_dim=geom.intrinsic_dim,
                 title=f"Figure 3: ISOMAP of chart 0 ({len(geom.members)} policies, seed {seed0})",
@@ -1489,8 +1525,9 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
         )
     add("")
     add(
-        f"Recordings: `{rec_dir}`. Redraw this report without learning: "
-        f"`repro report {rec_dir} --out {out}`."
+        f"Recordings: `{rec_dir}`. Redraw this report without learning (from the folder it "
+        "was made in): "
+        f"`{command('repro', 'report', rec_dir, '--out', out, '--force')}`."
     )
     add("")
 
@@ -1607,7 +1644,8 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
     add(
         "Figures 5-7: mean over seeds (line) and 95% t-interval (band), plain and with trajectory "
         "reuse, same tasks and seeds; black crosses are the values the paper reports in its "
-        "text, drawn at their n."
+        "text, drawn at their n (the legend gives them). Every figure is also in SVG beside the "
+        "PNG (same name)."
     )
     add("")
     for key in ("fig5", "fig5b", "fig6", "fig7"):
@@ -1625,7 +1663,9 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
         add(f"![fig2 {rule}]({file})")
         add("")
     add(
-        "Figure 3: ISOMAP embedding (2-D) of chart 0's policies, coloured by target height, and "
+        "Figure 3: ISOMAP embedding (2-D) of chart 0's policies, coloured by the target's arc "
+        "length along the surface (0 at the foot of the left wall, 10 m at the foot of the "
+        "right wall), and "
         "the chart's residual variance against embedding dimension"
         + (f" ({fig3_info['note']})" if fig3_info.get("note") else "")
         + "."
@@ -1640,7 +1680,8 @@ def _report_markdown(ev, metrics, extra, fig2_files, fig3_info, fig4, config, re
         f"target ({a.target_x:+.2f}, {a.target_z:.2f}) m, (b) training target "
         f"({b.target_x:+.2f}, {b.target_z:.2f}) m, (c) held-out target ({c.target_x:+.2f}, "
         f"{c.target_z:.2f}) m: the skill fitted on {ev['figure4']['n']} training tasks predicted "
-        f"a throw landing {100 * fig4['c_pred'].distance:.0f} cm away (dashed flight), and "
+        f"a throw landing {100 * fig4['c_pred'].distance:.0f} cm away (orange: its arm motion "
+        f"and dashed flight), and "
         f"PoWER needed {fig4['c_final'].update} update(s) to bring it within "
         f"{100 * config.experiment.threshold:.0f} cm "
         f"(paper: 5 samples, then 2 updates)."

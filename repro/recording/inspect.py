@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from repro.commands import command, program
 from repro.recording.codec import _message_to_dict
 from repro.recording.reader import _completed, _load
 from repro.recording.records import (
@@ -187,7 +188,7 @@ def _diagnosis(loaded: Any, status: str, p: Path) -> tuple[str, str | None]:
         problem = loaded.problem or f"missing /run/info ({scan.problem or 'no data'})"
         return problem, "nothing can be salvaged: the run information is unreadable"
     problem = loaded.problem or (scan.problem if status != "complete" else "")
-    hint = RECOVER_HINT.format(src=p)
+    hint = RECOVER_HINT.format(repro=program(), src=p)
     if status == "truncated":
         return problem, (
             f"interrupted run: {n} of {info.n_tasks} tasks complete; resume the run, "
@@ -340,9 +341,10 @@ def config_file_text(summary: Mapping[str, Any]) -> str:
     if not summary.get("config_toml"):
         raise RecordingError(f"{summary['path']}: no readable /run/info, so no config")
     seed = summary["root_seed"]
+    rerun = f"{program()} run --config THIS_FILE.toml --seed {seed} --out NEW.mcap"
     head = (
         f"# The resolved config of {summary['path']} (root seed {seed}).\n"
-        f"# The same run again: repro run --config THIS_FILE.toml --seed {seed} --out NEW.mcap\n"
-        f"# (or check the recording directly: repro verify {summary['path']})\n\n"
+        f"# The same run again: {rerun}\n"
+        f"# (or check the recording directly: {command('repro', 'verify', summary['path'])})\n\n"
     )
     return head + summary["config_toml"].strip() + "\n"

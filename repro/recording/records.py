@@ -42,7 +42,7 @@ TOPIC_ROLLOUT = "/rollout"
 PROVENANCE_METADATA = "provenance"
 MJCF_ATTACHMENT = "dart.xml"
 
-RECOVER_HINT = "repro inspect {src} --recover NEW.mcap"
+RECOVER_HINT = "{repro} inspect {src} --recover NEW.mcap"  # {repro}: commands.program()
 """How `summarize` tells a user to salvage a file (``{src}`` is replaced by the path)."""
 
 MAX_RECORDING_BYTES = 2 << 30
