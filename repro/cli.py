@@ -751,7 +751,8 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, fo
 
     Writes OUT (.rrd) with a default layout (tabs Overview, PoWER, Policy, Manifold, Skill);
     docs/RECORDING.md lists every entity and timeline. Seconds for a paper-size run. Open it with
-    `rerun OUT` or `rerun --serve-web OUT --bind 127.0.0.1`.
+    `rerun OUT` or `rerun --serve-web OUT --bind 127.0.0.1` (printed as they run from here, e.g.
+    `.venv/bin/rerun OUT` when the environment is not activated).
     """
     import warnings
 

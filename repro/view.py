@@ -14,8 +14,12 @@ What is shown
   flight, the hit); the hit points of all rollouts; an animated replay of selected rollouts
   (arm, dart and flight over simulated time).
 * ``progress/...``, ``tasks/...``: distance and return of every rollout, best distance so far
-  and mean return of every update, updates and best distance of every task.
-* ``policy/...``: the mean policy theta_k of every update (lambda, g and a few weights).
+  and mean return of every update, updates (also as bars against the task) and best
+  distance of every task.
+* ``policy/...``: the mean policy theta_k of every update (lambda, g and a few weights), and
+  each task's path through parameter space in the first two principal components of all
+  theta_k (`policy_pca`).
+* Misses read at a glance: hits are crosses (targets circles), target-to-hit segments magenta.
 * ``manifold/...``: the solved tasks' final policies in their per-chart ISOMAP embeddings, the
   tasks in task space coloured by chart (with the skill's classifier regions), the policy
   parameters against the target angle (with the skill's predicted curves).
@@ -27,8 +31,12 @@ Timelines
 * ``rollout`` (sequence, the global rollout index): the master timeline. Every per-rollout
   entity is on it, and every per-update and per-task row too (at the update's / task's last
   rollout), so every plot and the still of any rollout can be scrubbed to on one axis.
-* ``update`` (sequence, the global update index 0, 1, 2, ... over the whole run) and ``task``
-  (sequence, the task id): the per-update and per-task rows again, one value per step.
+* ``update`` (sequence, the global update index 0, 1, 2, ... over the whole run): the
+  per-update rows again, one value per step.
+* ``task`` (sequence, the task id): the per-task rows, every plot row again at its task, and
+  ``world/final/**`` (each solved task's final throw, solved tasks only). The viewer opens on
+  it, following, i.e. at its end: the Overview shows the last solved task's final throw
+  (Rerun 0.41's blueprint has no way to place the cursor on ``rollout``).
 * ``replay_time`` (duration, seconds): a film of the animated rollouts one after the other,
   each in its own time slot (swing to release, flight to the hit, a short hold), then the skill
   sweep's throws. One global duration timeline (rather than one ``sim_time`` restarting at 0
@@ -157,6 +165,8 @@ _SWEEP_FINE = 200  # targets along the surface for the skill's predicted curves 
 _ROOM_COLOR = (200, 200, 200)
 _FLOOR_COLOR = (110, 110, 110)
 _ARM_COLOR = (205, 145, 85)
+_MISS_COLOR = (230, 30, 150)  # target-to-hit error segments: magenta, unlike walls or targets
+_CROSS = 0.07  # (m) half-size of the cross drawn at a hit
 _DART_COLOR = (235, 40, 40)
 _GRID_COLOR = (90, 90, 90)
 _UNSOLVED_COLOR = (140, 140, 140)
@@ -703,15 +713,19 @@ def _log_description(
         "",
         "## How to look at it",
         "",
-        "* Timeline **rollout** (default): scrub to any rollout; the *Throw* view shows it "
-        "(arm at release, hand path, flight, hit), *Hits* shows every hit up to it, the "
-        "plots show every task's progress. A task's colour is where its target is "
-        "(blue: left wall, green-yellow: ceiling, red: right wall).",
+        "* Timeline **task** (it opens here, at the end): the *Throw* view shows the last "
+        "solved task's final throw up to the cursor, *Hits* every hit up to that task, the "
+        "plots every rollout and update at its task.",
+        "* Timeline **rollout**: scrub to any rollout; the *Throw* view shows it (arm at "
+        "release, hand path, flight, the hit as a cross, the miss as a magenta segment), "
+        "*Hits* shows every hit up to it. A task's colour is where its target is (blue: left "
+        "wall, green-yellow: ceiling, red: right wall).",
         f"* Timeline **replay_time**: press play to watch {len(animated)} throws ({what}) "
         "swing and fly in simulated time" + (", then the skill's sweep." if sweep else "."),
-        "* Timelines **update** and **task**: one step per policy update / per task.",
-        "* Tabs: *PoWER* (distance, return, updates per task), *Policy* (theta over "
-        "updates), *Manifold* (charts, ISOMAP, parameters vs target angle)"
+        "* Timeline **update**: one step per policy update.",
+        "* Tabs: *PoWER* (distance, return, updates per task), *Policy* (each task's path "
+        "through parameter space, PCA; theta over updates), *Manifold* (charts, ISOMAP, "
+        "parameters vs target angle)"
         + (", *Skill* (the fitted skill's predicted throws)." if sweep else "."),
         "* 2-D views show the room's (x, z) with z up; entity paths: docs/RECORDING.md.",
     ]
@@ -849,11 +863,101 @@ def _log_stills(log: _Log, run: _Run) -> None:
     )
     log.static("world/throw/target", rr.Points2D.from_fields(radii=0.09))
     log.columns(
-        "world/hits",
+        "world/throw/hit_mark",
         idx,
+        rr.LineStrips2D.columns(
+            strips=_strips(_crosses(ro.hits)), colors=np.repeat(colors, 2, 0)
+        ).partition(np.full(n, 2)),
+    )
+    log.static("world/throw/hit_mark", rr.LineStrips2D.from_fields(radii=0.012))
+    log.columns(
+        "world/throw/miss",
+        idx,
+        rr.LineStrips2D.columns(
+            strips=_strips(np.stack([run.targets[task_of], ro.hits], axis=1))
+        ).partition(np.ones(n, int)),
+    )
+    log.static("world/throw/miss", rr.LineStrips2D.from_fields(colors=[_MISS_COLOR], radii=0.01))
+    # every hit point, also on the task timeline (all of a task's rollouts at its id)
+    log.columns(
+        "world/hits",
+        {**idx, TIMELINE_TASK: task_of},
         rr.Points2D.columns(positions=ro.hits, colors=colors).partition(np.ones(n, int)),
     )
     log.static("world/hits", rr.Points2D.from_fields(radii=0.025))
+    _log_finals(log, run, arm, hand, flight)
+
+
+def _crosses(points: np.ndarray, half: float = _CROSS) -> np.ndarray:
+    """Two strips (2n, 2, 2) per point: an x-shaped cross of half-size `half` (m)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 1, 2)
+    d1 = np.array([[-half, -half], [half, half]])
+    d2 = np.array([[-half, half], [half, -half]])
+    out = np.empty((len(p), 2, 2, 2))
+    out[:, 0], out[:, 1] = p + d1, p + d2
+    return out.reshape(-1, 2, 2)
+
+
+def _log_finals(
+    log: _Log, run: _Run, arm: np.ndarray, hand: np.ndarray, flight: np.ndarray
+) -> None:
+    """Each solved task's final (solving) throw on the task timeline, at the task's id.
+
+    The viewer opens on the task timeline at its end, so the Overview's throw view shows the
+    last solved task's final throw (not the last explored rollout of the run).
+    """
+    import rerun as rr
+
+    ro = run.rec.rollouts
+    solved = np.flatnonzero(run.solved)
+    if not len(solved):
+        return
+    rows = run.final_rollout[solved]
+    tid = np.array([run.rec.tasks[k].task_id for k in solved], dtype=np.int64)
+    idx = {TIMELINE_TASK: tid}
+    colors = run.task_colors[solved]
+    has = run.traj_len[rows] > 0
+    log.columns(
+        "world/final/arm",
+        idx,
+        rr.LineStrips2D.columns(strips=_strips(arm[rows][has])).partition(has.astype(int)),
+    )
+    log.static("world/final/arm", rr.LineStrips2D.from_fields(colors=[_ARM_COLOR], radii=0.03))
+    log.columns(
+        "world/final/hand_path",
+        idx,
+        rr.LineStrips2D.columns(strips=_strips(hand[rows][has])).partition(has.astype(int)),
+    )
+    log.static(
+        "world/final/hand_path", rr.LineStrips2D.from_fields(colors=[(230, 200, 150)], radii=0.008)
+    )
+    ones = np.ones(len(rows), int)
+    log.columns(
+        "world/final/flight",
+        idx,
+        rr.LineStrips2D.columns(strips=_strips(flight[rows]), colors=colors).partition(ones),
+    )
+    log.static("world/final/flight", rr.LineStrips2D.from_fields(radii=0.012))
+    log.columns(
+        "world/final/hit_mark",
+        idx,
+        rr.LineStrips2D.columns(
+            strips=_strips(_crosses(ro.hits[rows])), colors=np.repeat(colors, 2, 0)
+        ).partition(np.full(len(rows), 2)),
+    )
+    log.static("world/final/hit_mark", rr.LineStrips2D.from_fields(radii=0.014))
+    labels = [
+        f"task {t}: final throw, #{r}, {100 * ro.distances[r]:.1f} cm"
+        for t, r in zip(tid, rows, strict=True)
+    ]
+    log.columns(
+        "world/final/target",
+        idx,
+        rr.Points2D.columns(positions=run.targets[solved], colors=colors, labels=labels).partition(
+            ones
+        ),
+    )
+    log.static("world/final/target", rr.Points2D.from_fields(radii=0.09, show_labels=True))
 
 
 def _strips(points: np.ndarray) -> np.ndarray:
@@ -1061,7 +1165,10 @@ def _log_progress(log: _Log, run: _Run) -> None:
     for k, t in enumerate(rec.tasks):
         color, name = run.task_colors[k], f"task {k}"
         rows = slice(t.first_rollout, t.last_rollout + 1)
-        idx = {TIMELINE_ROLLOUT: ro.rollout[rows]}
+        idx = {
+            TIMELINE_ROLLOUT: ro.rollout[rows],
+            TIMELINE_TASK: np.full(t.last_rollout + 1 - t.first_rollout, t.task_id),
+        }
         for what, values in (("distance", ro.distances[rows]), ("return", ro.returns[rows])):
             path = f"progress/{what}/{_task_name(k)}"
             log.columns(path, idx, rr.Scalars.columns(scalars=values))
@@ -1072,6 +1179,7 @@ def _log_progress(log: _Log, run: _Run) -> None:
         uidx = {
             TIMELINE_UPDATE: [upd_global[(u.task_id, u.update)] for u in ups],
             TIMELINE_ROLLOUT: [u.rollout for u in ups],
+            TIMELINE_TASK: [t.task_id] * len(ups),
         }
         for what, per_update in (
             ("best_distance", [u.best_distance_so_far for u in ups]),
@@ -1084,7 +1192,11 @@ def _log_progress(log: _Log, run: _Run) -> None:
     ends = [0, max(run.n_rollouts - 1, 0)]
     log.columns(
         "progress/threshold",
-        {TIMELINE_ROLLOUT: ends, TIMELINE_UPDATE: [0, max(len(rec.updates) - 1, 0)]},
+        {
+            TIMELINE_ROLLOUT: ends,
+            TIMELINE_UPDATE: [0, max(len(rec.updates) - 1, 0)],
+            TIMELINE_TASK: [0, max(run.n_tasks - 1, 0)],
+        },
         rr.Scalars.columns(scalars=np.full(2, run.threshold)),
     )
     _series_style(log, "progress/threshold", _GRID_COLOR, f"{100 * run.threshold:.0f} cm", "lines")
@@ -1103,6 +1215,13 @@ def _log_progress(log: _Log, run: _Run) -> None:
             rr.SeriesLines(colors=[color], names=[what.replace("_", " ")]),
             rr.SeriesPoints(colors=[color], names=[what.replace("_", " ")], marker_sizes=[3.0]),
         )
+    # the same counts as bars against the task (a bar chart's x is the task id)
+    log.static(
+        "tasks/updates_used_bars",
+        rr.BarChart(
+            np.array([t.updates_used for t in rec.tasks], dtype=np.int64), color=(120, 200, 255)
+        ),
+    )
 
 
 def _log_policy(log: _Log, run: _Run, params: Sequence[int]) -> None:
@@ -1118,11 +1237,65 @@ def _log_policy(log: _Log, run: _Run, params: Sequence[int]) -> None:
         rows = task_of == rec.tasks[k].task_id
         if not rows.any():
             continue
-        idx = {TIMELINE_UPDATE: upd_global[rows], TIMELINE_ROLLOUT: roll[rows]}
+        idx = {
+            TIMELINE_UPDATE: upd_global[rows],
+            TIMELINE_ROLLOUT: roll[rows],
+            TIMELINE_TASK: task_of[rows],
+        }
         for p in params:
             path = f"policy/{_param_name(p)}/{_task_name(k)}"
             log.columns(path, idx, rr.Scalars.columns(scalars=theta[rows, p]))
             _series_style(log, path, run.task_colors[k], f"task {k}", "lines")
+    if len(theta) < 2:
+        return
+    xy, explained = policy_pca(theta)
+    for k in range(run.n_tasks):
+        tid = rec.tasks[k].task_id
+        rows = np.flatnonzero(task_of == tid)
+        if not len(rows):
+            continue
+        color = tuple(int(c) for c in run.task_colors[k])
+        path = f"policy/pca/{_task_name(k)}"
+        log.static(
+            path,
+            rr.LineStrips2D([xy[rows]], colors=[color], radii=-1.5, labels=[f"task {k}"]),
+            rr.Points2D(
+                xy[rows],
+                colors=[color],
+                radii=np.where(np.arange(len(rows)) == len(rows) - 1, -5.0, -2.5),
+                labels=[f"task {k} update {u}" for u in range(len(rows))],
+                show_labels=False,
+            ),
+        )
+    log.static(
+        "policy/pca/axes",
+        rr.TextDocument(
+            f"PC 1 explains {100 * explained[0]:.0f}% and PC 2 {100 * explained[1]:.0f}% of the "
+            "variance of the standardised theta_k of all updates.",
+        ),
+    )
+
+
+def policy_pca(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every theta_k projected on the first two principal components of all of them.
+
+    Each parameter is standardised first (lambda, g and the weights have different scales).
+    Returns (n, 2) coordinates and the fractions of variance the two components explain.
+    """
+    x = np.asarray(theta, dtype=float)
+    sd = x.std(axis=0)
+    z = (x - x.mean(axis=0)) / np.where(sd > 0, sd, 1.0)
+    _, sv, vt = np.linalg.svd(z, full_matrices=False)
+    total = float((sv**2).sum()) or 1.0
+    comps = vt[:2]
+    if comps.shape[0] < 2:
+        comps = np.vstack([comps, np.zeros((2 - comps.shape[0], x.shape[1]))])
+    var = np.zeros(2)
+    var[: min(2, len(sv))] = (sv[:2] ** 2) / total
+    for i in range(2):  # a deterministic sign: the largest loading positive
+        if comps[i, np.argmax(np.abs(comps[i]))] < 0:
+            comps[i] = -comps[i]
+    return z @ comps.T, var
 
 
 def _log_manifold(
@@ -1198,7 +1371,7 @@ def _log_manifold(
         assert sweep is not None
         log.static(
             "manifold/task_space/surface_chart",
-            _chart_segments(dmc_dart.surface_point(sweep.fine_u), sweep.fine_charts, 0.04),
+            _chart_segments(dmc_dart.surface_point(sweep.fine_u), sweep.fine_charts, 0.04, False),
         )
     # Parameters against the target angle, each scaled into a box of height _PARAM_HEIGHT.
     _log_z_up(log, "manifold/params")
@@ -1241,13 +1414,16 @@ def _log_manifold(
         ticks = np.array([lo + (hi - lo) * f for f in (0.1, 0.5, 0.9)])
         lines = [[[a, 0.0], [a, _PARAM_HEIGHT]] for a in corners]
         lines += [[[a0, float(t)], [a1, float(t)]] for t in y(ticks)]
-        log.static(f"{base}/grid", rr.LineStrips2D(lines, colors=[_GRID_COLOR], radii=-0.5))
+        # the hand-drawn axes: thin, under the data (draw order), labels outside the data box
+        log.static(
+            f"{base}/grid",
+            rr.LineStrips2D(lines, colors=[_GRID_COLOR], radii=-0.5, draw_order=-10.0),
+        )
         mids = [(a0 + corners[0]) / 2, (corners[0] + corners[1]) / 2, (corners[1] + a1) / 2]
         log.static(
             f"{base}/grid/labels",
             rr.Points2D(
-                [[m, _PARAM_HEIGHT + 0.12] for m in mids]
-                + [[a0 - 0.4, float(t)] for t in y(ticks)],
+                [[m, -0.25] for m in mids] + [[a0 - 0.75, float(t)] for t in y(ticks)],
                 radii=-0.5,
                 colors=[_GRID_COLOR],
                 labels=["left wall", "ceiling", "right wall"] + [f"{name} {t:.3g}" for t in ticks],
@@ -1308,8 +1484,12 @@ def _log_skill(log: _Log, sweep: _Sweep) -> None:
     log.static(
         "skill/errors",
         rr.LineStrips2D(
-            np.stack([sweep.targets, sweep.hits], axis=1), colors=[(255, 255, 255)], radii=0.01
+            np.stack([sweep.targets, sweep.hits], axis=1), colors=[_MISS_COLOR], radii=0.012
         ),
+    )
+    log.static(
+        "skill/hit_marks",
+        rr.LineStrips2D(list(_crosses(sweep.hits)), colors=np.repeat(cols, 2, 0), radii=0.01),
     )
     flights = flight_path(sweep.release_pos, sweep.release_vel, sweep.flight_time)
     flights[:, -1] = sweep.hits
@@ -1371,7 +1551,7 @@ def _blueprint(
 
     def throw_view() -> Any:
         return rrb.Spatial2DView(
-            name="Throw: the rollout under the cursor (replay_time: the film)",
+            name="Throw at the cursor",
             origin="/",
             contents=["+ world/**", "- world/hits"],
             visual_bounds=room_bounds(),
@@ -1379,35 +1559,44 @@ def _blueprint(
 
     def hits_view() -> Any:
         return rrb.Spatial2DView(
-            name="Hit points of all rollouts up to the cursor",
+            name="Hits up to the cursor",
             origin="/",
             contents=["+ world/room/**", "+ world/targets", "+ world/hits"],
             visual_bounds=room_bounds(),
-            time_ranges=rrb.VisibleTimeRange(
-                TIMELINE_ROLLOUT,
-                start=rrb.TimeRangeBoundary.infinite(),
-                end=rrb.TimeRangeBoundary.cursor_relative(),
-            ),
+            time_ranges=[
+                rrb.VisibleTimeRange(
+                    timeline,
+                    start=rrb.TimeRangeBoundary.infinite(),
+                    end=rrb.TimeRangeBoundary.cursor_relative(),
+                )
+                for timeline in (TIMELINE_ROLLOUT, TIMELINE_TASK)
+            ],
         )
 
     def distance_view(zoom: bool = False) -> Any:
         return plot(
-            "Distance to the target (m): rollouts (dots), best so far (lines)"
-            + (", zoomed to 0-1 m" if zoom else ""),
+            "Distance (m): rollouts, best so far" + (" (0-1 m)" if zoom else ""),
             ["+ progress/distance/**", "+ progress/best_distance/**", "+ progress/threshold"],
             (0.0, 1.0) if zoom else _range(ro.distances, floor=0.0, quantile=0.99),
         )
 
-    def updates_view() -> Any:
+    def best_view() -> Any:
         return plot(
-            "Policy updates used per task",
-            ["+ tasks/updates_used"],
-            _range([t.updates_used for t in rec.tasks], floor=0.0),
+            "Best distance per task (m)",
+            ["+ tasks/best_distance", "+ progress/threshold"],
+            _range([t.best_distance for t in rec.tasks] + [run.threshold], floor=0.0),
+        )
+
+    def updates_view() -> Any:
+        return rrb.BarChartView(
+            name="Updates used per task (x: task)",
+            origin="/tasks/updates_used_bars",
+            plot_legend=rrb.PlotLegend(visible=False),
         )
 
     def param_view(p: int) -> Any:
         return rrb.Spatial2DView(
-            name=f"{_param_name(p)} vs target angle (rad); hover a point for its value",
+            name=f"{_param_name(p)} vs target angle",
             origin="/",
             contents=[f"+ manifold/params/{_param_name(p)}/**"],
         )
@@ -1416,7 +1605,7 @@ def _blueprint(
         rrb.Vertical(throw_view(), hits_view(), row_shares=[3, 2]),
         rrb.Vertical(
             rrb.TextDocumentView(name="About this recording", origin="description"),
-            distance_view(zoom=True),
+            best_view(),
             updates_view(),
             row_shares=[3, 2, 2],
         ),
@@ -1426,35 +1615,45 @@ def _blueprint(
     power = rrb.Grid(
         distance_view(),
         plot(
-            "Return: rollouts (dots), mean of each update (lines)",
+            "Return: rollouts, update means",
             ["+ progress/return/**", "+ progress/mean_return/**"],
             (0.0, 1.05),
         ),
         updates_view(),
-        plot(
-            "Best distance per task (m)",
-            ["+ tasks/best_distance", "+ progress/threshold"],
-            _range([t.best_distance for t in rec.tasks] + [run.threshold], floor=0.0),
-        ),
+        best_view(),
+        distance_view(zoom=True),
         grid_columns=2,
         name="PoWER",
     )
     thetas = np.array([u.theta for u in rec.updates]).reshape(len(rec.updates), -1)
-    policy = rrb.Grid(
-        *[
-            plot(
-                f"theta_k over updates: {_param_name(p)}",
-                [f"+ policy/{_param_name(p)}/**"],
-                _range(thetas[:, p]),
-            )
-            for p in params
-        ],
-        grid_columns=3,
+    pca = rrb.Spatial2DView(
+        name="Policy paths: PCA of theta_k",
+        origin="/policy/pca",
+        contents=["+ $origin/**", "- $origin/axes"],
+    )
+    policy = rrb.Horizontal(
+        rrb.Vertical(
+            pca,
+            rrb.TextDocumentView(name="PCA axes", origin="policy/pca/axes"),
+            row_shares=[5, 1],
+        ),
+        rrb.Grid(
+            *[
+                plot(
+                    f"theta_k: {_param_name(p)}",
+                    [f"+ policy/{_param_name(p)}/**"],
+                    _range(thetas[:, p]),
+                )
+                for p in params
+            ],
+            grid_columns=2,
+        ),
+        column_shares=[1, 1],
         name="Policy",
     )
     iso = [
         rrb.Spatial2DView(
-            name=f"ISOMAP embedding of chart {c} (line: by target angle)",
+            name=f"ISOMAP, chart {c}",
             origin="/",
             contents=[f"+ manifold/isomap/chart_{c}/**"],
         )
@@ -1462,8 +1661,7 @@ def _blueprint(
         if e is not None
     ]
     task_space = rrb.Spatial2DView(
-        name="Targets coloured by chart"
-        + (" (shading: the skill's classifier)" if with_skill else ""),
+        name="Targets by chart" + (" (shade: classifier)" if with_skill else ""),
         origin="/",
         contents=["+ world/room/**", "+ manifold/task_space/**"],
         visual_bounds=room_bounds(),
@@ -1476,7 +1674,7 @@ def _blueprint(
     tabs: list[Any] = [overview, power, policy, manifold]
     if with_skill:
         skill_world = rrb.Spatial2DView(
-            name="Skill: predicted throws for targets along the surface (replay_time: the film)",
+            name="Skill: predicted throws along the surface",
             origin="/",
             contents=["+ world/room/**", "+ skill/**"],
             visual_bounds=room_bounds(),
@@ -1491,7 +1689,8 @@ def _blueprint(
         )
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=active_tab),
-        rrb.TimePanel(timeline=TIMELINE_ROLLOUT, state="collapsed", play_state="following"),
+        # opens on the task timeline at its end: the last solved task's final throw
+        rrb.TimePanel(timeline=TIMELINE_TASK, state="collapsed", play_state="following"),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
     )

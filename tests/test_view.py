@@ -160,10 +160,14 @@ def test_view_holds_every_rollout_update_and_task(rec, full_view):
     assert "TextDocument:text" in ents["/description"].components
     assert "Transform3D:scale" in ents["/world"].components
     assert "LineStrips2D:strips" in ents["/world/targets"].components
-    # One still and one hit point per rollout, on the rollout timeline.
-    for path in ("/world/hits", "/world/throw/arm", "/world/throw/flight", "/world/throw/hit"):
+    # One still and one hit point per rollout, on the rollout timeline (the hit points also
+    # on the task timeline, at their task).
+    stills = ("/world/throw/arm", "/world/throw/flight", "/world/throw/hit", "/world/throw/miss")
+    for path in ("/world/hits", *stills, "/world/throw/hit_mark"):
         assert ents[path].rows == n, path
-        assert ents[path].timelines == {"rollout"}
+        assert ents[path].timelines == (
+            {"rollout", "task"} if path == "/world/hits" else {"rollout"}
+        )
         assert sorted(ents[path].times["rollout"]) == list(range(n))
     # Per rollout plots: one value per rollout of each task; per update plots: one per update.
     for k, t in enumerate(rec.tasks):
@@ -172,7 +176,8 @@ def test_view_holds_every_rollout_update_and_task(rec, full_view):
         assert ents[f"/progress/return/task_{k:03d}"].rows == t.rollouts_used
         for path in (f"/progress/best_distance/task_{k:03d}", f"/policy/lambda/task_{k:03d}"):
             assert ents[path].rows == ups, path
-            assert ents[path].timelines == {"update", "rollout"}
+            assert ents[path].timelines == {"update", "rollout", "task"}
+            assert set(ents[path].times["task"]) == {t.task_id}
     updates = sorted(
         u
         for k in range(n_tasks)
@@ -187,6 +192,79 @@ def test_view_holds_every_rollout_update_and_task(rec, full_view):
         assert f"/manifold/params/{p}/skill" in ents
     assert "/manifold/isomap/chart_0" in ents
     assert "/manifold/task_space/regions" in ents
+
+
+def _rows(path, entity: str, column: str) -> list:
+    """Every row of one component column of one entity (chunks without it skipped)."""
+    out = []
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.entity_path == entity:
+            batch = chunk.to_record_batch()
+            if column in batch.schema.names:
+                out += batch.column(column).to_pylist()
+    return out
+
+
+def test_view_opens_on_the_last_solved_tasks_final_throw(rec, full_view):
+    summary, ents = full_view
+    solved = [t for t in rec.tasks if t.solved]
+    assert solved
+    final = ents["/world/final/target"]
+    assert final.timelines == {"task"}  # invisible on the rollout timeline
+    assert sorted(final.times["task"]) == [t.task_id for t in solved]  # solved tasks only
+    # the viewer opens on the task timeline, following (at its end): latest-at there is the
+    # last solved task's final throw
+    assert max(final.times["task"]) == solved[-1].task_id
+    labels = _rows(summary.path, "/world/final/target", "Points2D:labels")
+    last = solved[-1]
+    assert any(lab and lab[0].startswith(f"task {last.task_id}: final throw") for lab in labels), (
+        labels
+    )
+    hits = _rows(summary.path, "/world/final/hit_mark", "LineStrips2D:strips")
+    assert all(len(row) == 2 for row in hits)  # a cross: two strokes per hit
+
+
+def test_misses_are_coloured_segments_and_hits_are_crosses(rec, full_view):
+    from repro import view as rview
+
+    summary, ents = full_view
+    for path in ("/skill/errors", "/skill/hit_marks", "/world/throw/miss"):
+        assert path in ents, path
+    colors = _rows(summary.path, "/skill/errors", "LineStrips2D:colors")
+    packed = [c for row in colors if row for c in row]
+    white = 0xFFFFFFFF
+    assert packed and white not in packed
+    marks = _rows(summary.path, "/skill/hit_marks", "LineStrips2D:strips")[0]
+    assert len(marks) == 2 * SWEEP
+    cross = rview._crosses(np.array([[1.0, 2.0]]), half=0.1)
+    np.testing.assert_allclose(cross[0], [[0.9, 1.9], [1.1, 2.1]])
+    np.testing.assert_allclose(cross[1], [[0.9, 2.1], [1.1, 1.9]])
+
+
+def test_updates_per_task_are_bars_against_the_task(rec, full_view):
+    summary, ents = full_view
+    assert ents["/tasks/updates_used_bars"].static_rows == 1
+    values = _rows(summary.path, "/tasks/updates_used_bars", "BarChart:values")
+    assert values[0][0]["buffer"] == [t.updates_used for t in rec.tasks]  # x: the task id
+
+
+def test_policy_tab_draws_each_tasks_path_through_parameter_space(rec, full_view):
+    from repro.view import policy_pca
+
+    summary, ents = full_view
+    theta = np.array([u.theta for u in rec.updates])
+    xy, explained = policy_pca(theta)
+    assert xy.shape == (len(theta), 2) and 0 < explained[1] <= explained[0] <= 1
+    # the projection is PCA of the standardised theta_k: uncorrelated, decreasing variance
+    assert abs(np.corrcoef(xy.T)[0, 1]) < 1e-6
+    for k, t in enumerate(rec.tasks):
+        ups = rec.task_updates(t.task_id)
+        if not ups:
+            continue
+        strips = _rows(summary.path, f"/policy/pca/task_{k:03d}", "LineStrips2D:strips")
+        path = np.asarray(strips[0][0])
+        rows = [i for i, u in enumerate(rec.updates) if u.task_id == t.task_id]
+        np.testing.assert_allclose(path, xy[rows], rtol=1e-5, atol=1e-5)
 
 
 def test_view_scalar_values_are_the_recorded_ones(rec, full_view):
