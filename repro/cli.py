@@ -449,9 +449,24 @@ def predict(skill_file, target, as_json):
     show_default=True,
     help="Processes (1: in-process).",
 )
+@click.option(
+    "--executor",
+    type=click.Choice(["process", "inline", "ray"]),
+    default=None,
+    help="Where the jobs run (default: process; inline with --workers 1). See `repro sweep`.",
+)
+@click.option(
+    "--address",
+    default=None,
+    metavar="ADDR",
+    help="With --executor ray: the cluster (auto, host:port). Default: RAY_ADDRESS, else a "
+    "local Ray instance with --workers CPUs.",
+)
 @click.option("--force", is_flag=True, help="Replace an earlier reproduction in these folders.")
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def reproduce(config_source, overrides, seeds, out, recordings_dir, workers, force, quiet):
+def reproduce(
+    config_source, overrides, seeds, out, recordings_dir, workers, executor, address, force, quiet
+):
     """Rerun the paper's experiments (figures 2-7) over several seeds, with and without reuse.
 
     Per seed: 60 training tasks under each initialisation rule, 15 held-out tasks solved from
@@ -485,6 +500,8 @@ def reproduce(config_source, overrides, seeds, out, recordings_dir, workers, for
                 out,
                 rec_dir,
                 workers=workers,
+                executor=executor,
+                address=address,
                 force=force,
                 quiet=quiet,
                 command_line=command_line(),
@@ -506,6 +523,94 @@ def reproduce(config_source, overrides, seeds, out, recordings_dir, workers, for
             f"report written to {os.path.join(out, 'REPORT.md')} "
             f"(learning and evaluation {total:.0f} s)"
         )
+
+
+@main.command()
+@config_option
+@set_option
+@click.option(
+    "--grid",
+    "grid",
+    multiple=True,
+    metavar="KEY=V1,V2,...",
+    help="A swept setting and its values, e.g. --grid power.sigma_w=5,10,20 (repeatable: every "
+    "combination is a cell).",
+)
+@click.option(
+    "--seeds",
+    type=click.IntRange(1, 100),
+    default=5,
+    show_default=True,
+    help="Root seeds 0..N-1 of every cell.",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    required=True,
+    help="Folder for sweep.json, SWEEP.md, the figures and one folder a cell.",
+)
+@click.option(
+    "--executor",
+    type=click.Choice(["ray", "process", "inline"]),
+    default="ray",
+    show_default=True,
+    help="Where the jobs run: Ray tasks (a local instance or --address), a local process "
+    "pool, or this process.",
+)
+@click.option(
+    "--address",
+    default=None,
+    metavar="ADDR",
+    help="The Ray cluster to run on (auto, host:port). Default: RAY_ADDRESS, else a local Ray "
+    "instance, shut down afterwards.",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(1, 4096),
+    default=None,
+    help="CPUs of the local Ray instance, or processes of the pool. Default: all the cores.",
+)
+@click.option("--resume", is_flag=True, help="Keep the finished cells and jobs; run the rest.")
+@click.option("--force", is_flag=True, help="Replace an earlier sweep in OUT.")
+@click.option("--quiet", is_flag=True, help="No progress output.")
+def sweep(
+    config_source, overrides, grid, seeds, out, executor, address, workers, resume, force, quiet
+):
+    """Run the section-6 study for every combination of --grid values, over many seeds.
+
+    Each cell is `repro reproduce` with the cell's values as --set overrides (--set applies to
+    every cell) and writes OUT/<cell>/ exactly as `repro reproduce --out OUT/<cell>
+    --recordings OUT/<cell>/recordings` would. The jobs of all cells run at once on Ray (or
+    --executor process|inline); the driver writes every file. Then OUT/sweep.json, OUT/SWEEP.md
+    (headline metrics per cell with 95% intervals, the paper's values, the best cell per
+    metric, what the results are sensitive to) and OUT/sweep_<key>.png.
+    """
+    from repro.sweep import parse_grid, run_sweep
+
+    parsed = parse_grid(grid)
+    log = (lambda _m: None) if quiet else (lambda m: click.echo(m, err=True))
+    try:
+        run_sweep(
+            out,
+            base=config_source,
+            grid=parsed,
+            sets=overrides,
+            seeds=seeds,
+            executor=executor,
+            address=address,
+            workers=workers,
+            resume=resume,
+            force=force,
+            command_line=command_line(),
+            log=log,
+        )
+    except KeyboardInterrupt as exc:
+        raise Interrupted(
+            f"{getattr(exc, 'message', '') or 'interrupted'}: the finished cells and jobs are "
+            f"kept in {out}; --resume runs the rest",
+            getattr(exc, "exit_code", EXIT_INTERRUPTED),
+        ) from None
+    click.echo(f"sweep written to {os.path.join(out, 'SWEEP.md')}")
 
 
 @main.command()

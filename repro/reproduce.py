@@ -106,14 +106,12 @@ import dataclasses
 import hashlib
 import json
 import math
-import multiprocessing
 import os
 import sys
 import time
 import tomllib
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -670,37 +668,11 @@ def _policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -
 
 
 # ----------------------------------------------------------------------------------------------
-# The pool
-
-
-class _InProcess(Executor):
-    """Runs jobs at submit time in this process (workers=1: no process start-up)."""
-
-    def submit(self, fn, /, *args, **kwargs):
-        f: Future = Future()
-        try:
-            f.set_result(fn(*args, **kwargs))
-        except BaseException as exc:  # handed to the caller by f.result()
-            f.set_exception(exc)
-        return f
-
-
-def _run_stage(pool: Executor, jobs: Iterable[tuple[Callable, tuple]]) -> tuple[list, float, float]:
-    """Runs jobs (function, args) on the pool: (results in order, wall s, CPU s of the jobs)."""
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    futures = [pool.submit(fn, *args) for fn, args in jobs]
-    results = [f.result() for f in futures]
-    wall = time.perf_counter() - t0
-    parent = time.process_time() - c0
-    if isinstance(pool, _InProcess):
-        cpu = parent  # the jobs' CPU time is the parent's
-    else:
-        cpu = parent + sum(float(r.get("cpu_s", 0.0)) for r in results)
-    return results, wall, cpu
+# The study as jobs (run by an executor of repro.executors)
 
 
 def _stage_entry(wall: float, cpu: float) -> dict[str, float]:
+    wall = max(wall, 1e-6)
     return {"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "cpu_per_wall": round(cpu / wall, 2)}
 
 
@@ -722,6 +694,239 @@ def _figure4_n(sizes: Sequence[int]) -> int:
     return min(sizes, key=lambda n: (abs(n - FIGURE4_N), n))
 
 
+@dataclasses.dataclass
+class Study:
+    """One section-6 study, ready to run: what `prepare_study` checked, `study_jobs` runs and
+    `finish_study` writes up."""
+
+    config: RunConfig
+    seeds: list[int]
+    out_dir: Path
+    rec_dir: Path
+    variants: tuple[str, ...]
+    rules_other: list[str]
+    command_line: str = ""
+    write_report: bool = True
+    log: Callable[[str], None] = print
+    prefix: str = ""
+    """Prefix of its job keys (unique among the studies run together: a sweep's cells)."""
+    label: str = ""
+    """Prefix of its job labels in messages (a sweep's cell)."""
+
+
+def prepare_study(
+    config: RunConfig,
+    seeds: int | Sequence[int],
+    out_dir: str | os.PathLike,
+    recordings_dir: str | os.PathLike | None = None,
+    *,
+    force: bool = False,
+    command_line: str = "",
+    log: Callable[[str], None] = print,
+    variants: Sequence[str] = VARIANTS,
+    other_rules: bool = True,
+    write_report: bool = True,
+    keep: Iterable[str] = (),
+) -> Study:
+    """Checks the arguments and clears the recordings folder (except the names in `keep`)."""
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    if not seed_list or any(s < 0 for s in seed_list) or len(set(seed_list)) != len(seed_list):
+        raise ReproduceError(f"seeds must be a positive count or distinct seeds >= 0, got {seeds}")
+    if not variants or any(v not in VARIANTS for v in variants):
+        raise ReproduceError(f"variants must be among {', '.join(VARIANTS)}, got {variants}")
+    config = config.validate()
+    rec_dir = (
+        Path(recordings_dir) if recordings_dir is not None else default_recordings_dir(out_dir)
+    )
+    rec_dir.mkdir(parents=True, exist_ok=True)
+    kept = set(keep)
+    existing = sorted(p.name for p in rec_dir.iterdir() if _ours(p.name) and p.name not in kept)
+    if existing and not force:
+        raise ReproduceError(
+            f"{rec_dir} already holds a reproduction ({existing[0]}, ...); pass --force to "
+            "replace it, or `repro report` to redraw its report"
+        )
+    for name in existing:
+        (rec_dir / name).unlink()
+    rule = config.experiment.init
+    return Study(
+        config=config,
+        seeds=seed_list,
+        out_dir=Path(out_dir),
+        rec_dir=rec_dir,
+        variants=tuple(variants),
+        rules_other=[r for r in INIT_RULES if r != rule] if other_rules else [],
+        command_line=command_line,
+        write_report=write_report,
+        log=log,
+    )
+
+
+def study_jobs(study: Study) -> list:
+    """The study's jobs (`repro.executors.Job`), in an order that runs the longest first:
+    per seed, the training runs; the held-out tasks (which read the training run); the
+    evaluation of every (variant, n) (which reads both)."""
+    from repro.executors import FileRef, Job
+
+    config, cl, folder, p = study.config, study.command_line, str(study.rec_dir), study.prefix
+    rule = config.experiment.init
+    sizes = list(config.reproduce.train_sizes)
+    n_fig4 = _figure4_n(sizes)
+
+    def job(key, what, stage, fn, args, needs=(), inputs=(), outputs=()):
+        return Job(p + key, study.label + what, stage, fn, args, folder, needs, inputs, outputs)
+
+    jobs = []
+    args: tuple
+    for r in study.rules_other:  # the slower rules first
+        # Only their tasks are read (chart structure, figure 2): no joint trajectories.
+        cfg_r = dataclasses.replace(
+            _with_experiment(config, init=r),
+            recording=dataclasses.replace(config.recording, trajectories=False),
+        )
+        for s in study.seeds:
+            name = train_name(s, r)
+            args = (cfg_r, s, FileRef(name), cl)
+            jobs.append(
+                job(name[:-5], f"seed {s}, train ({r})", "train", _job_train, args, (), (), (name,))
+            )
+    for s in study.seeds:
+        name = train_name(s)
+        args = (config, s, FileRef(name), cl)
+        jobs.append(
+            job(name[:-5], f"seed {s}, train ({rule})", "train", _job_train, args, (), (), (name,))
+        )
+    scratch_cfg = _improve_config(config, init="scratch")
+    for s in study.seeds:
+        name = scratch_name(s)
+        args = (scratch_cfg, s, FileRef(name), cl)
+        jobs.append(
+            job(name[:-5], f"seed {s}, test (scratch)", "test", _job_train, args, (), (), (name,))
+        )
+        tr, te = train_name(s), test_name(s)
+        args = (config, s, FileRef(tr), FileRef(te), cl)
+        jobs.append(
+            job(te[:-5], f"seed {s}, test", "test", _job_test, args, (p + tr[:-5],), (tr,), (te,))
+        )
+    for s in study.seeds:
+        tr, te = train_name(s), test_name(s)
+        for variant in study.variants:
+            for n in sorted(sizes, reverse=True):
+                rec = (
+                    predicted_name(s, n)
+                    if (s == study.seeds[0] and variant == "plain" and n == n_fig4)
+                    else None
+                )
+                args = (
+                    config,
+                    s,
+                    variant,
+                    n,
+                    FileRef(tr),
+                    FileRef(te),
+                    None if rec is None else FileRef(rec),
+                    cl,
+                )
+                jobs.append(
+                    job(
+                        f"evaluate-s{s}-{variant}-n{n}",
+                        f"seed {s}, evaluate ({variant}, n = {n})",
+                        "evaluate",
+                        _job_evaluate,
+                        args,
+                        (p + tr[:-5], p + te[:-5]),
+                        (tr, te),
+                        () if rec is None else (rec,),
+                    )
+                )
+    return jobs
+
+
+def stage_times(jobs: Sequence, results: Mapping[str, Any]) -> dict[str, dict[str, float]]:
+    """Per stage: wall s from its first job's start to its last job's end (stages overlap when
+    an executor starts a seed's evaluation before other seeds' training ends), CPU s of its jobs."""
+    out = {}
+    for stage in ("train", "test", "evaluate"):
+        rs = [results[j.key] for j in jobs if j.stage == stage]
+        if rs:
+            wall = max(r.end for r in rs) - min(r.start for r in rs)
+            out[stage] = _stage_entry(wall, sum(float(r.value.get("cpu_s", 0.0)) for r in rs))
+    return out
+
+
+def finish_study(
+    study: Study,
+    jobs: Sequence,
+    results: Mapping[str, Any],
+    *,
+    startup: dict[str, float],
+    total_wall: float,
+    executor: str,
+    workers: int,
+    load_at_start: float | None = None,
+) -> dict:
+    """Writes evaluation.json and the report of a study whose jobs have all run."""
+    from repro.safeio import write_text
+
+    config, seed_list, rec_dir, log = study.config, study.seeds, study.rec_dir, study.log
+    stages: dict[str, dict[str, float]] = {"startup": startup, **stage_times(jobs, results)}
+    n_unsolved = sum(
+        results[j.key].value["summary"]["tasks"] - results[j.key].value["summary"]["solved"]
+        for j in jobs
+        if j.stage == "train"
+    )
+    n_train = sum(1 for j in jobs if j.stage == "train")
+    rows = [dict(results[j.key].value) for j in jobs if j.stage == "evaluate"]
+    for name, what in (
+        ("train", f"{n_train} runs of {config.experiment.n_tasks} tasks, {n_unsolved} unsolved"),
+        ("test", "held-out tasks, warm and scratch"),
+        ("evaluate", f"{len(rows)} fitted skills"),
+    ):
+        t = stages.get(name, {"wall_s": 0.0, "cpu_s": 0.0})
+        log(f"  {name:<9} {t['wall_s']:6.1f} s wall, {t['cpu_s']:6.1f} s CPU: {what}")
+    stages["total"] = _stage_entry(total_wall, sum(v["cpu_s"] for v in stages.values()))
+    sizes = list(config.reproduce.train_sizes)
+    n_fig4 = _figure4_n(sizes)
+    rows.sort(key=lambda r: (seed_list.index(r["seed"]), VARIANTS.index(r["variant"]), r["n"]))
+    files = sorted(p.name for p in rec_dir.iterdir() if p.suffix == ".mcap" and _ours(p.name))
+    evaluation = {
+        "format": EVALUATION_FORMAT,
+        "format_version": EVALUATION_VERSION,
+        "config_toml": config.to_toml(),
+        "seeds": seed_list,
+        "init_rule": config.experiment.init,
+        "other_rules": study.rules_other,
+        "variants": list(study.variants),
+        "workers": workers,
+        "executor": executor,
+        "machine": {"cpus": os.cpu_count(), "load_average_1min_at_start": load_at_start},
+        "command_line": study.command_line,
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "figure4": {
+            "seed": seed_list[0],
+            "n": n_fig4,
+            "recording": predicted_name(seed_list[0], n_fig4),
+        },
+        "recordings": {name: _sha256(rec_dir / name) for name in files},
+        "elapsed_s": stages,
+        "results": [{k: v for k, v in r.items() if k != "cpu_s"} for r in rows],
+    }
+    write_text(rec_dir / EVALUATION_FILE, json.dumps(evaluation, indent=1, allow_nan=False))
+    t0 = time.perf_counter()
+    out_dir = study.out_dir
+    if study.write_report:
+        metrics = report(rec_dir, out_dir, log=lambda _m: None)
+    else:
+        metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        write_text(
+            Path(out_dir) / "metrics.json", json.dumps(metrics, indent=1, allow_nan=False) + "\n"
+        )
+    log(f"  report    {time.perf_counter() - t0:6.1f} s wall (figures, metrics.json, REPORT.md)")
+    log(f"  total     {total_wall + time.perf_counter() - t0:6.1f} s wall; report in {out_dir}")
+    return metrics
+
+
 def reproduce(
     config: RunConfig,
     seeds: int | Sequence[int] = 5,
@@ -729,6 +934,8 @@ def reproduce(
     recordings_dir: str | os.PathLike | None = None,
     *,
     workers: int = 2,
+    executor: str | None = None,
+    address: str | None = None,
     force: bool = False,
     quiet: bool = False,
     command_line: str = "",
@@ -750,7 +957,14 @@ def reproduce(
     recordings_dir : path, optional
         Where recordings and ``evaluation.json`` go; default `default_recordings_dir(out_dir)`.
     workers : int
-        Worker processes (1: everything in this process).
+        Worker processes, or CPUs of a local Ray instance (1 with no `executor`: everything in
+        this process).
+    executor : str, optional
+        "process", "inline" or "ray" (`repro.executors`); default "inline" for one worker,
+        else "process".
+    address : str, optional
+        The Ray cluster to run on (``auto``, ``host:port``); default RAY_ADDRESS, else a local
+        instance.
     force : bool
         Replace the recordings of an earlier reproduction in `recordings_dir`.
     quiet : bool
@@ -776,166 +990,54 @@ def reproduce(
     ------
     ReproduceError
         Bad seeds or workers, or an earlier reproduction in the way without `force`.
+    repro.executors.JobFailed
+        A job raised or its worker died (the message names the seed and the stage).
     """
-    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
-    if not seed_list or any(s < 0 for s in seed_list) or len(set(seed_list)) != len(seed_list):
-        raise ReproduceError(f"seeds must be a positive count or distinct seeds >= 0, got {seeds}")
+    from repro.executors import make_executor
+
     if workers < 1:
         raise ReproduceError(f"workers must be >= 1, got {workers}")
-    if not variants or any(v not in VARIANTS for v in variants):
-        raise ReproduceError(f"variants must be among {', '.join(VARIANTS)}, got {variants}")
-    config = config.validate()
     log = log or _log_default(quiet)
-    rec_dir = (
-        Path(recordings_dir) if recordings_dir is not None else default_recordings_dir(out_dir)
+    ex = make_executor(executor or ("inline" if workers == 1 else "process"), workers, address)
+    study = prepare_study(
+        config,
+        seeds,
+        out_dir,
+        recordings_dir,
+        force=force,
+        command_line=command_line,
+        log=log,
+        variants=variants,
+        other_rules=other_rules,
+        write_report=write_report,
     )
-    rec_dir.mkdir(parents=True, exist_ok=True)
-    existing = sorted(p.name for p in rec_dir.iterdir() if _ours(p.name))
-    if existing and not force:
-        raise ReproduceError(
-            f"{rec_dir} already holds a reproduction ({existing[0]}, ...); pass --force to "
-            "replace it, or `repro report` to redraw its report"
-        )
-    for name in existing:
-        (rec_dir / name).unlink()
-
-    rule = config.experiment.init
-    rules_other = [r for r in INIT_RULES if r != rule] if other_rules else []
-    sizes = list(config.reproduce.train_sizes)
-    n_fig4 = _figure4_n(sizes)
-    stages: dict[str, dict[str, float]] = {}
+    config = study.config
     log(
-        f"reproduce: {len(seed_list)} seed(s), {config.experiment.n_tasks} training tasks "
-        f"({rule}), {config.reproduce.n_test_tasks} held-out tasks, sizes {sizes}, "
-        f"{workers} worker(s); recordings in {rec_dir}"
+        f"reproduce: {len(study.seeds)} seed(s), {config.experiment.n_tasks} training tasks "
+        f"({config.experiment.init}), {config.reproduce.n_test_tasks} held-out tasks, sizes "
+        f"{list(config.reproduce.train_sizes)}, executor {ex.name}; recordings in {study.rec_dir}"
     )
     load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    jobs = study_jobs(study)
+    results: dict[str, Any] = {}
     t_start = time.perf_counter()
-    if workers == 1:
-        pool: Executor = _InProcess()
-    else:
-        from repro.safeio import ignore_sigint, stop_workers
-
-        pool = ProcessPoolExecutor(
-            workers, mp_context=multiprocessing.get_context("spawn"), initializer=ignore_sigint
-        )
-    try:
-        _, wall, cpu = _run_stage(pool, [(_job_warm, ())] * workers)
-        stages["startup"] = _stage_entry(wall, cpu)
-        log(f"  startup   {wall:6.1f} s wall, {cpu:6.1f} s CPU")
-
-        jobs: list[tuple[Callable, tuple]] = []
-        for r in rules_other:  # the slower rules first
-            # Only their tasks are read (chart structure, figure 2): no joint trajectories.
-            cfg_r = dataclasses.replace(
-                _with_experiment(config, init=r),
-                recording=dataclasses.replace(config.recording, trajectories=False),
-            )
-            for s in seed_list:
-                jobs.append((_job_train, (cfg_r, s, str(rec_dir / train_name(s, r)), command_line)))
-        for s in seed_list:
-            jobs.append((_job_train, (config, s, str(rec_dir / train_name(s)), command_line)))
-        res, wall, cpu = _run_stage(pool, jobs)
-        stages["train"] = _stage_entry(wall, cpu)
-        n_unsolved = sum(r["summary"]["tasks"] - r["summary"]["solved"] for r in res)
-        log(
-            f"  train     {wall:6.1f} s wall, {cpu:6.1f} s CPU: {len(jobs)} runs of "
-            f"{config.experiment.n_tasks} tasks ({1 + len(rules_other)} rules), "
-            f"{n_unsolved} unsolved"
-        )
-
-        scratch_cfg = _improve_config(config, init="scratch")
-        jobs = []
-        for s in seed_list:
-            jobs.append(
-                (_job_train, (scratch_cfg, s, str(rec_dir / scratch_name(s)), command_line))
-            )
-            jobs.append(
-                (
-                    _job_test,
-                    (
-                        config,
-                        s,
-                        str(rec_dir / train_name(s)),
-                        str(rec_dir / test_name(s)),
-                        command_line,
-                    ),
-                )
-            )
-        res, wall, cpu = _run_stage(pool, jobs)
-        stages["test"] = _stage_entry(wall, cpu)
-        log(f"  test      {wall:6.1f} s wall, {cpu:6.1f} s CPU: held-out tasks, warm and scratch")
-
-        jobs = []
-        for s in seed_list:
-            for variant in variants:
-                for n in sorted(sizes, reverse=True):
-                    record = (
-                        str(rec_dir / predicted_name(s, n))
-                        if (s == seed_list[0] and variant == "plain" and n == n_fig4)
-                        else None
-                    )
-                    args = (
-                        config,
-                        s,
-                        variant,
-                        n,
-                        str(rec_dir / train_name(s)),
-                        str(rec_dir / test_name(s)),
-                        record,
-                        command_line,
-                    )
-                    jobs.append((_job_evaluate, args))
-        rows, wall, cpu = _run_stage(pool, jobs)
-        stages["evaluate"] = _stage_entry(wall, cpu)
-        log(f"  evaluate  {wall:6.1f} s wall, {cpu:6.1f} s CPU: {len(jobs)} fitted skills")
-    except KeyboardInterrupt:
-        if not isinstance(pool, _InProcess):
-            stop_workers(pool)  # Ctrl-C: the workers ignore it, the parent stops them
-        raise
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-    total = time.perf_counter() - t_start
-    stages["total"] = _stage_entry(total, sum(v["cpu_s"] for v in stages.values()))
-
-    rows.sort(key=lambda r: (seed_list.index(r["seed"]), VARIANTS.index(r["variant"]), r["n"]))
-    files = sorted(p.name for p in rec_dir.iterdir() if p.suffix == ".mcap" and _ours(p.name))
-    evaluation = {
-        "format": EVALUATION_FORMAT,
-        "format_version": EVALUATION_VERSION,
-        "config_toml": config.to_toml(),
-        "seeds": seed_list,
-        "init_rule": rule,
-        "other_rules": rules_other,
-        "variants": list(variants),
-        "workers": workers,
-        "machine": {"cpus": os.cpu_count(), "load_average_1min_at_start": load_at_start},
-        "command_line": command_line,
-        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "figure4": {
-            "seed": seed_list[0],
-            "n": n_fig4,
-            "recording": predicted_name(seed_list[0], n_fig4),
-        },
-        "recordings": {name: _sha256(rec_dir / name) for name in files},
-        "elapsed_s": stages,
-        "results": [{k: v for k, v in r.items() if k != "cpu_s"} for r in rows],
-    }
-    from repro.safeio import write_text
-
-    write_text(rec_dir / EVALUATION_FILE, json.dumps(evaluation, indent=1, allow_nan=False))
-    t0 = time.perf_counter()
-    if write_report:
-        metrics = report(rec_dir, out_dir, log=lambda _m: None)
-    else:
-        metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
-        Path(out_dir).mkdir(parents=True, exist_ok=True)
-        write_text(
-            Path(out_dir) / "metrics.json", json.dumps(metrics, indent=1, allow_nan=False) + "\n"
-        )
-    log(f"  report    {time.perf_counter() - t0:6.1f} s wall (figures, metrics.json, REPORT.md)")
-    log(f"  total     {total + time.perf_counter() - t0:6.1f} s wall; report in {out_dir}")
-    return metrics
+    with ex:
+        c0 = time.process_time()
+        cpu = ex.start() + time.process_time() - c0
+        wall = time.perf_counter() - t_start
+        startup = _stage_entry(wall, cpu)
+        log(f"  startup   {wall:6.1f} s wall, {cpu:6.1f} s CPU ({ex.workers} worker(s))")
+        ex.run(jobs, lambda job, result: results.__setitem__(job.key, result))
+    return finish_study(
+        study,
+        jobs,
+        results,
+        startup=startup,
+        total_wall=time.perf_counter() - t_start,
+        executor=ex.name,
+        workers=ex.workers,
+        load_at_start=load_at_start,
+    )
 
 
 # ----------------------------------------------------------------------------------------------

@@ -1,0 +1,396 @@
+"""Where the jobs of a study run: in this process, on a local process pool, or on Ray.
+
+A study (`repro reproduce`, and every cell of `repro sweep`) is a list of `Job`: a module-level
+function, its arguments, the files it reads (outputs of the jobs it needs) and the files it
+writes, all named relative to one folder (`Job.folder`, a cell's recordings folder on the
+driver). An `Executor` runs such a list respecting the dependencies and hands every finished
+job's `JobResult` to a callback in the driver, as the jobs finish. The study code is the same
+whatever the executor; only where the job's files live differs:
+
+``inline``
+    Every job in this process, in list order (which is a topological order). Files are
+    written straight into `Job.folder`.
+``process``
+    A pool of worker processes on this machine (start method "spawn"), fed the jobs whose
+    inputs exist, in list order. The workers write straight into `Job.folder` (one machine,
+    one disk).
+``ray``
+    Every job is a Ray task (`ray.remote`, one CPU each, no retries) submitted at once, with
+    the tasks it needs passed as arguments, so Ray starts it when they have finished, on any
+    node of the cluster. A worker never touches the driver's disk: it writes its input files
+    (taken from the results of the tasks it needs) into a temporary folder of its own node,
+    runs the job there, and returns the files it wrote as bytes in its result; the driver
+    writes them into `Job.folder`, atomically, as each task finishes. Nothing assumes a file
+    system shared by the nodes. The cost is moving each recording twice (worker to object
+    store, object store to the driver and to the tasks that read it), a few MB a job.
+
+A job that raises, or whose worker dies, stops the run: `run` cancels what has not finished and
+raises `JobFailed` naming the job (its label names the cell and the seed). It never waits for
+a job that cannot finish.
+
+For tests, ``REPRO_FAULT=<glob>[:raise|:exit]`` in the driver's environment makes every job
+whose key matches the glob raise (or its worker process exit at once) instead of running.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fnmatch
+import os
+import shutil
+import socket
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "EXECUTORS",
+    "FileRef",
+    "Job",
+    "JobResult",
+    "JobFailed",
+    "Executor",
+    "InlineExecutor",
+    "ProcessExecutor",
+    "RayExecutor",
+    "make_executor",
+    "RAY_MISSING",
+]
+
+EXECUTORS = ("ray", "process", "inline")
+RAY_MISSING = (
+    "the ray executor needs Ray: pip install 'repro[ray]' (or pip install ray), "
+    "or pass --executor process"
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class FileRef:
+    """A file of the job's folder, as an argument: the executor turns it into a path."""
+
+    name: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One unit of work of a study.
+
+    `key` is unique within one `Executor.run`; `label` is what a failure message names (cell,
+    seed, stage). `inputs` are file names written by the jobs in `needs` (keys); `outputs` the
+    file names this job writes; both are relative to `folder`.
+    """
+
+    key: str
+    label: str
+    stage: str
+    fn: Callable[..., Any]
+    args: tuple
+    folder: str
+    needs: tuple[str, ...] = ()
+    inputs: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
+    fault: str | None = None
+
+
+@dataclasses.dataclass
+class JobResult:
+    """What a job returned, when it ran (worker clock, s since the epoch) and the files it wrote
+    (bytes, only when they had to travel: the ray executor)."""
+
+    value: Any
+    start: float
+    end: float
+    host: str
+    files: dict[str, bytes] = dataclasses.field(default_factory=dict)
+
+
+class JobFailed(ValueError):
+    """A job raised or its worker died; the message is one line naming the job."""
+
+    def __init__(self, job: Job, reason: str) -> None:
+        super().__init__(f"{job.label} failed: {reason}")
+        self.job = job
+        self.reason = reason
+
+
+def _reason(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    name = type(exc).__name__
+    return text if text.startswith(name) else f"{name}: {text}"
+
+
+def _with_fault(job: Job) -> Job:
+    spec = os.environ.get("REPRO_FAULT", "")
+    if not spec:
+        return job
+    pattern, _, mode = spec.partition(":")
+    if fnmatch.fnmatchcase(job.key, pattern):
+        return dataclasses.replace(job, fault=mode or "raise")
+    return job
+
+
+def _execute(job: Job, workdir: str, files_in: dict[str, bytes] | None, ship: bool) -> JobResult:
+    """Runs one job in `workdir` (worker side): writes its input files there first when they
+    are given, and returns its output files as bytes when `ship`."""
+    if files_in:
+        for name in job.inputs:
+            Path(workdir, name).write_bytes(files_in[name])
+    if job.fault == "exit":
+        os._exit(17)
+    if job.fault:
+        raise RuntimeError(f"fault injected by REPRO_FAULT into {job.key}")
+    args = tuple(str(Path(workdir, a.name)) if isinstance(a, FileRef) else a for a in job.args)
+    start = time.time()
+    value = job.fn(*args)
+    end = time.time()
+    files = {name: Path(workdir, name).read_bytes() for name in job.outputs} if ship else {}
+    return JobResult(value, start, end, socket.gethostname(), files)
+
+
+def _execute_here(job: Job) -> JobResult:
+    """A job in its own folder (one machine: the workers share the driver's disk)."""
+    return _execute(job, job.folder, None, ship=False)
+
+
+class Executor:
+    """Runs jobs with their dependencies; see the module docstring."""
+
+    name = ""
+    workers = 1
+
+    def __enter__(self) -> Executor:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.shutdown(interrupted=exc[0] is not None and issubclass(exc[0], KeyboardInterrupt))
+
+    def start(self) -> float:
+        """Starts the workers and imports the study's code in each; returns the CPU s spent."""
+        return 0.0
+
+    def shutdown(self, interrupted: bool = False) -> None:
+        """Stops the workers (all of them, at once, when `interrupted`)."""
+
+    def run(
+        self,
+        jobs: Sequence[Job],
+        on_done: Callable[[Job, JobResult], None],
+        done: Sequence[Job] = (),
+    ) -> None:
+        """Runs `jobs` (each after the jobs it needs) and calls `on_done` in this process as
+        each finishes, with its files already in `Job.folder`. `done`: jobs finished earlier
+        (their files are in their folders) that `jobs` may need. Raises `JobFailed`."""
+        raise NotImplementedError
+
+    @staticmethod
+    def _check(jobs: Sequence[Job], done: Sequence[Job] = ()) -> list[Job]:
+        keys: set[str] = {j.key for j in done}
+        for job in jobs:
+            if job.key in keys:
+                raise ValueError(f"two jobs named {job.key}")
+            missing = [k for k in job.needs if k not in keys]
+            if missing:
+                raise ValueError(f"{job.key} needs {missing[0]}, which does not come before it")
+            keys.add(job.key)
+        return [_with_fault(j) for j in jobs]
+
+
+def _warm() -> float:
+    from repro.reproduce import _job_warm
+
+    return float(_job_warm()["cpu_s"])
+
+
+class InlineExecutor(Executor):
+    """Every job in this process, one after the other."""
+
+    name = "inline"
+
+    def run(self, jobs, on_done, done=()):
+        for job in self._check(jobs, done):
+            if job.fault == "exit":
+                raise JobFailed(job, "its worker process died (REPRO_FAULT)")
+            try:
+                result = _execute_here(job)
+            except Exception as exc:
+                raise JobFailed(job, _reason(exc)) from exc
+            on_done(job, result)
+
+
+class ProcessExecutor(Executor):
+    """A pool of `workers` spawned processes on this machine."""
+
+    name = "process"
+
+    def __init__(self, workers: int = 2) -> None:
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.workers = workers
+        self._pool: Any = None
+
+    def start(self) -> float:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        from repro.safeio import ignore_sigint
+
+        self._pool = ProcessPoolExecutor(
+            self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=ignore_sigint
+        )
+        return sum(f.result() for f in [self._pool.submit(_warm) for _ in range(self.workers)])
+
+    def shutdown(self, interrupted=False):
+        if self._pool is None:
+            return
+        if interrupted:
+            from repro.safeio import stop_workers
+
+            stop_workers(self._pool)  # Ctrl-C: the workers ignore it, the parent stops them
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pool = None
+
+    def run(self, jobs, on_done, done=()):
+        from concurrent.futures import FIRST_COMPLETED, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        waiting = self._check(jobs, done)
+        finished_keys: set[str] = {j.key for j in done}
+        running: dict[Any, Job] = {}
+        try:
+            while waiting or running:
+                ready = [j for j in waiting if all(k in finished_keys for k in j.needs)]
+                for job in ready:
+                    running[self._pool.submit(_execute_here, job)] = job
+                waiting = [j for j in waiting if j not in ready]
+                finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                for future in finished:
+                    job = running.pop(future)
+                    try:
+                        result = future.result()
+                    except BrokenProcessPool:
+                        raise JobFailed(job, "a worker process died") from None
+                    except Exception as exc:
+                        raise JobFailed(job, _reason(exc)) from exc
+                    finished_keys.add(job.key)
+                    on_done(job, result)
+        finally:
+            for future in running:
+                future.cancel()
+
+
+def _ray_execute(job: Job, *needed: JobResult) -> JobResult:
+    """The Ray task: a job in a temporary folder of the worker's node (see the module doc)."""
+    files_in: dict[str, bytes] = {}
+    for r in needed:
+        files_in.update(r.files)
+    workdir = tempfile.mkdtemp(prefix="repro-job-")
+    try:
+        return _execute(job, workdir, files_in, ship=True)
+    finally:
+        shutil.rmtree(workdir, ignore_errors=True)
+
+
+class RayExecutor(Executor):
+    """Every job a Ray task. `address` None: the RAY_ADDRESS environment variable if set, else a
+    local Ray instance with `workers` CPUs (None: all of them), shut down afterwards; "auto" or
+    "host:port": a running cluster, left running."""
+
+    name = "ray"
+
+    def __init__(self, workers: int | None = None, address: str | None = None) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise ValueError(RAY_MISSING) from None
+        self._ray = ray
+        self.address = address or os.environ.get("RAY_ADDRESS") or None
+        self._cpus = workers
+        self.workers = workers or os.cpu_count() or 1
+        self._started = False
+        self._task: Any = None
+
+    def start(self) -> float:
+        ray = self._ray
+        if not ray.is_initialized():
+            kwargs: dict[str, Any] = {
+                "include_dashboard": False,
+                "log_to_driver": False,
+                "configure_logging": False,
+            }
+            if self.address is None:
+                kwargs["num_cpus"] = self.workers
+                env = {k: v for k, v in os.environ.items() if k in ("MUJOCO_GL", "REPRO_FAULT")}
+                kwargs["runtime_env"] = {"env_vars": env} if env else None
+            try:
+                ray.init(address=self.address, **kwargs)
+            except ConnectionError as exc:
+                raise ValueError(f"cannot reach the Ray cluster at {self.address}: {exc}") from None
+            self._started = True
+        self.workers = max(1, int(ray.cluster_resources().get("CPU", self.workers)))
+        self._task = ray.remote(num_cpus=1, max_retries=0)(_ray_execute)
+        warm = ray.remote(num_cpus=1, max_retries=0)(_warm)
+        return float(sum(ray.get([warm.remote() for _ in range(self.workers)])))
+
+    def shutdown(self, interrupted=False):
+        if self._started:
+            self._ray.shutdown()
+            self._started = False
+
+    def run(self, jobs, on_done, done=()):
+        import ray
+
+        from repro.safeio import atomic_output
+
+        refs: dict[str, Any] = {}
+        needed = {k for j in jobs for k in j.needs}
+        for job in done:  # finished earlier: their files travel from the driver's disk
+            if job.key in needed:
+                files = {n: Path(job.folder, n).read_bytes() for n in job.outputs}
+                refs[job.key] = ray.put(JobResult(None, 0.0, 0.0, "", files))
+        pending: dict[Any, Job] = {}
+        for job in self._check(jobs, done):
+            ref = self._task.remote(job, *(refs[k] for k in job.needs))
+            refs[job.key] = ref
+            pending[ref] = job
+        refs.clear()  # Ray keeps what a pending task needs
+        try:
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1)
+                for ref in ready:
+                    job = pending.pop(ref)
+                    try:
+                        result = ray.get(ref)
+                    except ray.exceptions.RayTaskError as exc:
+                        cause = exc.cause if exc.cause is not None else exc
+                        raise JobFailed(job, _reason(cause)) from None
+                    except ray.exceptions.RayError as exc:
+                        reason = (
+                            "its worker process died"
+                            if isinstance(exc, ray.exceptions.WorkerCrashedError)
+                            else _reason(exc).splitlines()[0][:300]
+                        )
+                        raise JobFailed(job, reason) from None
+                    for name, data in result.files.items():
+                        with atomic_output(Path(job.folder, name), force=True) as tmp:
+                            tmp.write_bytes(data)
+                    result.files = {}
+                    on_done(job, result)
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+
+
+def make_executor(name: str, workers: int | None = None, address: str | None = None) -> Executor:
+    """The executor called `name` (one of `EXECUTORS`); `workers` None: all the cores."""
+    if name not in EXECUTORS:
+        raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {name!r}")
+    if address is not None and name != "ray":
+        raise ValueError(f"--address is for the ray executor, not {name}")
+    if name == "ray":
+        return RayExecutor(workers, address)
+    if name == "process":
+        return ProcessExecutor(workers or os.cpu_count() or 1)
+    return InlineExecutor()
