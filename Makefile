@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 export MUJOCO_GL ?= disable
 
-.PHONY: setup test test-slow lint bench demo view reproduce calibrate ablation clean
+.PHONY: setup test test-slow lint bench bench-sweep demo view reproduce calibrate ablation sweep clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -51,6 +51,15 @@ calibrate: $(STAMP)
 ## ablation: the study once per design choice, into reports/ablation/
 ablation: $(STAMP)
 	$(BIN)/repro ablation --config paper --seeds 5 --out reports/ablation
+
+## sweep: the exploration widths and the importance sampler, on Ray, into reports/sweep-exploration/
+sweep: $(STAMP)
+	$(BIN)/repro sweep --config paper --grid power.sigma_w=2.5,5,10 --grid power.n_best=5,10 \
+		--seeds 3 --out reports/sweep-exploration --force
+
+## bench-sweep: the same 4-cell x 2-seed quick sweep on ray, process and inline; cluster estimate
+bench-sweep: $(STAMP)
+	$(BIN)/python -m repro.bench_sweep
 
 DEMO_REC := recordings/demo/train-s0.mcap
 

@@ -395,14 +395,16 @@ def run_sweep(
         folder = out / cell.dir
         header = _journal_header(cell, seed_list)
         journal = _read_journal(folder / JOURNAL, header) if resume else {}
-        study = prepare_study(
+        rec = folder / "recordings"
+        study = prepare_study(  # clears nothing yet: the journal decides what is kept
             cell.config,
             seed_list,
             folder,
-            folder / "recordings",
+            rec,
             force=True,
             command_line=command_line,
             log=lambda _m: None,
+            keep=[p.name for p in rec.iterdir()] if rec.is_dir() else (),
         )
         study.prefix = f"{cell.dir}/"
         study.label = f"{cell.label}, "
@@ -414,7 +416,7 @@ def run_sweep(
                 done[job.key] = JobResult(e["value"], e["start"], e["end"], e.get("host", ""))
         keep = {n for j in jobs if j.key in done for n in j.outputs}
         # clear what the kept jobs did not write (a job cut short, another config's files)
-        prepare_study(cell.config, seed_list, folder, folder / "recordings", force=True, keep=keep)
+        prepare_study(cell.config, seed_list, folder, rec, force=True, keep=keep)
         for p in (folder / "metrics.json", folder / "REPORT.md"):
             p.unlink(missing_ok=True)
         lines = [json.dumps(header)] + [json.dumps(journal[k], default=_json_default) for k in done]
