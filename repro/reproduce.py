@@ -854,6 +854,33 @@ def stage_times(jobs: Sequence, results: Mapping[str, Any]) -> dict[str, dict[st
     return out
 
 
+def _stage_logger(jobs: Sequence, results: dict, log: Callable[[str], None]) -> Callable:
+    """An `Executor.run` callback that keeps each result and logs a line when a stage ends."""
+    left = Counter(j.stage for j in jobs)
+
+    def on_done(job, result) -> None:
+        results[job.key] = result
+        left[job.stage] -= 1
+        if left[job.stage]:
+            return
+        mine = [j for j in jobs if j.stage == job.stage]
+        t = stage_times(mine, results)[job.stage]
+        if job.stage == "train":
+            bad = sum(
+                results[j.key].value["summary"]["tasks"] - results[j.key].value["summary"]["solved"]
+                for j in mine
+            )
+            n_tasks = mine[0].args[0].experiment.n_tasks
+            what = f"{len(mine)} runs of {n_tasks} tasks, {bad} unsolved"
+        elif job.stage == "test":
+            what = "held-out tasks, warm and scratch"
+        else:
+            what = f"{len(mine)} fitted skills"
+        log(f"  {job.stage:<9} {t['wall_s']:6.1f} s wall, {t['cpu_s']:6.1f} s CPU: {what}")
+
+    return on_done
+
+
 def finish_study(
     study: Study,
     jobs: Sequence,
@@ -870,20 +897,7 @@ def finish_study(
 
     config, seed_list, rec_dir, log = study.config, study.seeds, study.rec_dir, study.log
     stages: dict[str, dict[str, float]] = {"startup": startup, **stage_times(jobs, results)}
-    n_unsolved = sum(
-        results[j.key].value["summary"]["tasks"] - results[j.key].value["summary"]["solved"]
-        for j in jobs
-        if j.stage == "train"
-    )
-    n_train = sum(1 for j in jobs if j.stage == "train")
     rows = [dict(results[j.key].value) for j in jobs if j.stage == "evaluate"]
-    for name, what in (
-        ("train", f"{n_train} runs of {config.experiment.n_tasks} tasks, {n_unsolved} unsolved"),
-        ("test", "held-out tasks, warm and scratch"),
-        ("evaluate", f"{len(rows)} fitted skills"),
-    ):
-        t = stages.get(name, {"wall_s": 0.0, "cpu_s": 0.0})
-        log(f"  {name:<9} {t['wall_s']:6.1f} s wall, {t['cpu_s']:6.1f} s CPU: {what}")
     stages["total"] = _stage_entry(total_wall, sum(v["cpu_s"] for v in stages.values()))
     sizes = list(config.reproduce.train_sizes)
     n_fig4 = _figure4_n(sizes)
@@ -1027,7 +1041,7 @@ def reproduce(
         wall = time.perf_counter() - t_start
         startup = _stage_entry(wall, cpu)
         log(f"  startup   {wall:6.1f} s wall, {cpu:6.1f} s CPU ({ex.workers} worker(s))")
-        ex.run(jobs, lambda job, result: results.__setitem__(job.key, result))
+        ex.run(jobs, _stage_logger(jobs, results, log))
     return finish_study(
         study,
         jobs,
