@@ -55,7 +55,7 @@ ablation: $(STAMP)
 ## sweep: the exploration widths and the importance sampler, on Ray, into reports/sweep-exploration/
 sweep: $(STAMP)
 	$(BIN)/repro sweep --config paper --grid power.sigma_w=2.5,5,10 --grid power.n_best=5,10 \
-		--seeds 3 --out reports/sweep-exploration --force
+		--seeds 4 --out reports/sweep-exploration --force
 
 ## bench-sweep: the same 4-cell x 2-seed quick sweep on ray, process and inline; cluster estimate
 bench-sweep: $(STAMP)

@@ -453,7 +453,7 @@ def predict(skill_file, target, as_json):
     "--executor",
     type=click.Choice(["process", "inline", "ray"]),
     default=None,
-    help="Where the jobs run (default: process; inline with --workers 1). See `repro sweep`.",
+    help="Where the jobs run (default: process; inline with --workers 1; ray with --address).",
 )
 @click.option(
     "--address",

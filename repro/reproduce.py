@@ -7,11 +7,15 @@ folder; and a **report folder** (figures as PNG, ``metrics.json``, ``REPORT.md``
 the whole report folder from the recordings folder alone, without learning anything again:
 `reproduce` itself ends by calling `report`, so the two can never disagree.
 
-Stages (each timed, wall and CPU seconds; jobs run on a pool of worker processes)
----------------------------------------------------------------------------------
+Stages (each timed, wall and CPU seconds; jobs run by an executor of `repro.executors`)
+-------------------------------------------------------------------------------------
+The study is a list of jobs with dependencies (`study_jobs`): a seed's held-out tasks start when
+its training run has ended, its evaluations when both have, whatever the other seeds are doing,
+so stages overlap and a stage's wall time spans its first job's start to its last job's end.
 ``startup``
-    Start the worker processes (start method "spawn": a fresh interpreter, no MuJoCo threads or
-    open files inherited through ``fork``) and import everything once in each.
+    Start the workers (a process pool, start method "spawn": a fresh interpreter, no MuJoCo
+    threads or open files inherited through ``fork``; or Ray's) and import everything once in
+    each.
 ``train``
     For every seed, ``repro run`` on the training tasks (config ``experiment.n_tasks``, the
     paper's 60) with the config's initialisation rule (the paper's protocol, "nearest" by
@@ -974,8 +978,8 @@ def reproduce(
         Worker processes, or CPUs of a local Ray instance (1 with no `executor`: everything in
         this process).
     executor : str, optional
-        "process", "inline" or "ray" (`repro.executors`); default "inline" for one worker,
-        else "process".
+        "process", "inline" or "ray" (`repro.executors`); default "ray" with an `address`,
+        else "inline" for one worker, else "process".
     address : str, optional
         The Ray cluster to run on (``auto``, ``host:port``); default RAY_ADDRESS, else a local
         instance.
@@ -1012,7 +1016,8 @@ def reproduce(
     if workers < 1:
         raise ReproduceError(f"workers must be >= 1, got {workers}")
     log = log or _log_default(quiet)
-    ex = make_executor(executor or ("inline" if workers == 1 else "process"), workers, address)
+    default = "ray" if address else "inline" if workers == 1 else "process"
+    ex = make_executor(executor or default, workers, address)
     study = prepare_study(
         config,
         seeds,

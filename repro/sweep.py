@@ -655,6 +655,9 @@ def sweep_markdown(doc: Mapping[str, Any]) -> str:
                 if st["move"] is None:
                     continue
                 (lv, lm), (hv, hm) = st["lowest"], st["highest"]
+                if st["move"] == 0:
+                    no.append(f"{m.label} unchanged ({lm * m.scale:.{m.digits}f})")
+                    continue
                 text = (
                     f"{m.label} {lm * m.scale:.{m.digits}f} at {_value_text(lv)} to "
                     f"{hm * m.scale:.{m.digits}f} at {_value_text(hv)}"
