@@ -317,8 +317,15 @@ def bench(as_json, seconds, with_recording, pairs):
     default=None,
     help="Use only each recording's first N tasks.",
 )
+@click.option(
+    "--method",
+    default="paper",
+    show_default=True,
+    help="Skill method (repro.methods): paper, paper_reuse (= --reuse-trajectories updates), "
+    "nearest_neighbour, one_chart, gp, linear.",
+)
 @click.option("--force", is_flag=True, help="Overwrite an existing skill file.")
-def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
+def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, method, force):
     """Fit the parameterized skill (charts, classifier, per-chart SVRs) from recordings.
 
     Prints the charts found, their sizes and intrinsic dimensions, the chart count for other
@@ -331,8 +338,12 @@ def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
     from repro.dataset import ReuseRules
     from repro.engine import Engine
     from repro.fitting import fit_skill, format_summary
+    from repro.methods import check_method
     from repro.skill import save_skill
 
+    check_method(method)
+    if method == "paper_reuse" and reuse is None:
+        reuse = "updates"
     meta = out + ".json"
     for path in recordings:
         if not os.path.isfile(path):
@@ -361,7 +372,12 @@ def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, force):
     rules = None if reuse is None else ReuseRules(source=reuse, max_per_task=max_per_task)
     with Engine() as engine:
         skill, summary = fit_skill(
-            loaded, reuse=rules, n_neighbors=n_neighbors, max_tasks=max_tasks, engine=engine
+            loaded,
+            reuse=rules,
+            n_neighbors=n_neighbors,
+            max_tasks=max_tasks,
+            engine=engine,
+            method=method,
         )
     summary["recordings"] = [os.path.abspath(p) for p in recordings]
     summary["command_line"] = command_line()

@@ -26,6 +26,9 @@ SPLITS = ("train", "test")
 SOLVED_BY = ("rollout", "policy")
 UPDATE_RULES = ("feature", "feature_full", "identity")
 TASK_SCALINGS = ("room", "standardize", "none")
+SELECTIONS = ("uniform", "active")
+#: Skill methods `repro reproduce` can compare (repro.methods; `repro fit --method`).
+METHOD_NAMES = ("paper", "paper_reuse", "nearest_neighbour", "one_chart", "gp", "linear")
 
 
 class ConfigError(ValueError):
@@ -55,6 +58,15 @@ class ExperimentConfig:
     not, landing within the threshold; its parameters are the task's solution) or "policy" (the
     first batch whose unperturbed mean policy theta_k lands within the threshold; theta_k is the
     solution; needs power.include_mean)."""
+    selection: str = "uniform"
+    """Which task is learned next: "uniform" (the paper's: the targets in the order they were
+    drawn uniformly along the surface) or "active" (repro.selection: after each task, a Gaussian
+    process of the distance before learning over the surface and an expected-improvement
+    criterion pick the next target among ``active_candidates`` uniformly drawn ones)."""
+    active_candidates: int = 200
+    """Active selection: candidate targets (the first ones of the same uniform stream)."""
+    active_initial: int = 1
+    """Active selection: the first this many tasks are taken in uniform order (no model yet)."""
 
 
 @dataclass(frozen=True)
@@ -134,6 +146,13 @@ class ReproduceConfig:
     """The known good solution theta* of a held-out task (figure 5): "policy" (PoWER's mean
     policy theta_k once it lands within the threshold itself) or "rollout" (the first
     exploration rollout within the threshold)."""
+    methods: list[str] = field(default_factory=lambda: list(METHOD_NAMES))
+    """Skill methods compared on the same held-out tasks (repro.methods): "paper" and
+    "paper_reuse" are the plain and reuse curves themselves; the others are extra evaluations
+    (nearest_neighbour, one_chart, gp, linear)."""
+    compare_selection: bool = True
+    """Also learn each seed's training tasks with ``experiment.selection = "active"`` and
+    compare the paper's skill fitted on the first n of them with the uniform order."""
 
 
 @dataclass(frozen=True)
@@ -162,6 +181,21 @@ class RunConfig:
             (
                 e.solved_by != "policy" or p.include_mean,
                 'experiment.solved_by = "policy" needs power.include_mean = true',
+            ),
+            (
+                e.selection in SELECTIONS,
+                f"experiment.selection must be one of {', '.join(SELECTIONS)}",
+            ),
+            (
+                e.selection != "active" or e.active_candidates >= e.n_tasks,
+                "experiment.active_candidates must be >= experiment.n_tasks",
+            ),
+            (
+                all(m in METHOD_NAMES for m in self.reproduce.methods)
+                and len(set(self.reproduce.methods)) == len(self.reproduce.methods),
+                "reproduce.methods must be distinct names among "
+                + ", ".join(METHOD_NAMES)
+                + f", got {self.reproduce.methods!r}",
             ),
             (p.update in UPDATE_RULES, f"power.update must be one of {', '.join(UPDATE_RULES)}"),
             (
@@ -213,6 +247,8 @@ class RunConfig:
         bounds = [
             ("experiment.n_tasks", e.n_tasks, 1, 10_000, ""),
             ("experiment.max_updates", e.max_updates, 0, 10_000, ""),
+            ("experiment.active_candidates", e.active_candidates, 1, 10_000, ""),
+            ("experiment.active_initial", e.active_initial, 1, 10_000, ""),
             ("power.rollouts_per_update", p.rollouts_per_update, 2, 1000, ""),
             ("power.n_best", p.n_best, 1, 10_000, ""),
             ("power.sigma_lambda", p.sigma_lambda, 0, 1, ""),
@@ -265,6 +301,10 @@ def builtin_names() -> list[str]:
 
 def _coerce(section: str, key: str, value: Any, typ: type) -> Any:
     name = f"{section}.{key}"
+    if typ is list and (section, key) == ("reproduce", "methods"):
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"invalid config: {name} must be a list of names, got {value!r}")
+        return list(value)
     if typ is list:
         if not isinstance(value, list) or not all(
             isinstance(v, int) and not isinstance(v, bool) for v in value

@@ -161,8 +161,12 @@ def cross_validate(
     seed: int = 0,
     engine=None,
     config: RunConfig | None = None,
+    method: str = "paper",
 ) -> dict:
-    """Task-grouped K-fold CV of the skill (see the module docstring)."""
+    """Task-grouped K-fold CV of the skill (see the module docstring); `method` names a
+    `repro.methods` skill (the paper's by default)."""
+    from repro.methods import make_method
+
     finals = np.flatnonzero(dataset.source == "final")
     if folds < 2:
         return {"folds": 0, "note": "cross-validation off"}
@@ -187,7 +191,7 @@ def cross_validate(
         )
         if train.size < 2:
             continue
-        skill = make_skill(min(n_neighbors, train.size - 1), config)
+        skill = make_method(method, min(n_neighbors, train.size - 1), config)
         skill.fit(dataset.tasks[train], dataset.policies[train], charts=labels[train])
         X, Y = dataset.tasks[held], dataset.policies[held]
         chart_ok.extend((skill.predict_chart(X) == labels[held]).tolist())
@@ -217,12 +221,21 @@ def fit_skill(
     sweep=DEFAULT_SWEEP,
     cv_folds: int = 5,
     engine=None,
+    method: str = "paper",
 ) -> tuple[ParameterizedSkill, dict]:
-    """Fits the skill on recordings and returns it with a JSON-able summary."""
+    """Fits the skill on recordings and returns it with a JSON-able summary.
+
+    `method` (`repro.methods`): the paper's skill by default; the charts reported are always
+    the paper's analysis of the solutions, whether or not the method uses them.
+    """
+    from repro.methods import fit_method
+
     dataset = training_set(recordings, max_tasks=max_tasks, reuse=reuse)
     config = recording_config(recordings)
     skill, analysis = fit_dataset(dataset, n_neighbors, config)
     labels = skill.chart_ids_[skill.chart_labels_]  # the sample_charts labels it was fitted on
+    if method not in ("paper", "paper_reuse"):
+        skill, _ = fit_method(method, dataset, n_neighbors, config)
     finals = dataset.subset(dataset.source == "final")
     feats = charts_mod.policy_features(finals.policies, group_scales=chart_scales(config))
     sweep_rows = [
@@ -242,9 +255,17 @@ def fit_skill(
         "charts": chart_report(analysis, finals),
         "chart_sweep": sweep_rows,
         "reuse": None if reuse is None else dataclasses.asdict(reuse),
+        "method": method,
+        "skill_charts": int(skill.n_charts_),
     }
     summary["cross_validation"] = cross_validate(
-        dataset, labels, analysis.n_neighbors, cv_folds, engine=engine, config=config
+        dataset,
+        labels,
+        analysis.n_neighbors,
+        cv_folds,
+        engine=engine,
+        config=config,
+        method=method,
     )
     return skill, summary
 
@@ -283,5 +304,9 @@ def format_summary(summary: dict, out_path: str) -> str:
         lines.append(text)
     else:
         lines.append(f"cross-validation: {cv.get('note', 'none')}")
+    if summary.get("method", "paper") not in ("paper", "paper_reuse"):
+        lines.append(
+            f"method: {summary['method']} ({summary['skill_charts']} chart(s) in the fitted skill)"
+        )
     lines.append(f"skill written to {out_path}")
     return "\n".join(lines)

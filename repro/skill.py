@@ -148,6 +148,9 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
     svr_gamma, svr_C, svr_epsilon : float, default 5.0, 1.0, 0.1
         Settings of the default SVRs (ignored when ``regressor`` is given). gamma = 5.0 is the
         paper's; C and epsilon are scikit-learn's defaults, acting on standardized outputs.
+    charting : {"knn", "none"}, default "knn"
+        "knn": find the charts (step 1) unless ``charts=`` is given; "none": one chart for all
+        tasks, no classifier (the baselines of :mod:`repro.methods`; ``charts=`` is ignored).
 
     Attributes
     ----------
@@ -196,6 +199,7 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
         svr_gamma: float = 5.0,
         svr_C: float = 1.0,
         svr_epsilon: float = 0.1,
+        charting: Literal["knn", "none"] = "knn",
     ) -> None:
         self.n_neighbors = n_neighbors
         self.min_chart_size = min_chart_size
@@ -210,6 +214,7 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
         self.svr_gamma = svr_gamma
         self.svr_C = svr_C
         self.svr_epsilon = svr_epsilon
+        self.charting = charting
 
     def __sklearn_tags__(self) -> Tags:
         tags = super().__sklearn_tags__()
@@ -288,6 +293,10 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
                     f"got {self.task_lengths!r}"
                 )
         self.n_neighbors_ = max(1, min(int(self.n_neighbors), n - 1))
+        if self.charting not in ("knn", "none"):
+            raise ValueError(f"unknown charting {self.charting!r}; expected 'knn' or 'none'")
+        if self.charting == "none":
+            charts = np.zeros(n, dtype=np.int64)
 
         # Step 1: charts.
         if charts is None:
@@ -414,17 +423,25 @@ def trusted_skill_types() -> frozenset[str]:
     """Type names a skill file may contain beyond what skops trusts by default.
 
     skops already trusts scikit-learn estimators, numpy dtypes/arrays/ufuncs and builtin
-    containers and primitives. A fitted :class:`ParameterizedSkill` adds the class itself, and
+    containers and primitives. A fitted :class:`ParameterizedSkill` adds the class itself, the
+    Gaussian-process kernels of the "gp" method (`repro.methods`), and
     neighbour-based sub-estimators (e.g. ``KNeighborsRegressor``) add scikit-learn's tree and
     distance-metric classes; this allow-list is computed from those known classes (the
     Python-callback metric ``PyFuncDistance*`` excluded). Anything else that
     :func:`skops.io.get_untrusted_types` reports in a file (``builtins.eval``, ``os.system``, a
     foreign class...) is refused.
     """
+    from sklearn.gaussian_process import kernels
     from sklearn.metrics import _dist_metrics
     from sklearn.neighbors import BallTree, KDTree
 
     names = {_type_name(ParameterizedSkill), _type_name(KDTree), _type_name(BallTree)}
+    # the kernels of the "gp" skill method (repro.methods): plain parameter holders
+    names |= {
+        _type_name(k)
+        for k in (kernels.ConstantKernel, kernels.Product, kernels.RBF, kernels.Sum)
+        + (kernels.WhiteKernel,)
+    }
     for attr in dir(_dist_metrics):
         obj = getattr(_dist_metrics, attr)
         if (
