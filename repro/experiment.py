@@ -322,13 +322,16 @@ def run_experiment(
     Returns a summary dict: tasks, solved, updates per task, rollouts, elapsed seconds, path.
     """
     from repro import recording as rec
+    from repro.selection import TaskOrder, before_distance
 
     exp = config.experiment
-    targets, seeds = task_targets(root_seed, exp.n_tasks, exp.split)
+    order = TaskOrder(config, root_seed)  # uniform: the drawn targets in order; or active
+    seeds = order.seeds
     record = out is not None and config.recording.trajectories
     solved: list[tuple[int, np.ndarray, np.ndarray]] = []
     outcomes: list[TaskOutcome] = []
     start_task, next_rollout = 0, 0
+    replay: list[tuple[np.ndarray, np.ndarray]] = []  # resumed tasks, for active selection
     writer = None
     final_path = Path(out) if out is not None else None
     write_path = final_path
@@ -375,6 +378,7 @@ def run_experiment(
                             writer.abort()
                         raise
                     for t in prefix.tasks:
+                        replay.append((np.array([t.target_x, t.target_z]), t.initial_policy))
                         if t.solved:
                             solved.append(
                                 (t.task_id, np.array([t.target_x, t.target_z]), t.final_policy)
@@ -416,8 +420,11 @@ def run_experiment(
         written = 0  # tasks learned and recorded by this process
         try:
             engine = engine or Engine()
+            if order.active:
+                for target_t, theta_t in replay:
+                    order.learned(target_t, before_distance(engine, theta_t, target_t))
             for task_id in range(start_task, exp.n_tasks):
-                target = targets[task_id]
+                target, chosen_by, acquisition = order.next(task_id)
                 theta0, source = initial_policy(exp.init, target, solved, config)
                 outcome = learn_task(
                     engine,
@@ -429,6 +436,8 @@ def run_experiment(
                     on_batch=recorder.start(task_id, exp.max_updates),
                 )
                 outcomes.append(outcome)
+                if order.active:
+                    order.learned(target, before_distance(engine, theta0, target))
                 if outcome.solved:
                     solved.append((task_id, target, outcome.final_policy))
                 rule = exp.init if source >= 0 else "scratch"
