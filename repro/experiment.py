@@ -237,7 +237,16 @@ class TaskRecorder:
             )
         self._pending = []
 
-    def finish(self, target, seed: int, init_rule: str, source: int, theta0, outcome) -> None:
+    def finish(
+        self,
+        target,
+        seed: int,
+        init_rule: str,
+        source: int,
+        theta0,
+        outcome,
+        selection: tuple[str, float] = ("uniform", float("nan")),
+    ) -> None:
         """Writes the task's /task message (and flushes: the task is now safe on disk)."""
         from repro import recording as rec
 
@@ -261,6 +270,8 @@ class TaskRecorder:
                 best_distance=outcome.best_distance,
                 first_rollout=self._first,
                 last_rollout=self.next_rollout - 1,
+                selection_rule=selection[0],
+                acquisition=selection[1],
             )
         )
 
@@ -441,7 +452,15 @@ def run_experiment(
                 if outcome.solved:
                     solved.append((task_id, target, outcome.final_policy))
                 rule = exp.init if source >= 0 else "scratch"
-                recorder.finish(target, seeds[task_id], rule, source, theta0, outcome)
+                recorder.finish(
+                    target,
+                    seeds[task_id],
+                    rule,
+                    source,
+                    theta0,
+                    outcome,
+                    selection=(chosen_by, acquisition),
+                )
                 written += writer is not None
                 progress.task_done(task_id, target, outcome)
             if writer is not None:

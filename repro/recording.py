@@ -444,6 +444,11 @@ class TaskRecord(_FieldsEqual):
         Best distance (m) over the task's rollouts.
     first_rollout, last_rollout : int
         Global indices of the task's first and last rollout.
+    selection_rule : str
+        Which rule chose this task (`repro.selection`): "uniform" or "active" ("uniform" for
+        recordings written before the field existed).
+    acquisition : float
+        The acquisition value (expected improvement, m) the active rule gave it; NaN for uniform.
     """
 
     task_id: int
@@ -461,8 +466,12 @@ class TaskRecord(_FieldsEqual):
     best_distance: float
     first_rollout: int
     last_rollout: int
+    selection_rule: str = "uniform"
+    acquisition: float = float("nan")
 
     def __post_init__(self) -> None:
+        self.selection_rule = str(self.selection_rule) or "uniform"
+        self.acquisition = float(self.acquisition)
         self.task_id = _uint(self.task_id, "TaskRecord.task_id", 32)
         self.target_x = float(self.target_x)
         self.target_z = float(self.target_z)
@@ -874,6 +883,8 @@ def _encode_task(rec: TaskRecord) -> bytes:
         best_distance=rec.best_distance,
         first_rollout=rec.first_rollout,
         last_rollout=rec.last_rollout,
+        selection_rule=rec.selection_rule,
+        acquisition=rec.acquisition,
     )
     return msg.SerializeToString(deterministic=True)
 
@@ -1703,6 +1714,8 @@ class _Decoder:
                 best_distance=m.best_distance,
                 first_rollout=m.first_rollout,
                 last_rollout=m.last_rollout,
+                selection_rule=m.selection_rule or "uniform",
+                acquisition=m.acquisition if m.selection_rule == "active" else float("nan"),
             )
         )
 

@@ -72,6 +72,8 @@ MESSAGE_FIELDS: dict[str, list[tuple[str, str]]] = {
         ("best_distance", "double"),
         ("first_rollout", "uint64"),
         ("last_rollout", "uint64"),
+        ("selection_rule", "string"),
+        ("acquisition", "double"),
     ],
     "Update": [
         ("task_id", "uint32"),
