@@ -209,6 +209,7 @@ def run_ablation(
             variants=("plain",),
             other_rules=False,
             write_report=False,
+            comparisons=False,
         )
         entries.append(
             {

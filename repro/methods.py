@@ -347,7 +347,8 @@ def best_at_each_n(methods: Mapping[str, dict], key: str) -> list[dict]:
 def methods_metrics(
     evaluation: dict, plain_reuse: Mapping[str, dict], sizes: Sequence[int]
 ) -> dict:
-    """metrics.json ``methods``: per method the curves of `MEASURES`, plus ``best`` per measure.
+    """metrics.json ``methods``: per method the curves of `MEASURES` (`methods_best` names the
+    best method at each n).
 
     `plain_reuse` maps "plain" / "reuse" to `method_curves` of the paper's own rows (the same
     numbers as the top-level curves): those are the ``paper`` and ``paper_reuse`` entries.
@@ -365,10 +366,7 @@ def methods_metrics(
             mine = [r for r in rows if r["method"] == name]
             if mine:
                 out[name] = method_curves(mine, sizes, seeds)
-    return {
-        **out,
-        "best": {key: best_at_each_n(out, key) for key in MEASURES} if out else {},
-    }
+    return out
 
 
 def _point(points: list[dict], n: int) -> dict | None:
@@ -397,9 +395,14 @@ def headline_sizes(sizes: Sequence[int]) -> list[int]:
     return sorted({s[0], s[len(s) // 2], s[-1]})
 
 
+def methods_best(methods: Mapping[str, dict]) -> dict:
+    """metrics.json ``methods_best``: `best_at_each_n` for every measure."""
+    return {key: best_at_each_n(methods, key) for key in MEASURES} if methods else {}
+
+
 def methods_markdown(methods: Mapping[str, dict], sizes: Sequence[int], n_seeds: int) -> str:
     """REPORT.md's methods section: one table (methods x headline numbers) and the verdicts."""
-    names = [m for m in methods if m != "best"]
+    names = list(methods)
     if not names:
         return ""
     cols = headline_sizes(sizes)
@@ -436,7 +439,7 @@ def methods_markdown(methods: Mapping[str, dict], sizes: Sequence[int], n_seeds:
         'every other method\'s; otherwise "no difference"):',
         "",
     ]
-    best = methods.get("best", {})
+    best = methods_best(methods)
     for key, label, _, _ in spec:
         entries = best.get(key, [])
         text = ", ".join(
@@ -460,23 +463,24 @@ def _verdict(methods: Mapping[str, dict], sizes: Sequence[int]) -> str:
     for other in ("nearest_neighbour", "gp", "one_chart", "linear"):
         if other not in methods:
             continue
+        counts = []
         for key, label in (
-            ("distance_before_learning_m", "distance before learning"),
+            ("distance_before_learning_m", "distance"),
             ("updates_to_threshold", "updates"),
         ):
             better = worse = 0
             for p, q in zip(methods["paper"][key], methods[other][key], strict=True):
                 if None in (p["ci_high"], q["ci_low"], p["ci_low"], q["ci_high"]):
                     continue
-                if p["ci_high"] < q["ci_low"]:
-                    better += 1
-                elif q["ci_high"] < p["ci_low"]:
-                    worse += 1
-            parts.append(
-                f"against {LABELS[other]} on {label}, the paper's skill is separately better at "
-                f"{better} and separately worse at {worse} of {len(sizes)} sizes"
-            )
-    return "Does chart discovery plus SVR beat the others? " + "; ".join(parts) + "."
+                better += p["ci_high"] < q["ci_low"]
+                worse += q["ci_high"] < p["ci_low"]
+            counts.append(f"{label} better at {better}, worse at {worse}")
+        parts.append(f"vs {LABELS[other]}: " + ", ".join(counts))
+    return (
+        "Does chart discovery plus SVR beat the others? Sizes (of "
+        f"{len(sizes)}) at which the paper's skill's 95% interval lies entirely below (better) "
+        "or above (worse) the other method's: " + "; ".join(parts) + "."
+    )
 
 
 def methods_figures(methods: Mapping[str, dict], out_dir, scratch: dict | None = None) -> list:
@@ -488,7 +492,7 @@ def methods_figures(methods: Mapping[str, dict], out_dir, scratch: dict | None =
 
     from repro.safeio import atomic_output
 
-    names = [m for m in methods if m != "best"]
+    names = list(methods)
     spec = [
         ("methods_figure5.png", "param_error", 100.0, "relative policy error (%)", "Figure 5"),
         (

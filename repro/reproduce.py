@@ -736,6 +736,7 @@ def reproduce(
     variants: Sequence[str] = VARIANTS,
     other_rules: bool = True,
     write_report: bool = True,
+    comparisons: bool = True,
 ) -> dict:
     """Reruns the paper's experiments and writes the report (see the module docstring).
 
@@ -766,6 +767,9 @@ def reproduce(
         structure each rule produces; the ablation leaves them out).
     write_report : bool
         Write figures and REPORT.md (False: only ``metrics.json``, for the ablation).
+    comparisons : bool
+        Also run `repro.comparisons` (other skill methods, active selection; config
+        ``reproduce.methods`` and ``reproduce.compare_selection``); the ablation leaves them out.
 
     Returns
     -------
@@ -889,6 +893,11 @@ def reproduce(
         rows, wall, cpu = _run_stage(pool, jobs)
         stages["evaluate"] = _stage_entry(wall, cpu)
         log(f"  evaluate  {wall:6.1f} s wall, {cpu:6.1f} s CPU: {len(jobs)} fitted skills")
+        beyond: dict[str, Any] = {}
+        if comparisons:  # beyond the paper: extra evaluations on the same tasks
+            from repro import comparisons as comp
+
+            beyond = comp.run(pool, config, seed_list, rec_dir, sizes, command_line, log, stages)
     except KeyboardInterrupt:
         if not isinstance(pool, _InProcess):
             stop_workers(pool)  # Ctrl-C: the workers ignore it, the parent stops them
@@ -920,6 +929,7 @@ def reproduce(
         "recordings": {name: _sha256(rec_dir / name) for name in files},
         "elapsed_s": stages,
         "results": [{k: v for k, v in r.items() if k != "cpu_s"} for r in rows],
+        **beyond,
     }
     from repro.safeio import write_text
 
@@ -1143,6 +1153,9 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
     }
     metrics["seeds"] = list(seeds)
     metrics["elapsed_s"] = evaluation["elapsed_s"]
+    from repro.comparisons import comparison_metrics
+
+    metrics.update(comparison_metrics(evaluation))  # "methods", "selection" (beyond the paper)
 
     # Counts behind the averages (what was left out or censored).
     k_test = config.reproduce.n_test_tasks
@@ -1452,6 +1465,9 @@ def report(
     ]
     figures.arm_motion_figure(out / FIGURES["fig4"], panels)
 
+    from repro import comparisons
+
+    comparisons.draw(metrics, out)  # beyond the paper: one line per method, uniform vs active
     metrics_text = json.dumps(metrics, indent=1, allow_nan=False, sort_keys=False)
     safeio.write_text(out / "metrics.json", metrics_text + "\n")
     text = _report_markdown(
@@ -1465,7 +1481,8 @@ def report(
         rec_dir,
         out,
     )
-    safeio.write_text(out / "REPORT.md", text)
+    beyond = comparisons.markdown(metrics, extra["sizes"], len(evaluation["seeds"]))
+    safeio.write_text(out / "REPORT.md", text + ("\n" + beyond if beyond else ""))
     log(f"report written to {out}")
     return metrics
 

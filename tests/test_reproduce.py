@@ -356,3 +356,69 @@ def test_ablation_steps_resolve_against_the_paper_config():
     for _, overrides in ablation.STEPS:  # every step is a valid config
         load_config("paper", ablation._resolve(paper, overrides))
     assert dict(ablation.STEPS)["+ calibrated exploration (paper config)"] == ()
+
+
+# -- beyond the paper: skill methods side by side, uniform vs active selection ---------------
+
+
+def test_methods_side_by_side_on_the_same_tasks(smoke):
+    m = smoke["metrics"]
+    sizes = smoke["config"].reproduce.train_sizes
+    assert list(m["methods"]) == list(smoke["config"].reproduce.methods)
+    for name, entry in m["methods"].items():
+        _check_curve(entry["distance_before_learning_m"], sizes, 0.0, 10.0)
+        _check_curve(entry["updates_to_threshold"], sizes, 0.0, 10.0)
+        assert [p["n"] for p in entry["param_error"]] == sizes, name
+    # the paper's entries are the study's own curves, not a re-evaluation
+    for key in ("param_error", "distance_before_learning_m", "updates_to_threshold"):
+        assert m["methods"]["paper"][key] == m[key]["plain"]
+        assert m["methods"]["paper_reuse"][key] == m[key]["reuse"]
+    for key, entries in m["methods_best"].items():
+        assert [e["n"] for e in entries] == sizes, key
+        assert all(e["best"] in (*m["methods"], "no difference") for e in entries)
+    ev = json.loads((smoke["rec"] / rp.EVALUATION_FILE).read_text())
+    rows = ev["methods_results"]
+    assert {r["method"] for r in rows} == {"nearest_neighbour", "one_chart", "gp", "linear"}
+    assert len(rows) == 4 * SEEDS * len(sizes)
+    assert all(r["n_charts"] == 1 for r in rows if r["method"] in ("one_chart", "linear"))
+    text = (smoke["out"] / "REPORT.md").read_text()
+    assert "## Skill methods side by side" in text and "| GP per chart |" in text
+    for f in ("methods_figure5.png", "methods_figure6.png", "methods_figure7.png"):
+        assert (smoke["out"] / f).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_uniform_vs_active_selection(smoke):
+    from repro.recording import read_recording
+
+    m = smoke["metrics"]
+    sel = m["selection"]
+    assert set(sel) == {"uniform", "active"}
+    assert sel["uniform"]["distance_before_learning_m"] == m["distance_before_learning_m"]["plain"]
+    assert sel["uniform"]["updates_to_threshold"] == m["updates_to_threshold"]["plain"]
+    sizes = smoke["config"].reproduce.train_sizes
+    for name in ("uniform", "active"):
+        _check_curve(sel[name]["distance_before_learning_m"], sizes, 0.0, 10.0)
+        t = sel[name]["tasks_to_30cm"]
+        assert len(t["per_seed"]) == SEEDS
+        assert all(v is None or v in sizes for v in t["per_seed"])
+        assert (t["mean"] is None) == (None in t["per_seed"])
+    active = read_recording(smoke["rec"] / rp.train_name(0, "active"))
+    rules = [t.selection_rule for t in active.tasks]
+    assert rules[0] == "uniform" and set(rules[1:]) == {"active"}
+    assert math.isnan(active.tasks[0].acquisition)
+    assert all(t.acquisition > 0 for t in active.tasks[1:])
+    uniform = read_recording(smoke["rec"] / rp.train_name(0))
+    assert {t.selection_rule for t in uniform.tasks} == {"uniform"}
+    text = (smoke["out"] / "REPORT.md").read_text()
+    assert "## Uniform vs active task selection" in text
+    assert (smoke["out"] / "selection_figure.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_comparisons_leave_the_papers_numbers_unchanged(tmp_path):
+    cfg = load_config("smoke", ("reproduce.train_sizes=[2, 3]", "reproduce.n_test_tasks=2"))
+    kw = {"workers": 1, "quiet": True, "other_rules": False}
+    off = rp.reproduce(cfg, [1], tmp_path / "o1", tmp_path / "r1", comparisons=False, **kw)
+    on = rp.reproduce(cfg, [1], tmp_path / "o2", tmp_path / "r2", **kw)
+    assert off["methods"] == {} and on["methods"]
+    for key in ("param_error", "distance_before_learning_m", "updates_to_threshold"):
+        assert on[key] == off[key]
