@@ -768,6 +768,11 @@ def _log_targets(log: _Log, run: _Run) -> None:
     labels = [
         f"task {t.task_id}: ({t.target_x:+.2f}, {t.target_z:.2f}) m, "
         f"{'solved' if t.solved else 'unsolved'} after {t.updates_used} updates"
+        + (
+            f", chosen by active selection (expected improvement {100 * t.acquisition:.1f} cm)"
+            if t.selection_rule == "active"
+            else ""
+        )
         for t in run.rec.tasks
     ]
     log.static(
@@ -780,6 +785,22 @@ def _log_targets(log: _Log, run: _Run) -> None:
             show_labels=False,
         ),
     )
+    if any(t.selection_rule == "active" for t in run.rec.tasks) and len(run.targets) > 1:
+        # the order in which the tasks were picked (repro.selection): a numbered path
+        log.static(
+            "world/selection_order",
+            rr.Points2D(
+                run.targets,
+                colors=run.task_colors,
+                radii=0.05,
+                labels=[f"{i + 1}" for i in range(len(run.targets))],
+                show_labels=True,
+            ),
+        )
+        log.static(
+            "world/selection_order/path",
+            rr.LineStrips2D([run.targets], colors=[(120, 120, 120, 160)], radii=0.01),
+        )
 
 
 def _log_stills(log: _Log, run: _Run) -> None:

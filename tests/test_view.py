@@ -365,3 +365,23 @@ def test_every_entity_is_documented(full_view):
         if name not in documented:
             missing.append(name)
     assert not missing, f"entities missing from docs/RECORDING.md: {sorted(set(missing))}"
+
+
+def test_active_selection_order_is_shown(tmp_path):
+    from repro.config import load_config
+    from repro.experiment import run_experiment
+
+    cfg = load_config(
+        "smoke",
+        ("experiment.selection=active", "experiment.n_tasks=4", "experiment.active_candidates=30"),
+    )
+    path = tmp_path / "active.mcap"
+    run_experiment(cfg, 2, path)
+    ents = read_rrd(write_view(path, tmp_path / "active.rrd", animate="none").path)
+    assert ents["/world/selection_order"].static_rows == 1
+    assert ents["/world/selection_order/path"].static_rows == 1
+    uniform = tmp_path / "uniform.mcap"
+    run_experiment(load_config("smoke", ("experiment.n_tasks=2",)), 2, uniform)
+    assert "/world/selection_order" not in read_rrd(
+        write_view(uniform, tmp_path / "u.rrd", animate="none").path
+    )
