@@ -477,6 +477,12 @@ def reproduce(config_source, overrides, seeds, out, recordings_dir, workers, for
     Writes OUT/*.png, OUT/metrics.json, OUT/REPORT.md, and keeps the recordings (plus
     evaluation.json) so `repro report` can redraw everything. Paper config, 5 seeds: a few
     minutes on 2 cores.
+
+    Beyond the paper (repro.comparisons), on the same held-out tasks: the other skill methods
+    of `reproduce.methods` (nearest_neighbour, one_chart, gp, linear) and, with
+    `reproduce.compare_selection`, the training tasks learned again in an actively chosen order
+    (`experiment.selection = "active"`). Turn them off with --set reproduce.methods='["paper",
+    "paper_reuse"]' --set reproduce.compare_selection=false.
     """
     from repro import safeio
     from repro.config import load_config

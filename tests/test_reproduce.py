@@ -93,15 +93,17 @@ def test_metrics_are_finite_and_in_range(smoke):
     assert len(m["n_charts"]["per_seed"]) == SEEDS
     assert all(isinstance(k, int) and k >= 1 for k in m["n_charts"]["per_seed"])
     assert set(m["chart_structure"]) == {"nearest", "previous", "scratch"}
-    for stage in ("startup", "train", "test", "evaluate"):
+    for stage in ("startup", "train", "test", "evaluate", "train_active", "evaluate_beyond"):
         t = m["elapsed_s"][stage]
         assert t["wall_s"] > 0 and t["cpu_s"] > 0
         assert t["cpu_per_wall"] == pytest.approx(t["cpu_s"] / t["wall_s"], abs=0.02)
-    assert [line.split()[0] for line in smoke["log"][1:6]] == [
+    assert [line.split()[0] for line in smoke["log"][1:8]] == [
         "startup",
         "train",
         "test",
         "evaluate",
+        "active",  # beyond the paper (repro.comparisons): the actively chosen runs...
+        "beyond",  # ...and the other methods' and active selection's evaluations
         "report",
     ]
 
