@@ -179,8 +179,34 @@ def comparison_metrics(evaluation: dict) -> dict:
                 "updates_to_threshold": curves["updates_to_threshold"],
                 "tasks_to_30cm": _tasks_to(rs, seeds, sizes),
             }
+        # paired over seeds (the same seed's uniform and active runs share held-out tasks)
+        pu, pa = (
+            sel["uniform"]["tasks_to_30cm"]["per_seed"],
+            sel["active"]["tasks_to_30cm"]["per_seed"],
+        )
+        sel["tasks_to_30cm_saved"] = _paired(pu, pa)
         out["selection"] = sel
     return out
+
+
+def _paired(uniform: Sequence[int | None], active: Sequence[int | None]) -> dict:
+    """Training tasks saved by active selection, uniform minus active per seed, with a 95%
+    t-interval over the seeds where both reached 30 cm."""
+    from repro.reproduce import _num, t_interval
+
+    per_seed: list[int | None] = [
+        u - a if u is not None and a is not None else None
+        for u, a in zip(uniform, active, strict=True)
+    ]
+    diffs = [float(d) for d in per_seed if d is not None]
+    m, lo, hi = t_interval(diffs) if diffs else (float("nan"),) * 3
+    return {
+        "per_seed": per_seed,
+        "mean": _num(m),
+        "ci_low": _num(lo),
+        "ci_high": _num(hi),
+        "seeds": len(diffs),
+    }
 
 
 # ----------------------------------------------------------------------------------------------
@@ -246,6 +272,19 @@ def _selection_verdict(sel: dict) -> str:
         better += p["ci_high"] < q["ci_low"]
         worse += q["ci_high"] < p["ci_low"]
     n = len(u["distance_before_learning_m"])
+    saved = sel.get("tasks_to_30cm_saved") or {}
+    paired = ""
+    if saved.get("mean") is not None:
+        ci = (
+            ""
+            if saved["ci_low"] is None
+            else f" [95%: {saved['ci_low']:.1f}, {saved['ci_high']:.1f}]"
+        )
+        paired = (
+            f" Paired by seed, active selection needs {saved['mean']:.1f}{ci} fewer training "
+            f"tasks to reach 30 cm (uniform minus active per seed: "
+            f"{', '.join(str(v) for v in saved['per_seed'])})."
+        )
     fewer = (
         "fewer"
         if (ta["n_for_mean_curve"] or 10**9) < (tu["n_for_mean_curve"] or 10**9)
@@ -255,7 +294,7 @@ def _selection_verdict(sel: dict) -> str:
         f"Does active selection reach 30 cm with fewer tasks? On the mean curve: {fewer} "
         f"(active at n = {ta['n_for_mean_curve']}, uniform at n = {tu['n_for_mean_curve']}). "
         f"The distance before learning is separately lower (95% intervals apart) with active "
-        f"selection at {better} and separately higher at {worse} of {n} sizes."
+        f"selection at {better} and separately higher at {worse} of {n} sizes." + paired
     )
 
 

@@ -442,6 +442,9 @@ def methods_markdown(methods: Mapping[str, dict], sizes: Sequence[int], n_seeds:
     best = methods_best(methods)
     for key, label, _, _ in spec:
         entries = best.get(key, [])
+        if entries and all(e["best"] == "no difference" for e in entries):
+            lines.append(f"- {label}: no difference at any n")
+            continue
         text = ", ".join(
             f"n = {e['n']}: {LABELS.get(e['best'], e['best'])}"
             if e["best"] != "no difference"
