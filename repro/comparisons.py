@@ -15,6 +15,8 @@ paper's study (`repro.reproduce`); the paper's own numbers are not touched.
     seed's mean distance before learning over its held-out tasks is at most 30 cm (None if no
     size reaches it); the mean and 95% interval over seeds when every seed reaches it; and
     ``n_for_mean_curve``, the smallest n at which the mean over seeds is at most 30 cm.
+    ``selection_tasks_saved`` (top level): uniform minus active per seed, paired, with its 95%
+    interval over the seeds where both reached 30 cm.
 
 Cost (paper config, 5 seeds, 2 cores): see README ("Beyond the paper").
 """
@@ -156,7 +158,7 @@ def comparison_metrics(evaluation: dict) -> dict:
     rows = evaluation["results"]
     sizes = sorted({int(r["n"]) for r in rows})
     if "methods" not in evaluation:
-        return {"methods": {}, "methods_best": {}, "selection": {}}
+        return {"methods": {}, "methods_best": {}, "selection": {}, "selection_tasks_saved": {}}
     own = {
         v: method_curves(_plain_rows_as_method(rows, v), sizes, seeds)
         for v in ("plain", "reuse")
@@ -167,6 +169,7 @@ def comparison_metrics(evaluation: dict) -> dict:
         "methods": methods,
         "methods_best": methods_best(methods),
         "selection": {},
+        "selection_tasks_saved": {},
     }
     active = evaluation.get("selection_results") or []
     if evaluation.get("compare_selection") and active and "plain" in own:
@@ -184,8 +187,8 @@ def comparison_metrics(evaluation: dict) -> dict:
             sel["uniform"]["tasks_to_30cm"]["per_seed"],
             sel["active"]["tasks_to_30cm"]["per_seed"],
         )
-        sel["tasks_to_30cm_saved"] = _paired(pu, pa)
         out["selection"] = sel
+        out["selection_tasks_saved"] = _paired(pu, pa)
     return out
 
 
@@ -257,12 +260,12 @@ def markdown(metrics: dict, sizes: Sequence[int], n_seeds: int) -> str:
             cells += [_cell(_point(s["updates_to_threshold"], n), 1.0, 1) for n in cols]
             cells.append(_fmt_tasks(s["tasks_to_30cm"]))
             lines.append("| " + " | ".join(cells) + " |")
-        lines += ["", _selection_verdict(sel), ""]
+        lines += ["", _selection_verdict(sel, metrics.get("selection_tasks_saved") or {}), ""]
         parts.append("\n".join(lines))
     return "\n".join(parts)
 
 
-def _selection_verdict(sel: dict) -> str:
+def _selection_verdict(sel: dict, saved: dict) -> str:
     u, a = sel["uniform"], sel["active"]
     tu, ta = u["tasks_to_30cm"], a["tasks_to_30cm"]
     better = worse = 0
@@ -272,7 +275,6 @@ def _selection_verdict(sel: dict) -> str:
         better += p["ci_high"] < q["ci_low"]
         worse += q["ci_high"] < p["ci_low"]
     n = len(u["distance_before_learning_m"])
-    saved = sel.get("tasks_to_30cm_saved") or {}
     paired = ""
     if saved.get("mean") is not None:
         ci = (

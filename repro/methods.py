@@ -515,7 +515,14 @@ def methods_figures(methods: Mapping[str, dict], out_dir, scratch: dict | None =
             if not pts:
                 continue
             n = [p["n"] for p in pts]
-            ax.plot(n, [p["mean"] * scale for p in pts], marker="o", ms=3, label=LABELS.get(m, m))
+            ax.plot(  # dashed: one_chart often equals paper (a single chart found)
+                n,
+                [p["mean"] * scale for p in pts],
+                marker="o",
+                ms=3,
+                ls="--" if m == "one_chart" else "-",
+                label=LABELS.get(m, m),
+            )
             lo = [p["ci_low"] for p in pts]
             hi = [p["ci_high"] for p in pts]
             if all(v is not None for v in lo + hi):

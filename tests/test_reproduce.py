@@ -404,6 +404,15 @@ def test_uniform_vs_active_selection(smoke):
         assert len(t["per_seed"]) == SEEDS
         assert all(v is None or v in sizes for v in t["per_seed"])
         assert (t["mean"] is None) == (None in t["per_seed"])
+    saved = m["selection_tasks_saved"]
+    assert len(saved["per_seed"]) == SEEDS
+    for d, u, a in zip(
+        saved["per_seed"],
+        sel["uniform"]["tasks_to_30cm"]["per_seed"],
+        sel["active"]["tasks_to_30cm"]["per_seed"],
+        strict=True,
+    ):
+        assert d == (None if None in (u, a) else u - a)
     active = read_recording(smoke["rec"] / rp.train_name(0, "active"))
     rules = [t.selection_rule for t in active.tasks]
     assert rules[0] == "uniform" and set(rules[1:]) == {"active"}

@@ -124,3 +124,28 @@ def test_selection_config_is_checked() -> None:
         load_config("smoke", ("experiment.selection=greedy",))
     with pytest.raises(ConfigError, match="active_candidates"):
         load_config("smoke", ("experiment.selection=active", "experiment.active_candidates=2"))
+
+
+def test_tasks_to_30cm_and_the_paired_saving_hand_checked() -> None:
+    from repro.comparisons import _paired, _tasks_to
+
+    def row(seed, n, d):
+        return {"seed": seed, "n": n, "distance_m": d}
+
+    rows = [
+        row(0, 2, [0.9, 0.5]),
+        row(0, 4, [0.2, 0.3]),  # mean 0.25: reached at n = 4
+        row(0, 6, [0.3, 0.3]),  # still within: the first n that reaches it counts
+        row(1, 2, [0.6, 0.6]),
+        row(1, 4, [0.4, 0.4]),
+        row(1, 6, [0.3, 0.1]),  # mean 0.2: reached at n = 6
+    ]
+    t = _tasks_to(rows, [0, 1], [2, 4, 6])
+    assert t["per_seed"] == [4, 6] and t["mean"] == pytest.approx(5.0)
+    # mean over seeds: n = 4: (0.25 + 0.4) / 2 = 0.325 > 0.3; n = 6: (0.3 + 0.2) / 2 = 0.25
+    assert t["n_for_mean_curve"] == 6
+    never = _tasks_to([row(0, 2, [0.9])], [0], [2])
+    assert never["per_seed"] == [None] and never["mean"] is None
+    assert never["n_for_mean_curve"] is None
+    p = _paired([10, 8, None], [6, 8, 4])
+    assert p["per_seed"] == [4, 0, None] and p["mean"] == pytest.approx(2.0) and p["seeds"] == 2
