@@ -52,9 +52,10 @@ calibrate: $(STAMP)
 ablation: $(STAMP)
 	$(BIN)/repro ablation --config paper --seeds 5 --out reports/ablation
 
-## sweep: the exploration widths and the importance sampler, on Ray, into reports/sweep-exploration/
+## sweep: the exploration widths and the importance sampler, on Ray, into reports/sweep-exploration/ (the paper's skill only: the comparisons of other methods and active selection are off)
 sweep: $(STAMP)
 	$(BIN)/repro sweep --config paper --grid power.sigma_w=2.5,5,10 --grid power.n_best=5,10 \
+		--set 'reproduce.methods=["paper", "paper_reuse"]' --set reproduce.compare_selection=false \
 		--seeds 4 --out reports/sweep-exploration --force
 
 ## bench-sweep: the same 4-cell x 2-seed quick sweep on ray, process and inline; cluster estimate

@@ -197,6 +197,7 @@ def run_ablation(
             variants=("plain",),
             other_rules=False,
             write_report=False,
+            comparisons=False,
         )
         entries.append(
             {

@@ -711,6 +711,8 @@ class Study:
     """Prefix of its job keys (unique among the studies run together: a sweep's cells)."""
     label: str = ""
     """Prefix of its job labels in messages (a sweep's cell)."""
+    comparisons: bool = True
+    """Also run `repro.comparisons` (other skill methods, active selection)."""
 
 
 def prepare_study(
@@ -726,6 +728,7 @@ def prepare_study(
     other_rules: bool = True,
     write_report: bool = True,
     keep: Iterable[str] = (),
+    comparisons: bool = True,
 ) -> Study:
     """Checks the arguments and clears the recordings folder (except the names in `keep`)."""
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
@@ -759,6 +762,7 @@ def prepare_study(
         command_line=command_line,
         write_report=write_report,
         log=log,
+        comparisons=comparisons,
     )
 
 
@@ -839,6 +843,10 @@ def study_jobs(study: Study) -> list:
                         () if rec is None else (rec,),
                     )
                 )
+    if study.comparisons:  # beyond the paper: extra evaluations on the same tasks
+        from repro import comparisons
+
+        jobs.extend(comparisons.study_jobs(study, job))
     return jobs
 
 
@@ -846,7 +854,7 @@ def stage_times(jobs: Sequence, results: Mapping[str, Any]) -> dict[str, dict[st
     """Per stage: wall s from its first job's start to its last job's end (stages overlap when
     an executor starts a seed's evaluation before other seeds' training ends), CPU s of its jobs."""
     out = {}
-    for stage in ("train", "test", "evaluate"):
+    for stage in ("train", "test", "evaluate", "train_active", "evaluate_beyond"):
         rs = [results[j.key] for j in jobs if j.stage == stage]
         if rs:
             wall = max(r.end for r in rs) - min(r.start for r in rs)
@@ -854,7 +862,13 @@ def stage_times(jobs: Sequence, results: Mapping[str, Any]) -> dict[str, dict[st
     return out
 
 
-_STAGE_UNITS = {"train": "runs", "test": "runs", "evaluate": "fitted skills"}
+_STAGE_UNITS = {
+    "train": "runs",
+    "test": "runs",
+    "evaluate": "fitted skills",
+    "train_active": "runs",
+    "evaluate_beyond": "fitted skills",
+}
 
 
 @contextlib.contextmanager
@@ -899,6 +913,8 @@ def _stage_logger(jobs: Sequence, results: dict, log: Callable[[str], None]) -> 
             what = f"{len(mine)} runs of {n_tasks} tasks, {bad} unsolved"
         elif job.stage == "test":
             what = "held-out tasks, warm and scratch"
+        elif job.stage == "train_active":
+            what = f"{len(mine)} actively chosen runs"
         else:
             what = f"{len(mine)} fitted skills"
         log(f"  {job.stage:<9} {t['wall_s']:6.1f} s wall, {t['cpu_s']:6.1f} s CPU: {what}")
@@ -950,6 +966,10 @@ def finish_study(
         "elapsed_s": stages,
         "results": [{k: v for k, v in r.items() if k != "cpu_s"} for r in rows],
     }
+    if study.comparisons:
+        from repro import comparisons
+
+        evaluation.update(comparisons.collect(study, jobs, results))
     write_text(rec_dir / EVALUATION_FILE, json.dumps(evaluation, indent=1, allow_nan=False))
     t0 = time.perf_counter()
     out_dir = study.out_dir
@@ -983,6 +1003,7 @@ def reproduce(
     other_rules: bool = True,
     write_report: bool = True,
     progress_tty: bool | None = None,
+    comparisons: bool = True,
 ) -> dict:
     """Reruns the paper's experiments and writes the report (see the module docstring).
 
@@ -1023,6 +1044,9 @@ def reproduce(
     progress_tty : bool, optional
         Live progress bars (True) or plain lines (False) on stderr for the train, test and
         evaluate stages; default: bars when stderr is a terminal. Nothing when `quiet`.
+    comparisons : bool
+        Also run `repro.comparisons` (other skill methods, active selection; config
+        ``reproduce.methods`` and ``reproduce.compare_selection``); the ablation leaves them out.
 
     Returns
     -------
@@ -1054,6 +1078,7 @@ def reproduce(
         variants=variants,
         other_rules=other_rules,
         write_report=write_report,
+        comparisons=comparisons,
     )
     config = study.config
     log(
@@ -1298,6 +1323,9 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
     }
     metrics["seeds"] = list(seeds)
     metrics["elapsed_s"] = evaluation["elapsed_s"]
+    from repro.comparisons import comparison_metrics
+
+    metrics.update(comparison_metrics(evaluation))  # "methods", "selection" (beyond the paper)
 
     # Counts behind the averages (what was left out or censored).
     k_test = config.reproduce.n_test_tasks
@@ -1582,6 +1610,9 @@ def report(
     ]
     figures.arm_motion_figure(out / FIGURES["fig4"], panels)
 
+    from repro import comparisons
+
+    comparisons.draw(metrics, out)  # beyond the paper: one line per method, uniform vs active
     metrics_text = json.dumps(metrics, indent=1, allow_nan=False, sort_keys=False)
     safeio.write_text(out / "metrics.json", metrics_text + "\n")
     text = _report_markdown(
@@ -1595,7 +1626,8 @@ def report(
         rec_dir,
         out,
     )
-    safeio.write_text(out / "REPORT.md", text)
+    beyond = comparisons.markdown(metrics, extra["sizes"], len(evaluation["seeds"]))
+    safeio.write_text(out / "REPORT.md", text + ("\n" + beyond if beyond else ""))
     log(f"report written to {out}")
     return metrics
 

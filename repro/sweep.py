@@ -445,7 +445,7 @@ def run_sweep(
         for job in jobs:
             by_key[job.key] = item
     # Priority: every cell's training runs, then the held-out tasks, then the evaluations.
-    rank = {"train": 0, "test": 1, "evaluate": 2}
+    rank = {"train": 0, "train_active": 0, "test": 1, "evaluate": 2, "evaluate_beyond": 2}
     run_list: list[Job] = sorted(
         (j for _, _, jobs, done in todo for j in jobs if j.key not in done),
         key=lambda j: rank[j.stage],

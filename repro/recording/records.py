@@ -371,6 +371,11 @@ class TaskRecord(_FieldsEqual):
         Best distance (m) over the task's rollouts.
     first_rollout, last_rollout : int
         Global indices of the task's first and last rollout.
+    selection_rule : str
+        Which rule chose this task (`repro.selection`): "uniform" or "active" ("uniform" for
+        recordings written before the field existed).
+    acquisition : float
+        The acquisition value (expected improvement, m) the active rule gave it; NaN for uniform.
     """
 
     task_id: int
@@ -388,9 +393,15 @@ class TaskRecord(_FieldsEqual):
     best_distance: float
     first_rollout: int
     last_rollout: int
+    selection_rule: str = "uniform"
+    acquisition: float = float("nan")
 
     def __post_init__(self) -> None:
         coerce_fields(self, "Task")
+        # files written before these fields existed hold "" and 0.0
+        self.selection_rule = self.selection_rule or "uniform"
+        if self.selection_rule != "active":
+            self.acquisition = float("nan")
 
 
 @dataclass(eq=False)
