@@ -38,7 +38,7 @@ from dmc_dart.geometry import (
 
 # The dm_control parts (the `dart` module, `Physics`, `Throw`, the registry) are imported on
 # first use: importing dm_control's suite costs about a second, and the geometry above (all
-# that `repro.engine` and `repro predict` need) does not depend on it.
+# that `repro.learning.engine` and `repro predict` need) does not depend on it.
 _LAZY = {"dart", "Physics", "Throw", "ALL_TASKS"}
 
 

@@ -1,7 +1,8 @@
 """Geometry and physics of the dart domain in closed form: the one place for each of these facts.
 
 Pure functions and constants (numpy only, no dm_control), so that code which only needs them
-(`repro.engine`, `repro predict`, the figures and the Rerun view) does not pay for importing
+(`repro.learning.engine`, `repro predict`, the figures and the Rerun view) does not pay for
+importing
 dm_control's suite. `dmc_dart.dart` (the dm_control task) and `dmc_dart` re-export the names;
 `dmc_dart/dart.py` explains the frame and the surface coordinate. The numbers come from the MJCF
 (``dart.xml``) wherever it defines them (gravity, the arm's base and link lengths), so a changed

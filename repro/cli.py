@@ -4,7 +4,7 @@ Heavy imports happen inside the commands so that ``repro --help`` is instant. Ev
 failure (bad config, bad target, unreadable recording or skill file, existing output, any
 OSError: permission denied, disk full, a name too long...) reaches the user as one line on
 stderr and exit code 2, never a traceback; Ctrl-C is one line and exit code 130 (SIGTERM 143).
-Writing outputs safely (refusals, atomic replace, locks) lives in `repro.safeio`.
+Writing outputs safely (refusals, atomic replace, locks) lives in `repro.core.safeio`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import threading
 
 import click
 
-from repro.safeio import describe_error
+from repro.core.safeio import describe_error
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
@@ -101,7 +101,7 @@ def _report_file(name: str) -> bool:
 
 
 def _reproduction_file(name: str) -> bool:
-    from repro.reproduce import _ours
+    from repro.study.jobs import _ours
 
     return _ours(name)
 
@@ -110,7 +110,7 @@ def _check_report_folder(out: str, force: bool) -> None:
     """Refuses a report folder that holds a report (without --force) or cannot be written."""
     import glob
 
-    from repro import safeio
+    from repro.core import safeio
 
     if os.path.exists(out) and not os.path.isdir(out):
         raise NotADirectoryError(errno.ENOTDIR, "exists and is not a folder", out)
@@ -180,9 +180,9 @@ def run(config_source, overrides, seed, out, resume, force, quiet):
     result). Costs about a second per 2000 rollouts; the paper-size run (60 tasks) takes
     seconds. See docs/RECORDING.md for what the file holds.
     """
-    from repro import safeio
-    from repro.config import load_config
-    from repro.experiment import run_experiment
+    from repro.core import safeio
+    from repro.core.config import load_config
+    from repro.recording.run import run_experiment
 
     if seed < 0:
         raise ValueError("--seed must be >= 0")
@@ -274,7 +274,7 @@ def verify(recording, keep, force, as_json, quiet):
     update, rollout, fields). Also says which package versions differ from the recorded ones.
     Exit code 0 when equal, 1 when they differ, 2 on bad input. Costs as much as the run.
     """
-    from repro.verify import verify_recording
+    from repro.recording.verify import verify_recording
 
     if not os.path.isfile(recording):
         raise FileNotFoundError(f"no such recording: {recording}")
@@ -318,7 +318,7 @@ def verify(recording, keep, force, as_json, quiet):
 )
 def bench(as_json, seconds, with_recording, pairs):
     """Speed: fast engine vs dm_control step loop on the same policies; recording cost."""
-    from repro.bench import run_benchmarks
+    from repro.study.bench import run_benchmarks
 
     result = run_benchmarks(
         seconds=seconds, with_recording=with_recording, echo=not as_json, pairs=pairs
@@ -371,7 +371,7 @@ def bench(as_json, seconds, with_recording, pairs):
     "--method",
     default="paper",
     show_default=True,
-    help="Skill method (repro.methods): paper, paper_reuse (= --reuse-trajectories updates), "
+    help="Skill method (repro.skill.methods): paper, paper_reuse (= --reuse-trajectories updates), "
     "nearest_neighbour, one_chart, gp, linear.",
 )
 @click.option("--force", is_flag=True, help="Overwrite an existing skill file.")
@@ -384,13 +384,13 @@ def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, method, fo
     Costs a few seconds for 60 tasks; more with --reuse-trajectories rollouts.
     """
     from repro import recording as rec
-    from repro import safeio
-    from repro.dataset import ReuseRules
-    from repro.engine import Engine
-    from repro.fitting import fit_skill, format_summary
-    from repro.methods import check_method
-    from repro.predictor import save_compiled
-    from repro.skill import save_skill
+    from repro.core import safeio
+    from repro.learning.engine import Engine
+    from repro.skill.dataset import ReuseRules
+    from repro.skill.estimator import save_skill
+    from repro.skill.methods import check_method
+    from repro.skill.predictor import save_compiled
+    from repro.skill.train import fit_skill, format_summary
 
     check_method(method)
     if method == "paper_reuse" and reuse is None:
@@ -475,7 +475,7 @@ def predict(skill_file, targets, targets_file, threshold, as_json):
     parameter name, parameter_names, units, hit, surface, distance, threshold,
     within_threshold). Under a second for one target; many targets cost little more.
     """
-    from repro.predictor import predict_targets, read_targets
+    from repro.skill.predictor import predict_targets, read_targets
 
     all_targets = list(targets)
     if targets_file is not None:
@@ -565,16 +565,17 @@ def reproduce(
     evaluation.json) so `repro report` can redraw everything. Paper config, 5 seeds: a few
     minutes on 2 cores.
 
-    Beyond the paper (repro.comparisons), on the same held-out tasks: the other skill methods
+    Beyond the paper (repro.study.comparisons), on the same held-out tasks: the other skill methods
     of `reproduce.methods` (nearest_neighbour, one_chart, gp, linear) and, with
     `reproduce.compare_selection`, the training tasks learned again in an actively chosen order
     (`experiment.selection = "active"`). Turn them off with --set reproduce.methods='["paper",
     "paper_reuse"]' --set reproduce.compare_selection=false.
     """
-    from repro import safeio
-    from repro.config import load_config
-    from repro.reproduce import default_recordings_dir
-    from repro.reproduce import reproduce as run_reproduction
+    from repro.core import safeio
+    from repro.core.config import load_config
+    from repro.present.report import report as write_report
+    from repro.study.jobs import default_recordings_dir
+    from repro.study.reproduce import reproduce as run_reproduction
 
     if seeds < 1:
         raise ValueError("--seeds must be >= 1")
@@ -599,6 +600,7 @@ def reproduce(
                 force=force,
                 quiet=quiet,
                 command_line=command_line(),
+                report=write_report,
             )
     except KeyboardInterrupt as exc:
         raise Interrupted(
@@ -679,7 +681,8 @@ def sweep(
     (headline metrics per cell with 95% intervals, the paper's values, the best cell per
     metric, what the results are sensitive to) and OUT/sweep_<key>.png.
     """
-    from repro.sweep import parse_grid, run_sweep
+    from repro.present.report import report as write_report
+    from repro.study.sweep import parse_grid, run_sweep
 
     parsed = parse_grid(grid)
     log = (lambda _m: None) if quiet else (lambda m: click.echo(m, err=True))
@@ -697,6 +700,7 @@ def sweep(
             force=force,
             command_line=command_line(),
             log=log,
+            report=write_report,
         )
     except KeyboardInterrupt as exc:
         raise Interrupted(
@@ -722,8 +726,8 @@ def report(recordings_dir, out, force):
     Reads only RECORDINGS_DIR (the MCAP files and evaluation.json that `repro reproduce`
     kept); learns nothing. Seconds.
     """
-    from repro import safeio
-    from repro.reproduce import report as redraw
+    from repro.core import safeio
+    from repro.present.report import report as redraw
 
     if not os.path.isdir(recordings_dir):
         raise FileNotFoundError(f"no such folder: {recordings_dir}")
@@ -763,8 +767,8 @@ def ablation(config_source, overrides, seeds, out, recordings_dir, workers, forc
     OUT/ablation.json and OUT/ABLATION.md (one table, the paper's row on top) and each step's
     metrics.json. Paper config, 5 seeds: about 10 minutes on 2 cores.
     """
-    from repro import safeio
-    from repro.ablation import run_ablation
+    from repro.core import safeio
+    from repro.study.ablation import run_ablation
 
     _load_config(config_source, overrides)  # a bad --set fails here, before anything runs
     # both folders must be writable, and an earlier ablation is kept unless --force
@@ -813,7 +817,7 @@ def calibrate(config_source, overrides, param, values, seeds, workers, as_json):
     each value of PARAM, the mean over seeds (95% interval), the median and the number of runs
     censored at the cap (reproduce.improve_max_updates). Writes nothing. Seconds per value.
     """
-    from repro.ablation import calibrate as run_calibration
+    from repro.study.ablation import calibrate as run_calibration
 
     try:
         numbers = [float(v) for v in values.split(",") if v.strip()]
@@ -844,7 +848,7 @@ def calibrate(config_source, overrides, param, values, seeds, workers, as_json):
 
 
 def _load_config(config_source, overrides):
-    from repro.config import load_config
+    from repro.core.config import load_config
 
     return load_config(config_source, overrides)
 
@@ -892,9 +896,9 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, fo
     """
     import warnings
 
-    from repro import safeio
-    from repro import view as rview
-    from repro.commands import command
+    from repro.core import safeio
+    from repro.core.commands import command
+    from repro.present import view as rview
 
     if not os.path.isfile(recording):
         raise FileNotFoundError(f"no such recording: {recording}")

@@ -1,4 +1,5 @@
-"""Tests for repro.charts: representation, chart counting, stray components, ISOMAP geometry."""
+"""Tests for repro.skill.charts: representation, chart counting, stray components, ISOMAP
+geometry."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from repro.charts import (
+from repro.skill.charts import (
     DART_EXPLORATION_SIGMA,
     analyze_charts,
     attach_small_charts,

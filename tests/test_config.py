@@ -2,7 +2,7 @@
 
 import pytest
 
-from repro.config import ConfigError, builtin_names, load_config
+from repro.core.config import ConfigError, builtin_names, load_config
 
 
 def test_builtin_configs_load_and_default_is_paper():

@@ -5,11 +5,11 @@ import pytest
 
 import dmc_dart
 from repro import recording as rec
-from repro.config import load_config
-from repro.dataset import ReuseRules, training_set
-from repro.engine import Engine
-from repro.experiment import run_experiment
-from repro.fitting import fit_dataset, sample_charts
+from repro.core.config import load_config
+from repro.learning.engine import Engine
+from repro.recording.run import run_experiment
+from repro.skill.dataset import ReuseRules, training_set
+from repro.skill.fitting import fit_dataset, sample_charts
 
 
 @pytest.fixture(scope="module")

@@ -201,8 +201,8 @@ def test_the_reward_is_one_function_for_the_task_and_the_engine(monkeypatch):
     import numpy as np
 
     from dmc_dart import geometry
-    from repro.dmp import default_policy
-    from repro.engine import Engine, run_dm_control
+    from repro.learning.dmp import default_policy
+    from repro.learning.engine import Engine, run_dm_control
 
     monkeypatch.setattr(geometry, "reward", lambda d: 0.25 + 0.0 * np.asarray(d))
     theta, target = default_policy(), (2.0, 1.0)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from repro.dmp import DMP, DMPConfig, default_policy, integrate, phase, release_steps
+from repro.learning.dmp import DMP, DMPConfig, default_policy, integrate, phase, release_steps
 
 
 def _random_policies(n, seed=0):
@@ -66,7 +66,7 @@ def test_config_refuses_nonzero_start():
 
 
 def test_power_weighting_sums_the_papers_w_over_the_steps_before_release() -> None:
-    from repro.dmp import DMP, DMPConfig, default_policy, normalised_basis, phase
+    from repro.learning.dmp import DMP, DMPConfig, default_policy, normalised_basis, phase
 
     cfg = DMPConfig()
     dmp = DMP(cfg)
@@ -87,10 +87,10 @@ def test_power_weighting_sums_the_papers_w_over_the_steps_before_release() -> No
 
 
 def test_feature_weighted_power_keeps_never_active_weights_at_their_start() -> None:
-    from repro.config import load_config
-    from repro.dmp import DMP
-    from repro.engine import Engine
-    from repro.experiment import learn_task
+    from repro.core.config import load_config
+    from repro.learning.dmp import DMP
+    from repro.learning.engine import Engine
+    from repro.learning.experiment import learn_task
 
     engine = Engine(nthread=0)
     target = (2.0, 1.0)
@@ -108,7 +108,7 @@ def test_feature_weighted_power_keeps_never_active_weights_at_their_start() -> N
 
 
 def test_param_names_and_index_are_one_helper():
-    from repro.dmp import N_PARAMS, PARAM_NAMES, param_index
+    from repro.learning.dmp import N_PARAMS, PARAM_NAMES, param_index
 
     assert len(PARAM_NAMES) == N_PARAMS and PARAM_NAMES[:3] == ("lambda", "g", "w_1")
     assert [param_index(n) for n in PARAM_NAMES] == list(range(N_PARAMS))

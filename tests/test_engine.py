@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import dmc_dart
-from repro.dmp import default_policy
-from repro.engine import Engine, run_dm_control
+from repro.learning.dmp import default_policy
+from repro.learning.engine import Engine, run_dm_control
 
 AGREEMENT_TOLERANCE = 0.01  # metres, the bound; measured agreement is ~1e-6 m
 

@@ -1,6 +1,6 @@
 """Issue 13, the researcher's experience: live progress in terminal and non-terminal modes,
 nothing with --quiet, and commands the project prints that run as printed from the repository
-root (`repro.commands`)."""
+root (`repro.core.commands`)."""
 
 from __future__ import annotations
 
@@ -16,12 +16,13 @@ import pytest
 from click.testing import CliRunner
 
 from repro import recording as rec
-from repro import reproduce as rp
 from repro.cli import main
-from repro.commands import command, program
-from repro.config import load_config
-from repro.experiment import run_experiment
-from repro.progress import Bar
+from repro.core.commands import command, program
+from repro.core.config import load_config
+from repro.core.progress import Bar
+from repro.present.report import report as write_report
+from repro.recording.run import run_experiment
+from repro.study import reproduce as rp
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--config", "smoke", "--set", "experiment.n_tasks=3"]
@@ -111,6 +112,7 @@ def test_reproduce_shows_each_stage_across_worker_processes_on_a_terminal(tmp_pa
         other_rules=False,
         progress_tty=True,
         log=lambda _m: None,
+        report=write_report,
     )
     err = capsys.readouterr().err
     assert "\r" in err

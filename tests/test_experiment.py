@@ -3,10 +3,11 @@
 import numpy as np
 
 import dmc_dart
-from repro.config import load_config
-from repro.dmp import default_policy
-from repro.engine import Engine
-from repro.experiment import initial_policy, learn_task, task_targets
+from repro.core.config import load_config
+from repro.learning.dmp import default_policy
+from repro.learning.engine import Engine
+from repro.learning.experiment import initial_policy, learn_task
+from repro.learning.selection import task_targets
 
 
 def test_targets_are_seeded_and_splits_differ():
@@ -78,7 +79,7 @@ def test_solved_by_policy_waits_for_the_mean_policy_itself():
 def test_solved_by_policy_needs_the_mean_in_every_batch():
     import pytest
 
-    from repro.config import ConfigError
+    from repro.core.config import ConfigError
 
     with pytest.raises(ConfigError, match="include_mean"):
         load_config("paper", ('experiment.solved_by="policy"', "power.include_mean=false"))

@@ -1,4 +1,5 @@
-"""The paper's figures (repro.figures, issue 13): PNG and SVG, fig2's lines in the colour of the
+"""The paper's figures (repro.present.figures, issue 13): PNG and SVG, fig2's lines in the colour
+of the
 chart the classifier picks, fig3 coloured by arc length, the paper's values in the legends."""
 
 from __future__ import annotations
@@ -6,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.colors import to_rgba
 
-from repro import figures
+from repro.present import figures
 
 
 def _fig2(tmp_path, curve_labels):

@@ -1,4 +1,5 @@
-"""repro.methods: the skill methods compared with the paper's, on problems with known answers."""
+"""repro.skill.methods: the skill methods compared with the paper's, on problems with known
+answers."""
 
 from __future__ import annotations
 
@@ -10,15 +11,10 @@ from click.testing import CliRunner
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from repro.cli import main
-from repro.config import ConfigError, load_config
-from repro.methods import (
-    METHOD_NAMES,
-    best_at_each_n,
-    check_method,
-    make_method,
-    predict_std,
-)
-from repro.skill import load_skill, save_skill
+from repro.core.config import ConfigError, load_config
+from repro.skill.estimator import load_skill, save_skill
+from repro.skill.methods import METHOD_NAMES, check_method, make_method, predict_std
+from repro.study.method_eval import best_at_each_n
 from tests.test_skill import smooth_skill, surface
 
 RNG = np.random.default_rng(0)

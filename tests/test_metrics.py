@@ -1,10 +1,10 @@
-"""The measures of a predicted policy beside the paper's relative error (repro.metrics)."""
+"""The measures of a predicted policy beside the paper's relative error (repro.skill.metrics)."""
 
 import numpy as np
 import pytest
 
-from repro import metrics
-from repro.dmp import DMP, default_policy
+from repro.learning.dmp import DMP, default_policy
+from repro.skill import metrics
 
 
 @pytest.fixture(scope="module")

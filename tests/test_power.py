@@ -1,11 +1,11 @@
-"""Tests of repro.power: the episodic PoWER update and its ask/tell learner."""
+"""Tests of repro.learning.power: the episodic PoWER update and its ask/tell learner."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from repro.power import Power, PowerSettings, power_update, select_best
+from repro.learning.power import Power, PowerSettings, power_update, select_best
 
 
 def _learner(dim: int = 3, seed: int = 0, **settings: object) -> Power:

@@ -13,9 +13,9 @@ from click.testing import CliRunner
 
 import dmc_dart
 from repro.cli import main
-from repro.dmp import PARAM_NAMES
-from repro.predictor import CompiledSkill, compile_skill, compiled_path, load_for_prediction
-from repro.skill import ParameterizedSkill
+from repro.learning.dmp import PARAM_NAMES
+from repro.skill.estimator import ParameterizedSkill
+from repro.skill.predictor import CompiledSkill, compile_skill, compiled_path, load_for_prediction
 
 
 @pytest.fixture(scope="module")

@@ -794,3 +794,31 @@ def test_each_record_field_is_declared_once_in_the_schema_and_documented():
     for message, declared in MESSAGE_FIELDS.items():
         for name, _ in declared:
             assert f"`{name}`" in docs, f"{message}.{name} is not documented in docs/RECORDING.md"
+
+
+def test_abort_cuts_the_file_back_to_the_last_finished_task(tmp_path):
+    """An interrupt mid-task (even mid-chunk) leaves an interrupted file, never a damaged one:
+    `abort` keeps exactly the bytes of the finished tasks."""
+    from repro.recording.synthetic import _synthetic_run
+
+    info, tasks = _synthetic_run(
+        120, batch_size=20, updates_per_task=2, traj_len=30, dim=37, seed=0
+    )
+    path = tmp_path / "cut.mcap"
+    writer = RecordingWriter(  # small chunks: some close in the middle of a task
+        path, info, provenance={}, attachments={}, chunk_size=4096
+    )
+    batches, task = tasks[0]
+    for batch, update in batches:
+        writer.write_rollouts(batch)
+        writer.write_update(update)
+    writer.write_task(task)
+    after_first = path.stat().st_size
+    for batch, update in tasks[1][0]:  # the second task, never finished
+        writer.write_rollouts(batch)
+        writer.write_update(update)
+    assert path.stat().st_size > after_first  # whole chunks of it already reached the file
+    writer.abort()
+    assert path.stat().st_size == after_first
+    s = recording.summarize(path)
+    assert s["status"] == "truncated" and s["tasks"] == 1 and s["partial_task"] is None

@@ -241,7 +241,7 @@ def test_no_command_writes_over_its_own_input_even_with_force(runner, smoke, tmp
 
 
 def _fail_on_third_task(monkeypatch, exc):
-    from repro import experiment
+    from repro.recording import run as experiment
 
     original, calls = experiment.TaskRecorder.finish, []
 
@@ -273,7 +273,8 @@ DISK_FULL = OSError(errno.ENOSPC, "No space left on device", "somewhere")
 def test_force_replaces_atomically_under_an_injected_failure(
     runner, smoke, tmp_path, monkeypatch, command
 ):
-    from repro import skill, view
+    from repro.present import view
+    from repro.skill import estimator as skill
 
     out = tmp_path / "good"
     if command.startswith("run"):
@@ -687,7 +688,7 @@ def test_fit_warns_on_an_incomplete_recording_and_refuses_one_given_twice(runner
 
 
 def test_an_edited_skill_is_refused_at_load_in_one_line(runner, smoke, tmp_path):
-    from repro.skill import load_skill, save_skill
+    from repro.skill.estimator import load_skill, save_skill
 
     skill, meta = load_skill(smoke[1])
     model = skill.regressors_[0]
@@ -725,7 +726,7 @@ def test_view_spawn_without_a_display_is_one_line_and_writes_nothing(
 
 
 def test_serve_on_a_busy_port_fails_instead_of_reporting_success(smoke, tmp_path):
-    from repro import view
+    from repro.present import view
 
     try:
         view.rerun_executable()
@@ -788,7 +789,7 @@ def test_ctrl_c_of_reproduce_with_workers_is_one_line(tmp_path):
 def test_reproduce_force_puts_the_earlier_reproduction_back_unless_it_succeeds(
     runner, tmp_path, monkeypatch, outcome
 ):
-    from repro import reproduce
+    from repro.study import reproduce
 
     recs, rep = tmp_path / "recs", tmp_path / "rep"
     recs.mkdir()
@@ -830,7 +831,7 @@ def test_reproduce_force_puts_the_earlier_reproduction_back_unless_it_succeeds(
 
 
 def test_report_force_keeps_the_old_report_when_redrawing_fails(runner, tmp_path, monkeypatch):
-    from repro import reproduce
+    from repro.present import report as reproduce
 
     rep = tmp_path / "rep"
     rep.mkdir()
@@ -853,7 +854,7 @@ def test_report_force_keeps_the_old_report_when_redrawing_fails(runner, tmp_path
 
 
 def test_a_viewer_that_exits_at_start_is_one_line(runner, smoke, tmp_path, monkeypatch):
-    from repro import view
+    from repro.present import view
 
     try:
         view.rerun_executable()
@@ -885,7 +886,7 @@ def test_temporaries_of_killed_writers_are_removed_unless_in_use(runner, smoke, 
 
 
 def test_ctrl_c_during_fit_is_one_line_and_writes_nothing(runner, smoke, tmp_path, monkeypatch):
-    from repro import fitting
+    from repro.skill import train as fitting
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
@@ -899,7 +900,7 @@ def test_ctrl_c_during_fit_is_one_line_and_writes_nothing(runner, smoke, tmp_pat
 
 
 def test_spawn_binds_the_viewer_to_loopback_on_a_free_port(smoke, tmp_path, monkeypatch):
-    from repro import view
+    from repro.present import view
 
     started = []
 

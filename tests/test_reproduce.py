@@ -1,4 +1,4 @@
-"""`repro reproduce` / `repro report` (repro.reproduce, repro.figures).
+"""`repro reproduce` / `repro report` (repro.study.reproduce, repro.present.figures).
 
 A smoke reproduction (configs/smoke.toml: 4 training tasks, 3 held-out tasks, sizes [2, 3, 4],
 2 seeds, 2 worker processes) runs once per module; the tests check its files, that `report`
@@ -14,8 +14,14 @@ import math
 import numpy as np
 import pytest
 
-from repro import reproduce as rp
-from repro.config import load_config
+import repro.present.report as rp_report
+import repro.study.jobs as rp_jobs
+import repro.study.measures as rp_measures
+import repro.study.results as rp_results
+from repro.core.config import load_config
+from repro.present.report import report as write_report
+from repro.skill.metrics import relative_error
+from repro.study import reproduce as rp
 
 SEEDS = 2
 
@@ -26,7 +32,14 @@ def smoke(tmp_path_factory):
     rec, out = base / "recordings", base / "report"
     lines: list[str] = []
     metrics = rp.reproduce(
-        load_config("smoke"), SEEDS, out, rec, workers=2, log=lines.append, command_line="test"
+        load_config("smoke"),
+        SEEDS,
+        out,
+        rec,
+        workers=2,
+        log=lines.append,
+        command_line="test",
+        report=write_report,
     )
     return {
         "rec": rec,
@@ -42,7 +55,7 @@ def smoke(tmp_path_factory):
 
 def test_every_file_is_written(smoke):
     out, rec = smoke["out"], smoke["rec"]
-    for name in rp.FIGURES.values():
+    for name in rp_report.FIGURES.values():
         assert (out / name).stat().st_size > 5000, name
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         svg = (out / name).with_suffix(".svg")  # every figure also as SVG
@@ -53,19 +66,21 @@ def test_every_file_is_written(smoke):
     assert (out / "metrics.json").is_file()
     text = (out / "REPORT.md").read_text()
     assert "| quantity | paper | ours, plain |" in text
-    for name in rp.FIGURES.values():
+    for name in rp_report.FIGURES.values():
         assert f"]({name})" in text
     for s in range(SEEDS):
         for name in (
-            rp.train_name(s),
-            rp.train_name(s, "scratch"),
-            rp.train_name(s, "previous"),
-            rp.test_name(s),
-            rp.scratch_name(s),
+            rp_jobs.train_name(s),
+            rp_jobs.train_name(s, "scratch"),
+            rp_jobs.train_name(s, "previous"),
+            rp_jobs.test_name(s),
+            rp_jobs.scratch_name(s),
         ):
             assert (rec / name).is_file(), name
-    assert (rec / rp.predicted_name(0, 4)).is_file()  # figure 4c: n = 5 is not run, 4 is nearest
-    assert (rec / rp.EVALUATION_FILE).is_file()
+    assert (
+        rec / rp_jobs.predicted_name(0, 4)
+    ).is_file()  # figure 4c: n = 5 is not run, 4 is nearest
+    assert (rec / rp_jobs.EVALUATION_FILE).is_file()
 
 
 def _check_curve(points, sizes, lo, hi):
@@ -83,7 +98,7 @@ def test_metrics_are_finite_and_in_range(smoke):
     assert m == smoke["metrics"]
     cfg = smoke["config"]
     sizes = cfg.reproduce.train_sizes
-    for variant in rp.VARIANTS:
+    for variant in rp_jobs.VARIANTS:
         _check_curve(m["param_error"][variant], sizes, 0.0, 5.0)
         _check_curve(m["distance_before_learning_m"][variant], sizes, 0.0, 5.0)  # room diagonal
         _check_curve(
@@ -108,16 +123,16 @@ def test_metrics_are_finite_and_in_range(smoke):
             "train",
             "test",
             "evaluate",
-            "train_active",  # beyond the paper (repro.comparisons): the actively chosen runs...
+            "train_active",  # beyond the paper (comparisons): the actively chosen runs...
             "evaluate_beyond",  # ...and the other methods' and active selection's evaluations
         ]
     )
 
 
 def test_curves_are_the_seed_means_of_the_evaluation_file(smoke):
-    ev = json.loads((smoke["rec"] / rp.EVALUATION_FILE).read_text())
+    ev = json.loads((smoke["rec"] / rp_jobs.EVALUATION_FILE).read_text())
     m = smoke["metrics"]
-    for variant in rp.VARIANTS:
+    for variant in rp_jobs.VARIANTS:
         for point in m["distance_before_learning_m"][variant]:
             rows = [r for r in ev["results"] if r["variant"] == variant and r["n"] == point["n"]]
             assert len(rows) == SEEDS
@@ -129,10 +144,10 @@ def test_curves_are_the_seed_means_of_the_evaluation_file(smoke):
 
 
 def test_report_redraws_the_same_metrics_from_the_saved_files(smoke, tmp_path):
-    again = rp.report(smoke["rec"], tmp_path, log=lambda _m: None)
+    again = rp_report.report(smoke["rec"], tmp_path, log=lambda _m: None)
     assert again == smoke["metrics"]
     assert (tmp_path / "metrics.json").read_text() == (smoke["out"] / "metrics.json").read_text()
-    for name in rp.FIGURES.values():
+    for name in rp_report.FIGURES.values():
         assert (tmp_path / name).is_file()
 
 
@@ -141,53 +156,67 @@ def test_report_refuses_changed_or_missing_recordings(smoke, tmp_path):
 
     copy = tmp_path / "rec"
     shutil.copytree(smoke["rec"], copy)
-    victim = copy / rp.scratch_name(1)
+    victim = copy / rp_jobs.scratch_name(1)
     data = bytearray(victim.read_bytes())
     data[len(data) // 2] ^= 0xFF
     victim.write_bytes(bytes(data))
-    with pytest.raises(rp.ReproduceError, match="changed since"):
-        rp.report(copy, tmp_path / "out")
+    with pytest.raises(rp_jobs.ReproduceError, match="changed since"):
+        rp_report.report(copy, tmp_path / "out")
     victim.unlink()
-    with pytest.raises(rp.ReproduceError, match="missing"):
-        rp.report(copy, tmp_path / "out")
-    with pytest.raises(rp.ReproduceError, match="no evaluation.json"):
-        rp.report(tmp_path / "empty", tmp_path / "out")
+    with pytest.raises(rp_jobs.ReproduceError, match="missing"):
+        rp_report.report(copy, tmp_path / "out")
+    with pytest.raises(rp_jobs.ReproduceError, match="no evaluation.json"):
+        rp_report.report(tmp_path / "empty", tmp_path / "out")
 
 
 def test_reproduce_refuses_to_overwrite_without_force(smoke, tmp_path):
-    with pytest.raises(rp.ReproduceError, match="--force"):
-        rp.reproduce(load_config("smoke"), 1, tmp_path, smoke["rec"], quiet=True)
-    with pytest.raises(rp.ReproduceError, match="seeds"):
-        rp.reproduce(load_config("smoke"), 0, tmp_path, tmp_path / "r", quiet=True)
-    with pytest.raises(rp.ReproduceError, match="workers"):
-        rp.reproduce(load_config("smoke"), 1, tmp_path, tmp_path / "r", workers=0, quiet=True)
+    with pytest.raises(rp_jobs.ReproduceError, match="--force"):
+        rp.reproduce(
+            load_config("smoke"), 1, tmp_path, smoke["rec"], quiet=True, report=write_report
+        )
+    with pytest.raises(rp_jobs.ReproduceError, match="seeds"):
+        rp.reproduce(
+            load_config("smoke"), 0, tmp_path, tmp_path / "r", quiet=True, report=write_report
+        )
+    with pytest.raises(rp_jobs.ReproduceError, match="workers"):
+        rp.reproduce(
+            load_config("smoke"),
+            1,
+            tmp_path,
+            tmp_path / "r",
+            workers=0,
+            quiet=True,
+            report=write_report,
+        )
 
 
 def test_one_seed_in_process(tmp_path):
     """workers=1 runs in this process; with one seed the intervals are undefined (None)."""
     cfg = load_config("smoke", ("reproduce.train_sizes=[2]", "reproduce.n_test_tasks=2"))
-    m = rp.reproduce(cfg, [3], tmp_path / "out", tmp_path / "rec", workers=1, quiet=True)
+    m = rp.reproduce(
+        cfg, [3], tmp_path / "out", tmp_path / "rec", workers=1, quiet=True, report=write_report
+    )
     point = m["param_error"]["plain"][0]
     assert point["n"] == 2 and point["mean"] is not None
     assert point["ci_low"] is None and point["ci_high"] is None
     assert m["seeds"] == [3]
-    assert (tmp_path / "rec" / rp.predicted_name(3, 2)).is_file()
+    assert (tmp_path / "rec" / rp_jobs.predicted_name(3, 2)).is_file()
     json.loads((tmp_path / "out" / "metrics.json").read_text())  # valid JSON (no NaN)
 
 
 def test_predicted_recording_matches_the_evaluation(smoke):
     """Figure 4c's recording is the same learning the evaluation counted."""
-    ev = json.loads((smoke["rec"] / rp.EVALUATION_FILE).read_text())
+    ev = json.loads((smoke["rec"] / rp_jobs.EVALUATION_FILE).read_text())
     fig4 = ev["figure4"]
     row = next(
         r
         for r in ev["results"]
         if r["seed"] == fig4["seed"] and r["variant"] == "plain" and r["n"] == fig4["n"]
     )
-    rec = rp._read(smoke["rec"] / fig4["recording"], trajectories=True)
+    rec = rp_jobs._read(smoke["rec"] / fig4["recording"], trajectories=True)
     cfg = smoke["config"]
     counts = [
-        rp.updates_to_threshold(
+        rp_measures.updates_to_threshold(
             rec.rollouts.update[t.first_rollout : t.last_rollout + 1],
             rec.rollouts.distances[t.first_rollout : t.last_rollout + 1],
             cfg.experiment.threshold,
@@ -204,32 +233,35 @@ def test_predicted_recording_matches_the_evaluation(smoke):
 
 
 def test_relative_error_hand_checked():
-    assert rp.relative_error([0.0, 4.0], [3.0, 4.0]) == pytest.approx([0.6])
-    out = rp.relative_error([[1.0, 0.0], [2.0, 2.0]], [[1.0, 0.0], [1.0, 1.0]])
+    assert relative_error([0.0, 4.0], [3.0, 4.0]) == pytest.approx([0.6])
+    out = relative_error([[1.0, 0.0], [2.0, 2.0]], [[1.0, 0.0], [1.0, 1.0]])
     assert out == pytest.approx([0.0, 1.0])
     with pytest.raises(ValueError, match="shape"):
-        rp.relative_error([1.0, 2.0], [1.0, 2.0, 3.0])
+        relative_error([1.0, 2.0], [1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="zero"):
-        rp.relative_error([1.0, 2.0], [0.0, 0.0])
+        relative_error([1.0, 2.0], [0.0, 0.0])
 
 
 def test_landing_distances_hand_checked():
-    d = rp.landing_distances([[-2.0, 1.0], [0.5, 3.0]], [[-2.0, 1.3], [-0.5, 3.0]])
+    d = rp_measures.landing_distances([[-2.0, 1.0], [0.5, 3.0]], [[-2.0, 1.3], [-0.5, 3.0]])
     assert d == pytest.approx([0.3, 1.0])
     with pytest.raises(ValueError):
-        rp.landing_distances([[0.0, 0.0]], [[0.0, 0.0], [1.0, 1.0]])
+        rp_measures.landing_distances([[0.0, 0.0]], [[0.0, 0.0], [1.0, 1.0]])
 
 
 def test_updates_to_threshold_hand_checked():
     updates = [0, 0, 1, 1, 2, 2]
-    assert rp.updates_to_threshold(updates, [0.3, 0.2, 0.1, 0.04, 0.01, 0.5], 0.05, 9) == (1, True)
-    assert rp.updates_to_threshold(updates, [0.05, 1, 1, 1, 1, 1], 0.05, 9) == (0, True)
-    assert rp.updates_to_threshold(updates, [1.0] * 6, 0.05, 9) == (9, False)
+    assert rp_measures.updates_to_threshold(updates, [0.3, 0.2, 0.1, 0.04, 0.01, 0.5], 0.05, 9) == (
+        1,
+        True,
+    )
+    assert rp_measures.updates_to_threshold(updates, [0.05, 1, 1, 1, 1, 1], 0.05, 9) == (0, True)
+    assert rp_measures.updates_to_threshold(updates, [1.0] * 6, 0.05, 9) == (9, False)
 
 
 def test_updates_to_threshold_counts_like_learn_task():
-    from repro.engine import Engine
-    from repro.experiment import learn_task
+    from repro.learning.engine import Engine
+    from repro.learning.experiment import learn_task
 
     cfg = load_config("smoke")
     engine = Engine(nthread=0)
@@ -243,7 +275,7 @@ def test_updates_to_threshold_counts_like_learn_task():
     theta0 = np.zeros(37)
     theta0[:2] = [cfg.policy.lambda0, cfg.policy.g0]
     outcome = learn_task(engine, target, theta0, cfg, np.random.default_rng(7), on_batch=on_batch)
-    count, solved = rp.updates_to_threshold(
+    count, solved = rp_measures.updates_to_threshold(
         seen_u, seen_d, cfg.experiment.threshold, cfg.experiment.max_updates
     )
     assert (count, solved) == (outcome.updates_used, outcome.solved)
@@ -251,18 +283,18 @@ def test_updates_to_threshold_counts_like_learn_task():
 
 
 def test_t_interval_hand_checked():
-    m, lo, hi = rp.t_interval([1.0, 2.0, 3.0])
+    m, lo, hi = rp_measures.t_interval([1.0, 2.0, 3.0])
     half = 4.302652729911275 / math.sqrt(3)  # t(0.975, 2) * sd 1 / sqrt(3)
     assert (m, lo, hi) == pytest.approx((2.0, 2.0 - half, 2.0 + half))
-    m, lo, hi = rp.t_interval([5.0, 5.0, float("nan")])
+    m, lo, hi = rp_measures.t_interval([5.0, 5.0, float("nan")])
     assert (m, lo, hi) == (5.0, 5.0, 5.0)
-    m, lo, hi = rp.t_interval([4.0])
+    m, lo, hi = rp_measures.t_interval([4.0])
     assert m == 4.0 and math.isnan(lo) and math.isnan(hi)
-    assert all(math.isnan(v) for v in rp.t_interval([]))
+    assert all(math.isnan(v) for v in rp_measures.t_interval([]))
 
 
 def test_curve_points():
-    pts = rp.curve({3: [1.0, 3.0], 2: [2.0]})
+    pts = rp_measures.curve({3: [1.0, 3.0], 2: [2.0]})
     assert [p["n"] for p in pts] == [2, 3]
     assert pts[0] == {"n": 2, "mean": 2.0, "ci_low": None, "ci_high": None}
     assert pts[1]["mean"] == 2.0 and pts[1]["ci_low"] < 2.0 < pts[1]["ci_high"]
@@ -272,7 +304,7 @@ def test_arm_points_forward_kinematics():
     import dmc_dart
 
     xml, _ = dmc_dart.get_model_and_assets()
-    pts = rp.arm_points(xml, [[0.0, 0.0, 0.0], [np.pi / 2, 0.0, 0.0], [0.0, np.pi / 2, 0.0]])
+    pts = rp_report.arm_points(xml, [[0.0, 0.0, 0.0], [np.pi / 2, 0.0, 0.0], [0.0, np.pi / 2, 0.0]])
     # hanging: shoulder (0, 1.5), elbow 0.5 below, wrist 0.9 below, hand 1.2 below
     assert pts[0] == pytest.approx(np.array([[0, 1.5], [0, 1.0], [0, 0.6], [0, 0.3]]), abs=1e-9)
     # q1 = pi/2: the whole arm points along (sin, -cos) = (1, 0)
@@ -282,16 +314,16 @@ def test_arm_points_forward_kinematics():
 
 
 def test_arm_points_end_at_the_recorded_release_position(smoke):
-    rec = rp._read(smoke["rec"] / rp.train_name(0), trajectories=True)
+    rec = rp_jobs._read(smoke["rec"] / rp_jobs.train_name(0), trajectories=True)
     xml = rec.attachments["dart.xml"].decode()
     for i in (0, len(rec.rollouts) // 2, len(rec.rollouts) - 1):
-        hand = rp.arm_points(xml, rec.rollouts.joint_traj(i))[-1, 3]
+        hand = rp_report.arm_points(xml, rec.rollouts.joint_traj(i))[-1, 3]
         assert hand == pytest.approx(rec.rollouts.release_pos[i], abs=1e-4)  # float32 angles
 
 
 def test_chart_structure_reports_the_split(smoke):
-    rec = rp._read(smoke["rec"] / rp.train_name(0, "scratch"))
-    s = rp.chart_structure(rec)
+    rec = rp_jobs._read(smoke["rec"] / rp_jobs.train_name(0, "scratch"))
+    s = rp_results.chart_structure(rec)
     assert s["tasks"] == 4 and s["solved"] <= 4
     assert s["n_charts"] == len(s["charts"]) == len(s["sizes"])
     assert sum(s["sizes"]) == s["solved"]
@@ -303,8 +335,8 @@ def test_chart_structure_reports_the_split(smoke):
 def test_measures_beside_figure_5_are_in_range_and_consistent(smoke):
     m = smoke["metrics"]
     sizes = smoke["config"].reproduce.train_sizes
-    ev = json.loads((smoke["rec"] / rp.EVALUATION_FILE).read_text())
-    for variant in rp.VARIANTS:
+    ev = json.loads((smoke["rec"] / rp_jobs.EVALUATION_FILE).read_text())
+    for variant in rp_jobs.VARIANTS:
         _check_curve(m["motion_error"][variant], sizes, 0.0, 5.0)
         _check_curve(m["param_error_abs"][variant], sizes, 0.0, 1e4)
         _check_curve(m["release_state"]["position_m"][variant], sizes, 0.0, 3.0)
@@ -331,7 +363,7 @@ def test_measures_beside_figure_5_are_in_range_and_consistent(smoke):
 
 
 def test_ablation_headline_and_table(smoke, tmp_path):
-    from repro import ablation
+    from repro.study import ablation
 
     h = ablation.headline(smoke["metrics"])
     assert set(h) == set(ablation.HEADLINE_KEYS)
@@ -353,8 +385,8 @@ def test_ablation_headline_and_table(smoke, tmp_path):
 
 
 def test_ablation_steps_resolve_against_the_paper_config():
-    from repro import ablation
-    from repro.config import load_config
+    from repro.core.config import load_config
+    from repro.study import ablation
 
     paper = load_config("paper")
     resolved = ablation._resolve(paper, ("power.sigma_g=SCALE:2", "power.update=identity"))
@@ -367,7 +399,7 @@ def test_ablation_steps_resolve_against_the_paper_config():
 
 
 def test_the_paper_numbers_are_one_table(monkeypatch):
-    from repro import paper
+    from repro.study import paper
 
     head = paper.paper_headline()
     assert head["param_error_6"] == 0.06 and head["distance_24_m"] == 0.30
@@ -394,7 +426,7 @@ def test_methods_side_by_side_on_the_same_tasks(smoke):
     for key, entries in m["methods_best"].items():
         assert [e["n"] for e in entries] == sizes, key
         assert all(e["best"] in (*m["methods"], "no difference") for e in entries)
-    ev = json.loads((smoke["rec"] / rp.EVALUATION_FILE).read_text())
+    ev = json.loads((smoke["rec"] / rp_jobs.EVALUATION_FILE).read_text())
     rows = ev["methods_results"]
     assert {r["method"] for r in rows} == {"nearest_neighbour", "one_chart", "gp", "linear"}
     assert len(rows) == 4 * SEEDS * len(sizes)
@@ -429,12 +461,12 @@ def test_uniform_vs_active_selection(smoke):
         strict=True,
     ):
         assert d == (None if None in (u, a) else u - a)
-    active = read_recording(smoke["rec"] / rp.train_name(0, "active"))
+    active = read_recording(smoke["rec"] / rp_jobs.train_name(0, "active"))
     rules = [t.selection_rule for t in active.tasks]
     assert rules[0] == "uniform" and set(rules[1:]) == {"active"}
     assert math.isnan(active.tasks[0].acquisition)
     assert all(t.acquisition > 0 for t in active.tasks[1:])
-    uniform = read_recording(smoke["rec"] / rp.train_name(0))
+    uniform = read_recording(smoke["rec"] / rp_jobs.train_name(0))
     assert {t.selection_rule for t in uniform.tasks} == {"uniform"}
     text = (smoke["out"] / "REPORT.md").read_text()
     assert "## Uniform vs active task selection" in text
@@ -444,8 +476,10 @@ def test_uniform_vs_active_selection(smoke):
 def test_comparisons_leave_the_papers_numbers_unchanged(tmp_path):
     cfg = load_config("smoke", ("reproduce.train_sizes=[2, 3]", "reproduce.n_test_tasks=2"))
     kw = {"workers": 1, "quiet": True, "other_rules": False}
-    off = rp.reproduce(cfg, [1], tmp_path / "o1", tmp_path / "r1", comparisons=False, **kw)
-    on = rp.reproduce(cfg, [1], tmp_path / "o2", tmp_path / "r2", **kw)
+    off = rp.reproduce(
+        cfg, [1], tmp_path / "o1", tmp_path / "r1", comparisons=False, **kw, report=write_report
+    )
+    on = rp.reproduce(cfg, [1], tmp_path / "o2", tmp_path / "r2", **kw, report=write_report)
     assert off["methods"] == {} and on["methods"]
     for key in ("param_error", "distance_before_learning_m", "updates_to_threshold"):
         assert on[key] == off[key]

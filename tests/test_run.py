@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from repro import recording as rec
-from repro.config import load_config
-from repro.engine import Engine
-from repro.experiment import run_experiment
+from repro.core.config import load_config
+from repro.learning.engine import Engine
+from repro.recording.run import run_experiment
 
 SMOKE = ("experiment.n_tasks=4",)
 
@@ -66,7 +66,7 @@ def test_same_seed_same_content_other_seed_differs(smoke_run, tmp_path):
 
 
 def test_same_seed_same_skill(smoke_run, tmp_path):
-    from repro.fitting import fit_skill
+    from repro.skill.train import fit_skill
 
     path, _ = smoke_run
     again = tmp_path / "again.mcap"
@@ -148,7 +148,7 @@ def test_interrupted_task_leaves_no_partial_data_and_resumes(smoke_run, tmp_path
     """Ctrl-C in the middle of a task: the file keeps every completed task and nothing of the
     interrupted one (its batches are written only when it ends), and --resume completes it to
     the uninterrupted content."""
-    from repro import experiment
+    from repro.learning import experiment
 
     path, _ = smoke_run
     out = tmp_path / "interrupted.mcap"

@@ -1,4 +1,5 @@
-"""repro.selection: active task selection on synthetic performance surfaces, and in a run."""
+"""repro.learning.selection: active task selection on synthetic performance surfaces, and in a
+run."""
 
 from __future__ import annotations
 
@@ -6,13 +7,13 @@ import numpy as np
 import pytest
 
 import dmc_dart
-from repro.config import ConfigError, load_config
-from repro.experiment import task_targets
-from repro.selection import (
+from repro.core.config import ConfigError, load_config
+from repro.learning.selection import (
     ActiveSelector,
     PerformanceModel,
     lognormal_excess,
     task_grid,
+    task_targets,
 )
 
 
@@ -92,8 +93,8 @@ def test_uniform_surface_spreads_tasks_over_the_surface() -> None:
 
 
 def test_active_run_records_the_order_deterministically(tmp_path) -> None:
-    from repro.experiment import run_experiment
     from repro.recording import read_recording
+    from repro.recording.run import run_experiment
 
     cfg = load_config(
         "smoke",
@@ -127,7 +128,7 @@ def test_selection_config_is_checked() -> None:
 
 
 def test_tasks_to_30cm_and_the_paired_saving_hand_checked() -> None:
-    from repro.comparisons import _paired, _tasks_to
+    from repro.study.comparisons import _paired, _tasks_to
 
     def row(seed, n, d):
         return {"seed": seed, "n": n, "distance_m": d}

@@ -1,4 +1,5 @@
-"""Tests for repro.skill: the ParameterizedSkill meta-estimator and its safe file format."""
+"""Tests for repro.skill.estimator: the ParameterizedSkill meta-estimator and its safe file
+format."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from sklearn.linear_model import LogisticRegression
 from sklearn.neighbors import KNeighborsClassifier, KNeighborsRegressor
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from repro.skill import (
+from repro.skill.estimator import (
     EXPECTED_FAILED_CHECKS,
     ParameterizedSkill,
     SkillFileError,

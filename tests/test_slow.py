@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from repro import recording as rec
-from repro.config import load_config
-from repro.engine import Engine, run_dm_control
-from repro.experiment import run_experiment
+from repro.core.config import load_config
+from repro.learning.engine import Engine, run_dm_control
+from repro.recording.run import run_experiment
 
 pytestmark = pytest.mark.slow
 

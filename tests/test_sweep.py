@@ -1,4 +1,5 @@
-"""`repro sweep` (repro.sweep, repro.executors) on a local Ray instance limited to 2 CPUs.
+"""`repro sweep` (repro.study.sweep, repro.study.executors) on a local Ray instance limited to 2
+CPUs.
 
 One tiny sweep (the smoke config, power.sigma_w = 2 and 5, 2 seeds, sizes 2 and 4) runs once per
 module on Ray; the tests check its files, that a cell equals `repro reproduce` of the same config
@@ -19,9 +20,12 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from repro import reproduce as rp
+import repro.present.report as rp_report
+import repro.study.results as rp_results
 from repro.cli import main
-from repro.config import load_config
+from repro.core.config import load_config
+from repro.present.report import report as write_report
+from repro.study import reproduce as rp
 
 ray = pytest.importorskip("ray")
 
@@ -71,9 +75,9 @@ def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
         metrics = json.loads((folder / "metrics.json").read_text())
         assert cell["metrics"] == metrics
         assert (folder / "REPORT.md").is_file()
-        for name in rp.FIGURES.values():
+        for name in rp_report.FIGURES.values():
             assert (folder / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-        ev = rp.load_evaluation(folder / "recordings")  # every recording hash checks
+        ev = rp_results.load_evaluation(folder / "recordings")  # every recording hash checks
         assert ev["executor"] == "ray" and ev["seeds"] == [0, 1]
         assert f"sigma_w = {cell['overrides']['power.sigma_w']!r}" in ev["config_toml"]
         assert not (folder / ".jobs.jsonl").exists()
@@ -87,7 +91,14 @@ def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
 def test_a_cell_equals_repro_reproduce_of_the_same_config(swept, tmp_path):
     config = load_config("smoke", ("reproduce.train_sizes=[2, 4]", "power.sigma_w=5"))
     metrics = rp.reproduce(
-        config, 2, tmp_path / "out", tmp_path / "rec", workers=2, executor="process", quiet=True
+        config,
+        2,
+        tmp_path / "out",
+        tmp_path / "rec",
+        workers=2,
+        executor="process",
+        quiet=True,
+        report=write_report,
     )
     cell = json.loads((swept / CELLS[1] / "metrics.json").read_text())
     assert _metrics_without_times(cell) == _metrics_without_times(metrics)

@@ -1,4 +1,4 @@
-"""Tests of repro.view: the Rerun recordings `repro view` writes, read back and checked."""
+"""Tests of repro.present.view: the Rerun recordings `repro view` writes, read back and checked."""
 
 from __future__ import annotations
 
@@ -14,11 +14,8 @@ import pytest
 from rerun.chunk import RrdReader
 
 import dmc_dart
-from repro.config import load_config
-from repro.experiment import run_experiment
-from repro.recording import RecordingError, read_recording
-from repro.skill import ParameterizedSkill, save_skill
-from repro.view import (
+from repro.core.config import load_config
+from repro.present.view import (
     ViewWarning,
     arm_geometry,
     flight_path,
@@ -32,6 +29,9 @@ from repro.view import (
     serve_web,
     write_view,
 )
+from repro.recording import RecordingError, read_recording
+from repro.recording.run import run_experiment
+from repro.skill.estimator import ParameterizedSkill, save_skill
 
 SWEEP = 8  # skill sweep targets in these tests (the default is 40)
 
@@ -225,7 +225,7 @@ def test_view_opens_on_the_last_solved_tasks_final_throw(rec, full_view):
 
 
 def test_misses_are_coloured_segments_and_hits_are_crosses(rec, full_view):
-    from repro import view as rview
+    from repro.present import view as rview
 
     summary, ents = full_view
     for path in ("/skill/errors", "/skill/hit_marks", "/world/throw/miss"):
@@ -249,7 +249,7 @@ def test_updates_per_task_are_bars_against_the_task(rec, full_view):
 
 
 def test_policy_tab_draws_each_tasks_path_through_parameter_space(rec, full_view):
-    from repro.view import policy_pca
+    from repro.present.view import policy_pca
 
     summary, ents = full_view
     theta = np.array([u.theta for u in rec.updates])
@@ -446,8 +446,8 @@ def test_every_entity_is_documented(full_view):
 
 
 def test_active_selection_order_is_shown(tmp_path):
-    from repro.config import load_config
-    from repro.experiment import run_experiment
+    from repro.core.config import load_config
+    from repro.recording.run import run_experiment
 
     cfg = load_config(
         "smoke",

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.engine import Engine
-from repro.experiment import _batch
+from repro.learning.engine import Engine
 from repro.recording import RolloutBatch, wire
+from repro.recording.run import _batch
 from repro.recording.schemas import message_class
 
 Rollout = message_class("repro.Rollout")

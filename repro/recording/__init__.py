@@ -1,5 +1,8 @@
 """MCAP recordings of a run: writer, validating reader, inspection, recovery and resume support.
 
+The recording stage: it may import dmc_dart, repro.core and repro.learning (the recorded run,
+`repro.recording.run`, wraps the learning loop); the public API is re-exported here.
+
 One run (N tasks learned one after another with PoWER) is recorded in one MCAP file. The file
 is the archive of the run: every later stage (charts, skill, plots, Rerun views) reads only the
 recording. ``docs/RECORDING.md`` documents every topic, field and timestamp; this docstring

@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from repro.commands import command, program
+from repro.core import safeio
+from repro.core.commands import command, program
 from repro.recording.codec import _message_to_dict
 from repro.recording.reader import _completed, _load
 from repro.recording.records import (
@@ -225,7 +226,6 @@ def recover(
     RecordingError
         ``src`` is not an MCAP file or its /run/info is unreadable.
     """
-    from repro import safeio
 
     src_p, dst_p = Path(src), Path(dst)
     if dst_p.exists() and src_p.exists() and os.path.samefile(src_p, dst_p):

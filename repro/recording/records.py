@@ -362,7 +362,7 @@ class TaskRecord(_FieldsEqual):
         Whether the task reached the distance threshold.
     updates_used : int
         Number of policy updates the task needed, as counted by the experiment loop (in
-        `repro.experiment`: the updates performed before the batch that first reached the
+        `repro.learning.experiment`: the updates performed before the batch that first reached the
         threshold, ``max_updates`` if none did). Not checked against the /update messages,
         which are one per evaluated batch (often ``updates_used + 1``).
     rollouts_used : int
@@ -372,7 +372,8 @@ class TaskRecord(_FieldsEqual):
     first_rollout, last_rollout : int
         Global indices of the task's first and last rollout.
     selection_rule : str
-        Which rule chose this task (`repro.selection`): "uniform" or "active" ("uniform" for
+        Which rule chose this task (`repro.learning.selection`): "uniform" or "active" ("uniform"
+        for
         recordings written before the field existed).
     acquisition : float
         The acquisition value (expected improvement, m) the active rule gave it; NaN for uniform.

@@ -137,6 +137,8 @@ class RecordingWriter:
                 self._channels[topic] = self._mcap.register_channel(topic, "protobuf", schema_id)
             self._add(TOPIC_RUN_INFO, 0, _encode_run_info(run_info))
             self._mcap.flush()
+            self._file.flush()
+            self._safe_size = self._file.tell()
         except BaseException:
             self._file.close()
             raise
@@ -290,8 +292,10 @@ class RecordingWriter:
         """Close the current chunk and hand everything to the OS (and fsync if asked)."""
         self._check_open()
         self._mcap.flush()
+        self._file.flush()
         if self._fsync:
             os.fsync(self._file.fileno())
+        self._safe_size = self._file.tell()  # `abort` cuts the file back to here
 
     def copy_from(self, recording: Recording, *, check_run_info: bool = True) -> None:
         """Write the completed tasks of ``recording`` again (resume support).
@@ -354,11 +358,18 @@ class RecordingWriter:
             self._file.close()
 
     def abort(self) -> None:
-        """Flush what was written and close the file WITHOUT a footer (marks it interrupted)."""
+        """Close the file WITHOUT a footer (marks it interrupted), cut back to the last point
+        `flush` completed (the end of the last finished task).
+
+        Nothing after that point is kept: the task in progress is lost either way, and an
+        interrupt (Ctrl-C) that arrived while a chunk was being built must not leave that chunk
+        half-made on disk (a reader would call the file damaged, not interrupted)."""
         if self._closed:
             return
         self._closed = True
         try:
-            self._mcap.flush()
+            self._file.close()  # hands the buffer to the OS; may fail (disk full): cut anyway
+        except OSError:
+            pass
         finally:
-            self._file.close()
+            os.truncate(self.path, self._safe_size)

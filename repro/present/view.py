@@ -66,7 +66,7 @@ Choices
   curves in every plot share it. Charts use a categorical palette (chart 0 blue, 1 orange,
   2 green, ...).
 * **Charts.** The charts shown are found on this recording's solved tasks with
-  `repro.charts.analyze_charts` (the skill's defaults). With a skill, its own chart indices
+  `repro.skill.charts.analyze_charts` (the skill's defaults). With a skill, its own chart indices
   (classifier regions, predicted curves, sweep) are matched to those charts by the best
   one-to-one overlap on the recorded targets, so equal colours mean the same family.
 * **Parameter plots.** Rerun's 2-D view has equal axis scales and no axis ticks, so each
@@ -118,9 +118,12 @@ from dmc_dart.geometry import (
     flight_path,
     forward_kinematics,
 )
-from repro import safeio
-from repro.dmp import param_index
+from repro.core import safeio
+from repro.learning.dmp import param_index
+from repro.learning.engine import Engine
 from repro.recording import Recording, RecordingError, read_recording
+from repro.skill.charts import DEFAULT_N_NEIGHBORS, analyze_charts
+from repro.skill.estimator import load_skill
 
 __all__ = [
     "ANIMATE_CHOICES",
@@ -417,7 +420,6 @@ class _Charts:
 
 
 def _charts(run: _Run, skill: Any) -> _Charts:
-    from repro.charts import DEFAULT_N_NEIGHBORS, analyze_charts
 
     tasks = np.flatnonzero(run.solved)
     finals = np.array([run.rec.tasks[int(k)].final_policy for k in tasks]).reshape(len(tasks), -1)
@@ -502,8 +504,6 @@ def _sweep(skill: Any, n: int, chart_map: dict[int, int], engine: Any) -> _Sweep
     charts = np.array([chart_map[int(c)] for c in skill.predict_chart(targets)], dtype=int)
     own = engine is None
     if own:
-        from repro.engine import Engine
-
         engine = Engine(nthread=0)
     try:
         res = engine.simulate(thetas, targets[0], trajectories=True, traj_stride=5)
@@ -701,7 +701,7 @@ def _log_targets(log: _Log, run: _Run) -> None:
         ),
     )
     if any(t.selection_rule == "active" for t in run.rec.tasks) and len(run.targets) > 1:
-        # the order in which the tasks were picked (repro.selection): a numbered path
+        # the order in which the tasks were picked (repro.learning.selection): a numbered path
         log.static(
             "world/selection_order",
             rr.Points2D(
@@ -1635,7 +1635,6 @@ def _recording_id(run: _Run) -> str:
 def _load_skill(skill: Any) -> Any:
     if skill is None or hasattr(skill, "predict_chart"):
         return skill
-    from repro.skill import load_skill
 
     p = Path(skill)
     if not p.is_file():
@@ -1674,7 +1673,7 @@ def write_view(
         Policy parameters to plot ("lambda", "g", "w1".."w35").
     sweep : int
         Targets along the surface for the skill's predicted throws (ignored without a skill).
-    engine : repro.engine.Engine or None
+    engine : repro.learning.engine.Engine or None
         Simulator for the sweep; None creates one.
     overwrite : bool
         If False, refuse to replace an existing ``out_rrd``.

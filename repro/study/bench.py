@@ -3,7 +3,7 @@
 Simulator: the same policies (the rollouts PoWER actually explores while learning 6 targets
 spread over both walls and the ceiling, so release times are realistic) are thrown by
 
-* the fast engine (`repro.engine.Engine`, batches of 20 as PoWER runs them), and
+* the fast engine (`repro.learning.engine.Engine`, batches of 20 as PoWER runs them), and
 * a plain dm_control loop (`dmc_dart.load("throw")`, one `env.step` per 2 ms control step, the
   dart's flight simulated until it hits),
 
@@ -25,9 +25,11 @@ import time
 import numpy as np
 
 import dmc_dart
-from repro.config import load_config
-from repro.engine import Engine, run_dm_control
-from repro.experiment import learn_task, run_experiment
+from repro.core.config import load_config
+from repro.learning.dmp import default_policy
+from repro.learning.engine import Engine, run_dm_control
+from repro.learning.experiment import learn_task
+from repro.recording.run import run_experiment
 
 BENCH_TARGETS_U = (1.0, 2.5, 4.0, 6.0, 7.5, 9.0)
 
@@ -41,8 +43,6 @@ def bench_policies(engine: Engine, seed: int = 0) -> list[tuple[np.ndarray, np.n
 
         def keep(update, theta_k, policies, result, best, target=target):
             batches.append((target, policies.copy()))
-
-        from repro.dmp import default_policy
 
         learn_task(
             engine,

@@ -16,7 +16,7 @@ theta*.
     ||theta*||`` for G in lambda, g, weights: their squares add up to the relative error's square
     (a diagnostic: which group the headline measures).
 ``squared_errors``
-    Per group (lambda, g, active weights, inactive weights: `repro.dmp.DMP.active_basis` of
+    Per group (lambda, g, active weights, inactive weights: `repro.learning.dmp.DMP.active_basis` of
     theta*), the squared error of the prediction and of the training solutions' mean. Summed over
     tasks they give ``R^2 = 1 - sum ||pred - theta*||^2 / sum ||mean - theta*||^2``: the share of
     the solutions' task-driven variation that the skill predicts (`r_squared`), which does not
@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from repro.dmp import DMP, GOAL, LAMBDA, WEIGHTS
+from repro.learning.dmp import DMP, GOAL, LAMBDA, WEIGHTS
 
 __all__ = [
     "GROUPS",

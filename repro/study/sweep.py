@@ -1,10 +1,10 @@
 """`repro sweep`: the section-6 study over a grid of settings and many seeds, on Ray.
 
 Every combination of the ``--grid key=v1,v2,...`` values is a **cell**: the study of `repro
-reproduce` (`repro.reproduce.study_jobs`, the same code) with the base config, the ``--set``
+reproduce` (`repro.study.reproduce.study_jobs`, the same code) with the base config, the ``--set``
 overrides and the cell's values. The jobs of all cells (per seed: training runs, held-out
 tasks, one evaluation per variant and training-set size) go to one executor at once
-(`repro.executors`: Ray by default), so a cluster works on every cell at the same time. The
+(`repro.study.executors`: Ray by default), so a cluster works on every cell at the same time. The
 driver writes every file: each finished job's recordings as it finishes, a cell's
 evaluation.json and report when its last job has finished.
 
@@ -44,8 +44,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from repro import safeio
-from repro.config import ConfigError, RunConfig, load_config
+from repro.core import safeio
+from repro.core.config import ConfigError, RunConfig, load_config
+from repro.study.executors import Job, JobFailed, JobResult, make_executor
+from repro.study.measures import _point, t_interval
+from repro.study.reproduce import _stage_entry, finish_study, prepare_study, study_jobs
 
 __all__ = [
     "SWEEP_FILE",
@@ -126,7 +129,6 @@ def sweep_headline(metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     n = 20 (nearest size); its band is the range of that ratio over the two intervals. Charts
     per seed: mean and t-interval over seeds of the protocol rule's chart count.
     """
-    from repro.reproduce import _point, t_interval
 
     out: dict[str, dict[str, Any]] = {}
     for key, (curve, n) in _CURVES.items():
@@ -307,7 +309,7 @@ def _ours_in_out(out: Path) -> list[Path]:
     return found
 
 
-def run_sweep(
+def run_sweep(  # noqa: C901 - still to split (tests/test_architecture.py KNOWN_LARGE)
     out_dir: str | os.PathLike,
     *,
     base: str | None = None,
@@ -321,14 +323,16 @@ def run_sweep(
     force: bool = False,
     command_line: str = "",
     log: Callable[[str], None] = lambda _m: None,
+    report: Callable[..., dict] | None = None,
 ) -> dict:
     """Runs the sweep (see the module docstring) and returns the content of sweep.json.
+
+    ``report`` draws each cell's figures and REPORT.md (`repro.present.report.report`, which the CLI
+    hands in, as `repro.study.reproduce.reproduce` takes it); None: each cell's metrics.json only.
 
     Raises `SweepError` (one line) for a sweep that cannot start, or for a failed job (naming
     its cell and seed), after every finished cell has been written.
     """
-    from repro.executors import Job, JobFailed, JobResult, make_executor
-    from repro.reproduce import finish_study, prepare_study, study_jobs
 
     grid = dict(grid or {})
     if seeds < 1:
@@ -405,6 +409,7 @@ def run_sweep(
             command_line=command_line,
             log=lambda _m: None,
             keep=[p.name for p in rec.iterdir()] if rec.is_dir() else (),
+            report=report,
         )
         study.prefix = f"{cell.dir}/"
         study.label = f"{cell.label}, "
@@ -492,8 +497,6 @@ def run_sweep(
         remaining[cell.index] -= 1
         if remaining[cell.index] == 0:
             finish(cell, study, jobs, done)
-
-    from repro.reproduce import _stage_entry
 
     try:
         with ex:

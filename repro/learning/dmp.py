@@ -203,7 +203,7 @@ class DMP:
 
     def power_weighting(self, thetas, full: bool = False) -> np.ndarray:
         """PoWER's matrices M_j of the paper's feature-weighted update: (B, 37, 37) if `full`,
-        else their diagonals (B, 37) (`repro.power` says why the diagonal is the default).
+        else their diagonals (B, 37) (`repro.learning.power` says why the diagonal is the default).
 
         For the weights: ``sum_t W_t`` with ``W_t = phi_t phi_t^T / (phi_t^T phi_t)`` over the
         control steps before the rollout's release (the paper's ``W(s, t)`` with

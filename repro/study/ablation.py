@@ -2,7 +2,7 @@
 
 The ablation
 ------------
-`run_ablation` runs the section-6 study (`repro.reproduce.reproduce`, plain skill only, the
+`run_ablation` runs the section-6 study (`repro.study.reproduce.reproduce`, plain skill only, the
 protocol's initialisation rule only, training-set sizes 6, 9, 10, 15, 20, 24: the ones the
 paper's text reads) once per named configuration of `STEPS`: the previous design, then each
 change of the fidelity work added one at a time, then today's paper config, then the
@@ -37,9 +37,12 @@ from typing import Any
 
 import numpy as np
 
-from repro import safeio
-from repro.config import RunConfig, load_config
-from repro.paper import paper_headline
+from repro.core import safeio
+from repro.core.config import RunConfig, load_config
+from repro.study.jobs import scratch_updates_job
+from repro.study.measures import t_interval
+from repro.study.paper import paper_headline
+from repro.study.reproduce import reproduce
 
 __all__ = [
     "STEPS",
@@ -112,7 +115,7 @@ HEADLINE_KEYS = (
 )
 
 PAPER_HEADLINE: dict[str, Any] = paper_headline()
-"""The paper's values of the headline (`repro.paper`)."""
+"""The paper's values of the headline (`repro.study.paper`)."""
 
 
 def _at(curve_points: list[dict], n: int) -> dict | None:
@@ -173,7 +176,6 @@ def run_ablation(
     log: Callable[[str], None] = lambda _m: None,
 ) -> list[dict]:
     """Runs every step of the ablation and writes ablation.json and ABLATION.md (see above)."""
-    from repro.reproduce import reproduce
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -196,7 +198,6 @@ def run_ablation(
             command_line=command_line,
             variants=("plain",),
             other_rules=False,
-            write_report=False,
             comparisons=False,
         )
         entries.append(
@@ -298,8 +299,6 @@ def calibrate(
     counted at the cap).
     """
     from concurrent.futures import ProcessPoolExecutor
-
-    from repro.reproduce import scratch_updates_job, t_interval
 
     configs = [load_config(base, (*extra_overrides, f"{key}={v!r}")) for v in values]
     jobs = [(c, s) for c in configs for s in range(seeds)]

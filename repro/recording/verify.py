@@ -32,8 +32,11 @@ from typing import Any
 import numpy as np
 
 from repro import recording as rec
-from repro.config import ConfigError, RunConfig, from_dict
+from repro.core import safeio
+from repro.core.config import ConfigError, RunConfig, from_dict
+from repro.learning.engine import Engine
 from repro.recording.codec import _message_to_dict
+from repro.recording.run import run_experiment
 from repro.recording.scan import _load_bytes, _Scan
 from repro.recording.schemas import TOPIC_SCHEMAS, message_class
 
@@ -240,7 +243,7 @@ def verify_recording(
     keep : also keep the re-run's recording at this path (written atomically; an existing
         file is refused unless `force`).
     force : replace an existing `keep` file.
-    engine : a `repro.engine.Engine` to reuse (default: a new one).
+    engine : a `repro.learning.engine.Engine` to reuse (default: a new one).
 
     Raises
     ------
@@ -248,10 +251,6 @@ def verify_recording(
     ConfigError : its config cannot be run by this version of repro.
     """
     import time
-
-    from repro import safeio
-    from repro.engine import Engine
-    from repro.experiment import run_experiment
 
     t0 = time.perf_counter()
     if keep is not None:  # before minutes of re-running

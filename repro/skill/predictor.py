@@ -26,6 +26,10 @@ from typing import Any
 
 import numpy as np
 
+import dmc_dart
+from repro.learning.dmp import PARAM_NAMES
+from repro.learning.engine import Engine
+
 __all__ = [
     "CompiledSkill",
     "compile_skill",
@@ -216,7 +220,7 @@ def save_compiled(skill: Any, skill_path: str | Path) -> Path | None:
 
 def load_for_prediction(skill_path: str | Path) -> tuple[Any, bool]:
     """(predictor, fast): the compiled predictor when it belongs to this skill file, else the
-    skill loaded through skops (`repro.skill.load_skill`, with its safety checks)."""
+    skill loaded through skops (`repro.skill.estimator.load_skill`, with its safety checks)."""
     p = Path(skill_path)
     npz = compiled_path(p)
     if p.is_file() and npz.is_file():
@@ -227,7 +231,8 @@ def load_for_prediction(skill_path: str | Path) -> tuple[Any, bool]:
                 return CompiledSkill(arrays), True
         except (OSError, ValueError, KeyError):
             pass  # unreadable or foreign: fall back to the skill file itself
-    from repro.skill import load_skill
+
+    from repro.skill.estimator import load_skill  # lazy: scikit-learn, only without the .npz
 
     skill, _ = load_skill(p)
     return skill, False
@@ -236,16 +241,14 @@ def load_for_prediction(skill_path: str | Path) -> tuple[Any, bool]:
 def predict_targets(
     skill_path: str | Path, targets, *, threshold: float = 0.05
 ) -> tuple[list[dict[str, Any]], bool]:
-    """Predict, throw (simulated, `repro.engine.Engine`) and score the policy of each target.
+    """Predict, throw (simulated, `repro.learning.engine.Engine`) and score the policy of each
+    target.
 
     Returns one dict per target (what ``repro predict --json`` prints: target, chart, policy
     keyed by parameter name, parameter names and units, hit, surface, distance, threshold,
     within_threshold) and whether the compiled predictor was used. ValueError (one line) for a
     target off the walls and ceiling.
     """
-    import dmc_dart
-    from repro.dmp import PARAM_NAMES
-    from repro.engine import Engine
 
     tgts = np.array([dmc_dart.validate_target(t) for t in targets])
     if tgts.size == 0:

@@ -23,7 +23,8 @@ unchanged. Two weightings are offered:
     ``theta_k + sum_j R_j eps_j / sum_j R_j``: the common black-box form of episodic PoWER.
 ``"feature"`` and ``"feature_full"`` (``M_j`` from a ``weighting`` function, the paper's form)
     the caller supplies ``weighting(policies)``, returning the matrices ``(n, D, D)`` or only
-    their diagonals ``(n, D)``; for the dart DMP (`repro.dmp.DMP.power_weighting`) it is the
+    their diagonals ``(n, D)``; for the dart DMP (`repro.learning.dmp.DMP.power_weighting`) it is
+    the
     paper's ``W`` summed over the steps before the rollout's release, for the 35 weights, and
     1 for lambda and g. "feature" keeps the diagonal of that sum: each weight moves by the
     average of its own explorations, weighted by return and by how long its basis function was

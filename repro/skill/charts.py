@@ -12,7 +12,7 @@ in four explicit steps:
    and a kNN graph was measured to be one single component, although the left and right throw
    families separate cleanly in (lambda, g). The default, ``scale="groups"``,
    therefore divides each parameter group (lambda / g / weights) by its PoWER exploration
-   standard deviation (the run's own, `repro.fitting.chart_scales`; the generic default is
+   standard deviation (the run's own, `repro.skill.fitting.chart_scales`; the generic default is
    (0.05, 1.0, 20)): one unit is then one typical exploration step in every group, so noise is
    comparable across groups. Each group is further divided by the square root of its
    number of columns (``group_weights="equal"``), so that its expected squared-distance
@@ -83,7 +83,7 @@ __all__ = [
 DART_GROUPS: tuple[tuple[int, int], ...] = ((0, 1), (1, 2), (2, 37))
 #: PoWER exploration standard deviation of each group in :data:`DART_GROUPS`
 #: (lambda: phase units, g: rad, w: DMP weight units) of the design before the fidelity work;
-#: `repro.fitting.chart_scales` uses each run's own recorded exploration instead.
+#: `repro.skill.fitting.chart_scales` uses each run's own recorded exploration instead.
 DART_EXPLORATION_SIGMA: tuple[float, ...] = (0.05, 1.0, 20.0)
 #: Default number of neighbours of the kNN graph (the paper does not give one; 5 suits the
 #: 20-60 policies of the paper's experiments, see :func:`chart_sweep` to check stability).

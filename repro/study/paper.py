@@ -25,7 +25,8 @@ dimension of the policy manifold."""
 
 
 def paper_headline() -> dict[str, Any]:
-    """The paper's values under the headline keys of `repro.ablation.headline` (None: the paper
+    """The paper's values under the headline keys of `repro.study.ablation.headline` (None: the
+    paper
     reports no such number, e.g. a motion error or a median)."""
     (n1, e1), (n2, e2) = PAPER["param_error"]
     (m1, d1), (m2, d2) = PAPER["distance_before_learning_m"]

@@ -45,6 +45,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from repro.core.safeio import atomic_output, ignore_sigint, stop_workers
+from repro.study.jobs import _job_warm
+
 __all__ = [
     "EXECUTORS",
     "FileRef",
@@ -199,7 +202,6 @@ class Executor:
 
 
 def _warm() -> float:
-    from repro.reproduce import _job_warm
 
     return float(_job_warm()["cpu_s"])
 
@@ -235,8 +237,6 @@ class ProcessExecutor(Executor):
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        from repro.safeio import ignore_sigint
-
         self._pool = ProcessPoolExecutor(
             self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=ignore_sigint
         )
@@ -246,8 +246,6 @@ class ProcessExecutor(Executor):
         if self._pool is None:
             return
         if interrupted:
-            from repro.safeio import stop_workers
-
             stop_workers(self._pool)  # Ctrl-C: the workers ignore it, the parent stops them
         self._pool.shutdown(wait=True, cancel_futures=True)
         self._pool = None
@@ -341,8 +339,6 @@ class RayExecutor(Executor):
 
     def run(self, jobs, on_done, done=()):
         import ray
-
-        from repro.safeio import atomic_output
 
         refs: dict[str, Any] = {}
         needed = {k for j in jobs for k in j.needs}

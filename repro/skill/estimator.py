@@ -4,7 +4,8 @@
 ``Theta(tau) = [Phi_{chi(tau),1}(tau), ..., Phi_{chi(tau),N}(tau)]``:
 
 1. **Charts.** The training policies ``Y`` are split into charts (disjoint policy manifolds) with
-   :mod:`repro.charts`: a symmetric kNN graph on :func:`repro.charts.policy_features` of ``Y``,
+   :mod:`repro.skill.charts`: a symmetric kNN graph on :func:`repro.skill.charts.policy_features`
+   of ``Y``,
    its connected components, components smaller than ``min_chart_size`` attached to their
    nearest chart. Precomputed labels can be given instead: ``fit(X, Y, charts=labels)``.
 2. **Classifier chi**: task parameters -> chart. Default: the paper's "simple linear
@@ -29,7 +30,7 @@ Scaling decisions (the paper gives only ``gamma``):
   standard deviation, and of the weights from 0.21 to 0.07.
 * **Inputs.** With ``task_scaling="fixed"`` every task parameter is divided by a fixed length
   ``task_lengths`` (the same for every training set); the dart study uses the room's width and
-  height (4 m, 3 m: `repro.fitting.make_skill`), so gamma = 5 is a kernel of length scale
+  height (4 m, 3 m: `repro.skill.fitting.make_skill`), so gamma = 5 is a kernel of length scale
   ``1/sqrt(2 gamma)`` = 0.32 room units, 1.3 m along x and 0.95 m along z, wide enough to
   interpolate between 10 training targets about 1 m apart. With ``task_scaling="standardize"``
   (the estimator's generic default) the task parameters are z-scored
@@ -84,7 +85,7 @@ from sklearn.svm import SVR
 from sklearn.utils import Tags
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from repro.charts import (
+from repro.skill.charts import (
     DART_EXPLORATION_SIGMA,
     DART_GROUPS,
     DEFAULT_N_NEIGHBORS,
@@ -122,9 +123,9 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
         Neighbours of the kNN graph used to find charts (clipped to ``n_samples - 1``).
     min_chart_size : int or None, default None
         kNN components with fewer members are attached to the nearest chart; None means
-        ``n_neighbors_ + 2`` (see :mod:`repro.charts`).
+        ``n_neighbors_ + 2`` (see :mod:`repro.skill.charts`).
     scale : {"auto", "groups", "standardize", "raw"}, default "auto"
-        Policy representation for the kNN graph (:func:`repro.charts.policy_features`).
+        Policy representation for the kNN graph (:func:`repro.skill.charts.policy_features`).
         "auto": "groups" if ``groups`` is given or the policies have the 37-D dart layout,
         otherwise "standardize".
     groups : sequence of (start, stop) or None, default None
@@ -132,7 +133,7 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
     group_scales : sequence of float or None, default None
         Per-group scales for "groups"; None means PoWER's exploration sigma (0.05, 1.0, 20).
     group_weights : "equal", sequence of float or None, default "equal"
-        Per-group weights for "groups" (see :func:`repro.charts.policy_features`).
+        Per-group weights for "groups" (see :func:`repro.skill.charts.policy_features`).
     task_scaling : {"standardize", "fixed", "none"}, default "standardize"
         Task parameters before the classifier and the regressors: z-scored over the whole
         training set, divided by ``task_lengths``, or unchanged.
@@ -150,7 +151,7 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
         paper's; C and epsilon are scikit-learn's defaults, acting on standardized outputs.
     charting : {"knn", "none"}, default "knn"
         "knn": find the charts (step 1) unless ``charts=`` is given; "none": one chart for all
-        tasks, no classifier (the baselines of :mod:`repro.methods`; ``charts=`` is ignored).
+        tasks, no classifier (the baselines of :mod:`repro.skill.methods`; ``charts=`` is ignored).
 
     Attributes
     ----------
@@ -424,7 +425,7 @@ def trusted_skill_types() -> frozenset[str]:
 
     skops already trusts scikit-learn estimators, numpy dtypes/arrays/ufuncs and builtin
     containers and primitives. A fitted :class:`ParameterizedSkill` adds the class itself, the
-    Gaussian-process kernels of the "gp" method (`repro.methods`), and
+    Gaussian-process kernels of the "gp" method (`repro.skill.methods`), and
     neighbour-based sub-estimators (e.g. ``KNeighborsRegressor``) add scikit-learn's tree and
     distance-metric classes; this allow-list is computed from those known classes (the
     Python-callback metric ``PyFuncDistance*`` excluded). Anything else that
@@ -436,7 +437,7 @@ def trusted_skill_types() -> frozenset[str]:
     from sklearn.neighbors import BallTree, KDTree
 
     names = {_type_name(ParameterizedSkill), _type_name(KDTree), _type_name(BallTree)}
-    # the kernels of the "gp" skill method (repro.methods): plain parameter holders
+    # the kernels of the "gp" skill method (repro.skill.methods): plain parameter holders
     names |= {
         _type_name(k)
         for k in (kernels.ConstantKernel, kernels.Product, kernels.RBF, kernels.Sum)

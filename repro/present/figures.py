@@ -1,7 +1,8 @@
 """The paper's figures 2-7 as PNG and SVG files, drawn with matplotlib (no display, no OpenGL).
 
 Every function takes plain arrays (or the curve dicts of ``metrics.json``) and a path, draws one
-figure and writes it; none reads recordings or computes a metric (`repro.reproduce` does both),
+figure and writes it; none reads recordings or computes a metric (`repro.study.reproduce` does
+both),
 so a figure shows exactly the numbers the report states. Figures are built with
 `matplotlib.figure.Figure` directly, not `pyplot`: no global state, no GUI back-end, safe to call
 from any process.
@@ -33,7 +34,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from repro.dmp import PARAM_NAMES
+from repro.core.safeio import atomic_output
+from repro.learning.dmp import PARAM_NAMES
 
 __all__ = [
     "ArmThrow",
@@ -89,7 +91,6 @@ def figure_files(path: str | os.PathLike) -> list[Path]:
 
 
 def _save(fig: Figure, path: str | os.PathLike) -> Figure:
-    from repro.safeio import atomic_output
 
     for file in figure_files(path):
         with atomic_output(file, force=True) as tmp:  # never a half-written figure

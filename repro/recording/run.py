@@ -1,18 +1,11 @@
-"""The experiment behind `repro run`: draw tasks, learn each with PoWER, record everything.
+"""A recorded run: `repro run`'s learning loop (`repro.learning.experiment.learn_tasks`) written to
+MCAP.
 
-Protocol (paper, section 6): N targets are drawn uniformly along the 10 m of walls and ceiling;
-each is learned with PoWER (a policy update every 20 rollouts) until the first rollout lands
-within the threshold (5 cm) of its target, or until `max_updates`; each later task starts from a
-policy computed for an earlier one (config ``experiment.init``).
-
-Seeds (one door for randomness): the root seed makes a `numpy.random.SeedSequence`; its child
-``(split,)`` draws the targets (split 0 = "train", 1 = "test", so held-out tasks differ from
-training tasks under the same root seed), and each task's PoWER gets its own child seed
-(``task_seeds``, recorded). A task's learning depends only on its seed, its target and its
-initial policy, so a resumed run continues exactly where the interrupted one stopped.
-
-The learner never writes files: `learn_task` reports every batch to a callback, and
-`run_experiment` turns those into recording records.
+`run_experiment` owns the output file: a new recording is its own crash-safe journal (written in
+place, flushed at every task); ``--force`` and ``--resume`` write a temporary file beside it and
+replace the old one only when complete (or, interrupted during a resume, when it holds more
+tasks); an exclusive lock keeps a second process off the file for the whole run. `TaskRecorder`
+turns the loop's batches and outcomes into the recording's records (docs/RECORDING.md).
 """
 
 from __future__ import annotations
@@ -20,130 +13,19 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
-import sys
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 import dmc_dart
-from repro import safeio
-from repro.config import SPLITS, RunConfig
-from repro.dmp import N_PARAMS, default_policy
-from repro.engine import Engine, RolloutResult
-from repro.power import Power, PowerSettings
+from repro import recording as rec
+from repro.core import safeio
+from repro.core.config import RunConfig
+from repro.learning.engine import Engine, RolloutResult
+from repro.learning.experiment import BatchCallback, Progress, RunPlan, TaskOutcome, learn_tasks
 
-
-@dataclass
-class TaskOutcome:
-    """What learning one task produced."""
-
-    solved: bool
-    updates_used: int
-    """Policy updates performed before the batch holding the first success (or all of them)."""
-    rollouts_used: int
-    final_policy: np.ndarray
-    """The first policy that reached the threshold, or the best one found."""
-    best_distance: float
-    thetas: list[np.ndarray] = field(default_factory=list)
-    """The mean policy theta_k of every batch: the trajectory through policy space."""
-
-
-BatchCallback = Callable[[int, np.ndarray, np.ndarray, RolloutResult, float], None]
-"""on_batch(update, theta_k, policies, result, best_distance_so_far)"""
-
-
-def sigma_vector(config: RunConfig) -> np.ndarray:
-    """PoWER's per-parameter exploration standard deviations (lambda, g, w_1..w_35)."""
-    p = config.power
-    return np.concatenate([[p.sigma_lambda, p.sigma_g], np.full(N_PARAMS - 2, p.sigma_w)])
-
-
-def power_settings(config: RunConfig) -> PowerSettings:
-    p = config.power
-    return PowerSettings(
-        rollouts_per_update=p.rollouts_per_update, n_best=p.n_best, include_mean=p.include_mean
-    )
-
-
-def learn_task(
-    engine: Engine,
-    target,
-    theta0: np.ndarray,
-    config: RunConfig,
-    rng: np.random.Generator,
-    *,
-    trajectories: bool = False,
-    on_batch: BatchCallback | None = None,
-) -> TaskOutcome:
-    """Learns one target with PoWER from `theta0` until the threshold or `max_updates`.
-
-    Solved (``experiment.solved_by``): "rollout", by the batch's first rollout within the
-    threshold (the paper's criterion); "policy", by the batch's unperturbed mean policy (row 0).
-    PoWER's update is the config's ``power.update`` ("feature": `DMP.power_weighting`).
-    """
-    exp = config.experiment
-    weighting = {
-        "identity": None,
-        "feature": engine.dmp.power_weighting,
-        "feature_full": lambda thetas: engine.dmp.power_weighting(thetas, full=True),
-    }[config.power.update]
-    learner = Power(
-        theta0, sigma_vector(config), power_settings(config), rng=rng, weighting=weighting
-    )
-    by_policy = exp.solved_by == "policy"  # row 0 of every batch is then theta_k itself
-    best_d, best_theta = np.inf, np.array(theta0, dtype=float)
-    thetas: list[np.ndarray] = []
-    rollouts = 0
-    stride = config.recording.traj_stride
-    for update in range(exp.max_updates + 1):
-        theta_k = learner.theta
-        thetas.append(theta_k)
-        policies = learner.ask()
-        result = engine.simulate(policies, target, trajectories=trajectories, traj_stride=stride)
-        rollouts += policies.shape[0]
-        j = int(np.argmin(result.distances))
-        if result.distances[j] < best_d:
-            best_d, best_theta = float(result.distances[j]), policies[j].copy()
-        if on_batch is not None:
-            on_batch(update, theta_k, policies, result, best_d)
-        hits = np.flatnonzero(result.distances <= exp.threshold)
-        if by_policy:
-            hits = hits[:1] if hits.size and hits[0] == 0 else hits[:0]
-        if hits.size:
-            first = int(hits[0])
-            return TaskOutcome(True, update, rollouts, policies[first].copy(), best_d, thetas)
-        if update == exp.max_updates:
-            break
-        learner.tell(policies, result.returns)
-    return TaskOutcome(False, exp.max_updates, rollouts, best_theta, best_d, thetas)
-
-
-def task_targets(root_seed: int, n_tasks: int, split: str = "train"):
-    """Targets (n, 2) drawn uniformly along the surface, and each task's PoWER seed."""
-    ss = np.random.SeedSequence(root_seed, spawn_key=(SPLITS.index(split),))
-    target_ss, learner_ss = ss.spawn(2)
-    u = np.random.default_rng(target_ss).uniform(0.0, dmc_dart.SURFACE_LENGTH, n_tasks)
-    seeds = [int(c.generate_state(1, np.uint64)[0]) for c in learner_ss.spawn(n_tasks)]
-    return dmc_dart.surface_point(u), seeds
-
-
-def initial_policy(rule: str, target, solved: list[tuple[int, np.ndarray, np.ndarray]], config):
-    """Initial policy and its source task id (-1: the default policy) for a new task.
-
-    `solved` lists (task_id, target, final_policy) of the tasks solved so far, in order.
-    """
-    default = default_policy(config.policy.lambda0, config.policy.g0)
-    if rule == "scratch" or not solved:
-        return default, -1
-    if rule == "previous":
-        task_id, _, policy = solved[-1]
-        return policy.copy(), task_id
-    d = [float(np.linalg.norm(np.asarray(t) - np.asarray(target))) for _, t, _ in solved]
-    task_id, _, policy = solved[int(np.argmin(d))]
-    return policy.copy(), task_id
+__all__ = ["RunFailed", "RunInterrupted", "TaskRecorder", "open_writer", "run_experiment"]
 
 
 def mjcf_bytes() -> bytes:
@@ -162,8 +44,6 @@ def open_writer(
     provenance: dict | None = None,
 ):
     """A RecordingWriter for a run of `config`: run info, provenance and the MJCF attached."""
-    from repro import recording as rec
-
     mjcf = mjcf_bytes()
     info = rec.RunInfo(
         config_toml=config.to_toml(),
@@ -201,6 +81,7 @@ class TaskRecorder:
         self._first = next_rollout
         self._max_updates = 0
         self._pending: list[tuple] = []
+        self.tasks_written = 0
 
     def start(self, task_id: int, max_updates: int) -> BatchCallback:
         """Begins a task; returns the `on_batch` callback for `learn_task`."""
@@ -218,8 +99,6 @@ class TaskRecorder:
 
     def _write_pending(self) -> None:
         """Writes the queued batches' /rollout and /update messages, in order."""
-        from repro import recording as rec
-
         for update, theta_k, first, policies, result, best in self._pending:
             self.writer.write_rollouts(_batch(self._task_id, update, first, policies, result))
             self.writer.write_update(
@@ -248,8 +127,6 @@ class TaskRecorder:
         selection: tuple[str, float] = ("uniform", float("nan")),
     ) -> None:
         """Writes the task's /task message (and flushes: the task is now safe on disk)."""
-        from repro import recording as rec
-
         if self.writer is None:
             return
         self._write_pending()
@@ -274,74 +151,7 @@ class TaskRecorder:
                 acquisition=selection[1],
             )
         )
-
-
-class Progress:
-    """Live progress of a run over its tasks on stderr (`repro.progress.Bar`).
-
-    On a terminal: a tqdm bar over tasks (count, elapsed, ETA) whose postfix shows the task being
-    learned, its update and the best distance so far, with one line per finished task printed
-    above it. Not on a terminal (CI logs, pipes): one plain line per finished task with the
-    counts, elapsed time and ETA. With ``quiet``: nothing.
-    """
-
-    def __init__(self, n_tasks: int, quiet: bool = False, stream=None, tty: bool | None = None):
-        from repro.progress import Bar
-
-        self.n, self.quiet = n_tasks, quiet
-        self.stream = stream or sys.stderr
-        self.solved = 0
-        self._bar: Bar | None = None
-        self._tty = tty
-        self.done = 0
-
-    def _open(self):
-        from repro.progress import Bar
-
-        if self._bar is None:
-            self._bar = Bar(
-                "run",
-                self.n,
-                "tasks",
-                quiet=self.quiet,
-                stream=self.stream,
-                tty=self._tty,
-                every=0.0,  # line mode: a line per task
-                initial=self.done,
-            )
-        return self._bar
-
-    def _postfix(self, extra: str = "") -> str:
-        return ", ".join(p for p in (extra, f"{self.solved} solved") if p)
-
-    def batch(self, task_id: int, update: int, max_updates: int, best: float) -> None:
-        """After each batch of rollouts: `best` is the task's best distance so far (m)."""
-        bar = self._open()
-        if bar.tty and not self.quiet:
-            bar.set_postfix(
-                self._postfix(
-                    f"task {task_id} update {update}/{max_updates}, best so far {best * 100:.1f} cm"
-                )
-            )
-
-    def task_done(self, task_id: int, target, outcome: TaskOutcome) -> None:
-        self.done += 1
-        self.solved += int(outcome.solved)
-        bar = self._open()
-        status = "solved" if outcome.solved else "NOT solved"
-        text = (
-            f"task {task_id} ({target[0]:+.2f}, {target[1]:.2f}) m {status} after "
-            f"{outcome.updates_used} updates, best {outcome.best_distance * 100:.1f} cm"
-        )
-        if bar.tty:
-            bar.write(text)
-            bar.update(1, postfix=self._postfix())
-        else:
-            bar.update(1, postfix=self._postfix(text))
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
+        self.tasks_written += 1
 
 
 def run_experiment(
@@ -359,17 +169,13 @@ def run_experiment(
 
     Returns a summary dict: tasks, solved, updates per task, rollouts, elapsed seconds, path.
     """
-    from repro import recording as rec
-    from repro.selection import TaskOrder, before_distance
-
     exp = config.experiment
-    order = TaskOrder(config, root_seed)  # uniform: the drawn targets in order; or active
-    seeds = order.seeds
+    engine = engine or Engine()
+    plan = RunPlan(config, root_seed, engine)  # uniform: the drawn targets in order; or active
+    seeds = plan.seeds
     record = out is not None and config.recording.trajectories
-    solved: list[tuple[int, np.ndarray, np.ndarray]] = []
     outcomes: list[TaskOutcome] = []
     start_task, next_rollout = 0, 0
-    replay: list[tuple[np.ndarray, np.ndarray]] = []  # resumed tasks, for active selection
     writer = None
     final_path = Path(out) if out is not None else None
     write_path = final_path
@@ -415,12 +221,8 @@ def run_experiment(
                         with contextlib.suppress(OSError):
                             writer.abort()
                         raise
+                    plan.resume_from(prefix.tasks)
                     for t in prefix.tasks:
-                        replay.append((np.array([t.target_x, t.target_z]), t.initial_policy))
-                        if t.solved:
-                            solved.append(
-                                (t.task_id, np.array([t.target_x, t.target_z]), t.final_policy)
-                            )
                         next_rollout = max(next_rollout, t.last_rollout + 1)
                     start_task = len(prefix.tasks)
                 else:
@@ -455,41 +257,16 @@ def run_experiment(
         progress = Progress(exp.n_tasks, quiet=quiet)
         progress.done = start_task
         recorder = TaskRecorder(writer, next_rollout, progress)
-        written = 0  # tasks learned and recorded by this process
         try:
-            engine = engine or Engine()
-            if order.active:
-                for target_t, theta_t in replay:
-                    order.learned(target_t, before_distance(engine, theta_t, target_t))
-            for task_id in range(start_task, exp.n_tasks):
-                target, chosen_by, acquisition = order.next(task_id)
-                theta0, source = initial_policy(exp.init, target, solved, config)
-                outcome = learn_task(
-                    engine,
-                    target,
-                    theta0,
-                    config,
-                    np.random.default_rng(seeds[task_id]),
-                    trajectories=record,
-                    on_batch=recorder.start(task_id, exp.max_updates),
-                )
-                outcomes.append(outcome)
-                if order.active:
-                    order.learned(target, before_distance(engine, theta0, target))
-                if outcome.solved:
-                    solved.append((task_id, target, outcome.final_policy))
-                rule = exp.init if source >= 0 else "scratch"
-                recorder.finish(
-                    target,
-                    seeds[task_id],
-                    rule,
-                    source,
-                    theta0,
-                    outcome,
-                    selection=(chosen_by, acquisition),
-                )
-                written += writer is not None
-                progress.task_done(task_id, target, outcome)
+            outcomes = learn_tasks(
+                engine,
+                config,
+                plan,
+                range(start_task, exp.n_tasks),
+                recorder,
+                trajectories=record,
+                progress=progress,
+            )
             progress.close()
             if writer is not None:
                 writer.close()
@@ -503,6 +280,7 @@ def run_experiment(
                 # leave the file as a kill would: no footer, every completed task readable
                 with contextlib.suppress(OSError):
                     writer.abort()
+            written = recorder.tasks_written  # tasks learned and recorded by this process
             raise _stopped(
                 exc, mode, final_path, write_path, start_task + written, written, exp.n_tasks
             ) from exc
@@ -513,7 +291,7 @@ def run_experiment(
         "tasks": exp.n_tasks,
         "learned_now": len(outcomes),
         "resumed_from_task": start_task,
-        "solved": len(solved),
+        "solved": len(plan.solved),
         "rollouts": recorder.next_rollout,
         "updates_mean": float(np.mean(updates)) if updates else 0.0,
         "updates_median": float(np.median(updates)) if updates else 0.0,
@@ -577,9 +355,7 @@ def _stopped(exc, mode, final_path, write_path, done, written, n_tasks) -> BaseE
 
 
 def _batch(task_id: int, update: int, first: int, policies: np.ndarray, result: RolloutResult):
-    from repro.recording import RolloutBatch
-
-    return RolloutBatch(
+    return rec.RolloutBatch(
         task_id=task_id,
         update=update,
         first_rollout=first,

@@ -31,7 +31,7 @@ import numpy as np
 import dmc_dart
 from dmc_dart import geometry
 from dmc_dart.geometry import JOINTS
-from repro.dmp import DMP, DMPConfig
+from repro.learning.dmp import DMP, DMPConfig
 
 
 @dataclass

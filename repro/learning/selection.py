@@ -1,7 +1,7 @@
 """Which task to practise next: the paper's uniform order, or active selection.
 
 ``experiment.selection = "uniform"`` (the paper's, the default) learns the targets in the order
-they were drawn uniformly along the walls and ceiling (`repro.experiment.task_targets`).
+they were drawn uniformly along the walls and ceiling (`task_targets`).
 
 ``experiment.selection = "active"`` follows the idea of the authors' sequel, da Silva, Konidaris
 & Barto, "Active Learning of Parameterized Skills" (ICML 2014): keep a Bayesian model of how
@@ -60,6 +60,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import dmc_dart
+from repro.core.config import SPLITS
 
 __all__ = [
     "Observation",
@@ -70,7 +71,7 @@ __all__ = [
     "lognormal_excess",
 ]
 
-#: Room scaling of the task inputs (the skill's own, `repro.fitting.task_settings`).
+#: Room scaling of the task inputs (the skill's own, `repro.skill.fitting.task_settings`).
 TASK_LENGTHS = (2 * dmc_dart.ROOM_HALF_WIDTH, dmc_dart.ROOM_HEIGHT)
 #: Tasks per unit of the time input.
 TIME_UNIT = 10.0
@@ -221,8 +222,17 @@ class ActiveSelector:
         self.chosen.append(int(idx))
 
 
+def task_targets(root_seed: int, n_tasks: int, split: str = "train"):
+    """Targets (n, 2) drawn uniformly along the surface, and each task's PoWER seed."""
+    ss = np.random.SeedSequence(root_seed, spawn_key=(SPLITS.index(split),))
+    target_ss, learner_ss = ss.spawn(2)
+    u = np.random.default_rng(target_ss).uniform(0.0, dmc_dart.SURFACE_LENGTH, n_tasks)
+    seeds = [int(c.generate_state(1, np.uint64)[0]) for c in learner_ss.spawn(n_tasks)]
+    return dmc_dart.surface_point(u), seeds
+
+
 class TaskOrder:
-    """The run's task order for `repro.experiment.run_experiment` (uniform or active).
+    """The run's task order for `repro.recording.run.run_experiment` (uniform or active).
 
     ``next(task_id)`` gives (target, rule, acquisition value); after the task is learned,
     ``learned(task_id, target, before)`` with its distance before learning (active only needs
@@ -230,8 +240,6 @@ class TaskOrder:
     """
 
     def __init__(self, config, root_seed: int) -> None:
-        from repro.experiment import task_targets
-
         exp = config.experiment
         self.active = exp.selection == "active"
         self.targets, self.seeds = task_targets(root_seed, exp.n_tasks, exp.split)

@@ -27,7 +27,7 @@ SOLVED_BY = ("rollout", "policy")
 UPDATE_RULES = ("feature", "feature_full", "identity")
 TASK_SCALINGS = ("room", "standardize", "none")
 SELECTIONS = ("uniform", "active")
-#: Skill methods `repro reproduce` can compare (repro.methods; `repro fit --method`).
+#: Skill methods `repro reproduce` can compare (repro.skill.methods; `repro fit --method`).
 METHOD_NAMES = ("paper", "paper_reuse", "nearest_neighbour", "one_chart", "gp", "linear")
 
 
@@ -60,7 +60,8 @@ class ExperimentConfig:
     solution; needs power.include_mean)."""
     selection: str = "uniform"
     """Which task is learned next: "uniform" (the paper's: the targets in the order they were
-    drawn uniformly along the surface) or "active" (repro.selection: after each task, a Gaussian
+    drawn uniformly along the surface) or "active" (repro.learning.selection: after each task, a
+    Gaussian
     process of the distance before learning over the surface and an expected-improvement
     criterion pick the next target among ``active_candidates`` uniformly drawn ones)."""
     active_candidates: int = 200
@@ -71,7 +72,7 @@ class ExperimentConfig:
 
 @dataclass(frozen=True)
 class PowerConfig:
-    """PoWER's settings (repro.power)."""
+    """PoWER's settings (repro.learning.power)."""
 
     rollouts_per_update: int = 20
     """Rollouts between policy updates (the paper: 20)."""
@@ -87,7 +88,7 @@ class PowerConfig:
     sigma_w: float = 5.0
     """Exploration standard deviation of each DMP weight."""
     update: str = "feature"
-    """PoWER's update (repro.power): "feature" (the diagonal of the paper's
+    """PoWER's update (repro.learning.power): "feature" (the diagonal of the paper's
     W(s, t) = phi phi^T / (phi^T Sigma phi) summed over the steps before each rollout's
     release, for the weights; lambda and g weighted 1), "feature_full" (the whole matrix, with
     a pseudo-inverse) or "identity" (W = I: the return-weighted average of the explored
@@ -106,7 +107,8 @@ class PolicyConfig:
 
 @dataclass(frozen=True)
 class SkillConfig:
-    """How the parameterized skill reads its task inputs (repro.skill, repro.fitting)."""
+    """How the parameterized skill reads its task inputs (repro.skill.estimator,
+    repro.skill.fitting)."""
 
     task_scaling: str = "room"
     """Task inputs (x, z) of the classifier and the SVRs: "room" (divided by the room's width
@@ -147,7 +149,7 @@ class ReproduceConfig:
     policy theta_k once it lands within the threshold itself) or "rollout" (the first
     exploration rollout within the threshold)."""
     methods: list[str] = field(default_factory=lambda: list(METHOD_NAMES))
-    """Skill methods compared on the same held-out tasks (repro.methods): "paper" and
+    """Skill methods compared on the same held-out tasks (repro.skill.methods): "paper" and
     "paper_reuse" are the plain and reuse curves themselves; the others are extra evaluations
     (nearest_neighbour, one_chart, gp, linear)."""
     compare_selection: bool = True

@@ -1,0 +1,428 @@
+"""The study's jobs: file names, per-process state, and one job per (seed, stage).
+
+Learning given tasks from given initial policies (recorded like `repro run`), the held-out
+tasks, the evaluation of one fitted skill. Module-level functions, so that "spawn" workers and
+Ray tasks can run them (`repro.study.executors`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import dmc_dart
+import repro.learning.experiment  # noqa: F401
+import repro.skill.dataset  # noqa: F401
+import repro.skill.fitting  # noqa: F401
+from repro.core.config import RunConfig
+from repro.learning.dmp import default_policy
+from repro.learning.engine import Engine
+from repro.learning.experiment import GivenPlan, initial_policy, learn_task, learn_tasks
+from repro.learning.selection import task_targets
+from repro.recording import read_recording
+from repro.recording.run import TaskRecorder, open_writer, run_experiment
+from repro.skill import metrics as m
+from repro.skill.dataset import ReuseRules, training_set
+from repro.skill.fitting import fit_dataset
+from repro.study.measures import landing_distances
+
+__all__ = [
+    "EVALUATION_FILE",
+    "METRICS",
+    "ReproduceError",
+    "VARIANTS",
+    "default_recordings_dir",
+    "learn_and_record",
+    "predicted_name",
+    "scratch_name",
+    "test_name",
+    "train_name",
+]
+
+EVALUATION_FILE = "evaluation.json"
+EVALUATION_FORMAT = "repro-evaluation"
+EVALUATION_VERSION = 2
+VARIANTS = ("plain", "reuse")
+"""Skill variants: "plain" (solved tasks' final policies) and "reuse" (plus PoWER's trajectory)."""
+METRICS = ("param_error", "distance_before_learning_m", "updates_to_threshold")
+"""metrics.json keys of the three curves (figures 5, 6 and 7)."""
+FIGURE4_N = 5
+"""Training-set size of figure 4c ("a total of five sample trajectories were presented")."""
+
+
+class ReproduceError(ValueError):
+    """A reproduction that cannot run or a recordings folder that cannot be reported (one line)."""
+
+
+# ----------------------------------------------------------------------------------------------
+# File names
+
+
+def default_recordings_dir(out_dir: str | os.PathLike) -> Path:
+    """``recordings/<name of out_dir>``: where `reproduce` keeps its recordings by default."""
+    return Path("recordings") / Path(out_dir).resolve().name
+
+
+def train_name(seed: int, rule: str | None = None) -> str:
+    """Training recording of one seed: the protocol's rule (None) or another rule's."""
+    return f"train-s{seed}.mcap" if rule is None else f"train-{rule}-s{seed}.mcap"
+
+
+def test_name(seed: int) -> str:
+    return f"test-s{seed}.mcap"
+
+
+def scratch_name(seed: int) -> str:
+    return f"test-scratch-s{seed}.mcap"
+
+
+def predicted_name(seed: int, n: int) -> str:
+    return f"predicted-s{seed}-n{n}.mcap"
+
+
+def _ours(name: str) -> bool:
+    return name == EVALUATION_FILE or (
+        name.endswith(".mcap") and name.startswith(("train-", "test-", "predicted-"))
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# Per-process state of the workers
+
+
+_ENGINE = None
+_CACHE: dict[tuple, Any] = {}
+
+
+def _engine():
+    global _ENGINE
+    if _ENGINE is None:
+        _ENGINE = Engine(nthread=0)
+    return _ENGINE
+
+
+def _read(path: str | os.PathLike, trajectories: bool = False):
+    """Reads a recording once per process (recordings are never modified after they are read)."""
+
+    st = os.stat(path)
+    key = (str(Path(path).resolve()), st.st_mtime_ns, st.st_size, trajectories)
+    if key not in _CACHE:
+        if len(_CACHE) > 24:
+            _CACHE.clear()
+        _CACHE[key] = read_recording(path, load_trajectories=trajectories)
+    return _CACHE[key]
+
+
+def _with_experiment(config: RunConfig, **changes) -> RunConfig:
+    return dataclasses.replace(
+        config, experiment=dataclasses.replace(config.experiment, **changes)
+    ).validate()
+
+
+def _test_config(config: RunConfig, **changes) -> RunConfig:
+    return _with_experiment(config, split="test", n_tasks=config.reproduce.n_test_tasks, **changes)
+
+
+def _improve_config(config: RunConfig, **changes) -> RunConfig:
+    """Figure 7's learning of a held-out task (from a prediction or from scratch): the same cap
+    for both, solved by the paper's criterion (the first rollout within the threshold)."""
+    return _test_config(
+        config, max_updates=config.reproduce.improve_max_updates, solved_by="rollout", **changes
+    )
+
+
+def _theta_star_config(config: RunConfig) -> RunConfig:
+    """The held-out tasks' known good solutions: solved by ``reproduce.theta_star``."""
+    return _test_config(config, solved_by=config.reproduce.theta_star)
+
+
+# ----------------------------------------------------------------------------------------------
+# Learning a given list of tasks from given initial policies, recorded
+
+
+def learn_and_record(
+    config: RunConfig,
+    root_seed: int,
+    targets: np.ndarray,
+    seeds: Sequence[int],
+    theta0s: np.ndarray,
+    sources: Sequence[int],
+    init_rule: str,
+    path: str | os.PathLike | None,
+    *,
+    command_line: str = "",
+    engine=None,
+) -> list:
+    """Learns each task from its own initial policy with PoWER and records it like `repro run`.
+
+    The loop of `repro run` (`repro.learning.experiment.learn_tasks`), whose
+    `repro.recording.run.run_experiment`
+    chooses each initial policy among the run's own earlier tasks; here they are given (the
+    nearest *training* solution, or a skill's prediction), which is the only difference. Each
+    task learns with its own seed `seeds[i]`.
+
+    Returns the `repro.learning.experiment.TaskOutcome` of every task.
+    """
+    engine = engine or _engine()
+    writer = None
+    if path is not None:
+        writer = open_writer(
+            path,
+            config,
+            root_seed,
+            seeds,
+            command_line=command_line,
+            overwrite=True,
+            provenance={"init": init_rule},
+        )
+    plan = GivenPlan(targets, seeds, theta0s, sources, init_rule)
+    try:
+        outcomes = learn_tasks(
+            engine,
+            config,
+            plan,
+            range(len(plan.tasks)),
+            TaskRecorder(writer),
+            trajectories=writer is not None and config.recording.trajectories,
+        )
+        if writer is not None:
+            writer.close()
+            writer = None
+    finally:
+        if writer is not None:
+            writer.abort()
+    return outcomes
+
+
+# ----------------------------------------------------------------------------------------------
+# Jobs (module-level functions, so that "spawn" workers can run them)
+
+
+def _job_warm() -> dict:
+    t0 = time.process_time()
+
+    _engine()
+    return {"cpu_s": time.process_time() - t0}
+
+
+def _job_train(config: RunConfig, seed: int, path: str, command_line: str) -> dict:
+
+    t0 = time.process_time()
+    summary = run_experiment(
+        config, seed, path, force=True, quiet=True, command_line=command_line, engine=_engine()
+    )
+    return {"summary": summary, "cpu_s": time.process_time() - t0}
+
+
+def _test_tasks(config: RunConfig, seed: int):
+
+    return task_targets(seed, config.reproduce.n_test_tasks, "test")
+
+
+def scratch_updates_job(config: RunConfig, seed: int) -> list[tuple[int, bool]]:
+    """Figure 7's from-scratch count of every held-out task of one seed, without recording.
+
+    The same learning as the ``test-scratch`` recordings of `reproduce` (same targets, seeds,
+    default policy and cap): (updates to the threshold, solved) per task.
+    """
+
+    cfg = _improve_config(config, init="scratch")
+    targets, seeds = _test_tasks(cfg, seed)
+    theta0 = default_policy(cfg.policy.lambda0, cfg.policy.g0)
+    out = []
+    for target, s in zip(targets, seeds, strict=True):
+        o = learn_task(_engine(), target, theta0, cfg, np.random.default_rng(s))
+        out.append((int(o.updates_used), bool(o.solved)))
+    return out
+
+
+def _job_test(config: RunConfig, seed: int, train_path: str, path: str, command_line: str) -> dict:
+    """Held-out tasks of one seed, each from the nearest solved training task's solution."""
+
+    t0 = time.process_time()
+    train = _read(train_path)
+    solved = [
+        (t.task_id, np.array([t.target_x, t.target_z]), t.final_policy)
+        for t in train.tasks
+        if t.solved
+    ]
+    targets, seeds = _test_tasks(config, seed)
+    theta0s, sources = [], []
+    for x in targets:
+        theta0, source = initial_policy("nearest", x, solved, config)
+        theta0s.append(theta0)
+        sources.append(source)
+    outcomes = learn_and_record(
+        _theta_star_config(config),
+        seed,
+        targets,
+        seeds,
+        np.array(theta0s),
+        sources,
+        "nearest-training-task",
+        path,
+        command_line=command_line,
+    )
+    return {
+        "solved": int(sum(o.solved for o in outcomes)),
+        "cpu_s": time.process_time() - t0,
+    }
+
+
+def _job_evaluate(
+    config: RunConfig,
+    seed: int,
+    variant: str,
+    n: int,
+    train_path: str,
+    test_path: str,
+    record_path: str | None,
+    command_line: str,
+) -> dict:
+    """Fits the skill on the first n training tasks and measures it on the held-out tasks."""
+
+    t0 = time.process_time()
+    train = _read(train_path)
+    test = _read(test_path)
+    targets = np.array([[t.target_x, t.target_z] for t in test.tasks])
+    seeds = [int(t.seed) for t in test.tasks]
+    rp = config.reproduce
+    reuse = (
+        None
+        if variant == "plain"
+        else ReuseRules(
+            source=rp.reuse_source, solved_only=True, max_per_task=rp.reuse_max_per_task
+        )
+    )
+    dataset = training_set([train], max_tasks=n, reuse=reuse)
+    k = len(test.tasks)
+    per_task = (
+        "param_error",
+        "param_error_rollout",
+        "param_error_abs",
+        "param_error_by_group",
+        "sq_error_by_group",
+        "motion_error",
+        "release_pos_error_m",
+        "release_vel_error",
+        "distance_m",
+        "hit",
+        "updates",
+        "improved",
+        "predicted_chart",
+    )
+    row: dict[str, Any] = {
+        "seed": seed,
+        "variant": variant,
+        "n": n,
+        "n_solved_train": int(dataset.report["solved"]),
+        "n_samples": len(dataset),
+        "n_charts": None,
+        **{key: [None] * k for key in per_task},
+        "note": "",
+    }
+    n_final = int(np.sum(dataset.source == "final"))
+    if n_final < 2:
+        row["note"] = f"only {n_final} solved training tasks: no skill"
+        row["cpu_s"] = time.process_time() - t0
+        return row
+    skill, analysis = fit_dataset(dataset, config=config)
+    pred = skill.predict(targets)
+    row["n_charts"] = int(analysis.n_charts)
+    row["predicted_chart"] = [int(c) for c in skill.predict_chart(targets)]
+    engine = _engine()
+    _policy_measures(row, pred, test, dataset, engine, config.experiment.threshold)
+    result = engine.simulate(pred, targets[0])  # hit points do not depend on the target
+    row["distance_m"] = landing_distances(result.hits, targets).tolist()
+    row["hit"] = result.hits.tolist()
+    improve = _improve_config(config)
+    if record_path is not None:
+        outcomes = learn_and_record(
+            improve,
+            seed,
+            targets,
+            seeds,
+            pred,
+            [-1] * k,
+            f"predicted-{variant}-n{n}",
+            record_path,
+            command_line=command_line,
+            engine=engine,
+        )
+    else:
+        outcomes = [
+            learn_task(engine, targets[i], pred[i], improve, np.random.default_rng(seeds[i]))
+            for i in range(k)
+        ]
+    row["updates"] = [int(o.updates_used) for o in outcomes]
+    row["improved"] = [bool(o.solved) for o in outcomes]
+    row["cpu_s"] = time.process_time() - t0
+    return row
+
+
+def _first_hit_policy(recording, task, threshold: float) -> np.ndarray | None:
+    """The first recorded rollout of `task` landing within `threshold` (its parameters)."""
+    table = recording.rollouts
+    rows = np.arange(task.first_rollout, task.last_rollout + 1)
+    ok = rows[table.distances[rows] <= threshold]
+    return table.thetas[ok[0]].copy() if ok.size else None
+
+
+def _policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -> None:
+    """Figure 5's error and the measures beside it (`repro.skill.metrics`), into `row` per task."""
+
+    known = [i for i, t in enumerate(test.tasks) if t.solved]
+    if not known:
+        return
+    truth = np.array([test.tasks[i].final_policy for i in known])
+    p = pred[known]
+    mean = dataset.policies[dataset.source == "final"].mean(axis=0)
+    rel = m.relative_error(p, truth)
+    absolute = m.absolute_error(p, truth)
+    parts = m.error_by_group(p, truth)
+    sq = m.squared_errors(p, truth, mean, engine.dmp)
+    motion = m.motion_error(p, truth, engine.dmp)
+    sim_p = engine.simulate(p, (0.0, dmc_dart.ROOM_HEIGHT))
+    sim_t = engine.simulate(truth, (0.0, dmc_dart.ROOM_HEIGHT))
+    pos_err, vel_err = m.release_errors(
+        sim_p.release_pos, sim_p.release_vel, sim_t.release_pos, sim_t.release_vel
+    )
+    for j, i in enumerate(known):
+        row["param_error"][i] = float(rel[j])
+        row["param_error_abs"][i] = float(absolute[j])
+        row["param_error_by_group"][i] = {g: float(parts[g][j]) for g in m.GROUPS}
+        row["sq_error_by_group"][i] = {
+            g: [float(sq[g]["pred"][j]), float(sq[g]["mean"][j])] for g in m.R2_GROUPS
+        }
+        row["motion_error"][i] = float(motion[j])
+        row["release_pos_error_m"][i] = float(pos_err[j])
+        row["release_vel_error"][i] = float(vel_err[j])
+        first = _first_hit_policy(test, test.tasks[i], threshold)
+        if first is not None:
+            row["param_error_rollout"][i] = float(m.relative_error(p[j], first)[0])
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _log_default(quiet: bool) -> Callable[[str], None]:
+    if quiet:
+        return lambda _msg: None
+    return lambda msg: print(msg, file=sys.stderr, flush=True)
+
+
+def _figure4_n(sizes: Sequence[int]) -> int:
+    return min(sizes, key=lambda n: (abs(n - FIGURE4_N), n))

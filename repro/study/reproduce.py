@@ -1,0 +1,580 @@
+"""`repro reproduce` and `repro report`: the paper's section 6 on the dart domain, with seeds.
+
+`reproduce` reruns the experiments and leaves two things behind: the **recordings** it made (MCAP,
+one file per learning run) plus an **evaluation file** (``evaluation.json``, the raw value of every
+metric for every seed, training-set size, variant and held-out task), both in the recordings
+folder; and a **report folder** (figures as PNG and SVG, ``metrics.json``, ``REPORT.md``).
+`report` redraws the whole report folder from the recordings folder alone, without learning
+anything again: `reproduce` itself ends by calling `report`, so the two can never disagree.
+
+Stages (each timed, wall and CPU seconds; jobs run by an executor of `repro.study.executors`)
+-------------------------------------------------------------------------------------
+The study is a list of jobs with dependencies (`study_jobs`): a seed's held-out tasks start when
+its training run has ended, its evaluations when both have, whatever the other seeds are doing,
+so stages overlap and a stage's wall time spans its first job's start to its last job's end.
+``startup``
+    Start the workers (a process pool, start method "spawn": a fresh interpreter, no MuJoCo
+    threads or open files inherited through ``fork``; or Ray's) and import everything once in
+    each.
+``train``
+    For every seed, ``repro run`` on the training tasks (config ``experiment.n_tasks``, the
+    paper's 60) with the config's initialisation rule (the paper's protocol, "nearest" by
+    default): ``train-s<seed>.mcap``. Also with each other rule `repro run` offers
+    (``train-<rule>-s<seed>.mcap``), only to report the chart structure each rule produces, since
+    the paper's two charts may depend on how later tasks are initialised.
+``test``
+    The held-out tasks of each seed (``reproduce.n_test_tasks``, the paper's 15, drawn uniformly
+    from the seed's "test" task stream, disjoint from the training stream), solved the way the
+    training tasks were, so that each has a known good solution theta*: PoWER until the 5 cm
+    threshold (``reproduce.theta_star``: "policy", the mean policy itself lands there; or
+    "rollout", the first rollout does), each task initialised from the solution of the
+    *nearest solved training task*
+    (``test-s<seed>.mcap``). Initialising from training solutions, rather than from earlier test
+    tasks, keeps theta* in the same throw family as the skill's training data: with warm starts the
+    family a solution belongs to is inherited, and a theta* from another family would measure the
+    family, not the skill. Separately, every held-out task is learned from the default policy
+    (``test-scratch-s<seed>.mcap``, `repro run` with ``split="test"``, ``init="scratch"``): the
+    figure 7 dashed line.
+``evaluate``
+    One job per (seed, variant, n), for n in ``reproduce.train_sizes``: fit the skill
+    (`repro.skill.fitting.fit_dataset`) on the first n training tasks, without ("plain") or with
+    ("reuse") PoWER's trajectories reused (`repro.skill.dataset.ReuseRules` from the config),
+    predict a
+    policy for every held-out task and measure: the relative error to theta* (figure 5); where the
+    predicted policy's dart lands, before any learning (figure 6); the PoWER updates needed from
+    the predicted policy to reach the threshold, capped at ``reproduce.improve_max_updates``
+    (figure 7). Every learning on a held-out task, here and in ``test``, uses that task's own seed,
+    so plain, reuse, warm-started and from-scratch learning meet identical random streams. The job
+    (seed 0, plain, n = 5 or the nearest size) also records its learning,
+    ``predicted-s0-n<n>.mcap``, for figure 4c.
+``report``
+    `report`: metrics, figures, REPORT.md, from the files above only.
+
+Statistics: each curve point is the mean over seeds of the per-seed mean over held-out tasks, with
+a 95 % t-interval over seeds (`t_interval`). Held-out tasks whose theta* was not found (PoWER did
+not reach the threshold) are left out of the figure 5 average only; improvements that hit the
+cap count as the cap (censored; the count is reported).
+
+Files
+-----
+Recordings folder (``recordings/<name>/``, kept so that `report` can redraw everything):
+``train-s<seed>.mcap``, ``train-<rule>-s<seed>.mcap``, ``test-s<seed>.mcap``,
+``test-scratch-s<seed>.mcap``, ``predicted-s<seed>-n<n>.mcap`` (docs/RECORDING.md format) and
+``evaluation.json``: the resolved config (TOML), seeds, rules, command line, worker count,
+machine load, per-stage times, the SHA-256 of every recording (checked by `report`), and in
+``results`` one row per (seed, variant, n) holding per held-out task: ``param_error`` (None when
+the task has no theta*), ``distance_m``, ``hit`` (x, z), ``updates`` (capped), ``improved``
+(reached the threshold within the cap), ``predicted_chart``; plus ``n_samples``, ``n_charts``.
+
+Report folder: the figures (`FIGURES`), ``REPORT.md`` and ``metrics.json`` with
+
+``param_error``, ``distance_before_learning_m``, ``updates_to_threshold``
+    each ``{"plain": [...], "reuse": [...]}``, a list of ``{n, mean, ci_low, ci_high}``
+    (relative error as a fraction, distance in metres, updates as a count; ``ci_*`` None with
+    one seed);
+``param_error_abs``, ``param_error_vs_first_rollout``, ``motion_error``
+    the same curves for the measures beside figure 5 (repro.skill.metrics): the absolute parameter
+    error, the relative error against the first hitting rollout instead of theta*, and the
+    relative error of the desired joint trajectory up to theta*'s release;
+``release_state``
+    ``{position_m, velocity_rel}``, each ``{"plain", "reuse"}`` curves: the dart's release
+    position error (m) and relative release velocity error;
+``param_error_by_group``, ``param_r2_by_group``
+    per parameter group (lambda, g, weights; lambda, g, active and inactive weights), curves of
+    each group's part of the relative error (a diagnostic) and of R^2, the share of the
+    training solutions' variation around theta* that the skill predicts;
+``updates_to_threshold_median``
+    per variant, ``{n, median}`` over all held-out tasks of all seeds;
+``updates_from_scratch``
+    ``{mean, ci_low, ci_high, median, censored, n, cap}``, held-out tasks learned from the
+    default policy (censored: runs that hit the cap, counted as the cap);
+``n_charts``
+    ``{per_seed, most_common, init_rule}``: charts of the skill fitted on each seed's whole
+    training set (the protocol's rule);
+``intrinsic_dimension``
+    ``{per_seed (a list per chart), most_common}``;
+``chart_structure``
+    per rule, ``n_charts_per_seed`` and `chart_structure` of every seed;
+``seeds``, ``elapsed_s``
+    per stage ``{wall_s, cpu_s, cpu_per_wall}`` (CPU of all processes);
+``counts``
+    held-out tasks with a theta*, censored improvements, skills that could not be fitted.
+
+Speed: one `repro.learning.engine.Engine` per process with ``nthread=0`` (a batch of 20 rollouts
+run on two
+threads inside one process was measured slower than on one), and processes over jobs, longest
+jobs first.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from repro.core.commands import command
+from repro.core.config import INIT_RULES, RunConfig
+from repro.core.progress import Bar
+from repro.core.safeio import write_text
+from repro.study import comparisons
+from repro.study.executors import FileRef, Job, make_executor
+from repro.study.jobs import (
+    EVALUATION_FILE,
+    EVALUATION_FORMAT,
+    EVALUATION_VERSION,
+    VARIANTS,
+    ReproduceError,
+    _figure4_n,
+    _improve_config,
+    _job_evaluate,
+    _job_test,
+    _job_train,
+    _log_default,
+    _ours,
+    _sha256,
+    _with_experiment,
+    default_recordings_dir,
+    predicted_name,
+    scratch_name,
+    test_name,
+    train_name,
+)
+from repro.study.results import compute_metrics, load_evaluation
+
+__all__ = ["reproduce"]
+
+
+# ----------------------------------------------------------------------------------------------
+# The study as jobs (run by an executor of repro.study.executors)
+
+
+def _stage_entry(wall: float, cpu: float) -> dict[str, float]:
+    wall = max(wall, 1e-6)
+    return {"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "cpu_per_wall": round(cpu / wall, 2)}
+
+
+@dataclasses.dataclass
+class Study:
+    """One section-6 study, ready to run: what `prepare_study` checked, `study_jobs` runs and
+    `finish_study` writes up."""
+
+    config: RunConfig
+    seeds: list[int]
+    out_dir: Path
+    rec_dir: Path
+    variants: tuple[str, ...]
+    rules_other: list[str]
+    command_line: str = ""
+    report: Callable[..., dict] | None = None
+    """Draws the figures and REPORT.md and returns the metrics (`repro.present.report.report`,
+    handed in
+    by the caller: the study does not import the presentation); None: only metrics.json."""
+    log: Callable[[str], None] = print
+    prefix: str = ""
+    """Prefix of its job keys (unique among the studies run together: a sweep's cells)."""
+    label: str = ""
+    """Prefix of its job labels in messages (a sweep's cell)."""
+    comparisons: bool = True
+    """Also run `repro.study.comparisons` (other skill methods, active selection)."""
+
+
+def prepare_study(
+    config: RunConfig,
+    seeds: int | Sequence[int],
+    out_dir: str | os.PathLike,
+    recordings_dir: str | os.PathLike | None = None,
+    *,
+    force: bool = False,
+    command_line: str = "",
+    log: Callable[[str], None] = print,
+    variants: Sequence[str] = VARIANTS,
+    other_rules: bool = True,
+    report: Callable[..., dict] | None = None,
+    keep: Iterable[str] = (),
+    comparisons: bool = True,
+) -> Study:
+    """Checks the arguments and clears the recordings folder (except the names in `keep`)."""
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    if not seed_list or any(s < 0 for s in seed_list) or len(set(seed_list)) != len(seed_list):
+        raise ReproduceError(f"seeds must be a positive count or distinct seeds >= 0, got {seeds}")
+    if not variants or any(v not in VARIANTS for v in variants):
+        raise ReproduceError(f"variants must be among {', '.join(VARIANTS)}, got {variants}")
+    config = config.validate()
+    rec_dir = (
+        Path(recordings_dir) if recordings_dir is not None else default_recordings_dir(out_dir)
+    )
+    rec_dir.mkdir(parents=True, exist_ok=True)
+    kept = set(keep)
+    existing = sorted(p.name for p in rec_dir.iterdir() if _ours(p.name) and p.name not in kept)
+    if existing and not force:
+        raise ReproduceError(
+            f"{rec_dir} already holds a reproduction ({existing[0]}, ...); pass --force to "
+            f"replace it, or `{command('repro', 'report', rec_dir, '--out', out_dir, '--force')}` "
+            "to redraw its report"
+        )
+    for name in existing:
+        (rec_dir / name).unlink()
+    rule = config.experiment.init
+    return Study(
+        config=config,
+        seeds=seed_list,
+        out_dir=Path(out_dir),
+        rec_dir=rec_dir,
+        variants=tuple(variants),
+        rules_other=[r for r in INIT_RULES if r != rule] if other_rules else [],
+        command_line=command_line,
+        report=report,
+        log=log,
+        comparisons=comparisons,
+    )
+
+
+def study_jobs(study: Study) -> list:
+    """The study's jobs (`repro.study.executors.Job`), in an order that runs the longest first:
+    per seed, the training runs; the held-out tasks (which read the training run); the
+    evaluation of every (variant, n) (which reads both)."""
+
+    config, cl, folder, p = study.config, study.command_line, str(study.rec_dir), study.prefix
+    rule = config.experiment.init
+    sizes = list(config.reproduce.train_sizes)
+    n_fig4 = _figure4_n(sizes)
+
+    def job(key, what, stage, fn, args, needs=(), inputs=(), outputs=()):
+        return Job(p + key, study.label + what, stage, fn, args, folder, needs, inputs, outputs)
+
+    jobs = []
+    args: tuple
+    for r in study.rules_other:  # the slower rules first
+        # Only their tasks are read (chart structure, figure 2): no joint trajectories.
+        cfg_r = dataclasses.replace(
+            _with_experiment(config, init=r),
+            recording=dataclasses.replace(config.recording, trajectories=False),
+        )
+        for s in study.seeds:
+            name = train_name(s, r)
+            args = (cfg_r, s, FileRef(name), cl)
+            jobs.append(
+                job(name[:-5], f"seed {s}, train ({r})", "train", _job_train, args, (), (), (name,))
+            )
+    for s in study.seeds:
+        name = train_name(s)
+        args = (config, s, FileRef(name), cl)
+        jobs.append(
+            job(name[:-5], f"seed {s}, train ({rule})", "train", _job_train, args, (), (), (name,))
+        )
+    scratch_cfg = _improve_config(config, init="scratch")
+    for s in study.seeds:
+        name = scratch_name(s)
+        args = (scratch_cfg, s, FileRef(name), cl)
+        jobs.append(
+            job(name[:-5], f"seed {s}, test (scratch)", "test", _job_train, args, (), (), (name,))
+        )
+        tr, te = train_name(s), test_name(s)
+        args = (config, s, FileRef(tr), FileRef(te), cl)
+        jobs.append(
+            job(te[:-5], f"seed {s}, test", "test", _job_test, args, (p + tr[:-5],), (tr,), (te,))
+        )
+    for s in study.seeds:
+        tr, te = train_name(s), test_name(s)
+        for variant in study.variants:
+            for n in sorted(sizes, reverse=True):
+                rec = (
+                    predicted_name(s, n)
+                    if (s == study.seeds[0] and variant == "plain" and n == n_fig4)
+                    else None
+                )
+                args = (
+                    config,
+                    s,
+                    variant,
+                    n,
+                    FileRef(tr),
+                    FileRef(te),
+                    None if rec is None else FileRef(rec),
+                    cl,
+                )
+                jobs.append(
+                    job(
+                        f"evaluate-s{s}-{variant}-n{n}",
+                        f"seed {s}, evaluate ({variant}, n = {n})",
+                        "evaluate",
+                        _job_evaluate,
+                        args,
+                        (p + tr[:-5], p + te[:-5]),
+                        (tr, te),
+                        () if rec is None else (rec,),
+                    )
+                )
+    if study.comparisons:  # beyond the paper: extra evaluations on the same tasks
+        jobs.extend(comparisons.study_jobs(study, job))
+    return jobs
+
+
+def stage_times(jobs: Sequence, results: Mapping[str, Any]) -> dict[str, dict[str, float]]:
+    """Per stage: wall s from its first job's start to its last job's end (stages overlap when
+    an executor starts a seed's evaluation before other seeds' training ends), CPU s of its jobs."""
+    out = {}
+    for stage in ("train", "test", "evaluate", "train_active", "evaluate_beyond"):
+        rs = [results[j.key] for j in jobs if j.stage == stage]
+        if rs:
+            wall = max(r.end for r in rs) - min(r.start for r in rs)
+            out[stage] = _stage_entry(wall, sum(float(r.value.get("cpu_s", 0.0)) for r in rs))
+    return out
+
+
+_STAGE_UNITS = {
+    "train": "runs",
+    "test": "runs",
+    "evaluate": "fitted skills",
+    "train_active": "runs",
+    "evaluate_beyond": "fitted skills",
+}
+
+
+@contextlib.contextmanager
+def _stage_bars(jobs: Sequence, *, quiet: bool, tty: bool | None):
+    """A progress bar per stage (`repro.core.progress.Bar`: tqdm on a terminal, plain lines
+    otherwise, nothing when quiet), advanced as each job ends in whichever worker ran it;
+    yields the callback ``advance(job)``."""
+    totals = Counter(j.stage for j in jobs)
+    with contextlib.ExitStack() as stack:
+        bars = {
+            stage: stack.enter_context(
+                Bar(stage, n, unit=_STAGE_UNITS.get(stage, "jobs"), quiet=quiet, tty=tty)
+            )
+            for stage, n in totals.items()
+            if stage in _STAGE_UNITS
+        }
+
+        def advance(job) -> None:
+            if job.stage in bars:
+                bars[job.stage].update(1)
+
+        yield advance
+
+
+def _stage_logger(jobs: Sequence, results: dict, log: Callable[[str], None]) -> Callable:
+    """An `Executor.run` callback that keeps each result and logs a line when a stage ends."""
+    left = Counter(j.stage for j in jobs)
+
+    def on_done(job, result) -> None:
+        results[job.key] = result
+        left[job.stage] -= 1
+        if left[job.stage]:
+            return
+        mine = [j for j in jobs if j.stage == job.stage]
+        t = stage_times(mine, results)[job.stage]
+        if job.stage == "train":
+            bad = sum(
+                results[j.key].value["summary"]["tasks"] - results[j.key].value["summary"]["solved"]
+                for j in mine
+            )
+            n_tasks = mine[0].args[0].experiment.n_tasks
+            what = f"{len(mine)} runs of {n_tasks} tasks, {bad} unsolved"
+        elif job.stage == "test":
+            what = "held-out tasks, warm and scratch"
+        elif job.stage == "train_active":
+            what = f"{len(mine)} actively chosen runs"
+        else:
+            what = f"{len(mine)} fitted skills"
+        log(f"  {job.stage:<9} {t['wall_s']:6.1f} s wall, {t['cpu_s']:6.1f} s CPU: {what}")
+
+    return on_done
+
+
+def finish_study(
+    study: Study,
+    jobs: Sequence,
+    results: Mapping[str, Any],
+    *,
+    startup: dict[str, float],
+    total_wall: float,
+    executor: str,
+    workers: int,
+    load_at_start: float | None = None,
+) -> dict:
+    """Writes evaluation.json and the report of a study whose jobs have all run."""
+
+    config, seed_list, rec_dir, log = study.config, study.seeds, study.rec_dir, study.log
+    stages: dict[str, dict[str, float]] = {"startup": startup, **stage_times(jobs, results)}
+    rows = [dict(results[j.key].value) for j in jobs if j.stage == "evaluate"]
+    stages["total"] = _stage_entry(total_wall, sum(v["cpu_s"] for v in stages.values()))
+    sizes = list(config.reproduce.train_sizes)
+    n_fig4 = _figure4_n(sizes)
+    rows.sort(key=lambda r: (seed_list.index(r["seed"]), VARIANTS.index(r["variant"]), r["n"]))
+    files = sorted(p.name for p in rec_dir.iterdir() if p.suffix == ".mcap" and _ours(p.name))
+    evaluation = {
+        "format": EVALUATION_FORMAT,
+        "format_version": EVALUATION_VERSION,
+        "config_toml": config.to_toml(),
+        "seeds": seed_list,
+        "init_rule": config.experiment.init,
+        "other_rules": study.rules_other,
+        "variants": list(study.variants),
+        "workers": workers,
+        "executor": executor,
+        "machine": {"cpus": os.cpu_count(), "load_average_1min_at_start": load_at_start},
+        "command_line": study.command_line,
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "figure4": {
+            "seed": seed_list[0],
+            "n": n_fig4,
+            "recording": predicted_name(seed_list[0], n_fig4),
+        },
+        "recordings": {name: _sha256(rec_dir / name) for name in files},
+        "elapsed_s": stages,
+        "results": [{k: v for k, v in r.items() if k != "cpu_s"} for r in rows],
+    }
+    if study.comparisons:
+        evaluation.update(comparisons.collect(study, jobs, results))
+    write_text(rec_dir / EVALUATION_FILE, json.dumps(evaluation, indent=1, allow_nan=False))
+    t0 = time.perf_counter()
+    out_dir = study.out_dir
+    if study.report is not None:
+        metrics = study.report(rec_dir, out_dir, log=lambda _m: None)
+    else:
+        metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        write_text(
+            Path(out_dir) / "metrics.json", json.dumps(metrics, indent=1, allow_nan=False) + "\n"
+        )
+    log(f"  report    {time.perf_counter() - t0:6.1f} s wall (figures, metrics.json, REPORT.md)")
+    log(f"  total     {total_wall + time.perf_counter() - t0:6.1f} s wall; report in {out_dir}")
+    return metrics
+
+
+def reproduce(
+    config: RunConfig,
+    seeds: int | Sequence[int] = 5,
+    out_dir: str | os.PathLike = "reports/paper",
+    recordings_dir: str | os.PathLike | None = None,
+    *,
+    workers: int = 2,
+    executor: str | None = None,
+    address: str | None = None,
+    force: bool = False,
+    quiet: bool = False,
+    command_line: str = "",
+    log: Callable[[str], None] | None = None,
+    variants: Sequence[str] = VARIANTS,
+    other_rules: bool = True,
+    report: Callable[..., dict] | None = None,
+    progress_tty: bool | None = None,
+    comparisons: bool = True,
+) -> dict:
+    """Reruns the paper's experiments and writes the report (see the module docstring).
+
+    Parameters
+    ----------
+    config : RunConfig
+        E.g. ``load_config("paper")``.
+    seeds : int or sequence of int
+        Root seeds; an int k means seeds 0..k-1.
+    out_dir : path
+        Report folder: figures, ``metrics.json``, ``REPORT.md`` (created if missing).
+    recordings_dir : path, optional
+        Where recordings and ``evaluation.json`` go; default `default_recordings_dir(out_dir)`.
+    workers : int
+        Worker processes, or CPUs of a local Ray instance (1 with no `executor`: everything in
+        this process).
+    executor : str, optional
+        "process", "inline" or "ray" (`repro.study.executors`); default "ray" with an `address`,
+        else "inline" for one worker, else "process".
+    address : str, optional
+        The Ray cluster to run on (``auto``, ``host:port``); default RAY_ADDRESS, else a local
+        instance.
+    force : bool
+        Replace the recordings of an earlier reproduction in `recordings_dir`.
+    quiet : bool
+        No progress lines on stderr.
+    command_line : str
+        Recorded as provenance.
+    log : callable, optional
+        Receives the progress lines instead of stderr.
+    variants : sequence of str
+        Skill variants to evaluate (default both; the ablation uses "plain" only).
+    other_rules : bool
+        Also learn the training tasks under the other initialisation rules (for the chart
+        structure each rule produces; the ablation leaves them out).
+    report : callable, optional
+        ``report(recordings_dir, out_dir, log=...) -> metrics``: draws the figures and REPORT.md
+        (`repro report`'s `repro.present.report.report`, which the CLI hands in); None: only
+        ``metrics.json`` (the ablation).
+    progress_tty : bool, optional
+        Live progress bars (True) or plain lines (False) on stderr for the train, test and
+        evaluate stages; default: bars when stderr is a terminal. Nothing when `quiet`.
+    comparisons : bool
+        Also run `repro.study.comparisons` (other skill methods, active selection; config
+        ``reproduce.methods`` and ``reproduce.compare_selection``); the ablation leaves them out.
+
+    Returns
+    -------
+    dict
+        The metrics (the content of ``metrics.json``).
+
+    Raises
+    ------
+    ReproduceError
+        Bad seeds or workers, or an earlier reproduction in the way without `force`.
+    repro.study.executors.JobFailed
+        A job raised or its worker died (the message names the seed and the stage).
+    """
+
+    if workers < 1:
+        raise ReproduceError(f"workers must be >= 1, got {workers}")
+    log = log or _log_default(quiet)
+    default = "ray" if address else "inline" if workers == 1 else "process"
+    ex = make_executor(executor or default, workers, address)
+    study = prepare_study(
+        config,
+        seeds,
+        out_dir,
+        recordings_dir,
+        force=force,
+        command_line=command_line,
+        log=log,
+        variants=variants,
+        other_rules=other_rules,
+        report=report,
+        comparisons=comparisons,
+    )
+    config = study.config
+    log(
+        f"reproduce: {len(study.seeds)} seed(s), {config.experiment.n_tasks} training tasks "
+        f"({config.experiment.init}), {config.reproduce.n_test_tasks} held-out tasks, sizes "
+        f"{list(config.reproduce.train_sizes)}, executor {ex.name}; recordings in {study.rec_dir}"
+    )
+    load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    jobs = study_jobs(study)
+    results: dict[str, Any] = {}
+    t_start = time.perf_counter()
+    with ex:
+        c0 = time.process_time()
+        cpu = ex.start() + time.process_time() - c0
+        wall = time.perf_counter() - t_start
+        startup = _stage_entry(wall, cpu)
+        log(f"  startup   {wall:6.1f} s wall, {cpu:6.1f} s CPU ({ex.workers} worker(s))")
+        with _stage_bars(jobs, quiet=quiet, tty=progress_tty) as advance:
+            logged = _stage_logger(jobs, results, log)
+
+            def on_done(job, result) -> None:
+                advance(job)
+                logged(job, result)
+
+            ex.run(jobs, on_done)
+    return finish_study(
+        study,
+        jobs,
+        results,
+        startup=startup,
+        total_wall=time.perf_counter() - t_start,
+        executor=ex.name,
+        workers=ex.workers,
+        load_at_start=load_at_start,
+    )

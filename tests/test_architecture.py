@@ -1,0 +1,183 @@
+"""The code's shape: one package per pipeline stage, imports one way only, modest sizes.
+
+The stages, in the order the data flows (each may import only those before it):
+
+    dmc_dart -> repro.core -> repro.learning -> repro.recording -> repro.skill -> repro.study
+             -> repro.present -> repro.cli
+
+Read with `ast`, not by importing, so a violation is found even in code no test runs.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+LAYERS = [
+    "dmc_dart",
+    "repro.core",
+    "repro.learning",
+    "repro.recording",
+    "repro.skill",
+    "repro.study",
+    "repro.present",
+    "repro.cli",
+]
+STAGES = [p for p in LAYERS if p.startswith("repro.") and p != "repro.cli"]
+MAX_MODULE_LINES = 800
+MAX_FUNCTION_LINES = 80
+KNOWN_LARGE = {
+    "repro/cli.py": 954,
+    "repro/present/report.py": 971,
+    "repro/present/report.py::report": 156,
+    "repro/present/report.py::_report_markdown": 340,
+    "repro/present/report.py::_differences": 154,
+    "repro/present/view.py": 2116,
+    "repro/present/view.py::_log_stills": 90,
+    "repro/present/view.py::_film": 119,
+    "repro/present/view.py::_log_manifold": 132,
+    "repro/present/view.py::_blueprint": 176,
+    "repro/present/view.py::write_view": 122,
+    "repro/present/view.py::screenshot": 103,
+    "repro/recording/run.py::run_experiment": 144,
+    "repro/recording/verify.py::verify_recording": 83,
+    "repro/skill/estimator.py::fit": 107,
+    "repro/study/jobs.py::_job_evaluate": 89,
+    "repro/study/reproduce.py::reproduce": 129,
+    "repro/study/results.py::compute_metrics": 188,
+    "repro/study/sweep.py::run_sweep": 208,
+    "repro/study/sweep.py::sweep_markdown": 92,
+}
+"""The modules and functions still over the limits when the layout was introduced (the rest of
+issue 11: split them by concern). Each may shrink, none may grow, and nothing new may join."""
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for base in ("repro", "dmc_dart"):
+        for p in sorted((ROOT / base).rglob("*.py")):
+            parts = list(p.relative_to(ROOT).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out[".".join(parts)] = p
+    return out
+
+
+MODULES = _modules()
+
+
+def _layer(module: str) -> int:
+    if module == "repro":  # the package root holds only __version__
+        return 1
+    for i in reversed(range(len(LAYERS))):
+        if module == LAYERS[i] or module.startswith(LAYERS[i] + "."):
+            return i
+    raise AssertionError(f"{module} belongs to no stage: put it in one of {LAYERS}")
+
+
+def _resolve(name: str) -> str | None:
+    """The project module an imported name refers to (None: not ours)."""
+    while name:
+        if name in MODULES:
+            return name
+        name = name.rpartition(".")[0]
+    return None
+
+
+def _imports(path: Path):
+    """(imported project module, line, at module level) of every import in a file; an import
+    inside a function counts as at module level when its line says ``# lazy: <why>`` (a project
+    module that pulls in a heavy third-party package, imported only on the path that needs it)."""
+    text = path.read_text()
+    lines = text.splitlines()
+    tree = ast.parse(text)
+    top = set(map(id, tree.body))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [f"{node.module}.{a.name}" for a in node.names]
+        else:
+            continue
+        for name in names:
+            target = _resolve(name)
+            if target is not None:
+                lazy = "# lazy:" in lines[node.lineno - 1]
+                yield target, node.lineno, id(node) in top or lazy
+
+
+def test_every_module_belongs_to_a_stage():
+    for module in MODULES:
+        _layer(module)
+
+
+def test_imports_point_down_the_pipeline_only():
+    up = []
+    for module, path in MODULES.items():
+        for target, line, _ in _imports(path):
+            if _layer(target) > _layer(module):
+                up.append(f"{path.relative_to(ROOT)}:{line} imports {target} (a later stage)")
+    assert not up, "\n".join(up)
+
+
+def test_no_import_cycles():
+    graph = {m: {t for t, _, _ in _imports(p) if t != m} for m, p in MODULES.items()}
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m: str) -> None:
+        state[m] = 1
+        stack.append(m)
+        for t in sorted(graph[m]):
+            if state.get(t) == 1:
+                cycle = stack[stack.index(t) :] + [t]
+                raise AssertionError("import cycle: " + " -> ".join(cycle))
+            if t not in state:
+                visit(t)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)
+
+
+def test_project_modules_are_imported_at_module_level_outside_the_cli():
+    local = [
+        f"{path.relative_to(ROOT)}:{line} imports {target} inside a function"
+        for module, path in MODULES.items()
+        if module != "repro.cli"
+        for target, line, at_top in _imports(path)
+        if not at_top
+    ]
+    assert not local, "\n".join(local)
+
+
+def test_modules_and_functions_stay_small():
+    big = []
+    for path in MODULES.values():
+        rel = str(path.relative_to(ROOT))
+        text = path.read_text()
+        n = text.count("\n")
+        if n > KNOWN_LARGE.get(rel, MAX_MODULE_LINES):
+            big.append(f"{rel}: {n} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                length = node.end_lineno - node.lineno + 1
+                if length > KNOWN_LARGE.get(f"{rel}::{node.name}", MAX_FUNCTION_LINES):
+                    big.append(f"{rel}:{node.lineno} {node.name}: {length} lines")
+    assert not big, "\n".join(big)
+
+
+@pytest.mark.parametrize(
+    "package", [p for p in LAYERS if p.startswith("repro.") and p != "repro.cli"]
+)
+def test_each_stage_says_what_it_holds_and_may_import(package):
+    init = ROOT / package.replace(".", "/") / "__init__.py"
+    doc = ast.get_docstring(ast.parse(init.read_text())) or ""
+    assert "import" in doc.lower(), (
+        f"{init.relative_to(ROOT)}: its docstring says what it may import"
+    )
