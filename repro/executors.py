@@ -238,7 +238,9 @@ class ProcessExecutor(Executor):
         from repro.safeio import ignore_sigint
 
         self._pool = ProcessPoolExecutor(
-            self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=ignore_sigint
+            self.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=ignore_sigint,
         )
         return sum(f.result() for f in [self._pool.submit(_warm) for _ in range(self.workers)])
 
@@ -253,28 +255,47 @@ class ProcessExecutor(Executor):
         self._pool = None
 
     def run(self, jobs, on_done, done=()):
+        import heapq
         from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
 
-        waiting = self._check(jobs, done)
+        order = self._check(jobs, done)
         finished_keys: set[str] = {j.key for j in done}
+        missing = {i: {k for k in j.needs if k not in finished_keys} for i, j in enumerate(order)}
+        dependents: dict[str, list[int]] = {}
+        for i in range(len(order)):
+            for k in missing[i]:
+                dependents.setdefault(k, []).append(i)
+        ready = [i for i, m in missing.items() if not m]  # a heap of list positions
+        heapq.heapify(ready)
         running: dict[Any, Job] = {}
+
+        def submit_ready() -> None:
+            while ready:
+                job = order[heapq.heappop(ready)]
+                running[self._pool.submit(_execute_here, job)] = job
+
         try:
-            while waiting or running:
-                ready = [j for j in waiting if all(k in finished_keys for k in j.needs)]
-                for job in ready:
-                    running[self._pool.submit(_execute_here, job)] = job
-                waiting = [j for j in waiting if j not in ready]
+            submit_ready()
+            while running:
                 finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                results = []
                 for future in finished:
                     job = running.pop(future)
                     try:
-                        result = future.result()
+                        results.append((job, future.result()))
                     except BrokenProcessPool:
                         raise JobFailed(job, "a worker process died") from None
                     except Exception as exc:
                         raise JobFailed(job, _reason(exc)) from exc
-                    finished_keys.add(job.key)
+                    for i in dependents.get(job.key, ()):
+                        missing[i].discard(job.key)
+                        if not missing[i]:
+                            heapq.heappush(ready, i)
+                # the jobs these made ready go to the pool before the callbacks run (a callback
+                # may take seconds: a sweep draws a finished cell's report in it)
+                submit_ready()
+                for job, result in results:
                     on_done(job, result)
         finally:
             for future in running:
@@ -381,6 +402,8 @@ class RayExecutor(Executor):
         finally:
             for ref in pending:
                 ray.cancel(ref, force=True)
+            if pending:  # let the cancelled tasks end (bounded: never hang) before returning
+                ray.wait(list(pending), num_returns=len(pending), timeout=10)
 
 
 def make_executor(name: str, workers: int | None = None, address: str | None = None) -> Executor:
