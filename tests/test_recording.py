@@ -432,13 +432,13 @@ def test_exception_in_with_block_leaves_an_interrupted_file(tmp_path, run):
             raise RuntimeError("boom")
     rec = read_recording(path)
     assert not rec.complete and len(rec.tasks) == 2
-    assert len(rec.rollouts) == tasks[1][1].last_rollout + 1 + len(tasks[2][0][0][0])
+    # the file ends where task 1 ended: the unfinished task's batch is cut, as by a kill
+    assert len(rec.rollouts) == tasks[1][1].last_rollout + 1
     prefix = completed_prefix(path)
     assert len(prefix.rollouts) == tasks[1][1].last_rollout + 1
     assert len(prefix.updates) == sum(len(s) for s, _ in tasks[:2])
     s = summarize(path)
-    assert s["status"] == "truncated" and s["tasks"] == 2
-    assert s["partial_task"] == {"task_id": 2, "updates": 0, "rollouts": len(tasks[2][0][0][0])}
+    assert s["status"] == "truncated" and s["tasks"] == 2 and s["partial_task"] is None
 
 
 # ----------------------------------------------------------------------------------------------

@@ -110,7 +110,15 @@ class Lines:
             self.lines.append(line)
 
 
+def _default_sigint() -> None:
+    # A shell starts background jobs with SIGINT ignored, and exec keeps an ignored signal
+    # ignored: without this, a suite run in the background (`make test &`) would send its
+    # Ctrl-C to processes that cannot receive it.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(args, cwd, **kwargs) -> subprocess.Popen:
+    kwargs.setdefault("preexec_fn", _default_sigint)
     return subprocess.Popen(
         [REPRO, *args],
         cwd=cwd,

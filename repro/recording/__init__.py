@@ -40,8 +40,9 @@ Choices
 * **Crash safety by flushing per task.** `RecordingWriter.write_task` closes the current chunk
   and flushes the file to the operating system, so a killed process (SIGKILL) loses at most the
   task in progress (``fsync=True`` also survives a power cut). An exception inside a ``with``
-  block leaves the file without a footer, exactly like a kill, so resume and recovery treat
-  both the same way.
+  block calls `RecordingWriter.abort`, which cuts the file back to the last finished task and
+  leaves it without a footer, exactly like a kill, so resume and recovery treat both the same
+  way (and a chunk an interrupt caught half-built never reaches the file).
 * **Our own strict scanner for reading.** mcap 1.6's readers skip records with unknown opcodes
   and tolerate padding, so one flipped bit in a record header can silently drop a chunk; they
   also do not report where a file went wrong. `_Scan` walks the records once, accepts only
