@@ -14,7 +14,9 @@ import contextlib
 import hashlib
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -154,6 +156,74 @@ class TaskRecorder:
         self.tasks_written += 1
 
 
+@dataclass
+class _Output:
+    """The output file of a run, once opened (`_open_output`)."""
+
+    writer: Any
+    mode: str  # "none"; "new": writes the final path itself; "force" / "resume": a temporary
+    write_path: Path | None
+    start_task: int = 0
+    next_rollout: int = 0
+
+
+def _open_output(stack, final_path: Path, config, root_seed: int, plan, resume, force, cl):
+    """Locks and opens the run's output (see the module docstring), its context on `stack`."""
+    seeds = plan.seeds
+    if not (final_path.exists() or final_path.is_symlink()):
+        # A new recording is its own crash-safe journal: written in place, flushed at every
+        # task, so a kill leaves every completed task for --resume.
+        safeio.check_output(final_path)
+        final_path.parent.mkdir(parents=True, exist_ok=True)
+        stack.enter_context(safeio.create_locked(final_path))
+        try:
+            writer = open_writer(
+                final_path, config, root_seed, seeds, command_line=cl, overwrite=True
+            )
+        except BaseException:
+            final_path.unlink(missing_ok=True)
+            raise
+        return _Output(writer, "new", final_path)
+    safeio.check_output(final_path, force=True)
+    stack.enter_context(safeio.exclusive_lock(final_path))  # for the whole run
+    if not resume and not force:
+        raise FileExistsError(
+            f"{final_path} exists; pass --force to overwrite it or --resume to continue it"
+        )
+    safeio.remove_stale_temporaries(final_path)
+    prefix = rec.completed_prefix(final_path) if resume else None
+    if prefix is not None:
+        if prefix.run_info.config_toml != config.to_toml():
+            raise ValueError(f"cannot resume {final_path}: it was recorded with a different config")
+        if prefix.run_info.root_seed != root_seed:
+            raise ValueError(
+                f"cannot resume {final_path}: it was recorded with seed "
+                f"{prefix.run_info.root_seed}, not {root_seed}"
+            )
+    write_path = stack.enter_context(safeio.temporary_beside(final_path))
+    if prefix is None:
+        writer = open_writer(write_path, config, root_seed, seeds, command_line=cl, overwrite=True)
+        return _Output(writer, "force", write_path)
+    writer = open_writer(
+        write_path,
+        config,
+        root_seed,
+        seeds,
+        command_line=prefix.provenance.get("command_line", ""),
+        overwrite=True,
+        provenance={**prefix.provenance, "resumed_by": cl},
+    )
+    try:
+        writer.copy_from(prefix)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            writer.abort()
+        raise
+    plan.resume_from(prefix.tasks)
+    next_rollout = max((t.last_rollout + 1 for t in prefix.tasks), default=0)
+    return _Output(writer, "resume", write_path, len(prefix.tasks), next_rollout)
+
+
 def run_experiment(
     config: RunConfig,
     root_seed: int,
@@ -172,88 +242,18 @@ def run_experiment(
     exp = config.experiment
     engine = engine or Engine()
     plan = RunPlan(config, root_seed, engine)  # uniform: the drawn targets in order; or active
-    seeds = plan.seeds
     record = out is not None and config.recording.trajectories
     outcomes: list[TaskOutcome] = []
-    start_task, next_rollout = 0, 0
-    writer = None
     final_path = Path(out) if out is not None else None
-    write_path = final_path
-    mode = "none"  # "new": writes final_path itself; "force" / "resume": a temporary file
     t0 = time.perf_counter()
     with contextlib.ExitStack() as stack:
+        opened = _Output(writer=None, mode="none", write_path=final_path)
         if final_path is not None:
-            if final_path.exists() or final_path.is_symlink():
-                safeio.check_output(final_path, force=True)
-                stack.enter_context(safeio.exclusive_lock(final_path))  # for the whole run
-                if not resume and not force:
-                    raise FileExistsError(
-                        f"{final_path} exists; pass --force to overwrite it or --resume to "
-                        "continue it"
-                    )
-                safeio.remove_stale_temporaries(final_path)
-                prefix = rec.completed_prefix(final_path) if resume else None
-                if prefix is not None:
-                    if prefix.run_info.config_toml != config.to_toml():
-                        raise ValueError(
-                            f"cannot resume {final_path}: it was recorded with a different config"
-                        )
-                    if prefix.run_info.root_seed != root_seed:
-                        raise ValueError(
-                            f"cannot resume {final_path}: it was recorded with seed "
-                            f"{prefix.run_info.root_seed}, not {root_seed}"
-                        )
-                write_path = stack.enter_context(safeio.temporary_beside(final_path))
-                if prefix is not None:
-                    mode = "resume"
-                    writer = open_writer(
-                        write_path,
-                        config,
-                        root_seed,
-                        seeds,
-                        command_line=prefix.provenance.get("command_line", ""),
-                        overwrite=True,
-                        provenance={**prefix.provenance, "resumed_by": command_line},
-                    )
-                    try:
-                        writer.copy_from(prefix)
-                    except BaseException:
-                        with contextlib.suppress(OSError):
-                            writer.abort()
-                        raise
-                    plan.resume_from(prefix.tasks)
-                    for t in prefix.tasks:
-                        next_rollout = max(next_rollout, t.last_rollout + 1)
-                    start_task = len(prefix.tasks)
-                else:
-                    mode = "force"
-                    writer = open_writer(
-                        write_path,
-                        config,
-                        root_seed,
-                        seeds,
-                        command_line=command_line,
-                        overwrite=True,
-                    )
-            else:
-                # A new recording is its own crash-safe journal: written in place, flushed at
-                # every task, so a kill leaves every completed task for --resume.
-                safeio.check_output(final_path)
-                final_path.parent.mkdir(parents=True, exist_ok=True)
-                stack.enter_context(safeio.create_locked(final_path))
-                mode = "new"
-                try:
-                    writer = open_writer(
-                        final_path,
-                        config,
-                        root_seed,
-                        seeds,
-                        command_line=command_line,
-                        overwrite=True,
-                    )
-                except BaseException:
-                    final_path.unlink(missing_ok=True)
-                    raise
+            opened = _open_output(
+                stack, final_path, config, root_seed, plan, resume, force, command_line
+            )
+        writer, mode, write_path = opened.writer, opened.mode, opened.write_path
+        start_task, next_rollout = opened.start_task, opened.next_rollout
         progress = Progress(exp.n_tasks, quiet=quiet)
         progress.done = start_task
         recorder = TaskRecorder(writer, next_rollout, progress)
