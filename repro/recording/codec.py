@@ -9,24 +9,18 @@ import numpy as np
 
 from repro.recording import wire
 from repro.recording.records import (
+    FIELD_KINDS,
     FORMAT_VERSION,
     RECORD_MESSAGES,
     RolloutBatch,
     RunInfo,
     TaskRecord,
     UpdateRecord,
-    _RunInfoMsg,
-    _TaskMsg,
-    _UpdateMsg,
 )
-from repro.recording.schemas import MESSAGE_FIELDS
+from repro.recording.schemas import PACKAGE, message_class
 
 _FAST_ENCODE = True
-_MESSAGE_CLASSES = {
-    "RunInfo": _RunInfoMsg,
-    "TaskRecord": _TaskMsg,
-    "UpdateRecord": _UpdateMsg,
-}
+_MESSAGE_CLASSES = {r: message_class(f"{PACKAGE}.{m}") for r, m in RECORD_MESSAGES.items()}
 R = TypeVar("R")
 
 
@@ -55,7 +49,7 @@ def _encode_task(rec: TaskRecord) -> bytes:
 def decode_record(record_type: type[R], msg: Any) -> R:
     """The record of a decoded message: the inverse of the encoding above (repeated fields as
     lists or float64 arrays, maps as dicts; the record's own checks then run)."""
-    kinds = dict(MESSAGE_FIELDS[RECORD_MESSAGES[record_type.__name__]])
+    kinds = FIELD_KINDS[RECORD_MESSAGES[record_type.__name__]]
     values: dict[str, Any] = {}
     for f in fields(record_type):  # type: ignore[arg-type]
         value = getattr(msg, f.name)

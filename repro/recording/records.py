@@ -158,12 +158,16 @@ _COERCE: dict[str, Callable[[Any, str], Any]] = {
 """How a record field of each schema type is checked and converted (`coerce_fields`)."""
 
 
+FIELD_KINDS: dict[str, dict[str, str]] = {m: dict(f) for m, f in MESSAGE_FIELDS.items()}
+"""Message -> {field: schema type}, read once from `MESSAGE_FIELDS`."""
+
+
 def coerce_fields(record: Any, message: str) -> None:
     """Checks and converts every dataclass field of ``record`` by its type in the schema
     message ``message`` (`repro.recording.schemas.MESSAGE_FIELDS`): the one place a record
     type's field types are spelled out. A field missing from the schema is a programming
     error (`tests/test_recording.py` checks that every record field is in its message)."""
-    kinds = dict(MESSAGE_FIELDS[message])
+    kinds = FIELD_KINDS[message]
     for f in fields(record):
         name = f"{type(record).__name__}.{f.name}"
         setattr(record, f.name, _COERCE[kinds[f.name]](getattr(record, f.name), name))

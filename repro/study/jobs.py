@@ -277,6 +277,32 @@ def _job_test(config: RunConfig, seed: int, train_path: str, path: str, command_
     }
 
 
+PER_TASK_FIELDS = (
+    "param_error",
+    "param_error_rollout",
+    "param_error_abs",
+    "param_error_by_group",
+    "sq_error_by_group",
+    "motion_error",
+    "release_pos_error_m",
+    "release_vel_error",
+    "distance_m",
+    "hit",
+    "updates",
+    "improved",
+    "predicted_chart",
+)
+"""The per-held-out-task lists of an evaluation row (of the paper's skill or another method)."""
+
+
+def reuse_rules(config: RunConfig, reused: bool) -> ReuseRules | None:
+    """The training set's trajectory reuse (``[reproduce]``), or None without reuse."""
+    if not reused:
+        return None
+    rp = config.reproduce
+    return ReuseRules(source=rp.reuse_source, solved_only=True, max_per_task=rp.reuse_max_per_task)
+
+
 def _job_evaluate(
     config: RunConfig,
     seed: int,
@@ -294,31 +320,8 @@ def _job_evaluate(
     test = _read(test_path)
     targets = np.array([[t.target_x, t.target_z] for t in test.tasks])
     seeds = [int(t.seed) for t in test.tasks]
-    rp = config.reproduce
-    reuse = (
-        None
-        if variant == "plain"
-        else ReuseRules(
-            source=rp.reuse_source, solved_only=True, max_per_task=rp.reuse_max_per_task
-        )
-    )
-    dataset = training_set([train], max_tasks=n, reuse=reuse)
+    dataset = training_set([train], max_tasks=n, reuse=reuse_rules(config, variant != "plain"))
     k = len(test.tasks)
-    per_task = (
-        "param_error",
-        "param_error_rollout",
-        "param_error_abs",
-        "param_error_by_group",
-        "sq_error_by_group",
-        "motion_error",
-        "release_pos_error_m",
-        "release_vel_error",
-        "distance_m",
-        "hit",
-        "updates",
-        "improved",
-        "predicted_chart",
-    )
     row: dict[str, Any] = {
         "seed": seed,
         "variant": variant,
@@ -326,7 +329,7 @@ def _job_evaluate(
         "n_solved_train": int(dataset.report["solved"]),
         "n_samples": len(dataset),
         "n_charts": None,
-        **{key: [None] * k for key in per_task},
+        **{key: [None] * k for key in PER_TASK_FIELDS},
         "note": "",
     }
     n_final = int(np.sum(dataset.source == "final"))

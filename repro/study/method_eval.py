@@ -11,9 +11,16 @@ import numpy as np
 
 from repro.core.config import RunConfig
 from repro.learning.experiment import learn_task
-from repro.skill.dataset import ReuseRules, training_set
+from repro.skill.dataset import training_set
 from repro.skill.methods import MEASURES, fit_method
-from repro.study.jobs import _engine, _improve_config, _policy_measures, _read
+from repro.study.jobs import (
+    PER_TASK_FIELDS,
+    _engine,
+    _improve_config,
+    _policy_measures,
+    _read,
+    reuse_rules,
+)
 from repro.study.measures import curve, landing_distances
 
 __all__ = ["best_at_each_n", "evaluate_job", "methods_metrics"]
@@ -44,36 +51,15 @@ def evaluate_job(
     test = _read(test_path)
     targets = np.array([[t.target_x, t.target_z] for t in test.tasks])
     seeds = [int(t.seed) for t in test.tasks]
-    rp = config.reproduce
-    reuse = (
-        ReuseRules(source=rp.reuse_source, solved_only=True, max_per_task=rp.reuse_max_per_task)
-        if method == "paper_reuse"
-        else None
-    )
-    dataset = training_set([train], max_tasks=n, reuse=reuse)
+    dataset = training_set([train], max_tasks=n, reuse=reuse_rules(config, method == "paper_reuse"))
     k = len(test.tasks)
-    fields = (
-        "param_error",
-        "param_error_rollout",
-        "param_error_abs",
-        "param_error_by_group",
-        "sq_error_by_group",
-        "motion_error",
-        "release_pos_error_m",
-        "release_vel_error",
-        "distance_m",
-        "hit",
-        "updates",
-        "improved",
-        "predicted_chart",
-    )
     row: dict[str, Any] = {
         "seed": seed,
         "method": label or method,
         "n": n,
         "n_samples": len(dataset),
         "n_charts": None,
-        **{key: [None] * k for key in fields},
+        **{key: [None] * k for key in PER_TASK_FIELDS},
         "note": "",
     }
     n_final = int(np.sum(dataset.source == "final"))
