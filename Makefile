@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 export MUJOCO_GL ?= disable
 
-.PHONY: setup test test-slow lint bench bench-sweep demo view reproduce calibrate ablation sweep clean
+.PHONY: setup test test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -40,9 +40,14 @@ demo: $(STAMP)
 	$(BIN)/repro reproduce --config quick --seeds 5 --out reports/demo --force
 	@echo "open reports/demo/REPORT.md; recordings kept in recordings/demo/"
 
-## reproduce: the paper reproduction (configs/paper.toml, 5 seeds)
+## reproduce: the paper's section 6 (configs/paper.toml, 5 seeds: the paper's skill, plain and with reuse), into reports/paper/
 reproduce: $(STAMP)
-	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/paper --force
+	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/paper --force \
+		--set 'reproduce.methods=["paper", "paper_reuse"]' --set reproduce.compare_selection=false
+
+## beyond: the same study plus the other skill methods and active task selection (repro reproduce --config paper as it stands), into reports/beyond/
+beyond: $(STAMP)
+	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/beyond --force
 
 ## calibrate: updates from scratch for several sigma_g (the paper's 22 is the target)
 calibrate: $(STAMP)
