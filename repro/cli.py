@@ -896,9 +896,9 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, fo
     """
     import warnings
 
-    from repro.core import safeio
-    from repro.core.commands import command
+    from repro.core import commands, safeio
     from repro.present import view as rview
+    from repro.skill.analysis import analyze_run
 
     if not os.path.isfile(recording):
         raise FileNotFoundError(f"no such recording: {recording}")
@@ -917,17 +917,17 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, fo
         safeio.check_output(screenshot, force=force, inputs=[*inputs, out])
     if spawn and not rview.display_available():
         raise ValueError(rview.NO_DISPLAY)  # before anything is written
-    with warnings.catch_warnings(record=True):
-        warnings.simplefilter("always", rview.ViewWarning)
+    with warnings.catch_warnings(record=True, action="always", category=rview.ViewWarning):
+        rec, charts, sweep = analyze_run(recording, skill_file)  # what the view draws
         summary = rview.write_view(
-            recording, out, skill=skill_file, task=task, animate=animate, overwrite=force
+            rec, out, charts=charts, skill_sweep=sweep, task=task, animate=animate, overwrite=force
         )
     for warning in summary.warnings:
         click.echo(f"warning: {warning}", err=True)
     click.echo(summary.line())
     click.echo(
-        f"open it: {command('rerun', out)}   "
-        f"(web: {command('rerun', '--serve-web', out, '--bind', '127.0.0.1')})"
+        f"open it: {commands.command('rerun', out)}   "
+        f"(web: {commands.command('rerun', '--serve-web', out, '--bind', '127.0.0.1')})"
     )
     try:
         if screenshot:

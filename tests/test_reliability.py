@@ -281,7 +281,7 @@ DISK_FULL = OSError(errno.ENOSPC, "No space left on device", "somewhere")
 def test_force_replaces_atomically_under_an_injected_failure(
     runner, smoke, tmp_path, monkeypatch, command
 ):
-    from repro.present import view
+    from repro.present.view import write as view  # where write_view looks up its parts
     from repro.skill import estimator as skill
 
     out = tmp_path / "good"
@@ -908,7 +908,7 @@ def test_ctrl_c_during_fit_is_one_line_and_writes_nothing(runner, smoke, tmp_pat
 
 
 def test_spawn_binds_the_viewer_to_loopback_on_a_free_port(smoke, tmp_path, monkeypatch):
-    from repro.present import view
+    from repro.present.view import viewer as view  # where spawn_viewer looks up its helpers
 
     started = []
 

@@ -31,6 +31,7 @@ from repro.present.view import (
 )
 from repro.recording import RecordingError, read_recording
 from repro.recording.run import run_experiment
+from repro.skill.analysis import analyze_run, solved_charts
 from repro.skill.estimator import ParameterizedSkill, save_skill
 
 SWEEP = 8  # skill sweep targets in these tests (the default is 40)
@@ -64,7 +65,8 @@ def skill_path(rec, tmp_path_factory):
 def full_view(rec, skill_path, tmp_path_factory):
     """The view with a skill and every rollout of task 1 animated, and its entities."""
     out = tmp_path_factory.mktemp("rrd") / "full.rrd"
-    summary = write_view(rec, out, skill=skill_path, task=1, sweep=SWEEP)
+    _, charts, sweep = analyze_run(rec, skill_path, sweep=SWEEP)
+    summary = write_view(rec, out, charts=charts, skill_sweep=sweep, task=1)
     return summary, read_rrd(out)
 
 
@@ -225,7 +227,7 @@ def test_view_opens_on_the_last_solved_tasks_final_throw(rec, full_view):
 
 
 def test_misses_are_coloured_segments_and_hits_are_crosses(rec, full_view):
-    from repro.present import view as rview
+    from repro.present.view.log import _crosses
 
     summary, ents = full_view
     for path in ("/skill/errors", "/skill/hit_marks", "/world/throw/miss"):
@@ -236,7 +238,7 @@ def test_misses_are_coloured_segments_and_hits_are_crosses(rec, full_view):
     assert packed and white not in packed
     marks = _rows(summary.path, "/skill/hit_marks", "LineStrips2D:strips")[0]
     assert len(marks) == 2 * SWEEP
-    cross = rview._crosses(np.array([[1.0, 2.0]]), half=0.1)
+    cross = _crosses(np.array([[1.0, 2.0]]), half=0.1)
     np.testing.assert_allclose(cross[0], [[0.9, 1.9], [1.1, 2.1]])
     np.testing.assert_allclose(cross[1], [[0.9, 2.1], [1.1, 1.9]])
 
@@ -310,7 +312,7 @@ def test_film_animates_the_chosen_rollouts(rec, full_view):
 
 def test_view_without_skill_and_without_film(run_path, rec, tmp_path):
     out = tmp_path / "plain.rrd"
-    summary = write_view(run_path, out, animate="none")
+    summary = write_view(run_path, out, charts=solved_charts(rec), animate="none")
     ents = read_rrd(out)
     assert summary.animated == 0 and summary.frames == 0 and summary.sweep == 0
     assert not [e for e in ents if e.startswith(("/skill", "/world/replay"))]
@@ -324,9 +326,12 @@ def test_view_without_skill_and_without_film(run_path, rec, tmp_path):
 
 
 def test_same_recording_gives_the_same_content(rec, run_path, tmp_path):
-    a = write_view(rec, tmp_path / "a.rrd", task=0)
-    b = write_view(run_path, tmp_path / "b.rrd", task=0)
-    c = write_view(rec, tmp_path / "c.rrd", task=0, animate="none")
+    charts = solved_charts(rec)
+    a = write_view(rec, tmp_path / "a.rrd", charts=charts, task=0)
+    b = write_view(
+        run_path, tmp_path / "b.rrd", charts=solved_charts(read_recording(run_path)), task=0
+    )
+    c = write_view(rec, tmp_path / "c.rrd", charts=charts, task=0, animate="none")
     assert rrd_digest(a.path) == rrd_digest(b.path)
     assert rrd_digest(a.path) != rrd_digest(c.path)
 
@@ -463,3 +468,33 @@ def test_active_selection_order_is_shown(tmp_path):
     assert "/world/selection_order" not in read_rrd(
         write_view(uniform, tmp_path / "u.rrd", animate="none").path
     )
+
+
+# -- the analysis handed to the view ------------------------------------------------------------
+
+
+def test_the_analysis_is_computed_once_and_handed_over(rec, run_path, skill_path, tmp_path):
+    _, charts, sweep = analyze_run(rec, skill_path, sweep=SWEEP)
+    solved = [k for k, t in enumerate(rec.tasks) if t.solved]
+    assert charts.tasks.tolist() == solved
+    assert charts.labels is not None and len(charts.labels) == len(solved)
+    assert all(e is None or e.shape == (len(solved), 2) for e in charts.embeddings)
+    assert sweep is not None and len(sweep.u) == len(sweep.joint_traj) == SWEEP
+    assert sweep.hits.shape == sweep.targets.shape == (SWEEP, 2)
+    np.testing.assert_allclose(sweep.distances, np.linalg.norm(sweep.hits - sweep.targets, axis=1))
+    assert set(sweep.charts.tolist()) <= set(sweep.chart_map.values())
+    # a path reads the recording; a skill file and no skill; no sweep
+    read, charts_again, _ = analyze_run(run_path, None)
+    assert len(read.rollouts) == len(rec.rollouts) and read.rollouts.trajectories_loaded
+    np.testing.assert_array_equal(charts_again.labels, solved_charts(rec).labels)
+    assert analyze_run(rec, skill_path, sweep=0)[2] is None
+    with pytest.raises(ValueError, match="sweep"):
+        analyze_run(rec, skill_path, sweep=-1)
+    # without charts the view shows the solved tasks uncharted
+    plain = write_view(rec, tmp_path / "plain.rrd", animate="none")
+    assert plain.charts is None
+    assert not [e for e in read_rrd(plain.path) if e.startswith("/manifold/isomap")]
+    other = solved_charts(read_recording(run_path))
+    other = type(other)(other.tasks[:-1], None, None, [], "fewer")
+    with pytest.raises(ValueError, match="solved tasks"):
+        write_view(rec, tmp_path / "x.rrd", charts=other)

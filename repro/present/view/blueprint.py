@@ -1,0 +1,245 @@
+"""The default layout (Rerun blueprint) stored in the ``.rrd``: tabs and their views.
+
+Tabs Overview, PoWER, Policy, Manifold and, with a skill sweep, Skill (`_blueprint`); the time
+panel opens on the ``task`` timeline, following (at its end). Rerun allows a view in one
+container only, so the views shown in two tabs are built twice by the small factories below.
+The blueprint's view ids are random (Rerun draws them): `rrd_digest` leaves the blueprint out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+import dmc_dart
+from repro.present.view.data import _Run
+from repro.present.view.style import TIMELINE_ROLLOUT, TIMELINE_TASK, _param_name, _range
+from repro.skill.analysis import SolvedCharts
+
+
+def _room_bounds() -> Any:
+    import rerun.blueprint as rrb
+
+    w, h = dmc_dart.ROOM_HALF_WIDTH, dmc_dart.ROOM_HEIGHT
+    return rrb.VisualBounds2D(x_range=[-w - 0.15, w + 0.15], y_range=[-h - 0.15, 0.15])
+
+
+def _plot(run: _Run, name: str, contents: Any, y: tuple[float, float]) -> Any:
+    """A time series view over the whole timeline with a fixed y range."""
+    import rerun.blueprint as rrb
+
+    return rrb.TimeSeriesView(
+        name=name,
+        origin="/",
+        contents=contents,
+        plot_legend=rrb.PlotLegend(visible=run.n_tasks <= 8),
+        axis_x=rrb.TimeAxis(
+            view_range=rrb.TimeRange(
+                start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
+            )
+        ),
+        axis_y=rrb.ScalarAxis(range=y),
+    )
+
+
+def _throw_view() -> Any:
+    import rerun.blueprint as rrb
+
+    return rrb.Spatial2DView(
+        name="Throw at the cursor",
+        origin="/",
+        contents=["+ world/**", "- world/hits"],
+        visual_bounds=_room_bounds(),
+    )
+
+
+def _hits_view() -> Any:
+    import rerun.blueprint as rrb
+
+    return rrb.Spatial2DView(
+        name="Hits up to the cursor",
+        origin="/",
+        contents=["+ world/room/**", "+ world/targets", "+ world/hits"],
+        visual_bounds=_room_bounds(),
+        time_ranges=[
+            rrb.VisibleTimeRange(
+                timeline,
+                start=rrb.TimeRangeBoundary.infinite(),
+                end=rrb.TimeRangeBoundary.cursor_relative(),
+            )
+            for timeline in (TIMELINE_ROLLOUT, TIMELINE_TASK)
+        ],
+    )
+
+
+def _distance_view(run: _Run, zoom: bool = False) -> Any:
+    return _plot(
+        run,
+        "Distance (m): rollouts, best so far" + (" (0-1 m)" if zoom else ""),
+        ["+ progress/distance/**", "+ progress/best_distance/**", "+ progress/threshold"],
+        (0.0, 1.0) if zoom else _range(run.rec.rollouts.distances, floor=0.0, quantile=0.99),
+    )
+
+
+def _best_view(run: _Run) -> Any:
+    return _plot(
+        run,
+        "Best distance per task (m)",
+        ["+ tasks/best_distance", "+ progress/threshold"],
+        _range([t.best_distance for t in run.rec.tasks] + [run.threshold], floor=0.0),
+    )
+
+
+def _updates_view() -> Any:
+    import rerun.blueprint as rrb
+
+    return rrb.BarChartView(
+        name="Updates used per task (x: task)",
+        origin="/tasks/updates_used_bars",
+        plot_legend=rrb.PlotLegend(visible=False),
+    )
+
+
+def _param_view(p: int) -> Any:
+    import rerun.blueprint as rrb
+
+    return rrb.Spatial2DView(
+        name=f"{_param_name(p)} vs target angle",
+        origin="/",
+        contents=[f"+ manifold/params/{_param_name(p)}/**"],
+    )
+
+
+def _overview_tab(run: _Run) -> Any:
+    import rerun.blueprint as rrb
+
+    return rrb.Horizontal(
+        rrb.Vertical(_throw_view(), _hits_view(), row_shares=[3, 2]),
+        rrb.Vertical(
+            rrb.TextDocumentView(name="About this recording", origin="description"),
+            _best_view(run),
+            _updates_view(),
+            row_shares=[3, 2, 2],
+        ),
+        column_shares=[3, 2],
+        name="Overview",
+    )
+
+
+def _power_tab(run: _Run) -> Any:
+    import rerun.blueprint as rrb
+
+    return rrb.Grid(
+        _distance_view(run),
+        _plot(
+            run,
+            "Return: rollouts, update means",
+            ["+ progress/return/**", "+ progress/mean_return/**"],
+            (0.0, 1.05),
+        ),
+        _updates_view(),
+        _best_view(run),
+        _distance_view(run, zoom=True),
+        grid_columns=2,
+        name="PoWER",
+    )
+
+
+def _policy_tab(run: _Run, params: Sequence[int]) -> Any:
+    import rerun.blueprint as rrb
+
+    rec = run.rec
+    thetas = np.array([u.theta for u in rec.updates]).reshape(len(rec.updates), -1)
+    pca = rrb.Spatial2DView(
+        name="Policy paths: PCA of theta_k",
+        origin="/policy/pca",
+        contents=["+ $origin/**", "- $origin/axes"],
+    )
+    return rrb.Horizontal(
+        rrb.Vertical(
+            pca,
+            rrb.TextDocumentView(name="PCA axes", origin="policy/pca/axes"),
+            row_shares=[5, 1],
+        ),
+        rrb.Grid(
+            *[
+                _plot(
+                    run,
+                    f"theta_k: {_param_name(p)}",
+                    [f"+ policy/{_param_name(p)}/**"],
+                    _range(thetas[:, p]),
+                )
+                for p in params
+            ],
+            grid_columns=2,
+        ),
+        column_shares=[1, 1],
+        name="Policy",
+    )
+
+
+def _manifold_tab(charts: SolvedCharts, params: Sequence[int], with_skill: bool) -> Any:
+    import rerun.blueprint as rrb
+
+    iso = [
+        rrb.Spatial2DView(
+            name=f"ISOMAP, chart {c}",
+            origin="/",
+            contents=[f"+ manifold/isomap/chart_{c}/**"],
+        )
+        for c, e in enumerate(charts.embeddings)
+        if e is not None
+    ]
+    task_space = rrb.Spatial2DView(
+        name="Targets by chart" + (" (shade: classifier)" if with_skill else ""),
+        origin="/",
+        contents=["+ world/room/**", "+ manifold/task_space/**"],
+        visual_bounds=_room_bounds(),
+    )
+    return rrb.Vertical(
+        rrb.Horizontal(task_space, *iso) if iso else task_space,
+        rrb.Grid(*[_param_view(p) for p in params], grid_columns=3),
+        name="Manifold",
+    )
+
+
+def _skill_tab(params: Sequence[int]) -> Any:
+    import rerun.blueprint as rrb
+
+    skill_world = rrb.Spatial2DView(
+        name="Skill: predicted throws along the surface",
+        origin="/",
+        contents=["+ world/room/**", "+ skill/**"],
+        visual_bounds=_room_bounds(),
+    )
+    return rrb.Horizontal(
+        skill_world,
+        rrb.Grid(*[_param_view(p) for p in params], grid_columns=2),
+        column_shares=[3, 2],
+        name="Skill",
+    )
+
+
+def _blueprint(
+    run: _Run, charts: SolvedCharts, params: Sequence[int], with_skill: bool, active_tab: int = 0
+) -> Any:
+    """The default layout: tabs Overview, PoWER, Policy, Manifold (and Skill)."""
+    import rerun.blueprint as rrb
+
+    tabs: list[Any] = [
+        _overview_tab(run),
+        _power_tab(run),
+        _policy_tab(run, params),
+        _manifold_tab(charts, params, with_skill),
+    ]
+    if with_skill:
+        tabs.append(_skill_tab(params))
+    return rrb.Blueprint(
+        rrb.Tabs(*tabs, active_tab=active_tab),
+        # opens on the task timeline at its end: the last solved task's final throw
+        rrb.TimePanel(timeline=TIMELINE_TASK, state="collapsed", play_state="following"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )

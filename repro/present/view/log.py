@@ -1,0 +1,74 @@
+"""The one place that talks to the Rerun stream, and the small drawing helpers all parts share.
+
+`_Log` wraps a ``rerun.RecordingStream``: static rows (`_Log.static`) and columns of rows on
+the timelines (`_Log.columns`), remembering every entity path written (the summary counts
+them). `_strips` packs equal-length polylines for rerun-sdk, `_crosses` draws a hit,
+`_series_style` styles one plotted series, `_log_z_up` flips a 2-D root so that z points up.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from repro.present.view.style import _CROSS, TIMELINE_REPLAY
+
+
+class _Log:
+    """A RecordingStream plus the set of entity paths written (for the summary)."""
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+        self.entities: set[str] = set()
+
+    def static(self, path: str, *archetypes: Any) -> None:
+        self.entities.add(path)
+        self.stream.log(path, *archetypes, static=True)
+
+    def columns(self, path: str, indexes: dict[str, Any], columns: Any) -> None:
+        """send_columns; replay_time values are nanoseconds, the other timelines sequences."""
+        import rerun as rr
+
+        self.entities.add(path)
+        cols = []
+        for name, values in indexes.items():
+            values = np.asarray(values, dtype=np.int64)
+            if name == TIMELINE_REPLAY:
+                cols.append(rr.TimeColumn(name, duration=values.astype("timedelta64[ns]")))
+            else:
+                cols.append(rr.TimeColumn(name, sequence=values))
+        self.stream.send_columns(path, indexes=cols, columns=columns)
+
+
+def _strips(points: np.ndarray) -> np.ndarray:
+    """Equal-length strips (n, P, 2) as one contiguous float32 array: rerun-sdk converts a 3-D
+    array in one go, a list of n arrays one by one (about 30x slower)."""
+    return np.ascontiguousarray(points, dtype=np.float32).reshape(len(points), -1, 2)
+
+
+def _crosses(points: np.ndarray, half: float = _CROSS) -> np.ndarray:
+    """Two strips (2n, 2, 2) per point: an x-shaped cross of half-size `half` (m)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 1, 2)
+    d1 = np.array([[-half, -half], [half, half]])
+    d2 = np.array([[-half, half], [half, -half]])
+    out = np.empty((len(p), 2, 2, 2))
+    out[:, 0], out[:, 1] = p + d1, p + d2
+    return out.reshape(-1, 2, 2)
+
+
+def _series_style(log: _Log, path: str, color: Any, name: str, kind: str) -> None:
+    import rerun as rr
+
+    c = [tuple(int(v) for v in color)]
+    if kind == "points":
+        log.static(path, rr.SeriesPoints(colors=c, names=[name], marker_sizes=[2.0]))
+    else:
+        log.static(path, rr.SeriesLines(colors=c, names=[name], widths=[1.5]))
+
+
+def _log_z_up(log: _Log, root: str) -> None:
+    """The static flip that makes z point up in Rerun's y-down 2-D views, at ``root``."""
+    import rerun as rr
+
+    log.static(root, rr.Transform3D(scale=[1.0, -1.0, 1.0]))
