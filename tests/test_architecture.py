@@ -164,6 +164,24 @@ def test_modules_and_functions_stay_small():
     assert not big, "\n".join(big)
 
 
+VIEW = "repro.present.view"
+ANALYSIS_ONLY = ("repro.learning.engine", "repro.skill.charts")
+"""What the Rerun view may not import: it draws what the analysis computed (the charts, the
+skill's simulated throws: `repro.skill.analysis`) and is handed the results."""
+
+
+def test_the_view_draws_and_does_not_compute():
+    view = [m for m in MODULES if m == VIEW or m.startswith(VIEW + ".")]
+    assert len(view) > 1, f"{VIEW} is a package of several modules"
+    found = [
+        f"{MODULES[m].relative_to(ROOT)}:{line} imports {target}"
+        for m in view
+        for target, line, _ in _imports(MODULES[m])
+        if target in ANALYSIS_ONLY
+    ]
+    assert not found, "\n".join(found)
+
+
 @pytest.mark.parametrize(
     "package", [p for p in LAYERS if p.startswith("repro.") and p != "repro.cli"]
 )
