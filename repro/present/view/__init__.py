@@ -98,14 +98,16 @@ Choices
   hovering a point shows its task and value.
 * **Reproducible content.** Wall-clock log time and log ticks are disabled, recording
   properties are not sent, and the recording id is derived from the recording's content:
-  the same recording gives the same decoded ``.rrd`` content (`rrd_digest`). The blueprint's
-  view ids are random (Rerun draws them), so the digest covers the recording store only.
+  the same recording and analysis give the same decoded ``.rrd`` content (`rrd_digest`). The
+  blueprint's view ids are random (Rerun draws them), so the digest covers the recording store
+  only.
 * **Interrupted runs.** A truncated (interrupted) recording is viewed up to its last completed
   task, with a warning (`ViewSummary.warnings`, also in the description): the unfinished
   task has no /task message, hence no target, and is left out. A file that is not a
   readable recording raises `repro.recording.RecordingError` (a ValueError) with one line.
-* **Pure helpers, I/O at the edge.** `forward_kinematics`, `flight_path`, `select_animated`
-  take and return arrays; only `write_view` talks to Rerun.
+* **Pure helpers, I/O at the edge.** `forward_kinematics`, `flight_path`, `select_animated`,
+  `policy_pca` and the film's frames take and return arrays; the drawing functions log through
+  one `_Log` that `write_view` opens.
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ from repro.skill.analysis import SolvedCharts
 
 
 def _room_bounds() -> Any:
+    """The room (walls, ceiling, floor) with a small margin, in the z-up 2-D views."""
     import rerun.blueprint as rrb
 
     w, h = dmc_dart.ROOM_HALF_WIDTH, dmc_dart.ROOM_HEIGHT
@@ -45,6 +46,7 @@ def _plot(run: _Run, name: str, contents: Any, y: tuple[float, float]) -> Any:
 
 
 def _throw_view() -> Any:
+    """*Throw at the cursor*: everything under ``world/`` but the hit points."""
     import rerun.blueprint as rrb
 
     return rrb.Spatial2DView(
@@ -56,6 +58,7 @@ def _throw_view() -> Any:
 
 
 def _hits_view() -> Any:
+    """*Hits up to the cursor*: every hit point from the start to the time cursor."""
     import rerun.blueprint as rrb
 
     return rrb.Spatial2DView(
@@ -75,6 +78,7 @@ def _hits_view() -> Any:
 
 
 def _distance_view(run: _Run, zoom: bool = False) -> Any:
+    """Distance of every rollout and best distance so far (``zoom``: 0-1 m only)."""
     return _plot(
         run,
         "Distance (m): rollouts, best so far" + (" (0-1 m)" if zoom else ""),
@@ -84,6 +88,7 @@ def _distance_view(run: _Run, zoom: bool = False) -> Any:
 
 
 def _best_view(run: _Run) -> Any:
+    """Best distance per task, with the success threshold."""
     return _plot(
         run,
         "Best distance per task (m)",
@@ -93,6 +98,7 @@ def _best_view(run: _Run) -> Any:
 
 
 def _updates_view() -> Any:
+    """Updates used per task, as bars against the task."""
     import rerun.blueprint as rrb
 
     return rrb.BarChartView(
@@ -103,6 +109,7 @@ def _updates_view() -> Any:
 
 
 def _param_view(p: int) -> Any:
+    """Policy parameter ``p`` against the target angle (``manifold/params``)."""
     import rerun.blueprint as rrb
 
     return rrb.Spatial2DView(
@@ -113,6 +120,7 @@ def _param_view(p: int) -> Any:
 
 
 def _overview_tab(run: _Run) -> Any:
+    """Overview: the throw and the hits, the description, best distance and updates."""
     import rerun.blueprint as rrb
 
     return rrb.Horizontal(
@@ -129,6 +137,7 @@ def _overview_tab(run: _Run) -> Any:
 
 
 def _power_tab(run: _Run) -> Any:
+    """PoWER: distance, return, updates and best distance per task."""
     import rerun.blueprint as rrb
 
     return rrb.Grid(
@@ -148,6 +157,7 @@ def _power_tab(run: _Run) -> Any:
 
 
 def _policy_tab(run: _Run, params: Sequence[int]) -> Any:
+    """Policy: the PCA of every theta_k beside one time series per parameter."""
     import rerun.blueprint as rrb
 
     rec = run.rec
@@ -181,6 +191,7 @@ def _policy_tab(run: _Run, params: Sequence[int]) -> Any:
 
 
 def _manifold_tab(charts: SolvedCharts, params: Sequence[int], with_skill: bool) -> Any:
+    """Manifold: targets by chart and one ISOMAP view per chart; parameter plots."""
     import rerun.blueprint as rrb
 
     iso = [
@@ -206,6 +217,7 @@ def _manifold_tab(charts: SolvedCharts, params: Sequence[int], with_skill: bool)
 
 
 def _skill_tab(params: Sequence[int]) -> Any:
+    """Skill: the sweep's predicted throws in the room, and the parameter plots."""
     import rerun.blueprint as rrb
 
     skill_world = rrb.Spatial2DView(

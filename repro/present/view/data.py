@@ -123,6 +123,7 @@ def _completed(rec: Recording) -> tuple[Recording, list[str]]:
 
 
 def _prepare(rec: Recording) -> _Run:
+    """The arrays of ``rec``'s completed tasks the drawing needs (`_Run`); raises without any."""
     rec, notes = _completed(rec)
     if not rec.tasks:
         raise RecordingError(f"{rec.path or 'recording'}: no completed task to view ({rec.status})")

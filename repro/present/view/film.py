@@ -210,6 +210,7 @@ def _log_slots(log: _Log, root: str, throws: Sequence[_Throw], fr: _Frames) -> N
 
 
 def _recorded_throws(run: _Run, rows: np.ndarray) -> list[_Throw]:
+    """The recorded rollouts ``rows`` as film throws, labelled with task, update and kind."""
     ro = run.rec.rollouts
     finals = set(run.final_rollout.tolist())
     out = []
@@ -234,6 +235,7 @@ def _recorded_throws(run: _Run, rows: np.ndarray) -> list[_Throw]:
 
 
 def _sweep_throws(sweep: SkillSweep) -> list[_Throw]:
+    """The skill sweep's predicted throws as film throws, coloured by chart."""
     out = []
     for j in range(len(sweep.u)):
         out.append(

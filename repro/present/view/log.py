@@ -58,6 +58,7 @@ def _crosses(points: np.ndarray, half: float = _CROSS) -> np.ndarray:
 
 
 def _series_style(log: _Log, path: str, color: Any, name: str, kind: str) -> None:
+    """The static style of one plotted series: its colour, name and points or lines."""
     import rerun as rr
 
     c = [tuple(int(v) for v in color)]

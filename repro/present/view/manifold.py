@@ -251,6 +251,7 @@ def _chart_segments(
 
 
 def _log_skill(log: _Log, sweep: SkillSweep) -> None:
+    """``skill/...``: the sweep's targets, hits, miss segments, hit crosses and flights."""
     import rerun as rr
 
     cols = np.array([_chart_color(c) for c in sweep.charts], dtype=np.uint8)

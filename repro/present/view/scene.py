@@ -65,6 +65,7 @@ def _boards(targets: np.ndarray, half: float) -> np.ndarray:
 
 
 def _log_targets(log: _Log, run: _Run) -> None:
+    """Every task's target board (labelled), and with active selection the order picked."""
     import rerun as rr
 
     labels = [

@@ -320,6 +320,7 @@ def _settled_image(client: Any, deadline: float, timeout: float) -> bytes:
 
 
 def _stop_headless(proc: subprocess.Popen[str]) -> None:
+    """Stop the headless viewer (terminate, then kill after 10 s) and close its stderr."""
     if proc.poll() is None:
         proc.terminate()
         try:

@@ -94,6 +94,7 @@ def _log_description(
     task: int | None,
     animate: str,
 ) -> None:
+    """``description``: a Markdown summary of the run and how to navigate the file."""
     import rerun as rr
 
     rec = run.rec
@@ -154,6 +155,7 @@ def _log_description(
 
 
 def _recording_id(run: _Run) -> str:
+    """A recording id derived from the recording's content (same recording, same id)."""
     h = hashlib.sha256()
     info = run.rec.run_info
     h.update(info.config_toml.encode())
@@ -312,6 +314,7 @@ def _write_rrd(tmp: Path, out: Path, parts: _Parts) -> tuple[int, _Log]:
 
 
 def _summary(out: Path, parts: _Parts, frames: int, entities: int, seconds: float) -> ViewSummary:
+    """The `ViewSummary` of a written view."""
     run, sweep = parts.run, parts.sweep
     return ViewSummary(
         path=out,
