@@ -35,13 +35,6 @@ KNOWN_LARGE = {
     "repro/present/report.py::report": 156,
     "repro/present/report.py::_report_markdown": 340,
     "repro/present/report.py::_differences": 154,
-    "repro/present/view.py": 2116,
-    "repro/present/view.py::_log_stills": 90,
-    "repro/present/view.py::_film": 119,
-    "repro/present/view.py::_log_manifold": 132,
-    "repro/present/view.py::_blueprint": 176,
-    "repro/present/view.py::write_view": 122,
-    "repro/present/view.py::screenshot": 103,
     "repro/recording/verify.py::verify_recording": 83,
     "repro/skill/estimator.py::fit": 107,
     "repro/study/jobs.py::_job_evaluate": 89,
@@ -169,6 +162,24 @@ def test_modules_and_functions_stay_small():
                 if length > KNOWN_LARGE.get(f"{rel}::{node.name}", MAX_FUNCTION_LINES):
                     big.append(f"{rel}:{node.lineno} {node.name}: {length} lines")
     assert not big, "\n".join(big)
+
+
+VIEW = "repro.present.view"
+ANALYSIS_ONLY = ("repro.learning.engine", "repro.skill.charts")
+"""What the Rerun view may not import: it draws what the analysis computed (the charts, the
+skill's simulated throws: `repro.skill.analysis`) and is handed the results."""
+
+
+def test_the_view_draws_and_does_not_compute():
+    view = [m for m in MODULES if m == VIEW or m.startswith(VIEW + ".")]
+    assert len(view) > 1, f"{VIEW} is a package of several modules"
+    found = [
+        f"{MODULES[m].relative_to(ROOT)}:{line} imports {target}"
+        for m in view
+        for target, line, _ in _imports(MODULES[m])
+        if target in ANALYSIS_ONLY
+    ]
+    assert not found, "\n".join(found)
 
 
 @pytest.mark.parametrize(
