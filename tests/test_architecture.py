@@ -30,7 +30,6 @@ STAGES = [p for p in LAYERS if p.startswith("repro.") and p != "repro.cli"]
 MAX_MODULE_LINES = 800
 MAX_FUNCTION_LINES = 80
 KNOWN_LARGE = {
-    "repro/cli.py": 954,
     "repro/present/report.py": 971,
     "repro/present/report.py::report": 156,
     "repro/present/report.py::_report_markdown": 340,
@@ -148,7 +147,7 @@ def test_project_modules_are_imported_at_module_level_outside_the_cli():
     local = [
         f"{path.relative_to(ROOT)}:{line} imports {target} inside a function"
         for module, path in MODULES.items()
-        if module != "repro.cli"
+        if _layer(module) != LAYERS.index("repro.cli")  # the CLI package: every module of it
         for target, line, at_top in _imports(path)
         if not at_top
     ]

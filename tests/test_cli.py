@@ -226,3 +226,11 @@ def test_calibrate_and_ablation_refuse_bad_input_in_one_line(runner, args, match
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and match in lines[0], result.output
+
+
+def test_the_executor_choices_are_the_study_executors():
+    """repro.cli.options repeats the list (importing repro.study.executors takes seconds)."""
+    from repro.cli.options import EXECUTORS
+    from repro.study.executors import EXECUTORS as STUDY_EXECUTORS
+
+    assert EXECUTORS == STUDY_EXECUTORS
