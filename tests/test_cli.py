@@ -234,3 +234,8 @@ def test_the_executor_choices_are_the_study_executors():
     from repro.study.executors import EXECUTORS as STUDY_EXECUTORS
 
     assert EXECUTORS == STUDY_EXECUTORS
+
+
+@pytest.mark.parametrize("command", [["sweep"], ["report", "."]])
+def test_a_required_out_folder_is_asked_for_in_one_line(runner, command):
+    _one_line_error(runner.invoke(main, command), "Missing option '--out'")

@@ -130,13 +130,10 @@ def out_file_option(help: str, default: str) -> Decorator:
 
 def out_folder_option(help: str, default: str | None = None) -> Decorator:
     """``--out FOLDER``; required when there is no default."""
+    if default is None:  # no default at all: click >= 8.3 takes default=None for a value
+        return click.option("--out", type=click.Path(file_okay=False), required=True, help=help)
     return click.option(
-        "--out",
-        type=click.Path(file_okay=False),
-        default=default,
-        required=default is None,
-        show_default=default is not None,
-        help=help,
+        "--out", type=click.Path(file_okay=False), default=default, show_default=True, help=help
     )
 
 
