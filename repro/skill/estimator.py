@@ -275,6 +275,21 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
         Y = Y.reshape(Y.shape[0], -1)
         n = X.shape[0]
         self.n_outputs_ = Y.shape[1]
+        lengths = self._check_settings(X)
+        self.n_neighbors_ = max(1, min(int(self.n_neighbors), n - 1))
+        if self.charting not in ("knn", "none"):
+            raise ValueError(f"unknown charting {self.charting!r}; expected 'knn' or 'none'")
+        if self.charting == "none":
+            charts = np.zeros(n, dtype=np.int64)
+        self._fit_charts(Y, charts)  # step 1
+        Xs = self._fit_task_scaling(X, lengths)
+        self._fit_classifier(Xs)  # step 2
+        self._fit_regressors(Xs, Y)  # step 3
+        return self
+
+    def _check_settings(self, X: np.ndarray) -> np.ndarray | None:
+        """Refuses a bad n_neighbors, task_scaling or task_lengths (ValueError); returns the
+        task lengths as an array with ``task_scaling="fixed"``, else None."""
         if isinstance(self.n_neighbors, bool) or int(self.n_neighbors) != self.n_neighbors:
             raise ValueError(f"n_neighbors must be a positive integer, got {self.n_neighbors!r}")
         if self.n_neighbors < 1:
@@ -284,22 +299,20 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
                 f"unknown task_scaling {self.task_scaling!r}; expected 'standardize', 'fixed' "
                 "or 'none'"
             )
-        if self.task_scaling == "fixed":
-            lengths = np.asarray(
-                [] if self.task_lengths is None else self.task_lengths, dtype=float
+        if self.task_scaling != "fixed":
+            return None
+        lengths = np.asarray([] if self.task_lengths is None else self.task_lengths, dtype=float)
+        if lengths.shape != (X.shape[1],) or not np.all(np.isfinite(lengths) & (lengths > 0)):
+            raise ValueError(
+                f"task_scaling='fixed' needs task_lengths: {X.shape[1]} positive lengths, "
+                f"got {self.task_lengths!r}"
             )
-            if lengths.shape != (X.shape[1],) or not np.all(np.isfinite(lengths) & (lengths > 0)):
-                raise ValueError(
-                    f"task_scaling='fixed' needs task_lengths: {X.shape[1]} positive lengths, "
-                    f"got {self.task_lengths!r}"
-                )
-        self.n_neighbors_ = max(1, min(int(self.n_neighbors), n - 1))
-        if self.charting not in ("knn", "none"):
-            raise ValueError(f"unknown charting {self.charting!r}; expected 'knn' or 'none'")
-        if self.charting == "none":
-            charts = np.zeros(n, dtype=np.int64)
+        return lengths
 
-        # Step 1: charts.
+    def _fit_charts(self, Y: np.ndarray, charts: Any) -> None:
+        """Step 1: the chart of every training sample, found from the policies ``Y`` (kNN
+        components, small ones attached) or taken from the given labels ``charts``."""
+        n = Y.shape[0]
         if charts is None:
             feats = self._policy_features(Y)
             self.n_components_, components = count_charts(feats, self.n_neighbors_)
@@ -324,27 +337,32 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
         self.n_charts_ = int(self.chart_ids_.size)
         self.chart_sizes_ = np.bincount(self.chart_labels_, minlength=self.n_charts_)
 
-        # Task scaling, shared by the classifier and the regressors.
+    def _fit_task_scaling(self, X: np.ndarray, lengths: np.ndarray | None) -> np.ndarray:
+        """The task scaling shared by the classifier and the regressors (``task_mean_``,
+        ``task_scale_``); returns the scaled training tasks."""
         if self.task_scaling == "standardize":
             self.task_mean_ = X.mean(axis=0)
             std = X.std(axis=0)
             self.task_scale_ = np.where(std > 0, std, 1.0)
-        elif self.task_scaling == "fixed":
+        elif lengths is not None:  # task_scaling "fixed": `_check_settings` gave its lengths
             self.task_mean_ = np.zeros(X.shape[1])
             self.task_scale_ = lengths
         else:
             self.task_mean_ = np.zeros(X.shape[1])
             self.task_scale_ = np.ones(X.shape[1])
-        Xs = (X - self.task_mean_) / self.task_scale_
+        return (X - self.task_mean_) / self.task_scale_
 
-        # Step 2: classifier chi.
+    def _fit_classifier(self, Xs: np.ndarray) -> None:
+        """Step 2: the classifier chi from scaled tasks to charts (none for a single chart)."""
         if self.n_charts_ > 1:
             template = self._default_classifier() if self.classifier is None else self.classifier
             self.classifier_ = clone(template).fit(Xs, self.chart_labels_)
         else:
             self.classifier_ = None
 
-        # Step 3: one regressor per chart.
+    def _fit_regressors(self, Xs: np.ndarray, Y: np.ndarray) -> None:
+        """Step 3: one regressor Phi per chart, trained on that chart's tasks only (a constant
+        for a chart of one sample: ``constant_charts_``)."""
         template = self._default_regressor() if self.regressor is None else self.regressor
         self.regressors_ = []
         constant = []
@@ -357,7 +375,6 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
                 model = clone(template).fit(Xs[rows], Y[rows])
             self.regressors_.append(model)
         self.constant_charts_ = np.array(constant, dtype=np.int64)
-        return self
 
     # -- prediction ------------------------------------------------------------------------
 
