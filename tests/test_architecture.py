@@ -41,8 +41,6 @@ KNOWN_LARGE = {
     "repro/present/view.py::_blueprint": 176,
     "repro/present/view.py::write_view": 122,
     "repro/present/view.py::screenshot": 103,
-    "repro/recording/verify.py::verify_recording": 83,
-    "repro/skill/estimator.py::fit": 107,
     "repro/study/jobs.py::_job_evaluate": 89,
     "repro/study/reproduce.py::reproduce": 129,
     "repro/study/results.py::compute_metrics": 188,

@@ -23,6 +23,7 @@ import os
 import shutil
 import struct
 import tempfile
+import time
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -250,8 +251,6 @@ def verify_recording(
     RecordingError : the file is not a readable recording (damaged: recover it first).
     ConfigError : its config cannot be run by this version of repro.
     """
-    import time
-
     t0 = time.perf_counter()
     if keep is not None:  # before minutes of re-running
         safeio.check_output(keep, force=force, inputs=[path])
@@ -259,35 +258,9 @@ def verify_recording(
     config = recorded_config(recorded)
     info = recorded.run_info
     old, state = raw_messages(path)
-    own_engine = engine is None
-    engine = engine or Engine()
-    try:
-        with tempfile.TemporaryDirectory(prefix="repro-verify-") as tmp:
-            out = Path(tmp) / "rerun.mcap"
-            run_experiment(
-                config,
-                info.root_seed,
-                out,
-                force=True,
-                quiet=quiet,
-                command_line=f"repro verify {path}",
-                engine=engine,
-            )
-            new, _ = raw_messages(out)
-            if keep is not None:
-                with safeio.atomic_output(keep, force=force, inputs=[path]) as tmp_keep:
-                    shutil.copyfile(out, tmp_keep)
-    finally:
-        if own_engine:
-            engine.close()
+    new = _rerun(path, config, info.root_seed, quiet=quiet, keep=keep, force=force, engine=engine)
     truncated = state != "complete"
     compared_new = new[: len(old)] if truncated else new
-    current_versions = rec.library_versions()
-    versions_differ = {
-        k: (info.versions.get(k, "absent"), current_versions.get(k, "absent"))
-        for k in sorted(set(info.versions) | set(current_versions))
-        if info.versions.get(k) != current_versions.get(k)
-    }
     difference, only_versions = _first_difference(old, compared_new)
     if difference is None:
         verdict = "equal apart from versions" if only_versions else "equal"
@@ -303,12 +276,59 @@ def verify_recording(
         truncated=truncated,
         root_seed=info.root_seed,
         n_tasks=info.n_tasks,
-        versions_differ=versions_differ,
+        versions_differ=_versions_differ(info.versions),
         recorded_commit=recorded.provenance.get("git_commit", ""),
         current_commit=rec.git_commit(),
         first_difference=difference,
         elapsed_s=time.perf_counter() - t0,
     )
+
+
+def _rerun(
+    path: str | os.PathLike[str],
+    config: RunConfig,
+    root_seed: int,
+    *,
+    quiet: bool,
+    keep: str | os.PathLike[str] | None,
+    force: bool,
+    engine,
+) -> list[_Message]:
+    """The messages of `config` run again with `root_seed` (into a temporary file, copied to
+    `keep` when given), on `engine` or on a new engine closed afterwards."""
+    own_engine = engine is None
+    engine = engine or Engine()
+    try:
+        with tempfile.TemporaryDirectory(prefix="repro-verify-") as tmp:
+            out = Path(tmp) / "rerun.mcap"
+            run_experiment(
+                config,
+                root_seed,
+                out,
+                force=True,
+                quiet=quiet,
+                command_line=f"repro verify {path}",
+                engine=engine,
+            )
+            new, _ = raw_messages(out)
+            if keep is not None:
+                with safeio.atomic_output(keep, force=force, inputs=[path]) as tmp_keep:
+                    shutil.copyfile(out, tmp_keep)
+    finally:
+        if own_engine:
+            engine.close()
+    return new
+
+
+def _versions_differ(recorded: dict[str, str]) -> dict[str, tuple[str, str]]:
+    """Package -> (recorded version, current version) for those that differ ("absent" when
+    one side does not have the package)."""
+    current = rec.library_versions()
+    return {
+        k: (recorded.get(k, "absent"), current.get(k, "absent"))
+        for k in sorted(set(recorded) | set(current))
+        if recorded.get(k) != current.get(k)
+    }
 
 
 _CLASSES: dict[str, Callable[[bytes], Any]] = {}
