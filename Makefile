@@ -11,7 +11,7 @@ export MUJOCO_GL ?= disable
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,ray]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,ray,web]'
 	touch $(STAMP)
 
 ## setup: create .venv and install repro with its dev extras (idempotent)

@@ -135,6 +135,7 @@ from repro.present.view.viewer import (
     serve_web,
     spawn_viewer,
 )
+from repro.present.view.web import web_screenshot
 from repro.present.view.write import ViewSummary, write_view
 
 __all__ = [
@@ -164,5 +165,6 @@ __all__ = [
     "select_animated",
     "serve_web",
     "spawn_viewer",
+    "web_screenshot",
     "write_view",
 ]

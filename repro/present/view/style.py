@@ -29,10 +29,10 @@ _FLIGHT_POINTS = 16  # samples of a flight parabola
 _COMET_POINTS = 6  # frames of the hand's recent path drawn during the swing
 _PARAM_HEIGHT = 2.2  # (display units) height of a parameter plot; its x span is ~4.4 rad
 
-_ROOM_COLOR = (200, 200, 200)
+_ROOM_COLOR = (140, 140, 140)  # mid grey: its labels read on the dark and the light theme
 _FLOOR_COLOR = (110, 110, 110)
 _ARM_COLOR = (205, 145, 85)
-_HAND_COLOR = (230, 200, 150)
+_HAND_COLOR = (215, 170, 110)  # the hand path, visible on white as on black
 _MISS_COLOR = (230, 30, 150)  # target-to-hit error segments: magenta, unlike walls or targets
 _CROSS = 0.07  # (m) half-size of the cross drawn at a hit
 _DART_COLOR = (235, 40, 40)
