@@ -46,7 +46,6 @@ KNOWN_LARGE = {
     "repro/skill/estimator.py::fit": 107,
     "repro/study/jobs.py::_job_evaluate": 89,
     "repro/study/reproduce.py::reproduce": 129,
-    "repro/study/results.py::compute_metrics": 188,
     "repro/study/sweep.py::run_sweep": 208,
     "repro/study/sweep.py::sweep_markdown": 92,
 }

@@ -7,7 +7,8 @@ import json
 import os
 import tomllib
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,7 @@ import numpy as np
 
 import dmc_dart
 from repro.core.commands import program
-from repro.core.config import from_dict
+from repro.core.config import RunConfig, from_dict
 from repro.skill.charts import DEFAULT_N_NEIGHBORS
 from repro.skill.dataset import training_set
 from repro.skill.fitting import chart_report, fit_dataset, recording_config
@@ -130,6 +131,92 @@ def chart_structure(recording, n_neighbors: int | None = None, n_grid: int = 200
     return out
 
 
+# ----------------------------------------------------------------------------------------------
+# metrics.json, one metric family at a time
+
+#: metrics.json's per-held-out-task curves -> the evaluation row field each averages.
+PER_TASK_CURVES = {
+    "param_error": "param_error",
+    "distance_before_learning_m": "distance_m",
+    "updates_to_threshold": "updates",
+    "param_error_abs": "param_error_abs",
+    "param_error_vs_first_rollout": "param_error_rollout",
+    "motion_error": "motion_error",
+}
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """The evaluation file's rows (one per seed, variant and training-set size n) with the
+    sizes and variants they cover: what every curve of metrics.json is computed from."""
+
+    rows: list[dict]
+    sizes: list[int]
+    variants: list[str]
+
+    @classmethod
+    def of(cls, evaluation: dict) -> _Rows:
+        rows = evaluation["results"]
+        variants = [v for v in VARIANTS if v in evaluation.get("variants", VARIANTS)]
+        return cls(rows, sorted({r["n"] for r in rows}), variants)
+
+    def of_variant(self, variant: str, n: int) -> list[dict]:
+        """The rows of one variant and size (one per seed)."""
+        return [r for r in self.rows if r["variant"] == variant and r["n"] == n]
+
+    def curves(self, value: Callable[[dict], float]) -> tuple[dict, dict]:
+        """Per variant, the curve over n of `value` (one number per row, i.e. per seed) and the
+        per-seed values behind it (``{variant: {n: [value per seed]}}``)."""
+        out, raw = {}, {}
+        for variant in self.variants:
+            by_n: dict[int, list[float]] = {n: [] for n in self.sizes}
+            for r in self.rows:
+                if r["variant"] == variant:
+                    by_n[r["n"]].append(value(r))
+            out[variant] = curve(by_n)
+            raw[variant] = by_n
+        return out, raw
+
+
+def _policy_curves(table: _Rows) -> tuple[dict, dict]:
+    """Figures 5-7 and the measures beside them: the `PER_TASK_CURVES`, the release state, the
+    per-group error and R^2, the median updates. Returns the metrics and, per curve of
+    `PER_TASK_CURVES`, its per-seed values (for the report's figures)."""
+    metrics: dict[str, Any] = {}
+    per_seed_values: dict[str, dict[str, dict[int, list[float]]]] = {}
+    for key, row_field in PER_TASK_CURVES.items():
+        metrics[key], per_seed_values[key] = table.curves(partial(_field_mean, row_field))
+    metrics["release_state"] = {
+        "position_m": table.curves(partial(_field_mean, "release_pos_error_m"))[0],
+        "velocity_rel": table.curves(partial(_field_mean, "release_vel_error"))[0],
+    }
+    metrics["param_error_by_group"] = {
+        g: table.curves(partial(_group_part_mean, g))[0] for g in GROUPS
+    }
+    metrics["updates_to_threshold_median"] = _median_updates(table)
+    metrics["param_r2_by_group"] = {g: table.curves(partial(_r2_of_row, g))[0] for g in R2_GROUPS}
+    return metrics, per_seed_values
+
+
+def _median_updates(table: _Rows) -> dict[str, list[dict]]:
+    """Per variant, ``{n, median}`` of the updates over all held-out tasks of all seeds."""
+    return {
+        v: [
+            {
+                "n": n,
+                "median": _num(
+                    np.median(
+                        [u for r in table.of_variant(v, n) for u in r["updates"] if u is not None]
+                        or [np.nan]
+                    )
+                ),
+            }
+            for n in table.sizes
+        ]
+        for v in table.variants
+    }
+
+
 def _scratch_updates(recording, threshold: float, cap: int) -> list[tuple[int, bool]]:
     """Figure 7's from-scratch count of every task of a recording, from its rollouts."""
     table = recording.rollouts
@@ -140,137 +227,94 @@ def _scratch_updates(recording, threshold: float, cap: int) -> list[tuple[int, b
     return out
 
 
-def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple[dict, dict]:
-    """metrics.json (first) and the extra material REPORT.md and the figures need (second).
-
-    Reads only the evaluation file's values and the recordings it names.
-    """
-    rec_dir = Path(recording_dir)
-    config = from_dict(tomllib.loads(evaluation["config_toml"]))
-    seeds = evaluation["seeds"]
-    rows = evaluation["results"]
-    sizes = sorted({r["n"] for r in rows})
-    variants = [v for v in VARIANTS if v in evaluation.get("variants", VARIANTS)]
-    per_task_key = {
-        "param_error": "param_error",
-        "distance_before_learning_m": "distance_m",
-        "updates_to_threshold": "updates",
-        "param_error_abs": "param_error_abs",
-        "param_error_vs_first_rollout": "param_error_rollout",
-        "motion_error": "motion_error",
-    }
-    metrics: dict[str, Any] = {}
-    per_seed_values: dict[str, dict[str, dict[int, list[float]]]] = {}
-
-    def curves(value: Callable[[dict], float]) -> tuple[dict, dict]:
-        out, raw = {}, {}
-        for variant in variants:
-            by_n: dict[int, list[float]] = {n: [] for n in sizes}
-            for r in rows:
-                if r["variant"] == variant:
-                    by_n[r["n"]].append(value(r))
-            out[variant] = curve(by_n)
-            raw[variant] = by_n
-        return out, raw
-
-    for key, field in per_task_key.items():
-        metrics[key], per_seed_values[key] = curves(partial(_field_mean, field))
-    metrics["release_state"] = {
-        "position_m": curves(partial(_field_mean, "release_pos_error_m"))[0],
-        "velocity_rel": curves(partial(_field_mean, "release_vel_error"))[0],
-    }
-    metrics["param_error_by_group"] = {g: curves(partial(_group_part_mean, g))[0] for g in GROUPS}
-    metrics["updates_to_threshold_median"] = {
-        v: [
-            {
-                "n": n,
-                "median": _num(
-                    np.median(
-                        [
-                            u
-                            for r in rows
-                            if r["variant"] == v and r["n"] == n
-                            for u in r["updates"]
-                            if u is not None
-                        ]
-                        or [np.nan]
-                    )
-                ),
-            }
-            for n in sizes
-        ]
-        for v in variants
-    }
-    metrics["param_r2_by_group"] = {g: curves(partial(_r2_of_row, g))[0] for g in R2_GROUPS}
-
-    threshold = config.experiment.threshold
-    scratch_seed_means: list[float] = []
-    scratch_all: list[int] = []
-    scratch_censored = 0
+def _updates_from_scratch(
+    config: RunConfig, seeds: Sequence[int], rec_dir: Path
+) -> tuple[dict, list[int]]:
+    """Figure 7's dashed line from the ``test-scratch`` recordings: metrics.json's
+    ``updates_from_scratch`` (mean and t-interval over seeds of the per-seed mean, median over
+    all tasks, how many hit the cap) and every task's count."""
+    cap = config.reproduce.improve_max_updates
+    seed_means: list[float] = []
+    counts_all: list[int] = []
+    censored = 0
     for s in seeds:
         counts = _scratch_updates(
-            _read(rec_dir / scratch_name(s)), threshold, config.reproduce.improve_max_updates
+            _read(rec_dir / scratch_name(s)), config.experiment.threshold, cap
         )
-        scratch_all.extend(c for c, _ in counts)
-        scratch_censored += sum(1 for _, ok in counts if not ok)
-        scratch_seed_means.append(float(np.mean([c for c, _ in counts])))
-    m, lo, hi = t_interval(scratch_seed_means)
-    metrics["updates_from_scratch"] = {
+        counts_all.extend(c for c, _ in counts)
+        censored += sum(1 for _, ok in counts if not ok)
+        seed_means.append(float(np.mean([c for c, _ in counts])))
+    m, lo, hi = t_interval(seed_means)
+    summary = {
         "mean": _num(m),
         "ci_low": _num(lo),
         "ci_high": _num(hi),
-        "median": _num(np.median(scratch_all)) if scratch_all else None,
-        "censored": int(scratch_censored),
-        "n": len(scratch_all),
-        "cap": int(config.reproduce.improve_max_updates),
+        "median": _num(np.median(counts_all)) if counts_all else None,
+        "censored": int(censored),
+        "n": len(counts_all),
+        "cap": int(cap),
     }
+    return summary, counts_all
 
+
+def _chart_structures(evaluation: dict, rec_dir: Path) -> dict[str, list[dict]]:
+    """Per initialisation rule (the protocol's first), `chart_structure` of every seed's
+    training recording under that rule."""
+    init_rule = evaluation["init_rule"]
     structure: dict[str, list[dict]] = {}
-    rules = [evaluation["init_rule"], *evaluation["other_rules"]]
-    for rule in rules:
+    for rule in [init_rule, *evaluation["other_rules"]]:
         structure[rule] = []
-        for s in seeds:
-            name = train_name(s, None if rule == evaluation["init_rule"] else rule)
+        for s in evaluation["seeds"]:
+            name = train_name(s, None if rule == init_rule else rule)
             structure[rule].append({"seed": s, **chart_structure(_read(rec_dir / name))})
-    main = structure[evaluation["init_rule"]]
+    return structure
+
+
+def _chart_metrics(structure: dict[str, list[dict]], init_rule: str) -> dict[str, Any]:
+    """metrics.json's ``n_charts`` and ``intrinsic_dimension`` (the protocol's rule) and
+    ``chart_structure`` (every rule)."""
+    main = structure[init_rule]
     n_charts = [c["n_charts"] for c in main]
     dims = [[ch["intrinsic_dimension"] for ch in c["charts"]] for c in main]
     flat_dims = [d for ds in dims for d in ds if d is not None]
-    metrics["n_charts"] = {
-        "per_seed": n_charts,
-        "most_common": _mode(n_charts),
-        "init_rule": evaluation["init_rule"],
+    return {
+        "n_charts": {"per_seed": n_charts, "most_common": _mode(n_charts), "init_rule": init_rule},
+        "intrinsic_dimension": {"per_seed": dims, "most_common": _mode(flat_dims)},
+        "chart_structure": {
+            rule: {"n_charts_per_seed": [c["n_charts"] for c in entries], "per_seed": entries}
+            for rule, entries in structure.items()
+        },
     }
-    metrics["intrinsic_dimension"] = {"per_seed": dims, "most_common": _mode(flat_dims)}
-    metrics["chart_structure"] = {
-        rule: {
-            "n_charts_per_seed": [c["n_charts"] for c in structure[rule]],
-            "per_seed": structure[rule],
-        }
-        for rule in rules
-    }
-    metrics["seeds"] = list(seeds)
-    metrics["elapsed_s"] = evaluation["elapsed_s"]
 
-    metrics.update(comparison_metrics(evaluation))  # "methods", "selection" (beyond the paper)
 
-    # Counts behind the averages (what was left out or censored).
-    k_test = config.reproduce.n_test_tasks
-    test_solved = []
-    solution_gap = []
-    moved, moved_updates, moved_norm = [], [], []
+@dataclass
+class _HeldOut:
+    """What the held-out recordings say about the known solutions theta*: how many tasks have
+    one per seed, how far each moved from its initial policy (and in how many updates, and its
+    norm), and how far it is from the same task's from-scratch solution."""
+
+    solved_per_seed: list[int] = field(default_factory=list)
+    solution_gap: list[dict] = field(default_factory=list)
+    moved: list[float] = field(default_factory=list)
+    moved_updates: list[int] = field(default_factory=list)
+    moved_norm: list[float] = field(default_factory=list)
+
+
+def _held_out(seeds: Sequence[int], rec_dir: Path) -> _HeldOut:
+    """Reads every seed's ``test`` and ``test-scratch`` recordings into a `_HeldOut`."""
+    out = _HeldOut()
     for s in seeds:
         test = _read(rec_dir / test_name(s))
         scratch = _read(rec_dir / scratch_name(s))
-        test_solved.append(sum(t.solved for t in test.tasks))
+        out.solved_per_seed.append(sum(t.solved for t in test.tasks))
         for t in test.tasks:
             if t.solved:
-                moved.append(float(relative_error(t.initial_policy, t.final_policy)[0]))
-                moved_updates.append(int(test.rollouts.update[t.last_rollout]))
-                moved_norm.append(float(np.linalg.norm(t.final_policy)))
+                out.moved.append(float(relative_error(t.initial_policy, t.final_policy)[0]))
+                out.moved_updates.append(int(test.rollouts.update[t.last_rollout]))
+                out.moved_norm.append(float(np.linalg.norm(t.final_policy)))
         for a, b in zip(test.tasks, scratch.tasks, strict=True):
             if a.solved and b.solved:
-                solution_gap.append(
+                out.solution_gap.append(
                     {
                         "rel": float(relative_error(b.final_policy, a.final_policy)[0]),
                         "same_family": bool(
@@ -278,14 +322,24 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
                         ),
                     }
                 )
+    return out
+
+
+def _counts(
+    table: _Rows, config: RunConfig, n_seeds: int, held: _HeldOut, scratch_censored: int
+) -> dict:
+    """metrics.json's ``counts``: the counts behind the averages (what was left out or
+    censored)."""
+    rows, variants = table.rows, table.variants
+    k_test = config.reproduce.n_test_tasks
     censored = {
         v: sum(1 for r in rows if r["variant"] == v for ok in r["improved"] if ok is False)
         for v in variants
     }
-    metrics["counts"] = {
+    return {
         "test_tasks_per_seed": k_test,
-        "test_tasks_with_known_solution": int(sum(test_solved)),
-        "test_tasks_total": k_test * len(seeds),
+        "test_tasks_with_known_solution": int(sum(held.solved_per_seed)),
+        "test_tasks_total": k_test * n_seeds,
         "improvements_censored_at_cap": censored,
         "improvements_total": {
             v: sum(len(r["updates"]) for r in rows if r["variant"] == v) for v in variants
@@ -295,23 +349,12 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
         "scratch_cap": config.reproduce.improve_max_updates,
         "skills_not_fitted": sum(1 for r in rows if r["n_charts"] is None),
     }
-    samples = {
-        v: {
-            n: float(np.mean([r["n_samples"] for r in rows if r["variant"] == v and r["n"] == n]))
-            for n in sizes
-        }
-        for v in variants
-    }
-    extra = {
-        "config": config,
-        "sizes": sizes,
-        "per_seed": per_seed_values,
-        "scratch_all": scratch_all,
-        "structure": structure,
-        "solution_gap": solution_gap,
-        "theta_star_moved": moved,
-        "theta_star_updates": moved_updates,
-        "theta_star_norm": moved_norm,
+
+
+def _training_solutions(seeds: Sequence[int], rec_dir: Path) -> dict[str, Any]:
+    """The report's extras from the training recordings: the elbow's range (from the first
+    seed's MJCF) and the g parameter of every solved training task."""
+    return {
         "elbow_range": _joint_range(_read(rec_dir / train_name(seeds[0])), "elbow"),
         "train_g": [
             float(t.final_policy[1])
@@ -319,13 +362,61 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
             for t in _read(rec_dir / train_name(s)).tasks
             if t.solved
         ],
-        "samples": samples,
-        "eval_n_charts": {
+    }
+
+
+def _row_summaries(table: _Rows) -> dict[str, Any]:
+    """The report's extras from the evaluation rows: per variant and n, the mean training-set
+    size (samples) over seeds and every seed's chart count."""
+    return {
+        "samples": {
             v: {
-                n: [r["n_charts"] for r in rows if r["variant"] == v and r["n"] == n] for n in sizes
+                n: float(np.mean([r["n_samples"] for r in table.of_variant(v, n)]))
+                for n in table.sizes
             }
-            for v in variants
+            for v in table.variants
         },
+        "eval_n_charts": {
+            v: {n: [r["n_charts"] for r in table.of_variant(v, n)] for n in table.sizes}
+            for v in table.variants
+        },
+    }
+
+
+def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple[dict, dict]:
+    """metrics.json (first) and the extra material REPORT.md and the figures need (second).
+
+    Reads only the evaluation file's values and the recordings it names. Each metric family
+    has its own function: the policy curves (`_policy_curves`), the updates from scratch
+    (`_updates_from_scratch`), the chart structure (`_chart_metrics`), the comparisons beyond
+    the paper (`repro.study.comparisons.comparison_metrics`) and the counts (`_counts`).
+    """
+    rec_dir = Path(recording_dir)
+    config = from_dict(tomllib.loads(evaluation["config_toml"]))
+    seeds = evaluation["seeds"]
+    table = _Rows.of(evaluation)
+    metrics, per_seed_values = _policy_curves(table)
+    metrics["updates_from_scratch"], scratch_all = _updates_from_scratch(config, seeds, rec_dir)
+    structure = _chart_structures(evaluation, rec_dir)
+    metrics.update(_chart_metrics(structure, evaluation["init_rule"]))
+    metrics["seeds"] = list(seeds)
+    metrics["elapsed_s"] = evaluation["elapsed_s"]
+    metrics.update(comparison_metrics(evaluation))  # "methods", "selection" (beyond the paper)
+    held = _held_out(seeds, rec_dir)
+    scratch_censored = metrics["updates_from_scratch"]["censored"]
+    metrics["counts"] = _counts(table, config, len(seeds), held, scratch_censored)
+    extra = {
+        "config": config,
+        "sizes": table.sizes,
+        "per_seed": per_seed_values,
+        "scratch_all": scratch_all,
+        "structure": structure,
+        "solution_gap": held.solution_gap,
+        "theta_star_moved": held.moved,
+        "theta_star_updates": held.moved_updates,
+        "theta_star_norm": held.moved_norm,
+        **_training_solutions(seeds, rec_dir),
+        **_row_summaries(table),
     }
     return metrics, extra
 
