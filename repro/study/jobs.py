@@ -303,6 +303,56 @@ def reuse_rules(config: RunConfig, reused: bool) -> ReuseRules | None:
     return ReuseRules(source=rp.reuse_source, solved_only=True, max_per_task=rp.reuse_max_per_task)
 
 
+def _empty_row(seed: int, variant: str, n: int, dataset, k: int) -> dict[str, Any]:
+    """An evaluation row before any measure: the training set's sizes, and every per-task field
+    of `PER_TASK_FIELDS` None for each of the `k` held-out tasks (what stays None is what
+    could not be measured)."""
+    return {
+        "seed": seed,
+        "variant": variant,
+        "n": n,
+        "n_solved_train": int(dataset.report["solved"]),
+        "n_samples": len(dataset),
+        "n_charts": None,
+        **{key: [None] * k for key in PER_TASK_FIELDS},
+        "note": "",
+    }
+
+
+def _improve_predictions(
+    config: RunConfig,
+    seed: int,
+    label: str,
+    targets: np.ndarray,
+    seeds: Sequence[int],
+    pred: np.ndarray,
+    record_path: str | None,
+    command_line: str,
+    engine,
+) -> list:
+    """Figure 7: PoWER from each held-out task's predicted policy (its own seed) until the
+    threshold or the cap; recorded to `record_path` (as `label`) when given. Returns the
+    `repro.learning.experiment.TaskOutcome` of every task."""
+    improve = _improve_config(config)
+    if record_path is not None:
+        return learn_and_record(
+            improve,
+            seed,
+            targets,
+            seeds,
+            pred,
+            [-1] * len(targets),
+            label,
+            record_path,
+            command_line=command_line,
+            engine=engine,
+        )
+    return [
+        learn_task(engine, targets[i], pred[i], improve, np.random.default_rng(seeds[i]))
+        for i in range(len(targets))
+    ]
+
+
 def _job_evaluate(
     config: RunConfig,
     seed: int,
@@ -313,7 +363,10 @@ def _job_evaluate(
     record_path: str | None,
     command_line: str,
 ) -> dict:
-    """Fits the skill on the first n training tasks and measures it on the held-out tasks."""
+    """Fits the skill on the first n training tasks and measures it on the held-out tasks:
+    the policy error and the measures beside it (`_policy_measures`), where each predicted
+    throw lands, and the updates from the prediction to the threshold
+    (`_improve_predictions`)."""
 
     t0 = time.process_time()
     train = _read(train_path)
@@ -321,17 +374,7 @@ def _job_evaluate(
     targets = np.array([[t.target_x, t.target_z] for t in test.tasks])
     seeds = [int(t.seed) for t in test.tasks]
     dataset = training_set([train], max_tasks=n, reuse=reuse_rules(config, variant != "plain"))
-    k = len(test.tasks)
-    row: dict[str, Any] = {
-        "seed": seed,
-        "variant": variant,
-        "n": n,
-        "n_solved_train": int(dataset.report["solved"]),
-        "n_samples": len(dataset),
-        "n_charts": None,
-        **{key: [None] * k for key in PER_TASK_FIELDS},
-        "note": "",
-    }
+    row = _empty_row(seed, variant, n, dataset, len(test.tasks))
     n_final = int(np.sum(dataset.source == "final"))
     if n_final < 2:
         row["note"] = f"only {n_final} solved training tasks: no skill"
@@ -346,25 +389,10 @@ def _job_evaluate(
     result = engine.simulate(pred, targets[0])  # hit points do not depend on the target
     row["distance_m"] = landing_distances(result.hits, targets).tolist()
     row["hit"] = result.hits.tolist()
-    improve = _improve_config(config)
-    if record_path is not None:
-        outcomes = learn_and_record(
-            improve,
-            seed,
-            targets,
-            seeds,
-            pred,
-            [-1] * k,
-            f"predicted-{variant}-n{n}",
-            record_path,
-            command_line=command_line,
-            engine=engine,
-        )
-    else:
-        outcomes = [
-            learn_task(engine, targets[i], pred[i], improve, np.random.default_rng(seeds[i]))
-            for i in range(k)
-        ]
+    label = f"predicted-{variant}-n{n}"
+    outcomes = _improve_predictions(
+        config, seed, label, targets, seeds, pred, record_path, command_line, engine
+    )
     row["updates"] = [int(o.updates_used) for o in outcomes]
     row["improved"] = [bool(o.solved) for o in outcomes]
     row["cpu_s"] = time.process_time() - t0
