@@ -44,7 +44,6 @@ KNOWN_LARGE = {
     "repro/present/view.py::screenshot": 103,
     "repro/recording/verify.py::verify_recording": 83,
     "repro/skill/estimator.py::fit": 107,
-    "repro/study/reproduce.py::reproduce": 129,
     "repro/study/sweep.py::run_sweep": 208,
     "repro/study/sweep.py::sweep_markdown": 92,
 }

@@ -123,7 +123,7 @@ from repro.core.config import INIT_RULES, RunConfig
 from repro.core.progress import Bar
 from repro.core.safeio import write_text
 from repro.study import comparisons
-from repro.study.executors import FileRef, Job, make_executor
+from repro.study.executors import Executor, FileRef, Job, make_executor
 from repro.study.jobs import (
     EVALUATION_FILE,
     EVALUATION_FORMAT,
@@ -199,7 +199,29 @@ def prepare_study(
     keep: Iterable[str] = (),
     comparisons: bool = True,
 ) -> Study:
-    """Checks the arguments and clears the recordings folder (except the names in `keep`)."""
+    """Checks the arguments and clears the recordings folder (except the names in `keep`).
+
+    `config`, `seeds`, `out_dir`, `recordings_dir` and `log` are `reproduce`'s; the others:
+
+    force : bool
+        Replace the recordings of an earlier reproduction in the recordings folder.
+    command_line : str
+        Recorded as provenance.
+    variants : sequence of str
+        Skill variants to evaluate (default both; the ablation uses "plain" only).
+    other_rules : bool
+        Also learn the training tasks under the other initialisation rules (for the chart
+        structure each rule produces; the ablation leaves them out).
+    report : callable, optional
+        ``report(recordings_dir, out_dir, log=...) -> metrics``: draws the figures and REPORT.md
+        (`repro report`'s `repro.present.report.report`, which the CLI hands in); None: only
+        ``metrics.json`` (the ablation).
+    keep : iterable of str
+        Names in the recordings folder to leave in place (a resumed sweep cell's finished jobs).
+    comparisons : bool
+        Also run `repro.study.comparisons` (other skill methods, active selection; config
+        ``reproduce.methods`` and ``reproduce.compare_selection``); the ablation leaves them out.
+    """
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
     if not seed_list or any(s < 0 for s in seed_list) or len(set(seed_list)) != len(seed_list):
         raise ReproduceError(f"seeds must be a positive count or distinct seeds >= 0, got {seeds}")
@@ -449,6 +471,55 @@ def finish_study(
     return metrics
 
 
+def _executor_for(executor: str | None, workers: int, address: str | None) -> Executor:
+    """The executor `reproduce` runs on (`repro.study.executors.make_executor`): `executor` if
+    given, else "ray" with an `address`, "inline" for one worker, "process" otherwise."""
+    if workers < 1:
+        raise ReproduceError(f"workers must be >= 1, got {workers}")
+    default = "ray" if address else "inline" if workers == 1 else "process"
+    return make_executor(executor or default, workers, address)
+
+
+def _run_study(study: Study, ex: Executor, *, quiet: bool, progress_tty: bool | None) -> dict:
+    """Runs every job of `study` on the executor `ex` (started here, its startup timed), with a
+    progress bar per stage and a line as each stage ends, then writes the study up
+    (`finish_study`) and returns its metrics."""
+    config, log = study.config, study.log
+    log(
+        f"reproduce: {len(study.seeds)} seed(s), {config.experiment.n_tasks} training tasks "
+        f"({config.experiment.init}), {config.reproduce.n_test_tasks} held-out tasks, sizes "
+        f"{list(config.reproduce.train_sizes)}, executor {ex.name}; recordings in {study.rec_dir}"
+    )
+    load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    jobs = study_jobs(study)
+    results: dict[str, Any] = {}
+    t_start = time.perf_counter()
+    with ex:
+        c0 = time.process_time()
+        cpu = ex.start() + time.process_time() - c0
+        wall = time.perf_counter() - t_start
+        startup = _stage_entry(wall, cpu)
+        log(f"  startup   {wall:6.1f} s wall, {cpu:6.1f} s CPU ({ex.workers} worker(s))")
+        with _stage_bars(jobs, quiet=quiet, tty=progress_tty) as advance:
+            logged = _stage_logger(jobs, results, log)
+
+            def on_done(job, result) -> None:
+                advance(job)
+                logged(job, result)
+
+            ex.run(jobs, on_done)
+    return finish_study(
+        study,
+        jobs,
+        results,
+        startup=startup,
+        total_wall=time.perf_counter() - t_start,
+        executor=ex.name,
+        workers=ex.workers,
+        load_at_start=load_at_start,
+    )
+
+
 def reproduce(
     config: RunConfig,
     seeds: int | Sequence[int] = 5,
@@ -489,29 +560,16 @@ def reproduce(
     address : str, optional
         The Ray cluster to run on (``auto``, ``host:port``); default RAY_ADDRESS, else a local
         instance.
-    force : bool
-        Replace the recordings of an earlier reproduction in `recordings_dir`.
     quiet : bool
         No progress lines on stderr.
-    command_line : str
-        Recorded as provenance.
     log : callable, optional
         Receives the progress lines instead of stderr.
-    variants : sequence of str
-        Skill variants to evaluate (default both; the ablation uses "plain" only).
-    other_rules : bool
-        Also learn the training tasks under the other initialisation rules (for the chart
-        structure each rule produces; the ablation leaves them out).
-    report : callable, optional
-        ``report(recordings_dir, out_dir, log=...) -> metrics``: draws the figures and REPORT.md
-        (`repro report`'s `repro.present.report.report`, which the CLI hands in); None: only
-        ``metrics.json`` (the ablation).
     progress_tty : bool, optional
         Live progress bars (True) or plain lines (False) on stderr for the train, test and
         evaluate stages; default: bars when stderr is a terminal. Nothing when `quiet`.
-    comparisons : bool
-        Also run `repro.study.comparisons` (other skill methods, active selection; config
-        ``reproduce.methods`` and ``reproduce.compare_selection``); the ablation leaves them out.
+    force, command_line, variants, other_rules, report, comparisons
+        As `prepare_study`: replace an earlier reproduction; provenance; the skill variants; the
+        other initialisation rules; the figures and REPORT.md; the comparisons beyond the paper.
 
     Returns
     -------
@@ -526,11 +584,8 @@ def reproduce(
         A job raised or its worker died (the message names the seed and the stage).
     """
 
-    if workers < 1:
-        raise ReproduceError(f"workers must be >= 1, got {workers}")
     log = log or _log_default(quiet)
-    default = "ray" if address else "inline" if workers == 1 else "process"
-    ex = make_executor(executor or default, workers, address)
+    ex = _executor_for(executor, workers, address)
     study = prepare_study(
         config,
         seeds,
@@ -544,37 +599,4 @@ def reproduce(
         report=report,
         comparisons=comparisons,
     )
-    config = study.config
-    log(
-        f"reproduce: {len(study.seeds)} seed(s), {config.experiment.n_tasks} training tasks "
-        f"({config.experiment.init}), {config.reproduce.n_test_tasks} held-out tasks, sizes "
-        f"{list(config.reproduce.train_sizes)}, executor {ex.name}; recordings in {study.rec_dir}"
-    )
-    load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-    jobs = study_jobs(study)
-    results: dict[str, Any] = {}
-    t_start = time.perf_counter()
-    with ex:
-        c0 = time.process_time()
-        cpu = ex.start() + time.process_time() - c0
-        wall = time.perf_counter() - t_start
-        startup = _stage_entry(wall, cpu)
-        log(f"  startup   {wall:6.1f} s wall, {cpu:6.1f} s CPU ({ex.workers} worker(s))")
-        with _stage_bars(jobs, quiet=quiet, tty=progress_tty) as advance:
-            logged = _stage_logger(jobs, results, log)
-
-            def on_done(job, result) -> None:
-                advance(job)
-                logged(job, result)
-
-            ex.run(jobs, on_done)
-    return finish_study(
-        study,
-        jobs,
-        results,
-        startup=startup,
-        total_wall=time.perf_counter() - t_start,
-        executor=ex.name,
-        workers=ex.workers,
-        load_at_start=load_at_start,
-    )
+    return _run_study(study, ex, quiet=quiet, progress_tty=progress_tty)
