@@ -45,7 +45,6 @@ KNOWN_LARGE = {
     "repro/recording/verify.py::verify_recording": 83,
     "repro/skill/estimator.py::fit": 107,
     "repro/study/sweep.py::run_sweep": 208,
-    "repro/study/sweep.py::sweep_markdown": 92,
 }
 """The modules and functions still over the limits when the layout was introduced (the rest of
 issue 11: split them by concern). Each may shrink, none may grow, and nothing new may join."""

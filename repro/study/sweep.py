@@ -590,11 +590,9 @@ def sensitivity(doc: Mapping[str, Any]) -> dict[str, dict[str, dict[str, Any]]]:
     return out
 
 
-def sweep_markdown(doc: Mapping[str, Any]) -> str:
-    """SWEEP.md: one row a cell, the paper on top, best cells, sensitivity."""
-    cells = doc["cells"]
-    keys = list(doc["grid"])
-    lines = [
+def _md_intro(doc: Mapping[str, Any], keys: Sequence[str]) -> list[str]:
+    """SWEEP.md's title and first paragraph: what was swept and how to read the numbers."""
+    return [
         "# Sweep: the section-6 study over a grid of settings",
         "",
         f"Written by `repro sweep` (executor `{doc['executor']}`): the `{doc['base_config']}` "
@@ -602,85 +600,114 @@ def sweep_markdown(doc: Mapping[str, Any]) -> str:
         + (f" with {', '.join(f'`{s}`' for s in doc['sets'])}" if doc["sets"] else "")
         + f", seeds {doc['seeds'][0]}-{doc['seeds'][-1]}, every combination of "
         + (", ".join(f"`{k}` in {doc['grid'][k]}" for k in keys) or "no grid (one cell)")
-        + f". {len(cells)} cell(s) finished. Each number is the mean over seeds with a 95 % "
-        "t-interval (plain skill; curve metrics at the paper's n or the nearest measured size, "
-        "noted when different). Policy error: the paper's relative error "
+        + f". {len(doc['cells'])} cell(s) finished. Each number is the mean over seeds with a "
+        "95 % t-interval (plain skill; curve metrics at the paper's n or the nearest measured "
+        "size, noted when different). Policy error: the paper's relative error "
         "||theta_pred - theta*|| / ||theta*||; motion error: the relative error of the desired "
         "joint trajectory up to the release; updates: PoWER updates to 5 cm; speed-up: mean "
         "updates from scratch over mean updates from the prediction (band: the ratio's range "
         "over the two intervals). Each cell's REPORT.md has the whole account.",
         "",
     ]
+
+
+def _md_value(e: Mapping[str, Any], m: Metric) -> str:
+    """One headline number of the table, with the n it was read at when not the paper's."""
+    text = _fmt(e, m)
+    default_n = {"param_error_6": 6, "distance_10_m": 10, "updates_9": 9}.get(m.key)
+    want = default_n or (15 if m.key.endswith("_15") else 24 if m.key.endswith("_24") else 20)
+    if e.get("n") is not None and e["n"] != want:
+        text += f" (n = {e['n']})"
+    return text
+
+
+def _md_table(cells: Sequence[Mapping[str, Any]], keys: Sequence[str]) -> list[str]:
+    """SWEEP.md's table: the swept values and headline numbers, the paper's row first, then
+    one row a cell (linked to its REPORT.md)."""
     head = "| cell | " + " | ".join(f"`{k}`" for k in keys) + " | "
     head += " | ".join(m.label for m in HEADLINE) + " |"
-    lines += [head, "|" + "---|" * (1 + len(keys) + len(HEADLINE))]
+    lines = [head, "|" + "---|" * (1 + len(keys) + len(HEADLINE))]
     paper = ["" if m.paper is None else f"{m.paper * m.scale:.{m.digits}f}" for m in HEADLINE]
     lines.append("| paper | " + " | ".join("" for _ in keys) + " | " + " | ".join(paper) + " |")
     for c in cells:
-        vals = []
-        for m in HEADLINE:
-            e = c["headline"][m.key]
-            text = _fmt(e, m)
-            default_n = {"param_error_6": 6, "distance_10_m": 10, "updates_9": 9}.get(m.key)
-            want = default_n or (
-                15 if m.key.endswith("_15") else 24 if m.key.endswith("_24") else 20
-            )
-            if e.get("n") is not None and e["n"] != want:
-                text += f" (n = {e['n']})"
-            vals.append(text)
+        vals = [_md_value(c["headline"][m.key], m) for m in HEADLINE]
         row = f"| [{c['dir']}]({c['dir']}/REPORT.md) | "
         row += " | ".join(_value_text(c["overrides"][k]) for k in keys)
         lines.append(row + (" | " if keys else "") + " | ".join(vals) + " |")
     lines.append("")
+    return lines
+
+
+def _md_best(cells: Sequence[Mapping[str, Any]], keys: Sequence[str]) -> list[str]:
+    """SWEEP.md's "Best cell per metric" (by each metric's `Metric.goal`)."""
+    lines = ["## Best cell per metric", ""]
+    for m in HEADLINE:
+        scored = [(s, c) for c in cells if (s := _score(c["headline"][m.key], m)) is not None]
+        if not scored:
+            continue
+        _, best = min(scored, key=lambda p: p[0])
+        what = {"low": "lowest", "high": "highest", "paper": "closest to the paper's"}[m.goal]
+        setting = ", ".join(f"{k}={_value_text(best['overrides'][k])}" for k in keys)
+        lines.append(
+            f"- {m.label}, {what}: `{best['dir']}` ({setting}): {_fmt(best['headline'][m.key], m)}"
+        )
+    lines.append("")
+    return lines
+
+
+def _md_key_sensitivity(key: str, sens: Mapping[str, dict[str, Any]]) -> str:
+    """One swept key's line of "What the reproduction is sensitive to": the headline metrics it
+    moves beyond the seed-to-seed spread, those it moves within it, those undecidable."""
+    yes: list[str] = []
+    maybe: list[str] = []
+    no: list[str] = []
+    for m in HEADLINE:
+        st = sens[m.key]
+        if st["move"] is None:
+            continue
+        (lv, lm), (hv, hm) = st["lowest"], st["highest"]
+        if st["move"] == 0:
+            no.append(f"{m.label} unchanged ({lm * m.scale:.{m.digits}f})")
+            continue
+        text = (
+            f"{m.label} {lm * m.scale:.{m.digits}f} at {_value_text(lv)} to "
+            f"{hm * m.scale:.{m.digits}f} at {_value_text(hv)}"
+        )
+        {True: yes, None: maybe, False: no}[st["sensitive"]].append(text)
+    return (
+        f"- **`{key}`** moves "
+        + ("; ".join(yes) if yes else "no headline metric")
+        + " beyond the seed-to-seed spread (disjoint 95 % intervals)"
+        + (f". Within the spread: {'; '.join(no)}" if no else "")
+        + (f". Not decidable (too few seeds): {'; '.join(maybe)}" if maybe else "")
+        + "."
+    )
+
+
+def _md_sensitivity(doc: Mapping[str, Any], keys: Sequence[str]) -> list[str]:
+    """SWEEP.md's "What the reproduction is sensitive to" (`sensitivity`), one line a swept
+    key, and the figures' names."""
+    sens = sensitivity(doc)
+    lines = ["## What the reproduction is sensitive to", ""]
+    lines += [_md_key_sensitivity(key, sens[key]) for key in keys]
+    return lines + [
+        "",
+        "Figures: " + ", ".join(f"`sweep_{_safe(k)}.png`" for k in keys) + " (each "
+        "headline metric against the key's values, one line per setting of the other keys, "
+        "with 95 % bands; the paper's value dashed).",
+        "",
+    ]
+
+
+def sweep_markdown(doc: Mapping[str, Any]) -> str:
+    """SWEEP.md: one row a cell, the paper on top, best cells, sensitivity."""
+    cells = doc["cells"]
+    keys = list(doc["grid"])
+    lines = _md_intro(doc, keys) + _md_table(cells, keys)
     if len(cells) > 1:
-        lines += ["## Best cell per metric", ""]
-        for m in HEADLINE:
-            scored = [(s, c) for c in cells if (s := _score(c["headline"][m.key], m)) is not None]
-            if not scored:
-                continue
-            _, best = min(scored, key=lambda p: p[0])
-            what = {"low": "lowest", "high": "highest", "paper": "closest to the paper's"}[m.goal]
-            setting = ", ".join(f"{k}={_value_text(best['overrides'][k])}" for k in keys)
-            lines.append(
-                f"- {m.label}, {what}: `{best['dir']}` ({setting}): "
-                f"{_fmt(best['headline'][m.key], m)}"
-            )
-        lines.append("")
+        lines += _md_best(cells, keys)
     if keys and len(cells) > 1:
-        lines += ["## What the reproduction is sensitive to", ""]
-        sens = sensitivity(doc)
-        for key in keys:
-            yes: list[str] = []
-            maybe: list[str] = []
-            no: list[str] = []
-            for m in HEADLINE:
-                st = sens[key][m.key]
-                if st["move"] is None:
-                    continue
-                (lv, lm), (hv, hm) = st["lowest"], st["highest"]
-                if st["move"] == 0:
-                    no.append(f"{m.label} unchanged ({lm * m.scale:.{m.digits}f})")
-                    continue
-                text = (
-                    f"{m.label} {lm * m.scale:.{m.digits}f} at {_value_text(lv)} to "
-                    f"{hm * m.scale:.{m.digits}f} at {_value_text(hv)}"
-                )
-                {True: yes, None: maybe, False: no}[st["sensitive"]].append(text)
-            lines.append(
-                f"- **`{key}`** moves "
-                + ("; ".join(yes) if yes else "no headline metric")
-                + " beyond the seed-to-seed spread (disjoint 95 % intervals)"
-                + (f". Within the spread: {'; '.join(no)}" if no else "")
-                + (f". Not decidable (too few seeds): {'; '.join(maybe)}" if maybe else "")
-                + "."
-            )
-        lines += [
-            "",
-            "Figures: " + ", ".join(f"`sweep_{_safe(k)}.png`" for k in keys) + " (each "
-            "headline metric against the key's values, one line per setting of the other keys, "
-            "with 95 % bands; the paper's value dashed).",
-            "",
-        ]
+        lines += _md_sensitivity(doc, keys)
     return "\n".join(lines)
 
 
