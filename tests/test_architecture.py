@@ -44,7 +44,6 @@ KNOWN_LARGE = {
     "repro/present/view.py::screenshot": 103,
     "repro/recording/verify.py::verify_recording": 83,
     "repro/skill/estimator.py::fit": 107,
-    "repro/study/sweep.py::run_sweep": 208,
 }
 """The modules and functions still over the limits when the layout was introduced (the rest of
 issue 11: split them by concern). Each may shrink, none may grow, and nothing new may join."""

@@ -49,8 +49,8 @@ from typing import Any
 
 from repro.core import safeio
 from repro.core.config import ConfigError, RunConfig, load_config
-from repro.study.executors import Job, JobFailed, JobResult, make_executor
-from repro.study.reproduce import _stage_entry, finish_study, prepare_study, study_jobs
+from repro.study.executors import Executor, Job, JobFailed, JobResult, make_executor
+from repro.study.reproduce import Study, _stage_entry, finish_study, prepare_study, study_jobs
 from repro.study.sweep_summary import (
     HEADLINE,
     safe_name,
@@ -237,7 +237,236 @@ def _ours_in_out(out: Path) -> list[Path]:
     return found
 
 
-def run_sweep(  # noqa: C901 - still to split (tests/test_architecture.py KNOWN_LARGE)
+def _earlier_sweep(out: Path, cells: Sequence[Cell], *, resume: bool, force: bool) -> list[Path]:
+    """What an earlier sweep left in OUT (its files, the folders of its cells and of the planned
+    cells); raises `SweepError` when there is any and neither `resume` nor `force` is given."""
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"{out} exists and is not a folder")
+    planned = [out / c.dir for c in cells if (out / c.dir).exists()]
+    earlier = _ours_in_out(out) + planned if out.is_dir() else []
+    if earlier and not (resume or force):
+        raise SweepError(
+            f"{out} already holds a sweep ({earlier[0].name}, ...); pass --resume to finish it "
+            "or --force to replace it"
+        )
+    return earlier
+
+
+def _remove(paths: Sequence[Path]) -> None:
+    """Deletes each file or folder (once, however often it is named)."""
+    for p in dict.fromkeys(paths):
+        if p.is_dir():
+            shutil.rmtree(p)
+        elif p.exists():
+            p.unlink()
+
+
+def _sweep_doc(
+    base: str | None,
+    sets: Sequence[str],
+    grid: Mapping[str, Sequence[str]],
+    cells: Sequence[Cell],
+    seeds: list[int],
+    executor: str,
+    command_line: str,
+) -> dict[str, Any]:
+    """sweep.json before any cell has finished: what was swept (each key's values as the
+    resolved configs hold them), over which seeds, where, and the paper's headline values."""
+    return {
+        "format": "repro-sweep",
+        "base_config": base or "paper",
+        "sets": list(sets),
+        "grid": {k: _distinct(c.overrides[k] for c in cells) for k in grid},
+        "seeds": seeds,
+        "executor": executor,
+        "command_line": command_line,
+        "paper": {m.key: m.paper for m in HEADLINE},
+        "cells": [],
+    }
+
+
+class _Summary:
+    """sweep.json and SWEEP.md while a sweep runs: the sweep's description (`doc`) and one entry
+    per finished cell, both files rewritten whenever `write` is called."""
+
+    def __init__(self, out: Path, doc: dict[str, Any]) -> None:
+        self.out = out
+        self.doc = doc
+        self.entries: dict[int, dict] = {}
+
+    def add(self, cell: Cell, metrics: dict) -> None:
+        """Records a finished cell (its metrics.json content and its headline numbers)."""
+        self.entries[cell.index] = {
+            "index": cell.index,
+            "overrides": cell.overrides,
+            "dir": cell.dir,
+            "headline": sweep_headline(metrics),
+            "metrics": metrics,
+        }
+
+    def write(self) -> None:
+        self.doc["cells"] = [self.entries[i] for i in sorted(self.entries)]
+        text = json.dumps(self.doc, indent=1, allow_nan=False) + "\n"
+        safeio.write_text(self.out / SWEEP_FILE, text)
+        safeio.write_text(self.out / SWEEP_MD, sweep_markdown(self.doc))
+
+
+@dataclass
+class _CellRun:
+    """A cell that has jobs to run: its study, all its jobs, the finished ones (kept from an
+    earlier run, then each as it finishes) and how many are still to finish."""
+
+    cell: Cell
+    study: Study
+    jobs: list[Job]
+    done: dict[str, JobResult]
+    remaining: int
+
+
+def _plan_cell_run(
+    cell: Cell,
+    out: Path,
+    seed_list: list[int],
+    *,
+    resume: bool,
+    command_line: str,
+    report: Callable[..., dict] | None,
+) -> _CellRun:
+    """A cell's study and jobs. With `resume`, the jobs its journal lists whose files are all
+    there are kept as finished; everything else in the cell's folder (a job cut short, another
+    config's files, its metrics.json and REPORT.md) is cleared, and the journal is rewritten
+    with the kept jobs only."""
+    folder = out / cell.dir
+    header = _journal_header(cell, seed_list)
+    journal = _read_journal(folder / JOURNAL, header) if resume else {}
+    rec = folder / "recordings"
+    study = prepare_study(  # clears nothing yet: the journal decides what is kept
+        cell.config,
+        seed_list,
+        folder,
+        rec,
+        force=True,
+        command_line=command_line,
+        log=lambda _m: None,
+        keep=[p.name for p in rec.iterdir()] if rec.is_dir() else (),
+        report=report,
+    )
+    study.prefix = f"{cell.dir}/"
+    study.label = f"{cell.label}, "
+    jobs = study_jobs(study)
+    done: dict[str, JobResult] = {}
+    for job in jobs:
+        e = journal.get(job.key)
+        if e is not None and all((study.rec_dir / n).is_file() for n in job.outputs):
+            done[job.key] = JobResult(e["value"], e["start"], e["end"], e.get("host", ""))
+    keep = {n for j in jobs if j.key in done for n in j.outputs}
+    # clear what the kept jobs did not write (a job cut short, another config's files)
+    prepare_study(cell.config, seed_list, folder, rec, force=True, keep=keep)
+    for p in (folder / "metrics.json", folder / "REPORT.md"):
+        p.unlink(missing_ok=True)
+    lines = [json.dumps(header)] + [json.dumps(journal[k], default=_json_default) for k in done]
+    safeio.write_text(folder / JOURNAL, "\n".join(lines) + "\n")
+    return _CellRun(cell, study, jobs, done, len(jobs) - len(done))
+
+
+#: The order jobs are handed to the executor: every cell's training runs, then the held-out
+#: tasks, then the evaluations.
+_STAGE_RANK = {"train": 0, "train_active": 0, "test": 1, "evaluate": 2, "evaluate_beyond": 2}
+
+
+class _SweepDriver:
+    """Runs the jobs of every cell of `todo` on one executor, in `_STAGE_RANK` order. Each
+    finished job gets its line in its cell's journal; a cell whose last job has finished is
+    written up (`repro.study.reproduce.finish_study`) and added to the `_Summary`."""
+
+    def __init__(
+        self,
+        todo: list[_CellRun],
+        ex: Executor,
+        summary: _Summary,
+        n_cells: int,
+        log: Callable[[str], None],
+    ) -> None:
+        self.todo, self.ex, self.summary, self.n_cells, self.log = todo, ex, summary, n_cells, log
+        self.by_key = {job.key: run for run in todo for job in run.jobs}
+        self.n_jobs = sum(run.remaining for run in todo)
+        self.n_finished = 0
+        self.startup: dict[str, float] = {}
+        self.t_start = time.perf_counter()
+        self.load_at_start: float | None = None
+
+    def run(self) -> None:
+        """Starts the executor and runs every job not finished earlier; raises `SweepError`
+        (one line) for a failed job, after every cell finished so far has been written."""
+        run_list: list[Job] = sorted(
+            (j for run in self.todo for j in run.jobs if j.key not in run.done),
+            key=lambda j: _STAGE_RANK[j.stage],
+        )
+        already: list[Job] = [j for run in self.todo for j in run.jobs if j.key in run.done]
+        self.t_start = time.perf_counter()
+        self.load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+        ex = self.ex
+        try:
+            with ex:
+                c0 = time.process_time()
+                cpu = ex.start() + time.process_time() - c0
+                wall = time.perf_counter() - self.t_start
+                self.startup.update(_stage_entry(wall, cpu))
+                self.log(f"sweep: {ex.name} started in {wall:.1f} s, {ex.workers} CPU(s)")
+                for run in self.todo:  # cells all of whose jobs were kept
+                    if run.remaining == 0:
+                        self._finish(run)
+                ex.run(run_list, self._on_done, done=already)
+        except JobFailed as exc:
+            raise SweepError(
+                f"{exc}; {len(self.summary.entries)} of {self.n_cells} cells finished and "
+                f"written to {self.summary.out}, --resume runs the rest"
+            ) from None
+
+    def _finish(self, run: _CellRun) -> None:
+        """Writes up a cell all of whose jobs have finished (evaluation.json, metrics.json, its
+        report), removes its journal and rewrites sweep.json and SWEEP.md."""
+        metrics = finish_study(
+            run.study,
+            run.jobs,
+            run.done,
+            startup=self.startup,
+            total_wall=time.perf_counter() - self.t_start,
+            executor=self.ex.name,
+            workers=self.ex.workers,
+            load_at_start=self.load_at_start,
+        )
+        (run.study.out_dir / JOURNAL).unlink(missing_ok=True)
+        self.summary.add(run.cell, metrics)
+        self.summary.write()
+        n_written = len(self.summary.entries)
+        self.log(f"sweep: {run.cell.label} finished ({n_written} of {self.n_cells} cells)")
+
+    def _on_done(self, job: Job, result: JobResult) -> None:
+        """The executor's callback for each finished job: its line in the cell's journal (what
+        ``--resume`` keeps), a progress line, and the cell written up after its last job."""
+        run = self.by_key[job.key]
+        run.done[job.key] = result
+        line = {
+            "key": job.key,
+            "value": result.value,
+            "start": result.start,
+            "end": result.end,
+            "host": result.host,
+        }
+        with open(run.study.out_dir / JOURNAL, "a") as f:
+            f.write(json.dumps(line, default=_json_default) + "\n")
+        self.n_finished += 1
+        self.log(
+            f"  [{self.n_finished}/{self.n_jobs}] {job.label} "
+            f"({result.end - result.start:.1f} s on {result.host})"
+        )
+        run.remaining -= 1
+        if run.remaining == 0:
+            self._finish(run)
+
+
+def run_sweep(
     out_dir: str | os.PathLike,
     *,
     base: str | None = None,
@@ -270,178 +499,40 @@ def run_sweep(  # noqa: C901 - still to split (tests/test_architecture.py KNOWN_
     seed_list = list(range(seeds))
     cells = plan_cells(base, grid, sets)  # every config is checked before anything starts
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"{out} exists and is not a folder")
-    planned = [out / c.dir for c in cells if (out / c.dir).exists()]
-    earlier = _ours_in_out(out) + planned if out.is_dir() else []
-    if earlier and not (resume or force):
-        raise SweepError(
-            f"{out} already holds a sweep ({earlier[0].name}, ...); pass --resume to finish it "
-            "or --force to replace it"
-        )
+    earlier = _earlier_sweep(out, cells, resume=resume, force=force)
     safeio.check_folder_writable(out)
     ex = make_executor(executor, workers, address)  # Ray missing: one line, before any work
     if force:
-        for p in dict.fromkeys(earlier):
-            if p.is_dir():
-                shutil.rmtree(p)
-            elif p.exists():
-                p.unlink()
-
-    doc: dict[str, Any] = {
-        "format": "repro-sweep",
-        "base_config": base or "paper",
-        "sets": list(sets),
-        "grid": {k: _distinct(c.overrides[k] for c in cells) for k in grid},
-        "seeds": seed_list,
-        "executor": ex.name,
-        "command_line": command_line,
-        "paper": {m.key: m.paper for m in HEADLINE},
-        "cells": [],
-    }
-    entries: dict[int, dict] = {}
-
-    def write_doc() -> None:
-        doc["cells"] = [entries[i] for i in sorted(entries)]
-        safeio.write_text(out / SWEEP_FILE, json.dumps(doc, indent=1, allow_nan=False) + "\n")
-        safeio.write_text(out / SWEEP_MD, sweep_markdown(doc))
-
-    def entry(cell: Cell, metrics: dict) -> dict:
-        return {
-            "index": cell.index,
-            "overrides": cell.overrides,
-            "dir": cell.dir,
-            "headline": sweep_headline(metrics),
-            "metrics": metrics,
-        }
-
+        _remove(earlier)
+    doc = _sweep_doc(base, sets, grid, cells, seed_list, ex.name, command_line)
+    summary = _Summary(out, doc)
     # What runs: the jobs of every cell not finished earlier, minus their finished jobs.
-    todo: list[tuple[Cell, Any, list, dict[str, JobResult]]] = []
+    todo: list[_CellRun] = []
     for cell in cells:
-        if resume:
-            metrics = _cell_done(out, cell, seed_list)
-            if metrics is not None:
-                entries[cell.index] = entry(cell, metrics)
-                log(f"sweep: {cell.label} finished earlier, kept")
-                continue
-        folder = out / cell.dir
-        header = _journal_header(cell, seed_list)
-        journal = _read_journal(folder / JOURNAL, header) if resume else {}
-        rec = folder / "recordings"
-        study = prepare_study(  # clears nothing yet: the journal decides what is kept
-            cell.config,
-            seed_list,
-            folder,
-            rec,
-            force=True,
-            command_line=command_line,
-            log=lambda _m: None,
-            keep=[p.name for p in rec.iterdir()] if rec.is_dir() else (),
-            report=report,
+        metrics = _cell_done(out, cell, seed_list) if resume else None
+        if metrics is not None:
+            summary.add(cell, metrics)
+            log(f"sweep: {cell.label} finished earlier, kept")
+            continue
+        run = _plan_cell_run(
+            cell, out, seed_list, resume=resume, command_line=command_line, report=report
         )
-        study.prefix = f"{cell.dir}/"
-        study.label = f"{cell.label}, "
-        jobs = study_jobs(study)
-        done: dict[str, JobResult] = {}
-        for job in jobs:
-            e = journal.get(job.key)
-            if e is not None and all((study.rec_dir / n).is_file() for n in job.outputs):
-                done[job.key] = JobResult(e["value"], e["start"], e["end"], e.get("host", ""))
-        keep = {n for j in jobs if j.key in done for n in j.outputs}
-        # clear what the kept jobs did not write (a job cut short, another config's files)
-        prepare_study(cell.config, seed_list, folder, rec, force=True, keep=keep)
-        for p in (folder / "metrics.json", folder / "REPORT.md"):
-            p.unlink(missing_ok=True)
-        lines = [json.dumps(header)] + [json.dumps(journal[k], default=_json_default) for k in done]
-        safeio.write_text(folder / JOURNAL, "\n".join(lines) + "\n")
-        todo.append((cell, study, jobs, done))
-        if done:
-            log(f"sweep: {cell.label}: {len(done)} of {len(jobs)} jobs finished earlier, kept")
-
-    n_jobs = sum(len(j) - len(d) for _, _, j, d in todo)
+        todo.append(run)
+        if run.done:
+            kept = f"{len(run.done)} of {len(run.jobs)} jobs finished earlier, kept"
+            log(f"sweep: {cell.label}: {kept}")
+    driver = _SweepDriver(todo, ex, summary, len(cells), log)
     log(
-        f"sweep: {len(cells)} cell(s) x {seeds} seed(s), {len(todo)} to run ({n_jobs} jobs), "
-        f"executor {ex.name}; into {out}"
+        f"sweep: {len(cells)} cell(s) x {seeds} seed(s), {len(todo)} to run "
+        f"({driver.n_jobs} jobs), executor {ex.name}; into {out}"
     )
-    if entries:
-        write_doc()
+    if summary.entries or not todo:  # the cells kept from an earlier run, before any job runs
+        summary.write()
     if not todo:
-        write_doc()
         sweep_figures(doc, out)
         return doc
-
-    by_key: dict[str, tuple[Cell, Any, list, dict[str, JobResult]]] = {}
-    remaining: dict[int, int] = {}
-    for item in todo:
-        cell, _, jobs, done = item
-        remaining[cell.index] = len(jobs) - len(done)
-        for job in jobs:
-            by_key[job.key] = item
-    # Priority: every cell's training runs, then the held-out tasks, then the evaluations.
-    rank = {"train": 0, "train_active": 0, "test": 1, "evaluate": 2, "evaluate_beyond": 2}
-    run_list: list[Job] = sorted(
-        (j for _, _, jobs, done in todo for j in jobs if j.key not in done),
-        key=lambda j: rank[j.stage],
-    )
-    already: list[Job] = [j for _, _, jobs, done in todo for j in jobs if j.key in done]
-    t_start = time.perf_counter()
-    load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-    counter = {"n": 0}
-    startup: dict[str, float] = {}
-
-    def finish(cell: Cell, study, jobs: list, done: dict[str, JobResult]) -> None:
-        metrics = finish_study(
-            study,
-            jobs,
-            done,
-            startup=startup,
-            total_wall=time.perf_counter() - t_start,
-            executor=ex.name,
-            workers=ex.workers,
-            load_at_start=load_at_start,
-        )
-        (study.out_dir / JOURNAL).unlink(missing_ok=True)
-        entries[cell.index] = entry(cell, metrics)
-        write_doc()
-        log(f"sweep: {cell.label} finished ({len(entries)} of {len(cells)} cells)")
-
-    def on_done(job: Job, result: JobResult) -> None:
-        cell, study, jobs, done = by_key[job.key]
-        done[job.key] = result
-        line = {
-            "key": job.key,
-            "value": result.value,
-            "start": result.start,
-            "end": result.end,
-            "host": result.host,
-        }
-        with open(study.out_dir / JOURNAL, "a") as f:
-            f.write(json.dumps(line, default=_json_default) + "\n")
-        counter["n"] += 1
-        log(
-            f"  [{counter['n']}/{n_jobs}] {job.label} "
-            f"({result.end - result.start:.1f} s on {result.host})"
-        )
-        remaining[cell.index] -= 1
-        if remaining[cell.index] == 0:
-            finish(cell, study, jobs, done)
-
-    try:
-        with ex:
-            c0 = time.process_time()
-            cpu = ex.start() + time.process_time() - c0
-            wall = time.perf_counter() - t_start
-            startup.update(_stage_entry(wall, cpu))
-            log(f"sweep: {ex.name} started in {wall:.1f} s, {ex.workers} CPU(s)")
-            for cell, study, jobs, done in todo:  # cells all of whose jobs were kept
-                if remaining[cell.index] == 0:
-                    finish(cell, study, jobs, done)
-            ex.run(run_list, on_done, done=already)
-    except JobFailed as exc:
-        raise SweepError(
-            f"{exc}; {len(entries)} of {len(cells)} cells finished and written to {out}, "
-            "--resume runs the rest"
-        ) from None
+    driver.run()
     sweep_figures(doc, out)
-    log(f"sweep: done in {time.perf_counter() - t_start:.0f} s; summary in {out / SWEEP_MD}")
+    seconds = time.perf_counter() - driver.t_start
+    log(f"sweep: done in {seconds:.0f} s; summary in {out / SWEEP_MD}")
     return doc
