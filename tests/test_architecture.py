@@ -34,11 +34,6 @@ KNOWN_LARGE = {
     "repro/present/report.py::report": 156,
     "repro/present/report.py::_report_markdown": 340,
     "repro/present/report.py::_differences": 154,
-    "repro/study/jobs.py::_job_evaluate": 89,
-    "repro/study/reproduce.py::reproduce": 129,
-    "repro/study/results.py::compute_metrics": 188,
-    "repro/study/sweep.py::run_sweep": 208,
-    "repro/study/sweep.py::sweep_markdown": 92,
 }
 """The modules and functions still over the limits when the layout was introduced (the rest of
 issue 11: split them by concern). Each may shrink, none may grow, and nothing new may join."""
