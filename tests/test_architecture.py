@@ -31,10 +31,6 @@ MAX_MODULE_LINES = 800
 MAX_FUNCTION_LINES = 80
 KNOWN_LARGE = {
     "repro/cli.py": 954,
-    "repro/present/report.py": 971,
-    "repro/present/report.py::report": 156,
-    "repro/present/report.py::_report_markdown": 340,
-    "repro/present/report.py::_differences": 154,
     "repro/present/view.py": 2116,
     "repro/present/view.py::_log_stills": 90,
     "repro/present/view.py::_film": 119,

@@ -1,5 +1,9 @@
 """The comparisons in the report: the methods and selection tables of REPORT.md, their verdicts
-and figures."""
+and figures.
+
+Their text is ``repro/present/templates/methods.md.j2`` and ``selection.md.j2``; this module
+computes what they say (`context`), the verdicts with `repro.present.conclusions`.
+"""
 
 from __future__ import annotations
 
@@ -7,102 +11,70 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from repro.core.safeio import atomic_output
-from repro.present.method_report import _cell, methods_figures, methods_markdown
+from repro.present.conclusions import interval_separation, reaches_sooner
+from repro.present.method_report import _cell, methods_context, methods_figures
 from repro.study.comparisons import TASKS_TO_DISTANCE
 from repro.study.method_eval import (
     _point,
     headline_sizes,
 )
 
-__all__ = ["draw", "markdown"]
+__all__ = ["context", "draw", "selection_context"]
 
 
 # ----------------------------------------------------------------------------------------------
-# REPORT.md and figures
+# REPORT.md
 
 
-def _fmt_tasks(t: dict) -> str:
-    per = ", ".join("never" if v is None else str(v) for v in t["per_seed"])
-    if t["mean"] is not None:
-        ci = "" if t["ci_low"] is None else f" [{t['ci_low']:.1f}, {t['ci_high']:.1f}]"
-        head = f"{t['mean']:.1f}{ci}"
-    else:
-        head = f"not reached by every seed ({t['reached']} of {len(t['per_seed'])})"
-    curve = t["n_for_mean_curve"]
-    return f"{head}; per seed {per}; mean curve at n = {curve if curve is not None else 'never'}"
-
-
-def markdown(metrics: dict, sizes: Sequence[int], n_seeds: int) -> str:
-    """The REPORT.md sections of the comparisons ("" when none ran)."""
-
-    parts = []
-    if metrics.get("methods"):
-        parts.append(methods_markdown(metrics["methods"], sizes, n_seeds))
+def context(metrics: dict, sizes: Sequence[int], n_seeds: int) -> dict:
+    """The comparisons' part of REPORT.md's context: ``methods`` (``templates/methods.md.j2``)
+    and ``selection`` (``templates/selection.md.j2``), each None when it did not run."""
+    methods = metrics.get("methods")
     sel = metrics.get("selection") or {}
-    if sel:
-        cols = headline_sizes(sizes)
-        lines = [
-            "## Uniform vs active task selection (beyond the paper)",
-            "",
-            "The paper's skill fitted on the first n training tasks, learned in the paper's "
-            "uniform "
-            "order or in the order `repro.learning.selection`'s expected-improvement criterion "
-            "chose "
-            "(`train-active-s<seed>.mcap`); the same held-out tasks. Figure "
-            "`selection_figure.png`.",
-            "",
-            "| selection | "
-            + " | ".join(f"distance before learning (cm), n = {n}" for n in cols)
-            + " | "
-            + " | ".join(f"updates, n = {n}" for n in cols)
-            + " | training tasks to reach 30 cm (mean [95%]) |",
-            "|" + "---|" * (2 + 2 * len(cols)),
-        ]
-        for name in ("uniform", "active"):
-            s = sel[name]
-            cells = [name]
-            cells += [_cell(_point(s["distance_before_learning_m"], n), 100.0, 0) for n in cols]
-            cells += [_cell(_point(s["updates_to_threshold"], n), 1.0, 1) for n in cols]
-            cells.append(_fmt_tasks(s["tasks_to_30cm"]))
-            lines.append("| " + " | ".join(cells) + " |")
-        lines += ["", _selection_verdict(sel, metrics.get("selection_tasks_saved") or {}), ""]
-        parts.append("\n".join(lines))
-    return "\n".join(parts)
+    return {
+        "methods": methods_context(methods, sizes, n_seeds) if methods else None,
+        "selection": (
+            selection_context(sel, metrics.get("selection_tasks_saved") or {}, sizes)
+            if sel
+            else None
+        ),
+    }
 
 
-def _selection_verdict(sel: dict, saved: dict) -> str:
+def selection_context(sel: dict, saved: dict, sizes: Sequence[int]) -> dict:
+    """What ``templates/selection.md.j2`` says: the table's sizes and cells (uniform, then
+    active), and the verdict: whether active selection's mean curve reaches 30 cm with fewer
+    tasks, at how many sizes its distance interval lies below / above uniform's, and the
+    paired saving (None when not measured)."""
+    cols = headline_sizes(sizes)
+    rows = []
+    for name in ("uniform", "active"):
+        s = sel[name]
+        cells = [_cell(_point(s["distance_before_learning_m"], n), 100.0, 0) for n in cols]
+        cells += [_cell(_point(s["updates_to_threshold"], n), 1.0, 1) for n in cols]
+        rows.append({"name": name, "cells": cells, "tasks": s["tasks_to_30cm"]})
     u, a = sel["uniform"], sel["active"]
-    tu, ta = u["tasks_to_30cm"], a["tasks_to_30cm"]
-    better = worse = 0
-    for p, q in zip(a["distance_before_learning_m"], u["distance_before_learning_m"], strict=True):
-        if None in (p["ci_high"], q["ci_low"], p["ci_low"], q["ci_high"]):
-            continue
-        better += p["ci_high"] < q["ci_low"]
-        worse += q["ci_high"] < p["ci_low"]
-    n = len(u["distance_before_learning_m"])
-    paired = ""
-    if saved.get("mean") is not None:
-        ci = (
-            ""
-            if saved["ci_low"] is None
-            else f" [95%: {saved['ci_low']:.1f}, {saved['ci_high']:.1f}]"
-        )
-        paired = (
-            f" Paired by seed, active selection needs {saved['mean']:.1f}{ci} fewer training "
-            f"tasks to reach 30 cm (uniform minus active per seed: "
-            f"{', '.join(str(v) for v in saved['per_seed'])})."
-        )
-    fewer = (
-        "fewer"
-        if (ta["n_for_mean_curve"] or 10**9) < (tu["n_for_mean_curve"] or 10**9)
-        else "not fewer"
+    lower, higher = interval_separation(
+        a["distance_before_learning_m"], u["distance_before_learning_m"]
     )
-    return (
-        f"Does active selection reach 30 cm with fewer tasks? On the mean curve: {fewer} "
-        f"(active at n = {ta['n_for_mean_curve']}, uniform at n = {tu['n_for_mean_curve']}). "
-        f"The distance before learning is separately lower (95% intervals apart) with active "
-        f"selection at {better} and separately higher at {worse} of {n} sizes." + paired
-    )
+    active_n = a["tasks_to_30cm"]["n_for_mean_curve"]
+    uniform_n = u["tasks_to_30cm"]["n_for_mean_curve"]
+    return {
+        "level": TASKS_TO_DISTANCE,
+        "cols": cols,
+        "rows": rows,
+        "sooner": reaches_sooner(active_n, uniform_n),
+        "active_n": active_n,
+        "uniform_n": uniform_n,
+        "lower": lower,
+        "higher": higher,
+        "n_sizes": len(u["distance_before_learning_m"]),
+        "saved": saved if saved.get("mean") is not None else None,
+    }
+
+
+# ----------------------------------------------------------------------------------------------
+# Figures
 
 
 def draw(metrics: dict, out: Path) -> list[str]:

@@ -1,15 +1,30 @@
 """The skill methods side by side in the report: the REPORT.md table and its verdict, and
-figures 5-7 with one line per method."""
+figures 5-7 with one line per method.
+
+The section's text is ``repro/present/templates/methods.md.j2``; this module computes what it
+says (`methods_context`), the verdict's counts with `repro.present.conclusions`.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
 from repro.core.safeio import atomic_output
+from repro.present.conclusions import interval_separation, no_difference_at_any_n
+from repro.present.render import render
 from repro.skill.methods import LABELS
 from repro.study.method_eval import _point, headline_sizes, methods_best
 
-__all__ = ["methods_figures", "methods_markdown"]
+__all__ = ["methods_context", "methods_figures", "methods_markdown"]
+
+# The table's measures (metrics key, scale, digits): the first two at every headline size, the
+# others at the largest; their names are in templates/methods.md.j2.
+_TABLE = (
+    ("distance_before_learning_m", 100.0, 0),
+    ("updates_to_threshold", 1.0, 1),
+    ("motion_error", 100.0, 1),
+    ("param_error", 100.0, 0),
+)
 
 
 def _cell(p: dict | None, scale: float, digits: int) -> str:
@@ -21,90 +36,72 @@ def _cell(p: dict | None, scale: float, digits: int) -> str:
     return text
 
 
-def methods_markdown(methods: Mapping[str, dict], sizes: Sequence[int], n_seeds: int) -> str:
-    """REPORT.md's methods section: one table (methods x headline numbers) and the verdicts."""
-    names = list(methods)
-    if not names:
-        return ""
+def methods_context(methods: Mapping[str, dict], sizes: Sequence[int], n_seeds: int) -> dict:
+    """What ``templates/methods.md.j2`` says: the table's sizes (``cols``) and rows of formatted
+    cells (method label first), the best method at each n per measure, and the verdict's counts
+    (None when the paper's skill is not among the methods)."""
     cols = headline_sizes(sizes)
-    spec = [
-        ("distance_before_learning_m", "distance before learning (cm)", 100.0, 0),
-        ("updates_to_threshold", "updates to 5 cm", 1.0, 1),
-        ("motion_error", "motion error (%)", 100.0, 1),
-        ("param_error", "policy error (%)", 100.0, 0),
-    ]
-    head = ["method"] + [f"{label}, n = {n}" for key, label, _, _ in spec[:2] for n in cols]
-    head += [f"{spec[2][1]}, n = {cols[-1]}", f"{spec[3][1]}, n = {cols[-1]}"]
-    lines = [
-        "## Skill methods side by side (beyond the paper)",
-        "",
-        f"Every method is fitted on the same first n training tasks of each seed and measured on "
-        f"the same held-out tasks ({n_seeds} seeds; mean over seeds of the per-seed mean, 95% "
-        "t-interval over seeds). `repro.skill.methods` describes each method. Figures "
-        "`methods_figure5.png`, `methods_figure6.png` and `methods_figure7.png` draw every "
-        "curve.",
-        "",
-        "| " + " | ".join(head) + " |",
-        "|" + "---|" * len(head),
-    ]
-    for m in names:
+    rows = []
+    for m in methods:
         cells = [LABELS.get(m, m)]
-        for key, _, scale, digits in spec[:2]:
+        for key, scale, digits in _TABLE[:2]:
             cells += [_cell(_point(methods[m][key], n), scale, digits) for n in cols]
-        cells.append(_cell(_point(methods[m][spec[2][0]], cols[-1]), 100.0, 1))
-        cells.append(_cell(_point(methods[m][spec[3][0]], cols[-1]), 100.0, 0))
-        lines.append("| " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        "Best method at each n (lowest mean, named only where its 95% interval lies below "
-        'every other method\'s; otherwise "no difference"):',
-        "",
-    ]
+        for key, scale, digits in _TABLE[2:]:
+            cells.append(_cell(_point(methods[m][key], cols[-1]), scale, digits))
+        rows.append(cells)
     best = methods_best(methods)
-    for key, label, _, _ in spec:
+    best_lines = []
+    for key, _, _ in _TABLE:
         entries = best.get(key, [])
-        if entries and all(e["best"] == "no difference" for e in entries):
-            lines.append(f"- {label}: no difference at any n")
-            continue
-        text = ", ".join(
-            f"n = {e['n']}: {LABELS.get(e['best'], e['best'])}"
-            if e["best"] != "no difference"
-            else f"n = {e['n']}: no difference"
-            for e in entries
+        best_lines.append(
+            {
+                "key": key,
+                "nowhere": no_difference_at_any_n(entries),
+                "entries": [(e["n"], _best_label(e["best"])) for e in entries],
+            }
         )
-        lines.append(f"- {label}: {text}")
-    lines.append("")
-    lines.append(_verdict(methods, sizes))
-    lines.append("")
-    return "\n".join(lines)
+    return {
+        "n_seeds": n_seeds,
+        "cols": cols,
+        "rows": rows,
+        "best": best_lines,
+        "verdict": _verdict(methods, sizes),
+    }
 
 
-def _verdict(methods: Mapping[str, dict], sizes: Sequence[int]) -> str:
-    """One paragraph answering: does charts + SVR beat nearest neighbour and a GP here?"""
-    if "paper" not in methods:
+def _best_label(best: str) -> str:
+    return best if best == "no difference" else LABELS.get(best, best)
+
+
+def methods_markdown(methods: Mapping[str, dict], sizes: Sequence[int], n_seeds: int) -> str:
+    """REPORT.md's methods section: one table (methods x headline numbers) and the verdicts
+    (``templates/methods.md.j2``; "" when there are no methods)."""
+    if not methods:
         return ""
-    parts = []
-    for other in ("nearest_neighbour", "gp", "one_chart", "linear"):
-        if other not in methods:
-            continue
-        counts = []
-        for key, label in (
-            ("distance_before_learning_m", "distance"),
-            ("updates_to_threshold", "updates"),
-        ):
-            better = worse = 0
-            for p, q in zip(methods["paper"][key], methods[other][key], strict=True):
-                if None in (p["ci_high"], q["ci_low"], p["ci_low"], q["ci_high"]):
-                    continue
-                better += p["ci_high"] < q["ci_low"]
-                worse += q["ci_high"] < p["ci_low"]
-            counts.append(f"{label} better at {better}, worse at {worse}")
-        parts.append(f"vs {LABELS[other]}: " + ", ".join(counts))
-    return (
-        "Does chart discovery plus SVR beat the others? Sizes (of "
-        f"{len(sizes)}) at which the paper's skill's 95% interval lies entirely below (better) "
-        "or above (worse) the other method's: " + "; ".join(parts) + "."
-    )
+    return render("methods.md.j2", methods=methods_context(methods, sizes, n_seeds))
+
+
+def _verdict(methods: Mapping[str, dict], sizes: Sequence[int]) -> dict | None:
+    """Does charts + SVR beat nearest neighbour and a GP here? For each other method, the sizes
+    at which the paper's skill's 95% interval lies entirely below / above the other's, for the
+    distance and the updates (None without the paper's skill)."""
+    if "paper" not in methods:
+        return None
+    others = [
+        {
+            "label": LABELS[other],
+            "distance": interval_separation(
+                methods["paper"]["distance_before_learning_m"],
+                methods[other]["distance_before_learning_m"],
+            ),
+            "updates": interval_separation(
+                methods["paper"]["updates_to_threshold"], methods[other]["updates_to_threshold"]
+            ),
+        }
+        for other in ("nearest_neighbour", "gp", "one_chart", "linear")
+        if other in methods
+    ]
+    return {"n_sizes": len(sizes), "others": others}
 
 
 def methods_figures(methods: Mapping[str, dict], out_dir, scratch: dict | None = None) -> list:
