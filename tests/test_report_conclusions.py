@@ -182,9 +182,12 @@ def _metrics(param=(0.5, 0.4), distance=(0.9, 0.3), updates=(3.0, 1.0), motion=(
     }
 
 
-def test_the_parameter_error_stays_large_above_twice_the_papers():
+def test_the_distance_shrinks_while_the_parameter_error_stays_large():
     assert cc.param_error_stays(_metrics(param=(0.5, 0.4))) == pytest.approx(0.4)
     assert cc.param_error_stays(_metrics(param=(0.05, 0.04))) is None  # below 2 x 3%
+    assert cc.shrinks_while_error_stays(_metrics())
+    assert not cc.shrinks_while_error_stays(_metrics(distance=(0.3, 0.9)))
+    assert not cc.shrinks_while_error_stays(_metrics(param=(0.05, 0.04)))
 
 
 # -- the summary's claims ----------------------------------------------------------------------

@@ -41,6 +41,7 @@ __all__ = [
     "rule_summary",
     "same_family_seeds",
     "scratch_two_charts",
+    "shrinks_while_error_stays",
     "summary_claims",
     "too_few_seeds",
     "trend_ends",
@@ -219,6 +220,14 @@ def dimension_reading(most_common: int | None) -> str:
     if most_common == 1:
         return "curve"
     return "unmeasured" if most_common is None else "more"
+
+
+def shrinks_while_error_stays(metrics: Mapping) -> bool:
+    """Whether the landing distance before learning falls with n while the relative parameter
+    error stays large (`param_error_stays`): landing near the target without being near theta*."""
+    return bool(falls(metrics["distance_before_learning_m"]["plain"])) and (
+        param_error_stays(metrics) is not None
+    )
 
 
 def param_error_stays(metrics: Mapping) -> float | None:

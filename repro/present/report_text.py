@@ -280,7 +280,12 @@ def _figure6(metrics) -> dict[str, Any]:
         ours = p["mean"] if p else None
         at.append({"n": n, "n_used": n_used, "plain": p, "reuse": r, "paper": v})
         at[-1]["versus"] = cc.versus(ours, v)
-    return {"ends": cc.trend_ends(curves["plain"]), "at": at}
+    return {
+        "falls": cc.falls(curves["plain"]),
+        "ends": cc.trend_ends(curves["plain"]),
+        "at": at,
+        "shrinks_while_error_stays": cc.shrinks_while_error_stays(metrics),
+    }
 
 
 def _figure7(metrics, config) -> dict[str, Any]:
