@@ -102,12 +102,13 @@ def test_paper_like_split_needs_two_one_sided_charts_split_once_near_the_top():
     assert cc.paper_like_split(entry([chart(5, 0), chart(0, 5)], [1.9]), tolerance=0.4)
 
 
-def test_scratch_two_charts_needs_every_scratch_seed_with_two_charts():
-    two = entry([chart(3, 0), chart(0, 3)])
-    assert cc.scratch_two_charts({"scratch": [two, two]})
-    assert not cc.scratch_two_charts({"scratch": [two, entry([chart(3, 3)])]})
-    assert not cc.scratch_two_charts({"nearest": [two]})  # the rule was not run
-    assert not cc.scratch_two_charts({"scratch": []})
+def test_scratch_paper_split_needs_every_scratch_seed_with_the_papers_charts():
+    assert cc.scratch_paper_split({"scratch": [PAPER_SPLIT, PAPER_SPLIT]})
+    two_elsewhere = entry([chart(3, 0), chart(0, 3)], [0.5])  # 2 charts, split far from the top
+    assert not cc.scratch_paper_split({"scratch": [PAPER_SPLIT, two_elsewhere]})
+    assert not cc.scratch_paper_split({"scratch": [PAPER_SPLIT, entry([chart(3, 3)])]})
+    assert not cc.scratch_paper_split({"nearest": [PAPER_SPLIT]})  # the rule was not run
+    assert not cc.scratch_paper_split({"scratch": []})
 
 
 def test_same_family_seeds_counts_multi_chart_seeds_with_one_family():
@@ -235,7 +236,10 @@ def test_chart_claims_flip_with_the_structure():
     claims = cc.chart_claims(_metrics(), structure, "nearest")
     assert [(c.kind, c.agrees) for c in claims] == [("scratch_charts", True), ("paper_split", True)]
     assert claims[1].data["seeds"] == 4 and claims[1].data["of"] == 4
-    structure = {"nearest": [PAPER_SPLIT] * 3 + [entry([chart(5, 5)])]}
+    structure = {
+        "nearest": [PAPER_SPLIT] * 3 + [entry([chart(5, 5)])],
+        "scratch": [entry([chart(5, 0), chart(0, 5)], [0.5])],  # 2 charts, not the paper's split
+    }
     claims = cc.chart_claims(_metrics(), structure, "nearest")
     assert [(c.kind, c.agrees) for c in claims] == [("paper_split", False)]
 

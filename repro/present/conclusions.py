@@ -40,7 +40,7 @@ __all__ = [
     "reuse_effects",
     "rule_summary",
     "same_family_seeds",
-    "scratch_two_charts",
+    "scratch_paper_split",
     "shrinks_while_error_stays",
     "summary_claims",
     "too_few_seeds",
@@ -128,11 +128,11 @@ def paper_like_split(entry: Mapping, tolerance: float = SPLIT_TOLERANCE) -> bool
     return one_side and len(entry["boundaries"]) == 1 and bool(near_top)
 
 
-def scratch_two_charts(structure: Mapping[str, Sequence[Mapping]]) -> bool:
-    """Whether every seed learned from scratch (the "scratch" rule) shows 2 charts (False when
-    that rule was not run)."""
+def scratch_paper_split(structure: Mapping[str, Sequence[Mapping]]) -> bool:
+    """Whether every seed learned from scratch (the "scratch" rule) shows the paper's two charts
+    (`paper_like_split`); False when that rule was not run."""
     scratch = structure.get("scratch") or []
-    return bool(scratch) and all(e["n_charts"] == 2 for e in scratch)
+    return bool(scratch) and all(paper_like_split(e) for e in scratch)
 
 
 def same_family_seeds(entries: Sequence[Mapping]) -> tuple[int, int] | None:
@@ -305,10 +305,11 @@ def level_claims(metrics: Mapping) -> list[Claim]:
 
 
 def chart_claims(metrics: Mapping, structure: Mapping, init_rule: str) -> list[Claim]:
-    """The chart structure: 2 charts when learned from scratch (said only when so), and how
-    many seeds of the protocol's rule show the paper's split (agrees from `PAPER_LIKE_SEEDS`)."""
+    """The chart structure: the paper's two charts when learned from scratch (said only when
+    every such seed shows them), and how many seeds of the protocol's rule show the paper's
+    split (agrees from `PAPER_LIKE_SEEDS`)."""
     out = []
-    if scratch_two_charts(structure):
+    if scratch_paper_split(structure):
         out.append(Claim("scratch_charts", True))
     main = structure.get(init_rule, [])
     like = sum(1 for e in main if paper_like_split(e))

@@ -228,7 +228,7 @@ def _differences(metrics, extra, ev, config) -> dict[str, Any]:
         "charts": {
             "per_seed": metrics["n_charts"]["per_seed"],
             "by_rule": [(rule, cc.rule_summary(e)) for rule, e in structure.items()],
-            "scratch_two": cc.scratch_two_charts(structure),
+            "scratch_paper_split": cc.scratch_paper_split(structure),
             "same_family": cc.same_family_seeds(structure[ev["init_rule"]]),
         },
         "dimension": _dimension(metrics["intrinsic_dimension"]),
