@@ -93,6 +93,13 @@ def test_holds_means_at_most_the_bound():
     assert cc.holds(None, 0.06) is None
 
 
+def test_median_saving_is_unbounded_only_at_a_zero_median():
+    assert cc.median_saving(12.0, 1.0) == "ratio"
+    assert cc.median_saving(12.0, 0.0) == "unbounded"
+    assert cc.median_saving(12.0, None) == "unmeasured"
+    assert cc.median_saving(None, 1.0) == "unmeasured"
+
+
 def test_paper_like_split_needs_two_one_sided_charts_split_once_near_the_top():
     assert cc.paper_like_split(PAPER_SPLIT)
     assert not cc.paper_like_split(entry([chart(5, 0), chart(0, 5)], [math.pi / 2 + 0.5]))

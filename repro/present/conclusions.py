@@ -34,6 +34,7 @@ __all__ = [
     "holds",
     "interval_separation",
     "mean_over",
+    "median_saving",
     "no_difference_at_any_n",
     "paper_like_split",
     "reaches_sooner",
@@ -111,6 +112,15 @@ def versus(ours: float | None, paper: float) -> Versus:
         return Versus("paper is 0", ours, None)
     r = ours / paper
     return Versus("close" if CLOSE[0] <= r <= CLOSE[1] else "apart", ours, r)
+
+
+def median_saving(scratch_median: float | None, prediction_median: float | None) -> str:
+    """What the median-over-median saving of updates is: "ratio" (both medians measured, the
+    prediction's above 0), "unbounded" (the prediction's median is 0 updates) or "unmeasured"
+    (a median is missing)."""
+    if scratch_median is None or prediction_median is None:
+        return "unmeasured"
+    return "unbounded" if prediction_median == 0 else "ratio"
 
 
 def holds(value: float | None, bound: float) -> bool | None:

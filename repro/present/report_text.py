@@ -155,7 +155,8 @@ def _tables(metrics: dict) -> dict[str, Any]:
 def speedups(metrics: dict, n: int = 20) -> dict | None:
     """Figure 7's saving at n (nearest measured size): from-scratch updates over updates from
     the prediction, mean over mean for each variant and median over median for the plain one
-    (None where not measured); None when a mean is missing."""
+    (None where not measured; the prediction's median beside it); None when a mean is
+    missing."""
     sc = metrics["updates_from_scratch"]
     out: dict[str, Any] = {}
     for v in metrics["updates_to_threshold"]:
@@ -166,6 +167,7 @@ def speedups(metrics: dict, n: int = 20) -> dict | None:
         out[f"{v}_mean"] = sc["mean"] / max(p["mean"], 1e-9)
     med = metrics.get("updates_to_threshold_median", {}).get("plain")
     pm = next((p for p in med or [] if p["n"] == out["n"]), None)
+    out["prediction_median"] = pm["median"] if pm else None
     out["plain_median"] = (
         sc["median"] / max(pm["median"], 1e-9)
         if pm and pm["median"] is not None and sc.get("median") is not None
@@ -295,6 +297,7 @@ def _figure7(metrics, config) -> dict[str, Any]:
         p, n_used = _point(metrics["updates_to_threshold"]["plain"], n)
         at.append({"n": n, "n_used": n_used, "plain": p, "paper": v})
     n_late = PAPER["updates_to_threshold"][-1][0]
+    speed = speedups(metrics)
     return {
         "scratch": sc,
         "versus": cc.versus(sc["mean"], PAPER["updates_from_scratch"]),
@@ -303,7 +306,10 @@ def _figure7(metrics, config) -> dict[str, Any]:
         "n_late": n_late,
         "late": cc.mean_over(metrics["updates_to_threshold"]["plain"], n_late),
         "paper_late": PAPER["updates_to_threshold"][-1][1],
-        "speed": speedups(metrics),
+        "speed": speed,
+        "median_saving": (
+            cc.median_saving(sc["median"], speed["prediction_median"]) if speed else None
+        ),
         "sigma_g": config.power.sigma_g,
     }
 
