@@ -29,6 +29,8 @@ from repro.study.paper import PAPER
 __all__ = [
     "MIN_SEEDS",
     "Claim",
+    "RuleSummary",
+    "Versus",
     "dimension_reading",
     "falls",
     "holds",

@@ -32,9 +32,9 @@ from repro.study.paper import PAPER
 __all__ = ["FigureFacts", "report_context", "report_markdown"]
 
 FigureFacts = Mapping[str, Any]
-"""What `repro.present.report` drew that the text names: ``fig2_files`` (rule -> file),
-``fig3_info`` (``note`` of chart 0's ISOMAP) and ``fig4`` (tasks ``a``, ``b``, ``c`` and the
-throws ``c_pred``, ``c_final`` of figure 4)."""
+"""What `repro.present.report.draw_figures` drew that the text names: ``files`` (figure key ->
+file), ``fig2_files`` (rule -> file), ``fig3_info`` (``note`` of chart 0's ISOMAP) and ``fig4``
+(tasks ``a``, ``b``, ``c`` and the throws ``c_pred``, ``c_final`` of figure 4)."""
 
 
 def report_markdown(
@@ -54,12 +54,13 @@ def report_context(ev, metrics, extra, drawn, config, rec_dir, out) -> dict[str,
     """Every name ``REPORT.md.j2`` uses: from the evaluation file `ev`, metrics.json's values
     (`metrics`), `repro.study.results.compute_metrics`'s `extra`, the figures' facts (`drawn`)
     and the run's config."""
+    speed = _speedups(metrics)
     return {
         **_header(ev, metrics, extra, config, rec_dir, out),
-        **_tables(metrics),
+        **_tables(metrics, speed),
         **_figures(drawn, ev, config),
         "structure_rows": _structure_rows(extra["structure"]),
-        **_differences(metrics, extra, ev, config),
+        **_differences(metrics, extra, ev, config, speed),
         **_protocol(metrics, extra, config),
         **_timing(ev),
         **comparison_report.context(metrics, extra["sizes"], len(ev["seeds"])),
@@ -115,7 +116,7 @@ def _pair(curves: Mapping, n: int, scale: float, digits: int, unit: str = "") ->
     return {v: cell(_point(curves[v], n)[0], scale, digits, unit) for v in VARIANTS}
 
 
-def _tables(metrics: dict) -> dict[str, Any]:
+def _tables(metrics: dict, speed: dict | None) -> dict[str, Any]:
     """The two tables: the paper's numbers next to ours, and the scale-free measures."""
     paper_rows = []
     for key, scale, digits, unit, paper_fmt in _PAPER_ROWS:
@@ -145,14 +146,14 @@ def _tables(metrics: dict) -> dict[str, Any]:
     return {
         "paper_rows": paper_rows,
         "scratch": metrics["updates_from_scratch"],
-        "speed": speedups(metrics),
+        "speed": speed,
         "n_charts": metrics["n_charts"]["per_seed"],
         "dims": metrics["intrinsic_dimension"]["per_seed"],
         "scale_free_rows": rows,
     }
 
 
-def speedups(metrics: dict, n: int = 20) -> dict | None:
+def _speedups(metrics: dict, n: int = 20) -> dict | None:
     """Figure 7's saving at n (nearest measured size): from-scratch updates over updates from
     the prediction, mean over mean for each variant and median over median for the plain one
     (None where not measured; the prediction's median beside it); None when a mean is
@@ -217,13 +218,13 @@ def _structure_rows(structure: Mapping[str, list[dict]]) -> list[dict]:
 # "Where we agree and where we do not"
 
 
-def _differences(metrics, extra, ev, config) -> dict[str, Any]:
+def _differences(metrics, extra, ev, config, speed) -> dict[str, Any]:
     structure = extra["structure"]
     return {
         "claims": cc.summary_claims(metrics, structure, ev["init_rule"]),
         "fig5": _figure5(metrics, extra, config),
         "fig6": _figure6(metrics),
-        "fig7": _figure7(metrics, config),
+        "fig7": _figure7(metrics, config, speed),
         "reuse_effects": cc.reuse_effects(
             metrics, ("param_error", "distance_before_learning_m", "updates_to_threshold")
         ),
@@ -279,9 +280,8 @@ def _figure6(metrics) -> dict[str, Any]:
     for n, v in PAPER["distance_before_learning_m"]:
         p, n_used = _point(curves["plain"], n)
         r, _ = _point(curves["reuse"], n)
-        ours = p["mean"] if p else None
-        at.append({"n": n, "n_used": n_used, "plain": p, "reuse": r, "paper": v})
-        at[-1]["versus"] = cc.versus(ours, v)
+        versus = cc.versus(p["mean"] if p else None, v)
+        at.append({"n": n, "n_used": n_used, "plain": p, "reuse": r, "paper": v, "versus": versus})
     return {
         "falls": cc.falls(curves["plain"]),
         "ends": cc.trend_ends(curves["plain"]),
@@ -290,18 +290,16 @@ def _figure6(metrics) -> dict[str, Any]:
     }
 
 
-def _figure7(metrics, config) -> dict[str, Any]:
+def _figure7(metrics, config, speed) -> dict[str, Any]:
     sc = metrics["updates_from_scratch"]
     at = []
     for n, v in PAPER["updates_to_threshold"]:
         p, n_used = _point(metrics["updates_to_threshold"]["plain"], n)
         at.append({"n": n, "n_used": n_used, "plain": p, "paper": v})
     n_late = PAPER["updates_to_threshold"][-1][0]
-    speed = speedups(metrics)
     return {
         "scratch": sc,
         "versus": cc.versus(sc["mean"], PAPER["updates_from_scratch"]),
-        "paper_scratch": PAPER["updates_from_scratch"],
         "at": at,
         "n_late": n_late,
         "late": cc.mean_over(metrics["updates_to_threshold"]["plain"], n_late),
@@ -330,13 +328,13 @@ def _dimension(idim: Mapping) -> dict[str, Any]:
 
 
 def _protocol(metrics, extra, config) -> dict[str, Any]:
-    n = PAPER["param_error"][-1][0]
+    n_last = PAPER["param_error"][-1][0]
     return {
         "config": config,
         "counts": metrics["counts"],
-        "rel_n": n,
-        "rel_first": _point(metrics["param_error_vs_first_rollout"]["plain"], n)[0],
-        "rel_star": _point(metrics["param_error"]["plain"], n)[0],
+        "rel_n": n_last,
+        "rel_first": _point(metrics["param_error_vs_first_rollout"]["plain"], n_last)[0],
+        "rel_star": _point(metrics["param_error"]["plain"], n_last)[0],
         "samples": [
             (n, extra["samples"]["plain"][n], extra["samples"]["reuse"][n]) for n in extra["sizes"]
         ],
