@@ -10,6 +10,11 @@ ROOT = Path(__file__).resolve().parents[1]
 SETUPTOOLS = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
 
 
+DATA_FOLDERS = {"repro.configs", "repro.present.templates"}
+"""Folders that hold only data (no __init__.py), listed as packages so that setuptools ships
+their files without a warning."""
+
+
 def test_pyproject_lists_every_package_folder():
     listed = set(SETUPTOOLS["packages"])
     found = {
@@ -17,7 +22,7 @@ def test_pyproject_lists_every_package_folder():
         for base in ("repro", "dmc_dart")
         for p in (ROOT / base).rglob("__init__.py")
     }
-    assert found | {"repro.configs"} == listed
+    assert found | DATA_FOLDERS == listed
 
 
 def _shipped(path: Path) -> bool:
