@@ -29,14 +29,10 @@ LAYERS = [
 STAGES = [p for p in LAYERS if p.startswith("repro.") and p != "repro.cli"]
 MAX_MODULE_LINES = 800
 MAX_FUNCTION_LINES = 80
-KNOWN_LARGE = {
-    "repro/present/report.py": 971,
-    "repro/present/report.py::report": 156,
-    "repro/present/report.py::_report_markdown": 340,
-    "repro/present/report.py::_differences": 154,
-}
-"""The modules and functions still over the limits when the layout was introduced (the rest of
-issue 11: split them by concern). Each may shrink, none may grow, and nothing new may join."""
+KNOWN_LARGE: dict[str, int] = {}
+"""Exceptions to the limits, by ``path`` or ``path::function``: none left (the modules and
+functions over them when the layout was introduced have been split by concern). An entry may only
+ever shrink; nothing new may join."""
 
 
 def _modules() -> dict[str, Path]:
