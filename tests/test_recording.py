@@ -754,19 +754,17 @@ def test_rerun_cli_decodes_the_protobuf_fields(written, run, tmp_path):
 
 
 @pytest.mark.parametrize("chunk_size", [1 << 20, 2000])
-def test_fast_message_path_writes_the_same_bytes_as_mcap(tmp_path, run, monkeypatch, chunk_size):
-    """The writer's fast paths (`_add_many`, `repro.wire`'s encoder) give the same file, byte
-    for byte, as mcap's own add_message and protobuf's own serialization."""
+def test_fast_encoder_writes_the_same_bytes_as_protobuf(tmp_path, run, monkeypatch, chunk_size):
+    """The writer's fast encoder (`repro.wire`) gives the same file, byte for byte, as
+    protobuf's own serialization (messages go through mcap's public add_message either way)."""
     info, tasks = run
     files = []
     for fast in (True, False):
-        monkeypatch.setattr(recording.writer, "_FAST_ADD", fast)
         monkeypatch.setattr(recording.codec, "_FAST_ENCODE", fast)
         path = tmp_path / f"fast-{fast}.mcap"
         with RecordingWriter(
             path, info, provenance={"a": "b"}, attachments={}, chunk_size=chunk_size
         ) as w:
-            assert w._fast_state() is not None  # the fast path really runs with this mcap
             for steps, task in tasks:
                 for batch, upd in steps:
                     w.write_rollouts(batch)

@@ -124,3 +124,21 @@ def test_varint():
     assert wire.varint(128) == b"\x80\x01"
     assert wire.varint(300) == b"\xac\x02"
     assert wire.varint(2**64 - 1) == b"\xff" * 9 + b"\x01"
+
+
+def test_the_encoders_layout_follows_the_schemas_doubles():
+    """A new scalar double in either block of doubles needs no change to the encoder; any other
+    change of the Rollout schema stops the import with one line."""
+    from repro.recording import wire
+
+    fields = list(wire._ROLLOUT_FIELDS)
+    at_b = fields.index(("release_step", "uint32")) + 1
+    wire._check_layout(fields[:at_b] + [("new_double", "double")] + fields[at_b:])
+    wire._check_layout(fields[:5] + [("another", "double")] + fields[5:])
+    for bad in (
+        fields + [("after_q3", "double")],
+        fields[:at_b] + [("a_count", "uint32")] + fields[at_b:],
+        [f for f in fields if f[0] != "surface"],
+    ):
+        with pytest.raises(ImportError, match="update the encoder"):
+            wire._check_layout(bad)

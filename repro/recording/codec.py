@@ -20,6 +20,7 @@ from repro.recording.records import (
 from repro.recording.schemas import PACKAGE, message_class
 
 _FAST_ENCODE = True
+"""Encode /rollout with `repro.wire.encode_rollouts` (tests switch it off to compare files)."""
 _MESSAGE_CLASSES = {r: message_class(f"{PACKAGE}.{m}") for r, m in RECORD_MESSAGES.items()}
 R = TypeVar("R")
 

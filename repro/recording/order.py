@@ -2,23 +2,6 @@
 
 from __future__ import annotations
 
-import struct
-from typing import Any
-
-from mcap.opcode import Opcode
-from mcap.records import MessageIndex
-
-
-class _PackedMessageIndex(MessageIndex):
-    """An mcap MessageIndex record that packs its entries with one ``struct.pack`` (mcap's
-    own writes two struct calls per entry); same bytes (tests compare files)."""
-
-    def write(self, stream: Any) -> None:
-        flat = [v for entry in self.records for v in entry]
-        stream.start_record(Opcode.MESSAGE_INDEX)
-        stream.write(struct.pack(f"<HI{len(flat)}Q", self.channel_id, 8 * len(flat), *flat))
-        stream.finish_record()
-
 
 class _OrderError(ValueError):
     """A message that breaks the order rules (`_Sequence`)."""

@@ -38,10 +38,6 @@ _OP_NAMES = {
 }
 _SUMMARY_OPS = {0x03, 0x04, 0x08, 0x0A, 0x0B, 0x0D, 0x0E}
 _U16 = struct.Struct("<H")
-_MESSAGE_HEADER = struct.Struct("<BQHIQQ")
-"""An MCAP Message record's opcode, length, channel id, sequence, log and publish time."""
-"""Use `RecordingWriter._add_many`'s fast path (tests switch it off to compare files)."""
-"""Encode /rollout with `repro.wire.encode_rollouts` (tests switch it off to compare files)."""
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")

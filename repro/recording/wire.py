@@ -30,30 +30,43 @@ from repro.recording.schemas import MESSAGE_FIELDS, TOPIC_SCHEMAS, message_class
 
 __all__ = ["encode_rollouts", "encode_rollouts_reference", "varint"]
 
-_ROLLOUT_FIELDS = [
+_ROLLOUT_FIELDS = list(MESSAGE_FIELDS["Rollout"])
+"""The Rollout message's fields, in field-number order, from the schema (`MESSAGE_FIELDS`)."""
+
+_FRAME = [
     ("task_id", "uint32"),
     ("update", "uint32"),
     ("index", "uint32"),
     ("rollout", "uint64"),
     ("theta", "repeated double"),
-    ("episode_return", "double"),
-    ("hit_x", "double"),
-    ("hit_z", "double"),
-    ("distance", "double"),
     ("surface", "Surface"),
     ("release_step", "uint32"),
-    ("release_time", "double"),
-    ("release_x", "double"),
-    ("release_z", "double"),
-    ("release_vx", "double"),
-    ("release_vz", "double"),
-    ("traj_dt", "double"),
     ("q1", "repeated float"),
     ("q2", "repeated float"),
     ("q3", "repeated float"),
 ]
-if MESSAGE_FIELDS["Rollout"] != _ROLLOUT_FIELDS:  # pragma: no cover - a schema change
-    raise ImportError("repro.wire was written for another Rollout schema; update it")
+"""The fields this encoder writes one by one, in order. Every other Rollout field must be a
+scalar double between ``theta`` and ``surface`` (block A) or between ``release_step`` and ``q1``
+(block B): those are laid out from the schema, so adding a double to the schema there needs no
+change here (tests/test_wire.py checks the bytes against protobuf's own encoder)."""
+
+
+def _check_layout(fields: list[tuple[str, str]]) -> None:
+    """ImportError unless `fields` is `_FRAME` with scalar doubles only in blocks A and B."""
+    names = [name for name, _ in fields]
+    ok = [f for f in fields if f[1] != "double"] == _FRAME
+    if ok:
+        a = fields[names.index("theta") + 1 : names.index("surface")]
+        b = fields[names.index("release_step") + 1 : names.index("q1")]
+        ok = len(a) + len(b) == sum(kind == "double" for _, kind in fields)
+    if not ok:
+        raise ImportError(
+            "repro.recording.wire: the Rollout schema changed beyond new scalar doubles in its "
+            "two blocks of doubles; update the encoder"
+        )
+
+
+_check_layout(_ROLLOUT_FIELDS)
 
 _NUMBER = {name: i + 1 for i, (name, _) in enumerate(_ROLLOUT_FIELDS)}
 _VARINT, _FIXED64, _LEN = 0, 1, 2

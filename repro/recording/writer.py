@@ -15,7 +15,7 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from repro import __version__ as _REPRO_VERSION
 from repro.recording.codec import _encode_rollouts, _encode_run_info, _encode_task, _encode_update
-from repro.recording.order import _PackedMessageIndex, _Sequence
+from repro.recording.order import _Sequence
 from repro.recording.provenance import _media_type
 from repro.recording.records import (
     DEFAULT_CHUNK_SIZE,
@@ -35,12 +35,9 @@ from repro.recording.records import (
     _str_map,
     _values_equal,
 )
-from repro.recording.scan import _MESSAGE_HEADER
 from repro.recording.schemas import TOPIC_SCHEMAS, descriptor_set_bytes
 
 __all__ = ["RecordingWriter"]
-
-_FAST_ADD = True
 
 
 class RecordingWriter:
@@ -156,87 +153,18 @@ class RecordingWriter:
 
     # -- writing --------------------------------------------------------------------------------
 
-    def _fast_state(self):
-        """mcap's private writer state used by `_add_many`, or None if it is not as expected."""
-        w = self._mcap
-        builder = getattr(w, "_Writer__chunk_builder", None)
-        stats = getattr(w, "_Writer__statistics", None)
-        buf = getattr(getattr(builder, "record_writer", None), "_buffer", None)
-        chunk_size = getattr(w, "_Writer__chunk_size", None)
-        finalize = getattr(w, "_Writer__maybe_finalize_chunk", None)
-        if None in (builder, stats, buf, chunk_size, finalize):
-            return None
-        if not hasattr(builder, "message_indices") or not hasattr(stats, "message_count"):
-            return None
-        return w, builder, stats, buf, chunk_size
-
     def _add_many(self, topic: str, log_times: Sequence[int], payloads: Sequence[bytes]) -> None:
-        """Adds messages to the current chunk: what `_add` does, message by message, with less
-        per-message Python.
+        """Adds messages one by one through mcap's public `Writer.add_message`.
 
-        The mcap writer's per-message path (a Message dataclass, five struct calls and a seek
-        per record, then two struct calls per message index entry) was most of the
-        recording's cost once encoding got fast. Here the messages that fit in the current
-        chunk are appended with one write, their header records packed with one
-        ``struct.pack`` each, and the statistics, message index and chunk bounds updated once
-        per group, exactly as mcap would have updated them message by message (a chunk is
-        still closed right after the message that takes it past ``chunk_size``). It reaches
-        into mcap 1.x's private writer state, so it is used only where that state has the
-        expected shape (else it falls back to `_add`), and tests check that a file written
-        either way is byte-identical.
+        An earlier version appended whole groups to the current chunk through mcap's private
+        (name-mangled) writer state, about 1.4x faster at writing (20,000 rollouts: 0.69-1.08 s
+        against 0.95-1.50 s, `bench_writer` side by side on 2026-12-17); private members can
+        change with any mcap release without notice, so only the public API is used.
         """
-        state = self._fast_state() if _FAST_ADD else None
-        if state is None:
-            for t, data in zip(log_times, payloads, strict=True):
-                self._add(topic, t, data)
-            return
-        w, builder, stats, buf, chunk_size = state
-        channel = self._channels[topic]
-        pack = _MESSAGE_HEADER.pack
-        n, start = len(payloads), 0
-        if len(log_times) != n:
+        if len(log_times) != len(payloads):
             raise ValueError("log_times and payloads differ in length")
-        while start < n:
-            pos = buf.tell()
-            parts, records = [], []
-            seq = self._n_sequence[channel]
-            stop = start
-            while stop < n:
-                t, data = log_times[stop], payloads[stop]
-                records.append((t, pos))
-                parts.append(pack(0x05, 22 + len(data), channel, seq, t, t))
-                parts.append(data)
-                pos += 31 + len(data)
-                seq += 1
-                stop += 1
-                if pos > chunk_size:
-                    break
-            self._n_sequence[channel] = seq
-            group = log_times[start:stop]
-            t_min, t_max = min(group), max(group)
-            if stats.message_count == 0:
-                stats.message_start_time = t_min
-            else:
-                stats.message_start_time = min(t_min, stats.message_start_time)
-            stats.message_end_time = max(t_max, stats.message_end_time)
-            stats.channel_message_counts[channel] += stop - start
-            stats.message_count += stop - start
-            if builder.num_messages == 0:
-                builder.message_start_time = t_min
-            else:
-                builder.message_start_time = min(builder.message_start_time, t_min)
-            builder.message_end_time = max(builder.message_end_time, t_max)
-            index = builder.message_indices.get(channel)
-            if not index:
-                index = _PackedMessageIndex(channel_id=channel, records=[])
-                builder.message_indices[channel] = index
-            index.records.extend(records)
-            builder.num_messages += stop - start
-            buf.write(b"".join(parts))
-            if buf.tell() > chunk_size:
-                w._Writer__maybe_finalize_chunk()  # type: ignore[attr-defined]
-                buf = builder.record_writer._buffer  # a finished chunk gets a new buffer
-            start = stop
+        for t, data in zip(log_times, payloads, strict=True):
+            self._add(topic, t, data)
 
     def _add(self, topic: str, log_time: int, data: bytes) -> None:
         channel = self._channels[topic]
