@@ -39,7 +39,19 @@ def _log_room(log: _Log) -> None:
             [[[-w, 0.0], [-w, h]], [[-w, h], [w, h]], [[w, h], [w, 0.0]]],
             colors=[_ROOM_COLOR],
             radii=0.03,
+        ),
+    )
+    # The surfaces' names sit inside the room, off the walls, where no target board, hit cross
+    # or skill marker along a wall covers them (labels on the strips themselves were covered).
+    inset = 0.45
+    log.static(
+        "world/room/labels",
+        rr.Points2D(
+            [[-w + inset, 0.55 * h], [0.0, h - 0.3], [w - inset, 0.55 * h]],
+            colors=[_ROOM_COLOR],
+            radii=0.0,
             labels=["left wall", "ceiling", "right wall"],
+            show_labels=True,
         ),
     )
     log.static(
