@@ -14,6 +14,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev,ray,web]'
 	touch $(STAMP)
 
+# The paper's skill only (plain and with reuse): the comparisons beyond the paper turned off.
+PAPER_SKILL_ONLY := --set 'reproduce.methods=["paper", "paper_reuse"]' --set reproduce.compare_selection=false
+
 ## setup: create .venv and install repro with its dev extras (idempotent)
 setup: $(STAMP)
 
@@ -43,7 +46,7 @@ demo: $(STAMP)
 ## reproduce: the paper's section 6 (configs/paper.toml, 5 seeds: the paper's skill, plain and with reuse), into reports/paper/
 reproduce: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/paper --force \
-		--set 'reproduce.methods=["paper", "paper_reuse"]' --set reproduce.compare_selection=false
+		$(PAPER_SKILL_ONLY)
 
 ## beyond: the same study plus the other skill methods and active task selection (repro reproduce --config paper as it stands), into reports/beyond/
 beyond: $(STAMP)
@@ -60,7 +63,7 @@ ablation: $(STAMP)
 ## sweep: the exploration widths and the importance sampler, on Ray, into reports/sweep-exploration/ (the paper's skill only: the comparisons of other methods and active selection are off)
 sweep: $(STAMP)
 	$(BIN)/repro sweep --config paper --grid power.sigma_w=2.5,5,10 --grid power.n_best=5,10 \
-		--set 'reproduce.methods=["paper", "paper_reuse"]' --set reproduce.compare_selection=false \
+		$(PAPER_SKILL_ONLY) \
 		--seeds 4 --out reports/sweep-exploration --force
 
 ## bench-sweep: the same 4-cell x 2-seed quick sweep on ray, process and inline; cluster estimate

@@ -161,8 +161,6 @@ class RecordingWriter:
         against 0.95-1.50 s, `bench_writer` side by side on 2026-12-17); private members can
         change with any mcap release without notice, so only the public API is used.
         """
-        if len(log_times) != len(payloads):
-            raise ValueError("log_times and payloads differ in length")
         for t, data in zip(log_times, payloads, strict=True):
             self._add(topic, t, data)
 

@@ -43,6 +43,7 @@ __all__ = [
     "match_charts",
     "skill_sweep",
     "solved_charts",
+    "view_recording",
 ]
 
 DEFAULT_SWEEP = 40
@@ -282,7 +283,7 @@ def analyze_run(
     """
     if sweep < 0:
         raise ValueError(f"sweep must be >= 0, got {sweep}")
-    rec = _read(recording)
+    rec = view_recording(recording)
     fitted = _load(skill)
     charts = solved_charts(rec, fitted)
     swept = (
@@ -291,8 +292,9 @@ def analyze_run(
     return rec, charts, swept
 
 
-def _read(recording: Recording | str | os.PathLike[str]) -> Recording:
-    """The recording itself, or read (with joint trajectories) from its MCAP file."""
+def view_recording(recording: Recording | str | os.PathLike[str]) -> Recording:
+    """The recording itself, or read (with joint trajectories, as the view needs) from its MCAP
+    file; FileNotFoundError naming a missing file."""
     if isinstance(recording, Recording):
         return recording
     path = Path(recording)

@@ -32,8 +32,8 @@ from repro.present.view.manifold import _log_manifold, _log_skill
 from repro.present.view.plots import _log_policy, _log_progress
 from repro.present.view.scene import _log_room, _log_stills, _log_targets
 from repro.present.view.style import ANIMATE_CHOICES, APPLICATION_ID, DEFAULT_PARAMS
-from repro.recording import Recording, read_recording
-from repro.skill.analysis import SkillSweep, SolvedCharts
+from repro.recording import Recording
+from repro.skill.analysis import SkillSweep, SolvedCharts, view_recording
 
 
 @dataclass
@@ -224,7 +224,7 @@ def write_view(
         raise ValueError(
             f"unknown animate {animate!r}; expected one of {', '.join(ANIMATE_CHOICES)}"
         )
-    run = _prepare(_read(recording))
+    run = _prepare(view_recording(recording))
     if task is not None and not 0 <= task < run.n_tasks:
         raise ValueError(f"task {task} is not in the recording (tasks 0..{run.n_tasks - 1})")
     for note in run.warnings:
@@ -243,16 +243,6 @@ def _source(recording: Recording | str | os.PathLike[str]) -> list[str | os.Path
     if isinstance(recording, Recording):
         return [] if recording.path is None else [recording.path]
     return [recording]
-
-
-def _read(recording: Recording | str | os.PathLike[str]) -> Recording:
-    """The recording itself, or read (with joint trajectories) from its MCAP file."""
-    if isinstance(recording, Recording):
-        return recording
-    path = Path(recording)
-    if not path.is_file():
-        raise FileNotFoundError(f"no such recording: {path}")
-    return read_recording(path, load_trajectories=True)
 
 
 def _checked(charts: SolvedCharts | None, run: _Run) -> SolvedCharts:
