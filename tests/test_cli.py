@@ -164,6 +164,12 @@ def test_view_writes_an_rrd_and_refuses_bad_files(runner, smoke_mcap, tmp_path):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(smoke_mcap.read_bytes()[:200])
     _one_line_error(runner.invoke(main, ["view", str(cut)]), "error:")
+    no_shot = tmp_path / "n.rrd"
+    result = runner.invoke(
+        main, ["view", str(smoke_mcap), "--out", str(no_shot), "--theme", "light"]
+    )
+    _one_line_error(result, "--theme needs --screenshot")
+    assert not no_shot.exists()  # refused before anything is written
 
 
 def test_bench_recording_section(runner):

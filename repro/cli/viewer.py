@@ -46,8 +46,15 @@ __all__ = ["view"]
     default=None,
     help="Also save a headless screenshot of the default layout (needs a Vulkan driver).",
 )
+@click.option(
+    "--theme",
+    type=click.Choice(["dark", "light"]),
+    default=None,
+    help="With --screenshot: render it in the web viewer in this theme, in headless Chromium "
+    "(needs Chromium and Playwright; minutes on a CPU). Default: the native viewer (dark).",
+)
 @click.option("--force", is_flag=True, help="Overwrite an existing OUT or screenshot file.")
-def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, force):
+def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, theme, force):
     """Write a Rerun recording: replay the throws, PoWER's progress, the manifold, the skill.
 
     Writes OUT (.rrd) with a default layout (tabs Overview, PoWER, Policy, Manifold, Skill);
@@ -68,6 +75,8 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, fo
         raise FileNotFoundError(f"no such skill file: {skill_file}")
     if spawn and serve:
         raise ValueError("--spawn and --serve exclude each other")
+    if theme and not screenshot:
+        raise ValueError("--theme needs --screenshot")
     if task is not None and task < 0:
         raise ValueError(f"--task must be >= 0, got {task}")
     out = out or os.path.splitext(recording)[0] + ".rrd"
@@ -94,7 +103,10 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, fo
     )
     try:
         if screenshot:
-            rview.screenshot(out, screenshot)
+            if theme:
+                rview.web_screenshot(out, screenshot, theme=theme)
+            else:
+                rview.screenshot(out, screenshot)
             click.echo(f"screenshot -> {screenshot}")
         if spawn:
             proc = rview.spawn_viewer(out)

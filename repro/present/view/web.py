@@ -131,27 +131,3 @@ def _settled(page: Any, timeout: float, poll: float) -> bytes:
             return bytes(shot)
         previous = shot
     raise ViewerError(f"the web viewer showed no settled drawing of the recording in {timeout:g} s")
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m repro.present.view.web VIEW.rrd OUT.png [--theme light|dark]``."""
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m repro.present.view.web", description=__doc__)
-    parser.add_argument("rrd")
-    parser.add_argument("png")
-    parser.add_argument("--theme", choices=THEMES, default="light")
-    parser.add_argument("--timeout", type=float, default=600.0)
-    args = parser.parse_args(argv)
-    try:
-        t0 = time.monotonic()
-        out = web_screenshot(args.rrd, args.png, theme=args.theme, timeout=args.timeout)
-    except (ViewerError, ValueError, OSError) as exc:
-        print(f"error: {exc}")
-        return 2
-    print(f"{out} ({args.theme} theme, {time.monotonic() - t0:.0f} s)")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
