@@ -3,6 +3,7 @@ truncation, corruption, recovery, and decoding by tools that only have the file.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import re
@@ -39,6 +40,7 @@ from repro.recording import (
     summarize,
 )
 from repro.recording.schemas import MESSAGE_FIELDS, TOPIC_SCHEMAS, descriptor_set_bytes
+from repro.skill.dataset import ReuseRules, training_set
 
 ROOT = Path(__file__).resolve().parent.parent
 MJCF = b"<mujoco model='dart'><worldbody/></mujoco>\n"
@@ -239,6 +241,43 @@ def test_round_trip_returns_what_was_written(written, run):
     np.testing.assert_array_equal(fast.rollouts.thetas, table.thetas)
     with pytest.raises(ValueError, match="load_trajectories"):
         fast.rollouts.joint_traj(0)
+
+
+def test_tasks_only_read_skips_the_rollouts_and_keeps_every_check_it_can(tmp_path, written, run):
+    """load_rollouts=False: the same run, updates and tasks, no rollouts; a damaged chunk is
+    still refused, and so is a gap in the rollouts' indices (read from their log times)."""
+    path, _ = written
+    info, tasks = run
+    full = read_recording(path)
+    fast = read_recording(path, load_rollouts=False)
+    assert fast.rollouts_read is False and full.rollouts_read is True
+    assert len(fast.rollouts) == 0 and len(full.rollouts) > 0
+    assert fast.run_info == full.run_info and fast.tasks == full.tasks
+    assert fast.updates == full.updates and fast.attachments == full.attachments
+    assert fast.complete and fast.finished
+    start, length, csize = chunk_spans(path)[2]
+    bad = tmp_path / "bad.mcap"
+    flip_bit(path, bad, start + length - csize // 2)
+    with pytest.raises(RecordingError, match=f"byte {start}"):
+        read_recording(bad, load_rollouts=False)
+    # a recording whose second batch of task 1 is missing (the rollouts jump ahead)
+    gap = tmp_path / "gap.mcap"
+    with RecordingWriter(gap, info, provenance={}, attachments={}) as w:
+        for rb, up in tasks[0][0]:
+            w.write_rollouts(rb)
+            w.write_update(up)
+        w.write_task(tasks[0][1])
+        (rb0, up0), (rb1, _), *_ = tasks[1][0]
+        w.write_rollouts(rb0)
+        w.write_update(up0)
+        w._seq.next_rollout += len(rb1)  # the writer would refuse the gap: skip its check
+        w.write_rollouts(dataclasses.replace(rb1, first_rollout=rb1.first_rollout + len(rb1)))
+    for rollouts in (True, False):
+        with pytest.raises(RecordingError, match="rollout .* was expected"):
+            read_recording(gap, load_rollouts=rollouts)
+    # trajectory reuse needs the rollouts: refused, not silently empty
+    with pytest.raises(ValueError, match="load_rollouts"):
+        training_set([fast], reuse=ReuseRules("updates"))
 
 
 def test_log_times_and_message_order(written, run):

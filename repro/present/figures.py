@@ -91,8 +91,12 @@ def figure_files(path: str | os.PathLike) -> list[Path]:
 
 
 def _save(fig: Figure, path: str | os.PathLike) -> Figure:
-
-    for file in figure_files(path):
+    """Writes `fig` in every format. The layout is computed once, by the first save; the
+    others reuse it (matplotlib's constrained layout measures every tick label again on each
+    save: most of a figure's cost)."""
+    for i, file in enumerate(figure_files(path)):
+        if i == 1:
+            fig.set_layout_engine("none")
         with atomic_output(file, force=True) as tmp:  # never a half-written figure
             fig.savefig(tmp, dpi=DPI, format=file.suffix[1:], metadata=_metadata(file.suffix))
     return fig

@@ -189,7 +189,7 @@ def _draw_charts(evaluation: dict, extra: dict, rec_dir: Path, out: Path) -> tup
     fig3_info = {}
     for rule in rules:
         name = train_name(seed0, None if rule == evaluation["init_rule"] else rule)
-        rec = _read(rec_dir / name)
+        rec = _read(rec_dir / name, rollouts=False)  # its solved tasks only
         dataset = training_set([rec])
         if len(dataset) < 2:
             continue

@@ -53,6 +53,19 @@ class _Sequence:
             self.batch[3] += count
         self.next_rollout += count
 
+    def rollout_unread(self, first: int) -> None:
+        """One rollout whose fields were not decoded: only its global index is checked, and it
+        joins the batch of the task and update in progress."""
+        if self.task >= self.n_tasks:
+            raise _OrderError(f"rollouts after the last of n_tasks={self.n_tasks} tasks")
+        if first != self.next_rollout:
+            raise _OrderError(f"rollout {first} where rollout {self.next_rollout} was expected")
+        if self.batch is None:
+            self.batch = [self.task, self.update, first, 1]
+        else:
+            self.batch[3] += 1
+        self.next_rollout += 1
+
     def update_msg(self, task: int, update: int, rollout: int) -> None:
         if self.batch is None:
             raise _OrderError(f"/update of task {task} update {update} without its rollouts")

@@ -42,8 +42,9 @@ _ROLLOUT_INTS = ("task_id", "update", "index", "rollout", "surface", "release_st
 class _Decoder:
     """Feeds on ``(topic, log_time, payload)`` and builds the dataclasses of a `Recording`."""
 
-    def __init__(self, load_trajectories: bool) -> None:
-        self.load_trajectories = load_trajectories
+    def __init__(self, load_trajectories: bool, load_rollouts: bool = True) -> None:
+        self.load_trajectories = load_trajectories and load_rollouts
+        self.load_rollouts = load_rollouts
         self.run_info: RunInfo | None = None
         self.seq: _Sequence | None = None
         self.tasks: list[TaskRecord] = []
@@ -64,7 +65,10 @@ class _Decoder:
                     raise _OrderError(f"missing /run/info (the first message is on {topic})")
                 self._run_info(log_time, payload)
             elif topic == TOPIC_ROLLOUT:
-                self._rollout(log_time, payload)
+                if self.load_rollouts:
+                    self._rollout(log_time, payload)
+                else:
+                    self._rollout_unread(log_time)
             elif topic == TOPIC_UPDATE:
                 self._update(log_time, payload)
             elif topic == TOPIC_TASK:
@@ -106,6 +110,15 @@ class _Decoder:
         self._thetas.append(np.array(m.theta, dtype=np.float64))
         if self.load_trajectories:
             self._trajs.append(np.array((m.q1, m.q2, m.q3), dtype=np.float32).T)
+
+    def _rollout_unread(self, log_time: int) -> None:
+        """A /rollout left undecoded (``load_rollouts=False``): its index, which its log time
+        gives, must still be the next one; the rules that need its fields are not checked."""
+        assert self.seq is not None
+        rollout, rest = divmod(log_time, NS_PER_ROLLOUT)
+        if rest:
+            raise _OrderError(f"a /rollout at log time {log_time}, not a multiple of a rollout")
+        self.seq.rollout_unread(rollout)
 
     def _update(self, log_time: int, payload: bytes) -> None:
         assert self.seq is not None
@@ -182,17 +195,24 @@ class _Loaded:
             updates=list(dec.updates),
             rollouts=dec.table(),
             complete=complete,
+            rollouts_read=dec.load_rollouts,
             status="complete" if complete else (self.problem or scan.problem),
             path=self.path,
         )
 
 
-def _load(path: str | os.PathLike[str], *, load_trajectories: bool, strict: bool) -> _Loaded:
+def _load(
+    path: str | os.PathLike[str],
+    *,
+    load_trajectories: bool,
+    strict: bool,
+    load_rollouts: bool = True,
+) -> _Loaded:
     """Scan and decode a file. ``strict``: raise RecordingError on damage or inconsistency;
     otherwise stop at the first problem and keep what came before it."""
     data = _load_bytes(path)
     scan = _Scan(data)
-    loaded = _Loaded(Path(path), scan, _Decoder(load_trajectories))
+    loaded = _Loaded(Path(path), scan, _Decoder(load_trajectories, load_rollouts))
     for topic, log_time, _, payload in scan.messages():
         try:
             loaded.decoder.feed(topic, log_time, payload)
@@ -226,7 +246,9 @@ def _load(path: str | os.PathLike[str], *, load_trajectories: bool, strict: bool
 # ----------------------------------------------------------------------------------------------
 
 
-def read_recording(path: str | os.PathLike[str], *, load_trajectories: bool = True) -> Recording:
+def read_recording(
+    path: str | os.PathLike[str], *, load_trajectories: bool = True, load_rollouts: bool = True
+) -> Recording:
     """Read and validate a recording.
 
     Every CRC is checked and the order rules re-checked. A file without a footer (an
@@ -238,6 +260,12 @@ def read_recording(path: str | os.PathLike[str], *, load_trajectories: bool = Tr
     path : str or Path
     load_trajectories : bool
         Also decode the joint trajectories (``rollouts.joint_samples``); False is faster.
+    load_rollouts : bool
+        Decode the /rollout messages. False reads the run, its updates and its tasks only, about
+        ten times faster on a long run: ``rollouts`` is then an empty table and
+        ``rollouts_read`` False. Every CRC is still checked, and so is the order of the
+        rollouts' indices (from their log times); the rules that need a rollout's own fields
+        (its task, update and batch position) are not.
 
     Raises
     ------
@@ -245,7 +273,10 @@ def read_recording(path: str | os.PathLike[str], *, load_trajectories: bool = Tr
         Not an MCAP file, a damaged file (CRC mismatch, broken record), an inconsistent one,
         an unknown format_version or no /run/info. The one-line message says which and where.
     """
-    return _load(path, load_trajectories=load_trajectories, strict=True).recording()
+    loaded = _load(
+        path, load_trajectories=load_trajectories, strict=True, load_rollouts=load_rollouts
+    )
+    return loaded.recording()
 
 
 def completed_prefix(path: str | os.PathLike[str]) -> Recording:

@@ -527,6 +527,9 @@ class Recording:
         One line: "complete", or how the file ends.
     path : Path or None
         The file it was read from.
+    rollouts_read : bool
+        False when read with ``load_rollouts=False``: `rollouts` is then empty although the file
+        holds rollouts.
     """
 
     run_info: RunInfo
@@ -538,6 +541,7 @@ class Recording:
     complete: bool
     status: str = "complete"
     path: Path | None = None
+    rollouts_read: bool = True
 
     @property
     def finished(self) -> bool:

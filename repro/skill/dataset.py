@@ -150,6 +150,8 @@ def training_set(
 
 def _reuse_samples(rec, chosen, rules: ReuseRules):
     """(target, policy, task_id) relabelled samples of the chosen tasks of one recording."""
+    if not getattr(rec, "rollouts_read", True):
+        raise ValueError("trajectory reuse needs the recording's rollouts (load_rollouts=True)")
     table = rec.rollouts
     out = []
     if rules.source == "updates" and not _include_mean(rec):

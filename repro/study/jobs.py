@@ -109,15 +109,19 @@ def _engine():
     return _ENGINE
 
 
-def _read(path: str | os.PathLike, trajectories: bool = False):
-    """Reads a recording once per process (recordings are never modified after they are read)."""
+def _read(path: str | os.PathLike, trajectories: bool = False, rollouts: bool = True):
+    """Reads a recording once per process (recordings are never modified after they are read).
+    ``rollouts=False``: its run, updates and tasks only (`read_recording`'s ``load_rollouts``),
+    for what reads the solved tasks alone (chart structure, figure 2)."""
 
     st = os.stat(path)
-    key = (str(Path(path).resolve()), st.st_mtime_ns, st.st_size, trajectories)
+    key = (str(Path(path).resolve()), st.st_mtime_ns, st.st_size, trajectories, rollouts)
     if key not in _CACHE:
         if len(_CACHE) > 24:
             _CACHE.clear()
-        _CACHE[key] = read_recording(path, load_trajectories=trajectories)
+        _CACHE[key] = read_recording(
+            path, load_trajectories=trajectories and rollouts, load_rollouts=rollouts
+        )
     return _CACHE[key]
 
 

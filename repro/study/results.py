@@ -266,7 +266,8 @@ def _chart_structures(evaluation: dict, rec_dir: Path) -> dict[str, list[dict]]:
         structure[rule] = []
         for s in evaluation["seeds"]:
             name = train_name(s, None if rule == init_rule else rule)
-            structure[rule].append({"seed": s, **chart_structure(_read(rec_dir / name))})
+            tasks_only = _read(rec_dir / name, rollouts=False)
+            structure[rule].append({"seed": s, **chart_structure(tasks_only)})
     return structure
 
 
