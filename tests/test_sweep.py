@@ -74,7 +74,9 @@ def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
         folder = swept / cell["dir"]
         metrics = json.loads((folder / "metrics.json").read_text())
         assert cell["metrics"] == metrics
-        assert (folder / "REPORT.md").is_file()
+        # drawn by a report job in a temporary folder, it names the driver's folders
+        text = (folder / "REPORT.md").read_text()
+        assert f"Recordings: `{folder / 'recordings'}`" in text and "repro-report-" not in text
         for name in rp_report.FIGURES.values():
             assert (folder / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         ev = rp_results.load_evaluation(folder / "recordings")  # every recording hash checks
@@ -242,3 +244,25 @@ def test_a_killed_driver_loses_at_most_the_running_jobs(swept, tmp_path):
 def _study(tmp_path):
     config = load_config("smoke", ("reproduce.train_sizes=[2, 4]",))
     return rp.prepare_study(config, 2, tmp_path / "x", tmp_path / "x" / "r")
+
+
+def test_a_failed_report_job_is_named_and_resume_runs_only_the_report(swept, tmp_path):
+    """A cell's report is a job of the executor: when it fails the sweep says so in one line,
+    the cell's jobs stay finished, and --resume draws the report alone (process executor)."""
+    out = tmp_path / "out"
+    args = ["--grid", "power.sigma_w=2", "--executor", "process", "--workers", "2"]
+    runner = CliRunner()
+    base = ["sweep", "--config", "smoke", *SETS, "--seeds", "2", "--out", str(out), *args]
+    failed = runner.invoke(main, base, env={"REPRO_FAULT": "*/report"})
+    assert failed.exit_code == 2
+    lines = failed.output.strip().splitlines()
+    assert "cell 000 (power.sigma_w=2), report failed" in lines[-1]
+    assert "fault injected" in lines[-1] and "--resume" in lines[-1]
+    assert not (out / CELLS[0] / "metrics.json").exists()
+    done = runner.invoke(main, [*base, "--resume"])
+    assert done.exit_code == 0, done.output
+    assert not [line for line in done.output.splitlines() if line.startswith("  [")]
+    got = json.loads((out / CELLS[0] / "metrics.json").read_text())
+    whole = json.loads((swept / CELLS[0] / "metrics.json").read_text())
+    assert _metrics_without_times(got) == _metrics_without_times(whole)
+    assert (out / CELLS[0] / "REPORT.md").is_file()

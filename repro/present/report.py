@@ -97,11 +97,14 @@ def report(
     out_dir: str | os.PathLike,
     *,
     log: Callable[[str], None] | None = None,
+    names: tuple[str, str] | None = None,
 ) -> dict:
     """Redraws every figure, ``metrics.json`` and ``REPORT.md`` from a reproduction's files.
 
     Reads only ``evaluation.json`` and the recordings of `recording_dir` (checked against the
-    SHA-256 digests the evaluation file holds); learns nothing.
+    SHA-256 digests the evaluation file holds); learns nothing. `names`: how REPORT.md names
+    the recordings folder and the report folder (default: `recording_dir` and `out_dir`; a
+    sweep's report job draws into a temporary folder that the driver's folders replace).
 
     Returns
     -------
@@ -118,7 +121,8 @@ def report(
     drawn = draw_figures(evaluation, metrics, extra, rec_dir, out)
     metrics_text = json.dumps(metrics, indent=1, allow_nan=False, sort_keys=False)
     safeio.write_text(out / "metrics.json", metrics_text + "\n")
-    text = report_markdown(evaluation, metrics, extra, drawn, extra["config"], rec_dir, out)
+    shown_rec, shown_out = names or (rec_dir, out)
+    text = report_markdown(evaluation, metrics, extra, drawn, extra["config"], shown_rec, shown_out)
     safeio.write_text(out / "REPORT.md", text)
     log(f"report written to {out}")
     return metrics

@@ -56,6 +56,19 @@ def job_costs(sweep_dir: str | Path) -> dict:
     }
 
 
+def jobs_cpu(sweep_dir: str | Path) -> float:
+    """CPU s of every job of a finished sweep (each cell's evaluation.json, all stages but the
+    start-up and the total): what the same work costs under this executor."""
+    doc = json.loads(Path(sweep_dir, "sweep.json").read_text())
+    total = 0.0
+    for cell in doc["cells"]:
+        ev = json.loads(Path(sweep_dir, cell["dir"], "recordings", "evaluation.json").read_text())
+        total += sum(
+            v["cpu_s"] for k, v in ev["elapsed_s"].items() if k not in ("startup", "total")
+        )
+    return total
+
+
 def estimate(costs: dict, cells: int = 100, seeds: int = 20, cores=(2, 16, 64, 256, 1024)):
     """Wall time of a cells x seeds sweep on N cores, from per-job costs: the larger of (all the
     CPU / N) and the longest chain of one seed (train, then test, then one evaluation)."""
@@ -99,6 +112,7 @@ def main(argv=None) -> int:
         return 0
 
     walls = {}
+    cpus = {}
     costs = None
     with tempfile.TemporaryDirectory(prefix="repro-bench-sweep-") as tmp:
         for name in args.executors.split(","):
@@ -113,7 +127,8 @@ def main(argv=None) -> int:
                 workers=None if name == "inline" else args.workers,
             )
             walls[name] = time.perf_counter() - t0
-            print(f"{name:<8} {walls[name]:7.1f} s wall", flush=True)
+            cpus[name] = jobs_cpu(out)
+            print(f"{name:<8} {walls[name]:7.1f} s wall, jobs {cpus[name]:.1f} CPU s", flush=True)
             costs = costs or job_costs(out)
     print("sweep of 4 cells x 2 seeds, quick config:")
     for name, wall in walls.items():
@@ -121,12 +136,22 @@ def main(argv=None) -> int:
         if "inline" in walls and name != "inline":
             line += f", {walls['inline'] / wall:.2f}x faster than inline"
         print(line)
+    if "inline" in cpus:
+        for name in (n for n in cpus if n != "inline"):
+            slower = 100 * (cpus[name] / cpus["inline"] - 1)
+            bound = args.workers * cpus["inline"] / cpus[name]
+            print(
+                f"  {name}: the jobs cost {cpus[name]:.1f} CPU s against {cpus['inline']:.1f} "
+                f"inline ({slower:+.1f}%: {args.workers} jobs side by side share the machine's "
+                f"caches and memory), so {bound:.2f}x is the most {args.workers} workers can "
+                "gain before start-up and the last job's tail"
+            )
     if "ray" in walls and "process" in walls:
         over = 100 * (walls["ray"] / walls["process"] - 1)
         print(f"  Ray's overhead over the process pool: {over:+.1f}%")
     if costs is not None:
         _print_estimate(costs)
-    json.dump({"wall_s": walls}, sys.stdout)
+    json.dump({"wall_s": walls, "jobs_cpu_s": cpus}, sys.stdout)
     print()
     return 0 if all(math.isfinite(w) for w in walls.values()) else 1
 

@@ -12,17 +12,19 @@ whatever the executor; only where the job's files live differs:
     written straight into `Job.folder`.
 ``process``
     A pool of worker processes on this machine (start method "spawn"), fed the jobs whose
-    inputs exist, in list order. The workers write straight into `Job.folder` (one machine,
-    one disk).
+    inputs exist, in list order, follow-ups first, one job per idle worker. The workers
+    write straight into `Job.folder` (one machine, one disk).
 ``ray``
-    Every job is a Ray task (`ray.remote`, one CPU each, no retries) submitted at once, with
-    the tasks it needs passed as arguments, so Ray starts it when they have finished, on any
-    node of the cluster. A worker never touches the driver's disk: it writes its input files
-    (taken from the results of the tasks it needs) into a temporary folder of its own node,
-    runs the job there, and returns the files it wrote as bytes in its result; the driver
-    writes them into `Job.folder`, atomically, as each task finishes. Nothing assumes a file
-    system shared by the nodes. The cost is moving each recording twice (worker to object
-    store, object store to the driver and to the tasks that read it), a few MB a job.
+    Every job is a Ray task (`ray.remote`, one CPU each, no retries) submitted at once, with the
+    tasks it needs passed as arguments, so Ray starts it when they have finished, on any node of
+    the cluster (a follow-up job, which a callback returns, is submitted when it is returned;
+    Ray has no priorities, so it queues behind the tasks already waiting). A worker never
+    touches the driver's disk: it writes its input files (taken from the results of the tasks it
+    needs) into a temporary folder of its own node, runs the job there, and returns the files it
+    wrote as bytes in its result; the driver writes them into `Job.folder`, atomically, as each
+    task finishes. Nothing assumes a file system shared by the nodes. The cost is moving each
+    recording twice (worker to object store, object store to the driver and to the tasks that
+    read it), a few MB a job.
 
 A job that raises, or whose worker dies, stops the run: `run` cancels what has not finished and
 raises `JobFailed` naming the job (its label names the cell and the seed). It never waits for
@@ -134,6 +136,16 @@ def _with_fault(job: Job) -> Job:
     return job
 
 
+def _follow_ups(returned, seen: set[str]) -> list[Job]:
+    """The jobs an `on_done` callback returned (None: none), checked and named uniquely."""
+    more = [_with_fault(j) for j in (returned or ())]
+    for job in more:
+        if job.key in seen:
+            raise ValueError(f"two jobs named {job.key}")
+        seen.add(job.key)
+    return more
+
+
 def _execute(job: Job, workdir: str, files_in: dict[str, bytes] | None, ship: bool) -> JobResult:
     """Runs one job in `workdir` (worker side): writes its input files there first when they
     are given, and returns its output files as bytes when `ship`."""
@@ -180,12 +192,15 @@ class Executor:
     def run(
         self,
         jobs: Sequence[Job],
-        on_done: Callable[[Job, JobResult], None],
+        on_done: Callable[[Job, JobResult], Sequence[Job] | None],
         done: Sequence[Job] = (),
     ) -> None:
         """Runs `jobs` (each after the jobs it needs) and calls `on_done` in this process as
         each finishes, with its files already in `Job.folder`. `done`: jobs finished earlier
-        (their files are in their folders) that `jobs` may need. Raises `JobFailed`."""
+        (their files are in their folders) that `jobs` may need. `on_done` may return more
+        jobs (follow-ups: a sweep's cell report once its last job is in), whose needs have all
+        finished; they run before the jobs not started yet. An input that no needed job writes
+        is a file already in the job's folder on the driver. Raises `JobFailed`."""
         raise NotImplementedError
 
     @staticmethod
@@ -212,14 +227,18 @@ class InlineExecutor(Executor):
     name = "inline"
 
     def run(self, jobs, on_done, done=()):
-        for job in self._check(jobs, done):
+        queue = list(reversed(self._check(jobs, done)))  # a stack: follow-ups go on top
+        seen = {j.key for j in done} | {j.key for j in queue}
+        while queue:
+            job = queue.pop()
             if job.fault == "exit":
                 raise JobFailed(job, "its worker process died (REPRO_FAULT)")
             try:
                 result = _execute_here(job)
             except Exception as exc:
                 raise JobFailed(job, _reason(exc)) from exc
-            on_done(job, result)
+            more = _follow_ups(on_done(job, result), seen)
+            queue.extend(reversed(more))
 
 
 class ProcessExecutor(Executor):
@@ -258,19 +277,22 @@ class ProcessExecutor(Executor):
         from concurrent.futures.process import BrokenProcessPool
 
         order = self._check(jobs, done)
+        seen = {j.key for j in done} | {j.key for j in order}
         finished_keys: set[str] = {j.key for j in done}
         missing = {i: {k for k in j.needs if k not in finished_keys} for i, j in enumerate(order)}
         dependents: dict[str, list[int]] = {}
         for i in range(len(order)):
             for k in missing[i]:
                 dependents.setdefault(k, []).append(i)
-        ready = [i for i, m in missing.items() if not m]  # a heap of list positions
+        # a heap of (priority, list position): the list's order, follow-ups first
+        ready = [(i, i) for i, m in missing.items() if not m]
         heapq.heapify(ready)
         running: dict[Any, Job] = {}
+        n_follow = 0
 
         def submit_ready() -> None:
-            while ready:
-                job = order[heapq.heappop(ready)]
+            while ready and len(running) < self.workers:
+                job = order[heapq.heappop(ready)[1]]
                 running[self._pool.submit(_execute_here, job)] = job
 
         try:
@@ -289,12 +311,14 @@ class ProcessExecutor(Executor):
                     for i in dependents.get(job.key, ()):
                         missing[i].discard(job.key)
                         if not missing[i]:
-                            heapq.heappush(ready, i)
-                # the jobs these made ready go to the pool before the callbacks run (a callback
-                # may take seconds: a sweep draws a finished cell's report in it)
-                submit_ready()
+                            heapq.heappush(ready, (i, i))
+                # the callbacks first: the follow-ups they return go ahead of the jobs ready
                 for job, result in results:
-                    on_done(job, result)
+                    for follow in _follow_ups(on_done(job, result), seen):
+                        n_follow += 1
+                        order.append(follow)
+                        heapq.heappush(ready, (-(1 << 30) + n_follow, len(order) - 1))
+                submit_ready()
         finally:
             for future in running:
                 future.cancel()
@@ -362,16 +386,31 @@ class RayExecutor(Executor):
         import ray
 
         refs: dict[str, Any] = {}
+        writes: dict[str, tuple[str, ...]] = {}  # a job's outputs, by key
         needed = {k for j in jobs for k in j.needs}
         for job in done:  # finished earlier: their files travel from the driver's disk
+            writes[job.key] = job.outputs
             if job.key in needed:
                 files = {n: Path(job.folder, n).read_bytes() for n in job.outputs}
                 refs[job.key] = ray.put(JobResult(None, 0.0, 0.0, "", files))
         pending: dict[Any, Job] = {}
-        for job in self._check(jobs, done):
-            ref = self._task.remote(job, *(refs[k] for k in job.needs))
+        seen = {j.key for j in done}
+
+        def submit(job: Job, needs: tuple[str, ...]) -> None:
+            args = [refs[k] for k in needs]
+            given = {n for k in needs for n in writes.get(k, ())}
+            on_disk = [n for n in job.inputs if n not in given]
+            if on_disk:  # inputs no needed job writes: files on the driver's disk already
+                files = {n: Path(job.folder, n).read_bytes() for n in on_disk}
+                args.append(ray.put(JobResult(None, 0.0, 0.0, "", files)))
+            ref = self._task.remote(job, *args)
             refs[job.key] = ref
+            writes[job.key] = job.outputs
             pending[ref] = job
+
+        for job in self._check(jobs, done):
+            seen.add(job.key)
+            submit(job, job.needs)
         refs.clear()  # Ray keeps what a pending task needs
         try:
             while pending:
@@ -394,7 +433,9 @@ class RayExecutor(Executor):
                         with atomic_output(Path(job.folder, name), force=True) as tmp:
                             tmp.write_bytes(data)
                     result.files = {}
-                    on_done(job, result)
+                    for follow in _follow_ups(on_done(job, result), seen):
+                        submit(follow, ())  # what it needs has finished: its files are here
+                    refs.clear()
         finally:
             for ref in pending:
                 ray.cancel(ref, force=True)

@@ -423,7 +423,46 @@ def finish_study(
 ) -> dict:
     """Writes evaluation.json and the report of a study whose jobs have all run."""
 
-    config, seed_list, rec_dir, log = study.config, study.seeds, study.rec_dir, study.log
+    write_evaluation(
+        study,
+        jobs,
+        results,
+        startup=startup,
+        total_wall=total_wall,
+        executor=executor,
+        workers=workers,
+        load_at_start=load_at_start,
+    )
+    t0 = time.perf_counter()
+    out_dir, rec_dir, log = study.out_dir, study.rec_dir, study.log
+    if study.report is not None:
+        metrics = study.report(rec_dir, out_dir, log=lambda _m: None)
+    else:
+        metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        write_text(
+            Path(out_dir) / "metrics.json", json.dumps(metrics, indent=1, allow_nan=False) + "\n"
+        )
+    log(f"  report    {time.perf_counter() - t0:6.1f} s wall (figures, metrics.json, REPORT.md)")
+    log(f"  total     {total_wall + time.perf_counter() - t0:6.1f} s wall; report in {out_dir}")
+    return metrics
+
+
+def write_evaluation(
+    study: Study,
+    jobs: Sequence,
+    results: Mapping[str, Any],
+    *,
+    startup: dict[str, float],
+    total_wall: float,
+    executor: str,
+    workers: int,
+    load_at_start: float | None = None,
+) -> Path:
+    """Writes evaluation.json of a study whose jobs have all run (from their results and
+    timings); returns its path."""
+
+    config, seed_list, rec_dir = study.config, study.seeds, study.rec_dir
     stages: dict[str, dict[str, float]] = {"startup": startup, **stage_times(jobs, results)}
     rows = [dict(results[j.key].value) for j in jobs if j.stage == "evaluate"]
     stages["total"] = _stage_entry(total_wall, sum(v["cpu_s"] for v in stages.values()))
@@ -456,19 +495,54 @@ def finish_study(
     if study.comparisons:
         evaluation.update(comparisons.collect(study, jobs, results))
     write_text(rec_dir / EVALUATION_FILE, json.dumps(evaluation, indent=1, allow_nan=False))
-    t0 = time.perf_counter()
-    out_dir = study.out_dir
-    if study.report is not None:
-        metrics = study.report(rec_dir, out_dir, log=lambda _m: None)
-    else:
-        metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
-        Path(out_dir).mkdir(parents=True, exist_ok=True)
-        write_text(
-            Path(out_dir) / "metrics.json", json.dumps(metrics, indent=1, allow_nan=False) + "\n"
-        )
-    log(f"  report    {time.perf_counter() - t0:6.1f} s wall (figures, metrics.json, REPORT.md)")
-    log(f"  total     {total_wall + time.perf_counter() - t0:6.1f} s wall; report in {out_dir}")
-    return metrics
+    return rec_dir / EVALUATION_FILE
+
+
+def report_job(study: Study) -> Job:
+    """The study's report as a job of the executor (`repro sweep`: a cell's report runs on the
+    workers, beside the other cells' jobs, not in the driver): it reads evaluation.json, which
+    `write_evaluation` has written, and the recordings it names, and returns metrics.json,
+    REPORT.md and the figures as bytes (`_job_report`), which the driver writes into the
+    study's `out_dir`."""
+    names = sorted(json.loads((study.rec_dir / EVALUATION_FILE).read_text())["recordings"])
+    args = (study.report, FileRef(EVALUATION_FILE), str(study.rec_dir), str(study.out_dir))
+    return Job(
+        study.prefix + "report",
+        study.label + "report",
+        "report",
+        _job_report,
+        args,
+        str(study.rec_dir),
+        (),
+        (*names, EVALUATION_FILE),
+        (),
+    )
+
+
+def _job_report(
+    report: Callable[..., dict] | None, evaluation_path: str, rec_name: str, out_name: str
+) -> dict:
+    """Draws a study's report into a temporary folder and returns ``{"metrics", "files",
+    "cpu_s"}``: the metrics and every file written (path relative to the report folder: bytes).
+    REPORT.md names the folders `rec_name` and `out_name`, the driver's, wherever this runs.
+    `report` None: metrics.json alone."""
+    import tempfile
+
+    t0 = time.process_time()
+    rec_dir = Path(evaluation_path).parent
+    with tempfile.TemporaryDirectory(prefix="repro-report-") as tmp:
+        if report is not None:
+            metrics = report(rec_dir, tmp, log=lambda _m: None, names=(rec_name, out_name))
+        else:
+            metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
+            text = json.dumps(metrics, indent=1, allow_nan=False) + "\n"
+            Path(tmp, "metrics.json").write_text(text)
+        files = {
+            p.relative_to(tmp).as_posix(): p.read_bytes()
+            for p in sorted(Path(tmp).rglob("*"))
+            if p.is_file()
+        }
+    return {"metrics": metrics, "files": files, "cpu_s": time.process_time() - t0}
 
 
 def _executor_for(executor: str | None, workers: int, address: str | None) -> Executor:

@@ -6,7 +6,10 @@ overrides and the cell's values. The jobs of all cells (per seed: training runs,
 tasks, one evaluation per variant and training-set size) go to one executor at once
 (`repro.study.executors`: Ray by default), so a cluster works on every cell at the same time. The
 driver writes every file: each finished job's recordings as it finishes, a cell's
-evaluation.json and report when its last job has finished.
+evaluation.json when its last job has finished. The cell's report (metrics.json, REPORT.md,
+the figures) is then one more job on the executor, ahead of the jobs not started yet, so the
+driver draws nothing and a cluster's cells are written up as fast as they finish; the driver
+writes the files the report job returns.
 
 Files (``OUT/``)
 ----------------
@@ -50,7 +53,14 @@ from typing import Any
 from repro.core import safeio
 from repro.core.config import ConfigError, RunConfig, load_config
 from repro.study.executors import Executor, Job, JobFailed, JobResult, make_executor
-from repro.study.reproduce import Study, _stage_entry, finish_study, prepare_study, study_jobs
+from repro.study.reproduce import (
+    Study,
+    _stage_entry,
+    prepare_study,
+    report_job,
+    study_jobs,
+    write_evaluation,
+)
 from repro.study.sweep_summary import (
     HEADLINE,
     safe_name,
@@ -371,13 +381,23 @@ def _plan_cell_run(
 
 #: The order jobs are handed to the executor: every cell's training runs, then the held-out
 #: tasks, then the evaluations.
-_STAGE_RANK = {"train": 0, "train_active": 0, "test": 1, "evaluate": 2, "evaluate_beyond": 2}
+_STAGE_RANK = {
+    "train": 0,
+    "train_active": 0,
+    "test": 1,
+    "evaluate": 2,
+    "evaluate_beyond": 2,
+    "report": 3,
+}
 
 
 class _SweepDriver:
     """Runs the jobs of every cell of `todo` on one executor, in `_STAGE_RANK` order. Each
-    finished job gets its line in its cell's journal; a cell whose last job has finished is
-    written up (`repro.study.reproduce.finish_study`) and added to the `_Summary`."""
+    finished job gets its line in its cell's journal; once a cell's last job has finished, the
+    driver writes its evaluation.json and hands the executor the cell's report job
+    (`repro.study.reproduce.report_job`), which runs on a worker, ahead of the jobs not started
+    yet; the files it returns are written into the cell's folder and the cell is added to the
+    `_Summary`."""
 
     def __init__(
         self,
@@ -413,9 +433,9 @@ class _SweepDriver:
                 wall = time.perf_counter() - self.t_start
                 self.startup.update(_stage_entry(wall, cpu))
                 self.log(f"sweep: {ex.name} started in {wall:.1f} s, {ex.workers} CPU(s)")
-                for run in self.todo:  # cells all of whose jobs were kept
+                for run in self.todo:  # cells all of whose jobs were kept: their reports
                     if run.remaining == 0:
-                        self._finish(run)
+                        run_list.append(self._report_job(run))
                 ex.run(run_list, self._on_done, done=already)
         except JobFailed as exc:
             raise SweepError(
@@ -423,10 +443,10 @@ class _SweepDriver:
                 f"written to {self.summary.out}, --resume runs the rest"
             ) from None
 
-    def _finish(self, run: _CellRun) -> None:
-        """Writes up a cell all of whose jobs have finished (evaluation.json, metrics.json, its
-        report), removes its journal and rewrites sweep.json and SWEEP.md."""
-        metrics = finish_study(
+    def _report_job(self, run: _CellRun) -> Job:
+        """Writes the evaluation.json of a cell all of whose jobs have finished and returns its
+        report job."""
+        write_evaluation(
             run.study,
             run.jobs,
             run.done,
@@ -436,16 +456,32 @@ class _SweepDriver:
             workers=self.ex.workers,
             load_at_start=self.load_at_start,
         )
-        (run.study.out_dir / JOURNAL).unlink(missing_ok=True)
-        self.summary.add(run.cell, metrics)
+        job = report_job(run.study)
+        self.by_key[job.key] = run
+        return job
+
+    def _finish(self, run: _CellRun, report: dict) -> None:
+        """Writes what a cell's report job returned (metrics.json, REPORT.md, the figures) into
+        its folder, removes its journal and rewrites sweep.json and SWEEP.md."""
+        out = run.study.out_dir
+        for name, data in report["files"].items():
+            (out / name).parent.mkdir(parents=True, exist_ok=True)
+            with safeio.atomic_output(out / name, force=True) as tmp:
+                tmp.write_bytes(data)
+        (out / JOURNAL).unlink(missing_ok=True)
+        self.summary.add(run.cell, report["metrics"])
         self.summary.write()
         n_written = len(self.summary.entries)
         self.log(f"sweep: {run.cell.label} finished ({n_written} of {self.n_cells} cells)")
 
-    def _on_done(self, job: Job, result: JobResult) -> None:
+    def _on_done(self, job: Job, result: JobResult) -> list[Job] | None:
         """The executor's callback for each finished job: its line in the cell's journal (what
-        ``--resume`` keeps), a progress line, and the cell written up after its last job."""
+        ``--resume`` keeps) and a progress line; after a cell's last job, its report job (which
+        this returns to the executor); after a report job, the cell written up."""
         run = self.by_key[job.key]
+        if job.stage == "report":
+            self._finish(run, result.value)
+            return None
         run.done[job.key] = result
         line = {
             "key": job.key,
@@ -462,8 +498,7 @@ class _SweepDriver:
             f"({result.end - result.start:.1f} s on {result.host})"
         )
         run.remaining -= 1
-        if run.remaining == 0:
-            self._finish(run)
+        return [self._report_job(run)] if run.remaining == 0 else None
 
 
 def run_sweep(
