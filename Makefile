@@ -38,9 +38,10 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/repro bench
 
-## demo: the main job on the built-in default (configs/quick.toml): learn, fit, figures, report
+## demo: the main job on the built-in default (configs/quick.toml, 3 seeds, the paper's skill plain and with reuse): learn, fit, figures, report
 demo: $(STAMP)
-	$(BIN)/repro reproduce --config quick --seeds 5 --out reports/demo --force
+	$(BIN)/repro reproduce --config quick --seeds 3 --out reports/demo --force \
+		$(PAPER_SKILL_ONLY) --set 'reproduce.structure_rules=[]'
 	@echo "open reports/demo/REPORT.md; recordings kept in recordings/demo/"
 
 ## reproduce: the paper's section 6 (configs/paper.toml, 5 seeds: the paper's skill, plain and with reuse), into reports/paper/

@@ -33,6 +33,9 @@ def test_overrides_and_round_trip(tmp_path):
         (("experiment.threshold=nan",), "not finite|threshold"),
         (("noequals",), "section.key=value"),
         (("recording.trajectories=3",), "true or false"),
+        (('reproduce.structure_rules=["random"]',), "structure_rules must be distinct names"),
+        (('reproduce.structure_rules=["scratch", "scratch"]',), "structure_rules must be dis"),
+        (("reproduce.structure_rules=[1]",), "structure_rules must be a list of names"),
     ],
 )
 def test_bad_values_refused_in_one_line(overrides, match):
@@ -84,3 +87,22 @@ def test_absurd_values_refused_with_the_allowed_range(override, match):
 def test_the_shipped_configs_are_within_the_bounds():
     for name in ("paper", "quick", "smoke"):
         load_config(name)
+
+
+def test_structure_rules_choose_the_other_rules_training_runs(tmp_path):
+    """reproduce.structure_rules names the rules learned besides experiment.init's (default:
+    all of them); [] leaves only the protocol's own training run per seed."""
+    from repro.study.reproduce import prepare_study, study_jobs
+
+    def train_jobs(*overrides):
+        config = load_config("smoke", overrides)
+        study = prepare_study(config, 2, tmp_path / "o", tmp_path / "r", force=True)
+        return sorted(j.key for j in study_jobs(study) if j.stage == "train")
+
+    assert train_jobs() == sorted(
+        f"train{r}-s{s}" for r in ("", "-previous", "-scratch") for s in (0, 1)
+    )
+    assert train_jobs('reproduce.structure_rules=["scratch", "nearest"]') == sorted(
+        f"train{r}-s{s}" for r in ("", "-scratch") for s in (0, 1)
+    )
+    assert train_jobs("reproduce.structure_rules=[]") == ["train-s0", "train-s1"]

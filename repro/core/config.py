@@ -155,6 +155,10 @@ class ReproduceConfig:
     compare_selection: bool = True
     """Also learn each seed's training tasks with ``experiment.selection = "active"`` and
     compare the paper's skill fitted on the first n of them with the uniform order."""
+    structure_rules: list[str] = field(default_factory=lambda: list(INIT_RULES))
+    """Initialisation rules whose training runs are learned (per seed, besides the one of
+    ``experiment.init``, which every study makes) for the chart structure under each rule:
+    figure 2 per rule and REPORT.md's structure table. [] learns none (`make demo`)."""
 
 
 @dataclass(frozen=True)
@@ -217,6 +221,13 @@ class RunConfig:
             (min(p.sigma_lambda, p.sigma_g, p.sigma_w) >= 0, "power.sigma_* must be >= 0"),
             (0 < self.policy.lambda0 <= 1, "policy.lambda0 must be in (0, 1]"),
             (r.traj_stride >= 1, "recording.traj_stride must be >= 1"),
+            (
+                all(r in INIT_RULES for r in self.reproduce.structure_rules)
+                and len(set(self.reproduce.structure_rules)) == len(self.reproduce.structure_rules),
+                "reproduce.structure_rules must be distinct names among "
+                + ", ".join(INIT_RULES)
+                + f", got {self.reproduce.structure_rules!r}",
+            ),
             (self.reproduce.n_test_tasks >= 1, "reproduce.n_test_tasks must be >= 1"),
             (
                 len(self.reproduce.train_sizes) >= 1
@@ -301,9 +312,13 @@ def builtin_names() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
+_NAME_LISTS = {("reproduce", "methods"), ("reproduce", "structure_rules")}
+"""The config's lists of names (strings); its other lists hold integers."""
+
+
 def _coerce(section: str, key: str, value: Any, typ: type) -> Any:
     name = f"{section}.{key}"
-    if typ is list and (section, key) == ("reproduce", "methods"):
+    if typ is list and (section, key) in _NAME_LISTS:
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
             raise ConfigError(f"invalid config: {name} must be a list of names, got {value!r}")
         return list(value)

@@ -74,7 +74,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import skops.io as sio
 from sklearn.base import BaseEstimator, RegressorMixin, clone
 from sklearn.compose import TransformedTargetRegressor
 from sklearn.dummy import DummyRegressor
@@ -529,6 +528,8 @@ def save_skill(skill: ParameterizedSkill, path: str | Path, metadata: dict[str, 
         "skill": skill,
         "metadata_json": meta_json,
     }
+    import skops.io as sio  # here, not at import: skops costs most processes ~1 s for nothing
+
     sio.dump(payload, Path(path), compression=zipfile.ZIP_DEFLATED)
 
 
@@ -561,6 +562,8 @@ def load_skill(
     p = Path(path)
     if not p.is_file():
         raise SkillFileError(f"{p}: no such skill file")
+    import skops.io as sio
+
     allowed = trusted_skill_types() | set(extra_trusted)
     try:
         untrusted = sio.get_untrusted_types(file=p)

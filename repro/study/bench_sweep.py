@@ -142,9 +142,8 @@ def main(argv=None) -> int:
             bound = args.workers * cpus["inline"] / cpus[name]
             print(
                 f"  {name}: the jobs cost {cpus[name]:.1f} CPU s against {cpus['inline']:.1f} "
-                f"inline ({slower:+.1f}%: {args.workers} jobs side by side share the machine's "
-                f"caches and memory), so {bound:.2f}x is the most {args.workers} workers can "
-                "gain before start-up and the last job's tail"
+                f"inline ({slower:+.1f}%), so {bound:.2f}x is the most {args.workers} workers "
+                "could gain before start-up and the last jobs' tail"
             )
     if "ray" in walls and "process" in walls:
         over = 100 * (walls["ray"] / walls["process"] - 1)

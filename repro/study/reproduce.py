@@ -210,8 +210,9 @@ def prepare_study(
     variants : sequence of str
         Skill variants to evaluate (default both; the ablation uses "plain" only).
     other_rules : bool
-        Also learn the training tasks under the other initialisation rules (for the chart
-        structure each rule produces; the ablation leaves them out).
+        Also learn the training tasks under the other initialisation rules that
+        ``reproduce.structure_rules`` names (for the chart structure each rule produces; the
+        ablation leaves them out).
     report : callable, optional
         ``report(recordings_dir, out_dir, log=...) -> metrics``: draws the figures and REPORT.md
         (`repro report`'s `repro.present.report.report`, which the CLI hands in); None: only
@@ -249,7 +250,11 @@ def prepare_study(
         out_dir=Path(out_dir),
         rec_dir=rec_dir,
         variants=tuple(variants),
-        rules_other=[r for r in INIT_RULES if r != rule] if other_rules else [],
+        rules_other=(
+            [r for r in INIT_RULES if r != rule and r in config.reproduce.structure_rules]
+            if other_rules
+            else []
+        ),
         command_line=command_line,
         report=report,
         log=log,
