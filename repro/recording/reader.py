@@ -262,7 +262,7 @@ def read_recording(
         Also decode the joint trajectories (``rollouts.joint_samples``); False is faster.
     load_rollouts : bool
         Decode the /rollout messages. False reads the run, its updates and its tasks only, about
-        ten times faster on a long run: ``rollouts`` is then an empty table and
+        four times faster on a long run: ``rollouts`` is then an empty table and
         ``rollouts_read`` False. Every CRC is still checked, and so is the order of the
         rollouts' indices (from their log times); the rules that need a rollout's own fields
         (its task, update and batch position) are not.
