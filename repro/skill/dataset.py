@@ -150,7 +150,7 @@ def training_set(
 
 def _reuse_samples(rec, chosen, rules: ReuseRules):
     """(target, policy, task_id) relabelled samples of the chosen tasks of one recording."""
-    if not getattr(rec, "rollouts_read", True):
+    if not rec.rollouts_read:
         raise ValueError("trajectory reuse needs the recording's rollouts (load_rollouts=True)")
     table = rec.rollouts
     out = []

@@ -30,15 +30,23 @@ GRID = {"power.sigma_w": ["2.5", "5.0"], "power.n_best": ["5", "10"]}
 STAGES = ("train", "test", "evaluate")
 
 
-def job_costs(sweep_dir: str | Path) -> dict:
-    """Per stage, CPU s per job (mean over the cells of a finished sweep), jobs per seed, and the
-    driver's report time per cell."""
+def _sweep_evaluations(sweep_dir: str | Path) -> tuple[dict, list[dict]]:
+    """A finished sweep's sweep.json and each cell's evaluation.json."""
     doc = json.loads(Path(sweep_dir, "sweep.json").read_text())
+    evs = [
+        json.loads(Path(sweep_dir, c["dir"], "recordings", "evaluation.json").read_text())
+        for c in doc["cells"]
+    ]
+    return doc, evs
+
+
+def job_costs(sweep_dir: str | Path) -> dict:
+    """Per stage, CPU s per job (mean over the cells of a finished sweep) and jobs per seed."""
+    doc, evs = _sweep_evaluations(sweep_dir)
     cpu = dict.fromkeys(STAGES, 0.0)
     n_jobs = dict.fromkeys(STAGES, 0)
     seed_cells = 0
-    for cell in doc["cells"]:
-        ev = json.loads(Path(sweep_dir, cell["dir"], "recordings", "evaluation.json").read_text())
+    for ev in evs:
         seeds = len(ev["seeds"])
         seed_cells += seeds
         rules = 1 + len(ev["other_rules"])
@@ -59,14 +67,9 @@ def job_costs(sweep_dir: str | Path) -> dict:
 def jobs_cpu(sweep_dir: str | Path) -> float:
     """CPU s of every job of a finished sweep (each cell's evaluation.json, all stages but the
     start-up and the total): what the same work costs under this executor."""
-    doc = json.loads(Path(sweep_dir, "sweep.json").read_text())
-    total = 0.0
-    for cell in doc["cells"]:
-        ev = json.loads(Path(sweep_dir, cell["dir"], "recordings", "evaluation.json").read_text())
-        total += sum(
-            v["cpu_s"] for k, v in ev["elapsed_s"].items() if k not in ("startup", "total")
-        )
-    return total
+    _, evs = _sweep_evaluations(sweep_dir)
+    skip = ("startup", "total")
+    return sum(v["cpu_s"] for ev in evs for k, v in ev["elapsed_s"].items() if k not in skip)
 
 
 def estimate(costs: dict, cells: int = 100, seeds: int = 20, cores=(2, 16, 64, 256, 1024)):

@@ -284,11 +284,11 @@ class ProcessExecutor(Executor):
         for i in range(len(order)):
             for k in missing[i]:
                 dependents.setdefault(k, []).append(i)
-        # a heap of (priority, list position): the list's order, follow-ups first
-        ready = [(i, i) for i, m in missing.items() if not m]
+        # a heap of (0 for a follow-up else 1, list position): follow-ups first, in the order
+        # they came, then the list's order
+        ready = [(1, i) for i, m in missing.items() if not m]
         heapq.heapify(ready)
         running: dict[Any, Job] = {}
-        n_follow = 0
 
         def submit_ready() -> None:
             while ready and len(running) < self.workers:
@@ -311,13 +311,12 @@ class ProcessExecutor(Executor):
                     for i in dependents.get(job.key, ()):
                         missing[i].discard(job.key)
                         if not missing[i]:
-                            heapq.heappush(ready, (i, i))
+                            heapq.heappush(ready, (1, i))
                 # the callbacks first: the follow-ups they return go ahead of the jobs ready
                 for job, result in results:
                     for follow in _follow_ups(on_done(job, result), seen):
-                        n_follow += 1
                         order.append(follow)
-                        heapq.heappush(ready, (-(1 << 30) + n_follow, len(order) - 1))
+                        heapq.heappush(ready, (0, len(order) - 1))
                 submit_ready()
         finally:
             for future in running:

@@ -119,9 +119,7 @@ def _read(path: str | os.PathLike, trajectories: bool = False, rollouts: bool = 
     if key not in _CACHE:
         if len(_CACHE) > 24:
             _CACHE.clear()
-        _CACHE[key] = read_recording(
-            path, load_trajectories=trajectories and rollouts, load_rollouts=rollouts
-        )
+        _CACHE[key] = read_recording(path, load_trajectories=trajectories, load_rollouts=rollouts)
     return _CACHE[key]
 
 

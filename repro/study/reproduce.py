@@ -439,15 +439,8 @@ def finish_study(
         load_at_start=load_at_start,
     )
     t0 = time.perf_counter()
-    out_dir, rec_dir, log = study.out_dir, study.rec_dir, study.log
-    if study.report is not None:
-        metrics = study.report(rec_dir, out_dir, log=lambda _m: None)
-    else:
-        metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
-        Path(out_dir).mkdir(parents=True, exist_ok=True)
-        write_text(
-            Path(out_dir) / "metrics.json", json.dumps(metrics, indent=1, allow_nan=False) + "\n"
-        )
+    out_dir, log = study.out_dir, study.log
+    metrics = _write_report(study.report, study.rec_dir, out_dir)
     log(f"  report    {time.perf_counter() - t0:6.1f} s wall (figures, metrics.json, REPORT.md)")
     log(f"  total     {total_wall + time.perf_counter() - t0:6.1f} s wall; report in {out_dir}")
     return metrics
@@ -503,6 +496,26 @@ def write_evaluation(
     return rec_dir / EVALUATION_FILE
 
 
+def _write_report(
+    report: Callable[..., dict] | None,
+    rec_dir: Path,
+    out_dir: str | os.PathLike,
+    names: tuple[str, str] | None = None,
+) -> dict:
+    """A study's report into `out_dir` (`report`, the CLI's `repro.present.report.report`;
+    None: metrics.json alone) from evaluation.json and the recordings of `rec_dir`; returns
+    the metrics. `names`: how REPORT.md names the two folders, when not as given."""
+    if report is not None:
+        kwargs = {} if names is None else {"names": names}
+        return report(rec_dir, out_dir, log=lambda _m: None, **kwargs)
+    metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    write_text(
+        Path(out_dir) / "metrics.json", json.dumps(metrics, indent=1, allow_nan=False) + "\n"
+    )
+    return metrics
+
+
 def report_job(study: Study) -> Job:
     """The study's report as a job of the executor (`repro sweep`: a cell's report runs on the
     workers, beside the other cells' jobs, not in the driver): it reads evaluation.json, which
@@ -536,12 +549,7 @@ def _job_report(
     t0 = time.process_time()
     rec_dir = Path(evaluation_path).parent
     with tempfile.TemporaryDirectory(prefix="repro-report-") as tmp:
-        if report is not None:
-            metrics = report(rec_dir, tmp, log=lambda _m: None, names=(rec_name, out_name))
-        else:
-            metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
-            text = json.dumps(metrics, indent=1, allow_nan=False) + "\n"
-            Path(tmp, "metrics.json").write_text(text)
+        metrics = _write_report(report, rec_dir, tmp, names=(rec_name, out_name))
         files = {
             p.relative_to(tmp).as_posix(): p.read_bytes()
             for p in sorted(Path(tmp).rglob("*"))
