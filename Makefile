@@ -44,12 +44,12 @@ demo: $(STAMP)
 		$(PAPER_SKILL_ONLY) --set 'reproduce.structure_rules=[]'
 	@echo "open reports/demo/REPORT.md; recordings kept in recordings/demo/"
 
-## reproduce: the paper's section 6 (configs/paper.toml, 5 seeds: the paper's skill, plain and with reuse), into reports/paper/
+## reproduce: the paper's section 6 (configs/paper.toml, 5 seeds: the paper's skill, plain and with reuse; the chart structure also from scratch), into reports/paper/
 reproduce: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/paper --force \
-		$(PAPER_SKILL_ONLY)
+		$(PAPER_SKILL_ONLY) --set 'reproduce.structure_rules=["scratch"]'
 
-## beyond: the same study plus the other skill methods and active task selection (repro reproduce --config paper as it stands), into reports/beyond/
+## beyond: the same study plus the other skill methods, active task selection and the chart structure under the previous-task rule (repro reproduce --config paper as it stands), into reports/beyond/
 beyond: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/beyond --force
 

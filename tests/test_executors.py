@@ -4,6 +4,7 @@ returns runs after the jobs it needs, before the jobs not started yet, with the 
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import pytest
@@ -77,3 +78,81 @@ def test_a_follow_up_that_fails_is_named_and_a_repeated_key_refused(tmp_path):
 
     with InlineExecutor() as ex, pytest.raises(ValueError, match="two jobs named a"):
         ex.run(_jobs(tmp_path), lambda job, result: [_follow_up(tmp_path, "a")])
+
+
+def test_pool_workers_give_the_inline_results_and_start_once(tmp_path):
+    """The pool's workers (forked on Linux: `worker_context`) compute what this process does;
+    a pool is started once (entering `with` starts it; a second start is refused)."""
+    import threading
+
+    from repro.core.config import load_config
+    from repro.study.executors import worker_context
+    from repro.study.jobs import scratch_updates_job
+
+    cfg = load_config("smoke")
+    jobs = [
+        Job(f"s{s}", f"seed {s}", "test", scratch_updates_job, (cfg, s), str(tmp_path), (), (), ())
+        for s in (0, 1)
+    ]
+    got = {}
+    for make in (InlineExecutor, lambda: ProcessExecutor(2)):
+        values: dict[str, object] = {}
+        with make() as ex:
+            ex.run(jobs, lambda job, result, v=values: v.update({job.key: result.value}))
+            if isinstance(ex, ProcessExecutor):
+                with pytest.raises(RuntimeError, match="already started"):
+                    ex.start()
+        got[make] = values
+    inline, pool = got.values()
+    assert inline == pool and len(inline["s0"]) == cfg.reproduce.n_test_tasks
+    if sys.platform == "linux" and threading.active_count() == 1:
+        assert worker_context().get_start_method() == "fork"
+    done = threading.Event()
+    t = threading.Thread(target=done.wait)
+    t.start()
+    try:
+        assert worker_context().get_start_method() == "spawn"  # another thread runs: spawn
+    finally:
+        done.set()
+        t.join()
+
+
+@pytest.mark.skipif(
+    sys.platform != "linux", reason="reads /proc; the parent-death signal is Linux's"
+)
+def test_pool_workers_die_with_a_killed_driver():
+    """SIGKILL of the driver takes its pool's workers with it (forked workers hold copies of the
+    pool's pipes and would otherwise wait for jobs forever)."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    code = (
+        "import time\n"
+        "from repro.study.executors import ProcessExecutor\n"
+        "ex = ProcessExecutor(2).__enter__()\n"
+        "print(' '.join(str(p) for p in ex._pool._processes), flush=True)\n"
+        "time.sleep(120)\n"
+    )
+    driver = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert driver.stdout is not None
+    pids = [int(p) for p in driver.stdout.readline().split()]
+    assert len(pids) == 2
+    driver.send_signal(signal.SIGKILL)
+    driver.wait()
+
+    def alive(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().split()[2] != "Z"
+        except FileNotFoundError:
+            return False
+
+    deadline = time.monotonic() + 10
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = [p for p in pids if alive(p)]
+    for p in left:
+        os.kill(p, signal.SIGKILL)
+    assert not left, f"workers {left} outlived the driver"

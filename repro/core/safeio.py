@@ -28,6 +28,7 @@ import fcntl
 import os
 import signal
 import stat
+import sys
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -372,9 +373,25 @@ def stop_workers(pool: object) -> None:
                 proc.terminate()
 
 
-def ignore_sigint() -> None:
-    """Worker-process initializer: Ctrl-C is handled by the parent, which stops the workers."""
+def ignore_sigint(parent_pid: int | None = None) -> None:
+    """Worker-process initializer: Ctrl-C is handled by the parent, which stops the workers.
+
+    SIGTERM (how the parent stops them) gets its default action back: a forked worker would
+    otherwise inherit the command's own SIGTERM handler (`repro.cli.group`) and go on running.
+    With `parent_pid` (the parent's pid, passed by the pool) a worker on Linux also dies with
+    its parent: a forked worker holds copies of the pool's pipe ends, so it would never read an
+    end of file from them and would wait forever after the parent was killed (SIGKILL)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if parent_pid is None:
+        return
+    if sys.platform == "linux":
+        import ctypes
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+    if os.getppid() != parent_pid:  # the parent died before the line above: go now
+        os._exit(1)
 
 
 def describe_error(exc: BaseException) -> str:

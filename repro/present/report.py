@@ -27,6 +27,7 @@ from repro.present.figures import ArmThrow
 from repro.present.report_text import report_markdown
 from repro.skill.dataset import training_set
 from repro.skill.fitting import fit_dataset, recording_config
+from repro.study.executors import worker_context
 from repro.study.jobs import VARIANTS, _log_default, _read, train_name
 from repro.study.paper import PAPER
 from repro.study.results import compute_metrics, load_evaluation
@@ -98,6 +99,7 @@ def report(
     *,
     log: Callable[[str], None] | None = None,
     names: tuple[str, str] | None = None,
+    workers: int | None = None,
 ) -> dict:
     """Redraws every figure, ``metrics.json`` and ``REPORT.md`` from a reproduction's files.
 
@@ -105,6 +107,7 @@ def report(
     SHA-256 digests the evaluation file holds); learns nothing. `names`: how REPORT.md names
     the recordings folder and the report folder (default: `recording_dir` and `out_dir`; a
     sweep's report job draws into a temporary folder that the driver's folders replace).
+    `workers`: processes drawing the figures (`draw_figures`); None: up to 2, as cores allow.
 
     Returns
     -------
@@ -118,7 +121,9 @@ def report(
     out.mkdir(parents=True, exist_ok=True)
     evaluation = load_evaluation(rec_dir)
     metrics, extra = compute_metrics(evaluation, rec_dir)
-    drawn = draw_figures(evaluation, metrics, extra, rec_dir, out)
+    if workers is None:
+        workers = min(2, os.cpu_count() or 1)
+    drawn = draw_figures(evaluation, metrics, extra, rec_dir, out, workers=workers)
     metrics_text = json.dumps(metrics, indent=1, allow_nan=False, sort_keys=False)
     safeio.write_text(out / "metrics.json", metrics_text + "\n")
     shown_rec, shown_out = names or (rec_dir, out)
@@ -128,18 +133,51 @@ def report(
     return metrics
 
 
-def draw_figures(evaluation: dict, metrics: dict, extra: dict, rec_dir: Path, out: Path) -> dict:
+def draw_figures(
+    evaluation: dict, metrics: dict, extra: dict, rec_dir: Path, out: Path, workers: int = 1
+) -> dict:
     """Figures 2-7 and the comparisons' figures, into `out`; returns what REPORT.md's text
-    names of them (`repro.present.report_text.FigureFacts`)."""
-    _draw_curves(evaluation, metrics, out)
-    fig2_files, fig3_info = _draw_charts(evaluation, extra, rec_dir, out)
-    fig4 = _draw_arm_motion(evaluation, rec_dir, out)
-    comparison_report.draw(metrics, out)  # beyond the paper: one line per method, uniform vs active
-    return {"files": FIGURES, "fig2_files": fig2_files, "fig3_info": fig3_info, "fig4": fig4}
+    names of them (`repro.present.report_text.FigureFacts`).
+
+    The figures fall into independent groups (figure 2, and 3, of each initialisation rule;
+    figures 5-7 with the comparisons' figures; figure 4). With ``workers > 1`` the groups are
+    drawn by that many processes at once, forked from this one (so they start with matplotlib
+    and the recordings already loaded), the longest first; where this process cannot fork
+    (`repro.study.executors.worker_context`) or `workers` is 1 they are drawn here, one after
+    the other. The files are the same either way.
+    """
+    rules = [evaluation["init_rule"], *evaluation["other_rules"]]
+    groups = [
+        *[(_draw_charts, (evaluation, extra, rec_dir, out, rule)) for rule in rules],
+        (_draw_curves, (evaluation, metrics, out)),
+        (_draw_arm_motion, (evaluation, rec_dir, out)),
+    ]
+    context = worker_context()
+    if workers > 1 and context.get_start_method() == "fork":
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(
+            min(workers, len(groups)),
+            mp_context=context,
+            initializer=safeio.ignore_sigint,
+            initargs=(os.getpid(),),
+        ) as pool:
+            done = [pool.submit(fn, *args) for fn, args in groups]
+            results = [d.result() for d in done]
+    else:
+        results = [fn(*args) for fn, args in groups]
+    fig2_files: dict[str, str] = {}
+    fig3_info: dict = {}
+    for rule, (file, info) in zip(rules, results[: len(rules)], strict=True):
+        if file is not None:
+            fig2_files[rule] = file
+        fig3_info = info or fig3_info
+    return {"files": FIGURES, "fig2_files": fig2_files, "fig3_info": fig3_info, "fig4": results[-1]}
 
 
 def _draw_curves(evaluation: dict, metrics: dict, out: Path) -> None:
-    """Figures 5-7 (and 5b): the learning curves, plain and with trajectory reuse."""
+    """Figures 5-7 (and 5b): the learning curves, plain and with trajectory reuse; and the
+    comparisons' figures (beyond the paper: one line per method, uniform vs active)."""
     labels = {"plain": "skill (final policies only)", "reuse": "skill + trajectory reuse"}
     variants = [v for v in VARIANTS if v in evaluation.get("variants", VARIANTS)]
     figures.curve_figure(
@@ -182,58 +220,53 @@ def _draw_curves(evaluation: dict, metrics: dict, out: Path) -> None:
         baseline_label="from scratch (ours)",
         paper_baseline=PAPER["updates_from_scratch"],
     )
+    comparison_report.draw(metrics, out)
 
 
-def _draw_charts(evaluation: dict, extra: dict, rec_dir: Path, out: Path) -> tuple[dict, dict]:
-    """Figures 2 (every rule) and 3 (the protocol's rule) from seed 0's full training set;
-    returns the figure 2 file of each rule drawn and figure 3's chart (size, dimension, note)."""
+def _draw_charts(
+    evaluation: dict, extra: dict, rec_dir: Path, out: Path, rule: str
+) -> tuple[str | None, dict | None]:
+    """Figure 2 of one initialisation rule, from seed 0's full training set, and figure 3 for
+    the protocol's rule; returns the figure 2 file (None: fewer than 2 solved tasks) and, for
+    the protocol's rule, figure 3's chart (size, dimension, note)."""
     seed0 = evaluation["seeds"][0]
-    rules = [evaluation["init_rule"], *evaluation["other_rules"]]
-    fig2_files = {}
-    fig3_info = {}
-    for rule in rules:
-        name = train_name(seed0, None if rule == evaluation["init_rule"] else rule)
-        rec = _read(rec_dir / name, rollouts=False)  # its solved tasks only
-        dataset = training_set([rec])
-        if len(dataset) < 2:
-            continue
-        skill, analysis = fit_dataset(dataset, config=recording_config([rec]))
-        u = np.linspace(0.0, dmc_dart.SURFACE_LENGTH, 801)
-        pts = dmc_dart.surface_point(u)
-        file = (
-            FIGURES["fig2"]
-            if rule == evaluation["init_rule"]
-            else f"fig2_policy_vs_angle_{rule}.png"
-        )
-        bounds = [b["angle"] for b in extra["structure"][rule][0]["boundaries"]]
-        figures.policy_vs_angle_figure(
-            out / file,
-            angles=dmc_dart.target_angle(dataset.tasks),
-            policies=dataset.policies,
-            labels=analysis.labels,
-            curve_angles=dmc_dart.target_angle(pts),
-            curve_policies=skill.predict(pts),
-            curve_labels=skill.predict_chart(pts),
-            boundaries=bounds,
-            title=(
-                f"Figure 2 ({rule} initialisation, seed {seed0}): {analysis.n_charts} chart(s), "
-                f"{len(dataset)} solved training tasks"
-            ),
-        )
-        fig2_files[rule] = file
-        if rule == evaluation["init_rule"]:
-            geom = analysis.charts[0]
-            figures.isomap_figure(
-                out / FIGURES["fig3"],
-                embedding=geom.embedding,
-                arc_length=dmc_dart.surface_coordinate(dataset.tasks[geom.members]),
-                residual_variance=geom.residual_variance,
-                intrinsic_dim=geom.intrinsic_dim,
-                title=f"Figure 3: ISOMAP of chart 0 ({len(geom.members)} policies, seed {seed0})",
-                note=geom.note,
-            )
-            fig3_info = {"size": len(geom.members), "dim": geom.intrinsic_dim, "note": geom.note}
-    return fig2_files, fig3_info
+    ours = rule == evaluation["init_rule"]
+    rec = _read(rec_dir / train_name(seed0, None if ours else rule), rollouts=False)
+    dataset = training_set([rec])  # its solved tasks only
+    if len(dataset) < 2:
+        return None, None
+    skill, analysis = fit_dataset(dataset, config=recording_config([rec]))
+    u = np.linspace(0.0, dmc_dart.SURFACE_LENGTH, 801)
+    pts = dmc_dart.surface_point(u)
+    file = FIGURES["fig2"] if ours else f"fig2_policy_vs_angle_{rule}.png"
+    bounds = [b["angle"] for b in extra["structure"][rule][0]["boundaries"]]
+    figures.policy_vs_angle_figure(
+        out / file,
+        angles=dmc_dart.target_angle(dataset.tasks),
+        policies=dataset.policies,
+        labels=analysis.labels,
+        curve_angles=dmc_dart.target_angle(pts),
+        curve_policies=skill.predict(pts),
+        curve_labels=skill.predict_chart(pts),
+        boundaries=bounds,
+        title=(
+            f"Figure 2 ({rule} initialisation, seed {seed0}): {analysis.n_charts} chart(s), "
+            f"{len(dataset)} solved training tasks"
+        ),
+    )
+    if not ours:
+        return file, None
+    geom = analysis.charts[0]
+    figures.isomap_figure(
+        out / FIGURES["fig3"],
+        embedding=geom.embedding,
+        arc_length=dmc_dart.surface_coordinate(dataset.tasks[geom.members]),
+        residual_variance=geom.residual_variance,
+        intrinsic_dim=geom.intrinsic_dim,
+        title=f"Figure 3: ISOMAP of chart 0 ({len(geom.members)} policies, seed {seed0})",
+        note=geom.note,
+    )
+    return file, {"size": len(geom.members), "dim": geom.intrinsic_dim, "note": geom.note}
 
 
 def _draw_arm_motion(evaluation: dict, rec_dir: Path, out: Path) -> dict:

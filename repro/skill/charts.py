@@ -59,6 +59,15 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial.distance import pdist, squareform
 from sklearn.manifold import Isomap
 from sklearn.neighbors import kneighbors_graph
+from threadpoolctl import threadpool_limits
+
+# scikit-learn's OpenMP runtime (its kNN queries) gets one thread in every process that imports
+# the skill code (the estimator imports this module), before any of it runs. repro parallelises
+# by processes, one job a core, and the kNN graphs are of a few hundred points; and GNU OpenMP
+# is not fork-safe once it has run a team of threads, while the worker pools fork the driver
+# (`repro.study.executors.worker_context` checks this setting). Results do not depend on it:
+# each row of a kNN query is computed by one thread either way.
+threadpool_limits(limits=1, user_api="openmp")
 
 __all__ = [
     "DART_GROUPS",

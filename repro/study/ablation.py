@@ -39,6 +39,7 @@ import numpy as np
 
 from repro.core import safeio
 from repro.core.config import RunConfig, load_config
+from repro.study.executors import worker_context
 from repro.study.jobs import scratch_updates_job
 from repro.study.measures import t_interval
 from repro.study.paper import paper_headline
@@ -303,10 +304,12 @@ def calibrate(
     configs = [load_config(base, (*extra_overrides, f"{key}={v!r}")) for v in values]
     jobs = [(c, s) for c in configs for s in range(seeds)]
     if workers > 1:
-        import multiprocessing
-
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(
+            workers,
+            mp_context=worker_context(),
+            initializer=safeio.ignore_sigint,
+            initargs=(os.getpid(),),
+        ) as pool:
             results = list(pool.map(scratch_updates_job, *zip(*jobs, strict=True)))
     else:
         results = [scratch_updates_job(c, s) for c, s in jobs]

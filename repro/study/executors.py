@@ -11,9 +11,12 @@ whatever the executor; only where the job's files live differs:
     Every job in this process, in list order (which is a topological order). Files are
     written straight into `Job.folder`.
 ``process``
-    A pool of worker processes on this machine (start method "spawn"), fed the jobs whose
-    inputs exist, in list order, follow-ups first, one job per idle worker. The workers
-    write straight into `Job.folder` (one machine, one disk).
+    A pool of worker processes on this machine, fed the jobs whose inputs exist, in list
+    order, follow-ups first, one job per idle worker. The workers write straight into
+    `Job.folder` (one machine, one disk). On Linux they are forked from the driver when it
+    runs no other thread (`worker_context`): they start with the study's code already
+    imported (about 0.1 s, against about 4 s a worker for "spawn", which imports scikit-learn,
+    SciPy and MuJoCo anew).
 ``ray``
     Every job is a Ray task (`ray.remote`, one CPU each, no retries) submitted at once, with the
     tasks it needs passed as arguments, so Ray starts it when they have finished, on any node of
@@ -175,8 +178,11 @@ class Executor:
     name = ""
     workers = 1
 
+    startup_cpu = 0.0
+    """CPU s that starting the workers cost them (set by `__enter__`)."""
+
     def __enter__(self) -> Executor:
-        self.start()
+        self.startup_cpu = self.start()
         return self
 
     def __exit__(self, *exc) -> None:
@@ -221,6 +227,32 @@ def _warm() -> float:
     return float(_job_warm()["cpu_s"])
 
 
+def worker_context():
+    """The multiprocessing context of local worker pools: "fork" on Linux when forking is
+    safe, else "spawn". Safe: this process runs no Python thread but its main one (so no lock
+    of theirs can be held at the fork) and its OpenMP runtimes are limited to one thread
+    (importing `repro.skill.charts` does that; GNU OpenMP deadlocks in a child forked after it ran a
+    team of threads). OpenBLAS's threads are fork-safe (it re-creates them in the child).
+
+    A forked worker starts with everything the driver has imported (scikit-learn, SciPy,
+    MuJoCo, the study's code): about 0.1 s against about 4 s a worker to import them anew. It
+    inherits no job state that matters: the jobs' results depend on their arguments only
+    (tests/test_executors.py compares a forked pool's results with inline ones)."""
+    import multiprocessing
+    import sys
+    import threading
+
+    if sys.platform == "linux" and threading.active_count() == 1 and _openmp_single_threaded():
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context("spawn")
+
+
+def _openmp_single_threaded() -> bool:
+    from threadpoolctl import threadpool_info
+
+    return all(i["num_threads"] == 1 for i in threadpool_info() if i["user_api"] == "openmp")
+
+
 class InlineExecutor(Executor):
     """Every job in this process, one after the other."""
 
@@ -253,13 +285,15 @@ class ProcessExecutor(Executor):
         self._pool: Any = None
 
     def start(self) -> float:
-        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
+        if self._pool is not None:
+            raise RuntimeError("the process pool is already started")
         self._pool = ProcessPoolExecutor(
             self.workers,
-            mp_context=multiprocessing.get_context("spawn"),
+            mp_context=worker_context(),
             initializer=ignore_sigint,
+            initargs=(os.getpid(),),
         )
         return sum(f.result() for f in [self._pool.submit(_warm) for _ in range(self.workers)])
 

@@ -501,12 +501,16 @@ def _write_report(
     rec_dir: Path,
     out_dir: str | os.PathLike,
     names: tuple[str, str] | None = None,
+    workers: int | None = None,
 ) -> dict:
     """A study's report into `out_dir` (`report`, the CLI's `repro.present.report.report`;
     None: metrics.json alone) from evaluation.json and the recordings of `rec_dir`; returns
-    the metrics. `names`: how REPORT.md names the two folders, when not as given."""
+    the metrics. `names`: how REPORT.md names the two folders, when not as given; `workers`:
+    processes drawing the figures, when not the report's default."""
     if report is not None:
-        kwargs = {} if names is None else {"names": names}
+        kwargs: dict[str, Any] = {} if names is None else {"names": names}
+        if workers is not None:
+            kwargs["workers"] = workers
         return report(rec_dir, out_dir, log=lambda _m: None, **kwargs)
     metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
     Path(out_dir).mkdir(parents=True, exist_ok=True)
@@ -549,7 +553,8 @@ def _job_report(
     t0 = time.process_time()
     rec_dir = Path(evaluation_path).parent
     with tempfile.TemporaryDirectory(prefix="repro-report-") as tmp:
-        metrics = _write_report(report, rec_dir, tmp, names=(rec_name, out_name))
+        # one process: the executor's other workers are busy with the other cells' jobs
+        metrics = _write_report(report, rec_dir, tmp, names=(rec_name, out_name), workers=1)
         files = {
             p.relative_to(tmp).as_posix(): p.read_bytes()
             for p in sorted(Path(tmp).rglob("*"))
@@ -581,9 +586,9 @@ def _run_study(study: Study, ex: Executor, *, quiet: bool, progress_tty: bool | 
     jobs = study_jobs(study)
     results: dict[str, Any] = {}
     t_start = time.perf_counter()
-    with ex:
-        c0 = time.process_time()
-        cpu = ex.start() + time.process_time() - c0
+    c0 = time.process_time()
+    with ex:  # starts the workers
+        cpu = ex.startup_cpu + time.process_time() - c0
         wall = time.perf_counter() - t_start
         startup = _stage_entry(wall, cpu)
         log(f"  startup   {wall:6.1f} s wall, {cpu:6.1f} s CPU ({ex.workers} worker(s))")

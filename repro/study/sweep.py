@@ -427,9 +427,9 @@ class _SweepDriver:
         self.load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
         ex = self.ex
         try:
-            with ex:
-                c0 = time.process_time()
-                cpu = ex.start() + time.process_time() - c0
+            c0 = time.process_time()
+            with ex:  # starts the workers
+                cpu = ex.startup_cpu + time.process_time() - c0
                 wall = time.perf_counter() - self.t_start
                 self.startup.update(_stage_entry(wall, cpu))
                 self.log(f"sweep: {ex.name} started in {wall:.1f} s, {ex.workers} CPU(s)")
