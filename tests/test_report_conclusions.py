@@ -149,6 +149,29 @@ def test_reuse_effects_count_the_sizes_where_reuse_is_lower():
     assert cc.reuse_effects(metrics, ("a",)) == [("a", 3, 3)]
 
 
+def test_reuse_goal_meets_only_at_most_its_bounds_at_its_size():
+    from repro.present.report_text import _reuse_goal
+
+    sizes = [5, 10, 20]
+    metrics = {
+        "distance_before_learning_m": {
+            "plain": curve(0.9, 0.6, 0.3, sizes=sizes),
+            "reuse": curve(0.8, 0.30, 0.2, sizes=sizes),
+        },
+        "updates_to_threshold": {
+            "plain": curve(3.0, 2.0, 1.0, sizes=sizes),
+            "reuse": curve(3.0, 1.5, 0.5, sizes=sizes),
+        },
+    }
+    extra = {"samples": {"plain": {10: 10.0}, "reuse": {10: 25.0}}}
+    goal = _reuse_goal(metrics, extra)
+    assert cc.REUSE_GOAL["n"] == 10 and goal["n"] == 10 and goal["samples"] == (10.0, 25.0)
+    assert goal["distance_before_learning_m"]["meets"] is True  # 30 cm: at most the bound
+    assert goal["updates_to_threshold"]["meets"] is False  # 1.5 > 1
+    metrics["updates_to_threshold"]["reuse"][1]["mean"] = None
+    assert _reuse_goal(metrics, extra) is None  # not measured: no sentence
+
+
 def test_interval_separation_counts_only_disjoint_intervals():
     ours = [pt(2, 1, 0.0, 1.0), pt(3, 5, 4.0, 6.0), pt(4, 2, 1.0, 3.0), pt(5, 1, None, None)]
     other = [pt(2, 3, 2.0, 4.0), pt(3, 1, 0.0, 2.0), pt(4, 2, 1.5, 3.5), pt(5, 9, 8.0, 10.0)]

@@ -244,7 +244,7 @@ def report(recordings_dir, out, force):
         raise FileNotFoundError(f"no such folder: {recordings_dir}")
     _check_report_folder(out, force)
     with safeio.replacing_files(out, _report_file) if force else contextlib.nullcontext():
-        redraw(recordings_dir, out)
+        redraw(recordings_dir, out, log=lambda _m: None)  # one line, below
     click.echo(f"report written to {os.path.join(out, 'REPORT.md')}")
 
 

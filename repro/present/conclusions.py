@@ -28,6 +28,7 @@ from repro.study.paper import PAPER
 
 __all__ = [
     "MIN_SEEDS",
+    "REUSE_GOAL",
     "Claim",
     "RuleSummary",
     "Versus",
@@ -123,6 +124,12 @@ def median_saving(scratch_median: float | None, prediction_median: float | None)
     if scratch_median is None or prediction_median is None:
         return "unmeasured"
     return "unbounded" if prediction_median == 0 else "ratio"
+
+
+REUSE_GOAL = {"n": 10, "distance_before_learning_m": 0.30, "updates_to_threshold": 1.0}
+"""This reproduction's own goals for trajectory reuse at n = 10 training tasks: at most 30 cm
+before learning and at most 1 update (the paper proposes reuse in its section 8 and gives no
+numbers for it)."""
 
 
 def holds(value: float | None, bound: float) -> bool | None:

@@ -228,6 +228,7 @@ def _differences(metrics, extra, ev, config, speed) -> dict[str, Any]:
         "reuse_effects": cc.reuse_effects(
             metrics, ("param_error", "distance_before_learning_m", "updates_to_threshold")
         ),
+        "reuse_goal": _reuse_goal(metrics, extra),
         "charts": {
             "per_seed": metrics["n_charts"]["per_seed"],
             "by_rule": [(rule, cc.rule_summary(e)) for rule, e in structure.items()],
@@ -288,6 +289,24 @@ def _figure6(metrics) -> dict[str, Any]:
         "at": at,
         "shrinks_while_error_stays": cc.shrinks_while_error_stays(metrics),
     }
+
+
+def _reuse_goal(metrics, extra) -> dict[str, Any] | None:
+    """Trajectory reuse at `conclusions.REUSE_GOAL`'s n (nearest measured size): each goal's
+    plain and reuse means, whether reuse meets it, and the mean training-set sizes."""
+    n = cc.REUSE_GOAL["n"]
+    out: dict[str, Any] = {}
+    for key in ("distance_before_learning_m", "updates_to_threshold"):
+        p, n_used = _point(metrics[key]["plain"], n)
+        r, _ = _point(metrics[key]["reuse"], n)
+        if p is None or r is None or r.get("mean") is None:
+            return None
+        goal = cc.REUSE_GOAL[key]
+        out[key] = {"plain": p, "reuse": r, "goal": goal, "meets": cc.holds(r["mean"], goal)}
+    out["n"] = n_used
+    plain, reuse = extra["samples"]["plain"].get(n_used), extra["samples"]["reuse"].get(n_used)
+    out["samples"] = None if plain is None or reuse is None else (plain, reuse)
+    return out
 
 
 def _figure7(metrics, config, speed) -> dict[str, Any]:
