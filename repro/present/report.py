@@ -27,7 +27,7 @@ from repro.present.figures import ArmThrow
 from repro.present.report_text import report_markdown
 from repro.skill.dataset import training_set
 from repro.skill.fitting import fit_dataset, recording_config
-from repro.study.executors import worker_context
+from repro.study.executors import worker_context, worker_pool
 from repro.study.jobs import VARIANTS, _log_default, _read, train_name
 from repro.study.paper import PAPER
 from repro.study.results import compute_metrics, load_evaluation
@@ -152,16 +152,8 @@ def draw_figures(
         (_draw_curves, (evaluation, metrics, out)),
         (_draw_arm_motion, (evaluation, rec_dir, out)),
     ]
-    context = worker_context()
-    if workers > 1 and context.get_start_method() == "fork":
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(
-            min(workers, len(groups)),
-            mp_context=context,
-            initializer=safeio.ignore_sigint,
-            initargs=(os.getpid(),),
-        ) as pool:
+    if workers > 1 and worker_context().get_start_method() == "fork":
+        with worker_pool(min(workers, len(groups))) as pool:
             done = [pool.submit(fn, *args) for fn, args in groups]
             results = [d.result() for d in done]
     else:

@@ -39,7 +39,7 @@ import numpy as np
 
 from repro.core import safeio
 from repro.core.config import RunConfig, load_config
-from repro.study.executors import worker_context
+from repro.study.executors import worker_pool
 from repro.study.jobs import scratch_updates_job
 from repro.study.measures import t_interval
 from repro.study.paper import paper_headline
@@ -299,17 +299,10 @@ def calibrate(
     (updates to the threshold; the mean is over seeds of the per-seed means, censored runs
     counted at the cap).
     """
-    from concurrent.futures import ProcessPoolExecutor
-
     configs = [load_config(base, (*extra_overrides, f"{key}={v!r}")) for v in values]
     jobs = [(c, s) for c in configs for s in range(seeds)]
     if workers > 1:
-        with ProcessPoolExecutor(
-            workers,
-            mp_context=worker_context(),
-            initializer=safeio.ignore_sigint,
-            initargs=(os.getpid(),),
-        ) as pool:
+        with worker_pool(workers) as pool:
             results = list(pool.map(scratch_updates_job, *zip(*jobs, strict=True)))
     else:
         results = [scratch_updates_job(c, s) for c, s in jobs]

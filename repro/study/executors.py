@@ -64,6 +64,8 @@ __all__ = [
     "ProcessExecutor",
     "RayExecutor",
     "make_executor",
+    "worker_context",
+    "worker_pool",
     "RAY_MISSING",
 ]
 
@@ -247,6 +249,18 @@ def worker_context():
     return multiprocessing.get_context("spawn")
 
 
+def worker_pool(workers: int):
+    """A `concurrent.futures.ProcessPoolExecutor` of `workers` local processes, as every pool of
+    repro is made: forked where that is safe (`worker_context`), each worker ignoring Ctrl-C
+    (the parent stops them), with SIGTERM's default action, and dying with its parent
+    (`repro.core.safeio.ignore_sigint`)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(
+        workers, mp_context=worker_context(), initializer=ignore_sigint, initargs=(os.getpid(),)
+    )
+
+
 def _openmp_single_threaded() -> bool:
     from threadpoolctl import threadpool_info
 
@@ -285,16 +299,9 @@ class ProcessExecutor(Executor):
         self._pool: Any = None
 
     def start(self) -> float:
-        from concurrent.futures import ProcessPoolExecutor
-
         if self._pool is not None:
             raise RuntimeError("the process pool is already started")
-        self._pool = ProcessPoolExecutor(
-            self.workers,
-            mp_context=worker_context(),
-            initializer=ignore_sigint,
-            initargs=(os.getpid(),),
-        )
+        self._pool = worker_pool(self.workers)
         return sum(f.result() for f in [self._pool.submit(_warm) for _ in range(self.workers)])
 
     def shutdown(self, interrupted=False):
