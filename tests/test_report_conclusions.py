@@ -166,6 +166,7 @@ def test_reuse_goal_meets_only_at_most_its_bounds_at_its_size():
     extra = {"samples": {"plain": {10: 10.0}, "reuse": {10: 25.0}}}
     goal = _reuse_goal(metrics, extra)
     assert cc.REUSE_GOAL["n"] == 10 and goal["n"] == 10 and goal["samples"] == (10.0, 25.0)
+    assert goal["reused_per_task"] == 1.5
     assert goal["distance_before_learning_m"]["meets"] is True  # 30 cm: at most the bound
     assert goal["updates_to_threshold"]["meets"] is False  # 1.5 > 1
     metrics["updates_to_threshold"]["reuse"][1]["mean"] = None

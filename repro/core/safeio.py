@@ -42,7 +42,7 @@ __all__ = [
     "create_locked",
     "describe_error",
     "exclusive_lock",
-    "ignore_sigint",
+    "init_worker",
     "remove_stale_temporaries",
     "replacing_files",
     "same_file",
@@ -373,18 +373,16 @@ def stop_workers(pool: object) -> None:
                 proc.terminate()
 
 
-def ignore_sigint(parent_pid: int | None = None) -> None:
-    """Worker-process initializer: Ctrl-C is handled by the parent, which stops the workers.
-
-    SIGTERM (how the parent stops them) gets its default action back: a forked worker would
-    otherwise inherit the command's own SIGTERM handler (`repro.cli.group`) and go on running.
-    With `parent_pid` (the parent's pid, passed by the pool) a worker on Linux also dies with
-    its parent: a forked worker holds copies of the pool's pipe ends, so it would never read an
-    end of file from them and would wait forever after the parent was killed (SIGKILL)."""
+def init_worker(parent_pid: int) -> None:
+    """Initializer of every worker process of repro's local pools (`parent_pid`: the pool's
+    process). Ctrl-C is ignored: the parent handles it and stops the workers. SIGTERM, how the
+    parent stops them, gets its default action back: a forked worker would otherwise inherit
+    the command's own SIGTERM handler (`repro.cli.group`) and go on running. On Linux the worker
+    also dies with its parent: a forked worker holds copies of the pool's pipe ends, so it
+    would never read an end of file from them and would wait forever after the parent was
+    killed (SIGKILL)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if parent_pid is None:
-        return
     if sys.platform == "linux":
         import ctypes
 

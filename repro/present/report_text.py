@@ -293,7 +293,8 @@ def _figure6(metrics) -> dict[str, Any]:
 
 def _reuse_goal(metrics, extra) -> dict[str, Any] | None:
     """Trajectory reuse at `conclusions.REUSE_GOAL`'s n (nearest measured size): each goal's
-    plain and reuse means, whether reuse meets it, and the mean training-set sizes."""
+    plain and reuse means, whether reuse meets it, the mean training-set sizes and the reused
+    policies per training task."""
     n = cc.REUSE_GOAL["n"]
     out: dict[str, Any] = {}
     for key in ("distance_before_learning_m", "updates_to_threshold"):
@@ -306,6 +307,7 @@ def _reuse_goal(metrics, extra) -> dict[str, Any] | None:
     out["n"] = n_used
     plain, reuse = extra["samples"]["plain"].get(n_used), extra["samples"]["reuse"].get(n_used)
     out["samples"] = None if plain is None or reuse is None else (plain, reuse)
+    out["reused_per_task"] = None if out["samples"] is None else (reuse - plain) / plain
     return out
 
 

@@ -14,9 +14,10 @@ whatever the executor; only where the job's files live differs:
     A pool of worker processes on this machine, fed the jobs whose inputs exist, in list
     order, follow-ups first, one job per idle worker. The workers write straight into
     `Job.folder` (one machine, one disk). On Linux they are forked from the driver when it
-    runs no other thread (`worker_context`): they start with the study's code already
-    imported (about 0.1 s, against about 4 s a worker for "spawn", which imports scikit-learn,
-    SciPy and MuJoCo anew).
+    runs no other thread and its OpenMP runtime has one (`worker_context`), and each dies with
+    the driver (`worker_pool`): they start with the study's code already imported (about
+    0.1 s, against about 4 s a worker for "spawn", which imports scikit-learn, SciPy and MuJoCo
+    anew).
 ``ray``
     Every job is a Ray task (`ray.remote`, one CPU each, no retries) submitted at once, with the
     tasks it needs passed as arguments, so Ray starts it when they have finished, on any node of
@@ -50,7 +51,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from repro.core.safeio import atomic_output, ignore_sigint, stop_workers
+from repro.core.safeio import atomic_output, init_worker, stop_workers
 from repro.study.jobs import _job_warm
 
 __all__ = [
@@ -233,8 +234,9 @@ def worker_context():
     """The multiprocessing context of local worker pools: "fork" on Linux when forking is
     safe, else "spawn". Safe: this process runs no Python thread but its main one (so no lock
     of theirs can be held at the fork) and its OpenMP runtimes are limited to one thread
-    (importing `repro.skill.charts` does that; GNU OpenMP deadlocks in a child forked after it ran a
-    team of threads). OpenBLAS's threads are fork-safe (it re-creates them in the child).
+    (importing `repro.skill.charts` does that; GNU OpenMP deadlocks in a child forked after
+    it ran a team of threads). OpenBLAS's threads are fork-safe (it re-creates them in the
+    child).
 
     A forked worker starts with everything the driver has imported (scikit-learn, SciPy,
     MuJoCo, the study's code): about 0.1 s against about 4 s a worker to import them anew. It
@@ -253,11 +255,11 @@ def worker_pool(workers: int):
     """A `concurrent.futures.ProcessPoolExecutor` of `workers` local processes, as every pool of
     repro is made: forked where that is safe (`worker_context`), each worker ignoring Ctrl-C
     (the parent stops them), with SIGTERM's default action, and dying with its parent
-    (`repro.core.safeio.ignore_sigint`)."""
+    (`repro.core.safeio.init_worker`)."""
     from concurrent.futures import ProcessPoolExecutor
 
     return ProcessPoolExecutor(
-        workers, mp_context=worker_context(), initializer=ignore_sigint, initargs=(os.getpid(),)
+        workers, mp_context=worker_context(), initializer=init_worker, initargs=(os.getpid(),)
     )
 
 
