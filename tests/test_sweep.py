@@ -10,6 +10,7 @@ that raises, or whose worker dies, fails the sweep with one line naming its cell
 from __future__ import annotations
 
 import json
+import operator
 import os
 import signal
 import subprocess
@@ -26,6 +27,7 @@ from repro.cli import main
 from repro.core.config import load_config
 from repro.present.report import report as write_report
 from repro.study import reproduce as rp
+from repro.study.executors import Job, JobFailed, RayExecutor
 
 ray = pytest.importorskip("ray")
 
@@ -209,6 +211,39 @@ def test_reproduce_on_ray_fails_with_one_line_naming_the_seed(local_ray, tmp_pat
     lines = result.output.strip().splitlines()
     assert len(lines) == 1, lines
     assert "seed 0, evaluate (plain, n = 2) failed: RuntimeError: fault injected" in lines[0]
+
+
+def test_ray_starts_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path, monkeypatch):
+    """The driver keeps one task per CPU submitted: when a job fails, the jobs behind it were
+    never submitted, so nothing is cancelled (a cancel racing a task's reply aborts Ray's
+    driver) and the running job ends on its own."""
+    log = tmp_path / "started.txt"
+    cancelled: list[object] = []
+    monkeypatch.setattr(ray, "cancel", lambda ref, **kw: cancelled.append(ref))
+
+    def job(key, fn, *args):
+        return Job(key, f"job {key}", "test", fn, args, str(tmp_path))
+
+    jobs = [
+        job("slow", os.system, f"echo slow >> {log}; sleep 2"),
+        job("bad", operator.truediv, 1, 0),
+    ]
+    jobs += [job(f"j{i}", os.system, f"echo j{i} >> {log}") for i in range(4)]
+    with RayExecutor() as ex:  # the module's instance: 2 CPUs, so 2 tasks submitted
+        assert ex.workers == 2
+        with pytest.raises(JobFailed, match="job bad failed: ZeroDivisionError"):
+            ex.run(jobs, lambda job, result: None)
+    deadline = time.monotonic() + 30
+    while not log.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(3)  # the slow job's 2 s, and time for any job started after the failure
+    assert log.read_text().split() == ["slow"] and not cancelled
+    ran = RayExecutor().__enter__()  # the instance is still usable: the same jobs, no fault
+    try:
+        ran.run([j for j in jobs if j.key != "bad"], lambda job, result: None)
+    finally:
+        ran.shutdown()
+    assert sorted(log.read_text().split()) == ["j0", "j1", "j2", "j3", "slow", "slow"]
 
 
 def test_a_killed_driver_loses_at_most_the_running_jobs(swept, tmp_path):

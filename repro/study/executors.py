@@ -19,20 +19,24 @@ whatever the executor; only where the job's files live differs:
     0.1 s, against about 4 s a worker for "spawn", which imports scikit-learn, SciPy and MuJoCo
     anew).
 ``ray``
-    Every job is a Ray task (`ray.remote`, one CPU each, no retries) submitted at once, with the
-    tasks it needs passed as arguments, so Ray starts it when they have finished, on any node of
-    the cluster (a follow-up job, which a callback returns, is submitted when it is returned;
-    Ray has no priorities, so it queues behind the tasks already waiting). A worker never
-    touches the driver's disk: it writes its input files (taken from the results of the tasks it
-    needs) into a temporary folder of its own node, runs the job there, and returns the files it
-    wrote as bytes in its result; the driver writes them into `Job.folder`, atomically, as each
-    task finishes. Nothing assumes a file system shared by the nodes. The cost is moving each
-    recording twice (worker to object store, object store to the driver and to the tasks that
-    read it), a few MB a job.
+    Every job is a Ray task (`ray.remote`, one CPU each, no retries), on any node of the
+    cluster. The driver keeps one task per CPU of the cluster submitted, fed in the process
+    pool's order (a follow-up first, then the list's order), so Ray never holds a queue of its
+    own. A worker never touches the driver's disk: it writes its input files into a temporary
+    folder of its own node, runs the job there, and returns the files it wrote as bytes in its
+    result; the driver writes them into `Job.folder`, atomically, as each task finishes. The
+    input files come from the results of the tasks it needs (passed as arguments: Ray moves
+    them through its object store) or, for a job finished in an earlier run, from the driver's
+    disk. Nothing assumes a file system shared by the nodes. The cost is moving each recording
+    twice (worker to object store, object store to the driver and to the tasks that read it),
+    a few MB a job.
 
-A job that raises, or whose worker dies, stops the run: `run` cancels what has not finished and
+A job that raises, or whose worker dies, stops the run: no job starts after it, and `run`
 raises `JobFailed` naming the job (its label names the cell and the seed). It never waits for
-a job that cannot finish.
+a job that cannot finish. The process pool cancels the jobs it has not started; the jobs still
+running end with the pool's shutdown. On Ray nothing is cancelled (see `RayExecutor.run`):
+the at most one task per CPU still running ends on its own, its result unread, or when the
+local Ray instance is shut down; a driver's exit ends its tasks on a cluster.
 
 For tests, ``REPRO_FAULT=<glob>[:raise|:exit]`` in the driver's environment makes every job
 whose key matches the glob raise (or its worker process exit at once) instead of running.
@@ -42,6 +46,7 @@ from __future__ import annotations
 
 import dataclasses
 import fnmatch
+import heapq
 import os
 import shutil
 import socket
@@ -269,6 +274,44 @@ def _openmp_single_threaded() -> bool:
     return all(i["num_threads"] == 1 for i in threadpool_info() if i["user_api"] == "openmp")
 
 
+class _Ready:
+    """The jobs of one `run` whose needs have all finished, in the order they start:
+    follow-ups first, in the order they came, then the list's order (the order of the process
+    pool and of Ray)."""
+
+    def __init__(self, order: Sequence[Job], done: Sequence[Job]) -> None:
+        self._order = list(order)
+        finished = {j.key for j in done}
+        self._missing = [{k for k in j.needs if k not in finished} for j in self._order]
+        self._dependents: dict[str, list[int]] = {}
+        for i, missing in enumerate(self._missing):
+            for k in missing:
+                self._dependents.setdefault(k, []).append(i)
+        # a heap of (0 for a follow-up else 1, list position)
+        self._heap = [(1, i) for i, missing in enumerate(self._missing) if not missing]
+        heapq.heapify(self._heap)
+
+    def __bool__(self) -> bool:
+        return bool(self._heap)
+
+    def pop(self) -> Job:
+        """The next job to start (there must be one)."""
+        return self._order[heapq.heappop(self._heap)[1]]
+
+    def finished(self, key: str) -> None:
+        """Job `key` finished: the jobs waiting for it alone become ready."""
+        for i in self._dependents.pop(key, ()):
+            self._missing[i].discard(key)
+            if not self._missing[i]:
+                heapq.heappush(self._heap, (1, i))
+
+    def follow_up(self, job: Job) -> None:
+        """A follow-up (its needs have finished): it starts before every job not started."""
+        self._order.append(job)
+        self._missing.append(set())
+        heapq.heappush(self._heap, (0, len(self._order) - 1))
+
+
 class InlineExecutor(Executor):
     """Every job in this process, one after the other."""
 
@@ -315,27 +358,17 @@ class ProcessExecutor(Executor):
         self._pool = None
 
     def run(self, jobs, on_done, done=()):
-        import heapq
         from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
 
         order = self._check(jobs, done)
         seen = {j.key for j in done} | {j.key for j in order}
-        finished_keys: set[str] = {j.key for j in done}
-        missing = {i: {k for k in j.needs if k not in finished_keys} for i, j in enumerate(order)}
-        dependents: dict[str, list[int]] = {}
-        for i in range(len(order)):
-            for k in missing[i]:
-                dependents.setdefault(k, []).append(i)
-        # a heap of (0 for a follow-up else 1, list position): follow-ups first, in the order
-        # they came, then the list's order
-        ready = [(1, i) for i, m in missing.items() if not m]
-        heapq.heapify(ready)
+        ready = _Ready(order, done)
         running: dict[Any, Job] = {}
 
         def submit_ready() -> None:
             while ready and len(running) < self.workers:
-                job = order[heapq.heappop(ready)[1]]
+                job = ready.pop()
                 running[self._pool.submit(_execute_here, job)] = job
 
         try:
@@ -351,15 +384,11 @@ class ProcessExecutor(Executor):
                         raise JobFailed(job, "a worker process died") from None
                     except Exception as exc:
                         raise JobFailed(job, _reason(exc)) from exc
-                    for i in dependents.get(job.key, ()):
-                        missing[i].discard(job.key)
-                        if not missing[i]:
-                            heapq.heappush(ready, (1, i))
+                    ready.finished(job.key)
                 # the callbacks first: the follow-ups they return go ahead of the jobs ready
                 for job, result in results:
                     for follow in _follow_ups(on_done(job, result), seen):
-                        order.append(follow)
-                        heapq.heappush(ready, (0, len(order) - 1))
+                        ready.follow_up(follow)
                 submit_ready()
         finally:
             for future in running:
@@ -427,62 +456,75 @@ class RayExecutor(Executor):
     def run(self, jobs, on_done, done=()):
         import ray
 
-        refs: dict[str, Any] = {}
-        writes: dict[str, tuple[str, ...]] = {}  # a job's outputs, by key
-        needed = {k for j in jobs for k in j.needs}
+        order = self._check(jobs, done)
+        seen = {j.key for j in done} | {j.key for j in order}
+        ready = _Ready(order, done)
+        # the results of finished jobs that a job not yet submitted reads, and how many such
+        # jobs are left: a task gets them as arguments (Ray moves them from the object store)
+        left: dict[str, int] = {}
+        for job in order:
+            for k in job.needs:
+                left[k] = left.get(k, 0) + 1
+        results: dict[str, Any] = {}
         for job in done:  # finished earlier: their files travel from the driver's disk
-            writes[job.key] = job.outputs
-            if job.key in needed:
+            if job.key in left:
                 files = {n: Path(job.folder, n).read_bytes() for n in job.outputs}
-                refs[job.key] = ray.put(JobResult(None, 0.0, 0.0, "", files))
-        pending: dict[Any, Job] = {}
-        seen = {j.key for j in done}
+                results[job.key] = ray.put(JobResult(None, 0.0, 0.0, "", files))
+        writes = {j.key: j.outputs for j in (*done, *order)}
+        running: dict[Any, Job] = {}
 
-        def submit(job: Job, needs: tuple[str, ...]) -> None:
-            args = [refs[k] for k in needs]
-            given = {n for k in needs for n in writes.get(k, ())}
+        def submit(job: Job) -> None:
+            needs = [k for k in job.needs if k in results]
+            args = [results[k] for k in needs]
+            given = {n for k in needs for n in writes[k]}
             on_disk = [n for n in job.inputs if n not in given]
-            if on_disk:  # inputs no needed job writes: files on the driver's disk already
+            if on_disk:  # inputs whose result is not held: files on the driver's disk already
                 files = {n: Path(job.folder, n).read_bytes() for n in on_disk}
                 args.append(ray.put(JobResult(None, 0.0, 0.0, "", files)))
-            ref = self._task.remote(job, *args)
-            refs[job.key] = ref
-            writes[job.key] = job.outputs
-            pending[ref] = job
+            running[self._task.remote(job, *args)] = job
+            for k in job.needs:
+                if k in left:
+                    left[k] -= 1
+                    if not left[k]:
+                        del left[k]
+                        results.pop(k, None)
 
-        for job in self._check(jobs, done):
-            seen.add(job.key)
-            submit(job, job.needs)
-        refs.clear()  # Ray keeps what a pending task needs
         try:
-            while pending:
-                ready, _ = ray.wait(list(pending), num_returns=1)
-                for ref in ready:
-                    job = pending.pop(ref)
-                    try:
-                        result = ray.get(ref)
-                    except ray.exceptions.RayTaskError as exc:
-                        cause = exc.cause if exc.cause is not None else exc
-                        raise JobFailed(job, _reason(cause)) from None
-                    except ray.exceptions.RayError as exc:
-                        reason = (
-                            "its worker process died"
-                            if isinstance(exc, ray.exceptions.WorkerCrashedError)
-                            else _reason(exc).splitlines()[0][:300]
-                        )
-                        raise JobFailed(job, reason) from None
-                    for name, data in result.files.items():
-                        with atomic_output(Path(job.folder, name), force=True) as tmp:
-                            tmp.write_bytes(data)
-                    result.files = {}
-                    for follow in _follow_ups(on_done(job, result), seen):
-                        submit(follow, ())  # what it needs has finished: its files are here
-                    refs.clear()
+            while True:
+                while ready and len(running) < self.workers:
+                    submit(ready.pop())
+                if not running:
+                    break
+                (ref,), _ = ray.wait(list(running), num_returns=1)
+                job = running.pop(ref)
+                try:
+                    result = ray.get(ref)
+                except ray.exceptions.RayTaskError as exc:
+                    cause = exc.cause if exc.cause is not None else exc
+                    raise JobFailed(job, _reason(cause)) from None
+                except ray.exceptions.RayError as exc:
+                    reason = (
+                        "its worker process died"
+                        if isinstance(exc, ray.exceptions.WorkerCrashedError)
+                        else _reason(exc).splitlines()[0][:300]
+                    )
+                    raise JobFailed(job, reason) from None
+                for name, data in result.files.items():
+                    with atomic_output(Path(job.folder, name), force=True) as tmp:
+                        tmp.write_bytes(data)
+                result.files = {}
+                if job.key in left:
+                    results[job.key] = ref
+                ready.finished(job.key)
+                for follow in _follow_ups(on_done(job, result), seen):
+                    ready.follow_up(follow)
         finally:
-            for ref in pending:
-                ray.cancel(ref, force=True)
-            if pending:  # let the cancelled tasks end (bounded: never hang) before returning
-                ray.wait(list(pending), num_returns=len(pending), timeout=10)
+            # No ray.cancel: cancelling a task while its worker's reply is in flight trips a
+            # check in Ray's core worker (task_manager.cc, "Tried to complete task that was not
+            # pending") that aborts the driver with exit code 1 and no message (seen in this
+            # project's CI, Ray 2.61). At most `workers` tasks are running: they end on their
+            # own, their results unread, or with the local instance `shutdown` stops.
+            running.clear()
 
 
 def make_executor(name: str, workers: int | None = None, address: str | None = None) -> Executor:
