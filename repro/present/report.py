@@ -16,6 +16,7 @@ import math
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -147,7 +148,7 @@ def draw_figures(
     the other. The files are the same either way.
     """
     rules = [evaluation["init_rule"], *evaluation["other_rules"]]
-    groups = [
+    groups: list[tuple[Callable[..., Any], tuple]] = [
         *[(_draw_charts, (evaluation, extra, rec_dir, out, rule)) for rule in rules],
         (_draw_curves, (evaluation, metrics, out)),
         (_draw_arm_motion, (evaluation, rec_dir, out)),

@@ -295,7 +295,7 @@ def _reuse_goal(metrics, extra) -> dict[str, Any] | None:
     """Trajectory reuse at `conclusions.REUSE_GOAL`'s n (nearest measured size): each goal's
     plain and reuse means, whether reuse meets it, the mean training-set sizes and the reused
     policies per training task."""
-    n = cc.REUSE_GOAL["n"]
+    n = int(cc.REUSE_GOAL["n"])
     out: dict[str, Any] = {}
     for key in ("distance_before_learning_m", "updates_to_threshold"):
         p, n_used = _point(metrics[key]["plain"], n)
