@@ -477,9 +477,9 @@ def test_comparisons_leave_the_papers_numbers_unchanged(tmp_path):
     cfg = load_config("smoke", ("reproduce.train_sizes=[2, 3]", "reproduce.n_test_tasks=2"))
     kw = {"workers": 1, "quiet": True, "other_rules": False}
     off = rp.reproduce(
-        cfg, [1], tmp_path / "o1", tmp_path / "r1", comparisons=False, **kw, report=write_report
+        cfg, [1], tmp_path / "o1", tmp_path / "r1", comparisons=False, **kw, report=None
     )
-    on = rp.reproduce(cfg, [1], tmp_path / "o2", tmp_path / "r2", **kw, report=write_report)
+    on = rp.reproduce(cfg, [1], tmp_path / "o2", tmp_path / "r2", **kw, report=None)
     assert off["methods"] == {} and on["methods"]
     for key in ("param_error", "distance_before_learning_m", "updates_to_threshold"):
         assert on[key] == off[key]

@@ -25,13 +25,13 @@ import repro.present.report as rp_report
 import repro.study.results as rp_results
 from repro.cli import main
 from repro.core.config import load_config
-from repro.present.report import report as write_report
 from repro.study import reproduce as rp
 from repro.study.executors import Job, JobFailed, RayExecutor
 
 ray = pytest.importorskip("ray")
 
-SETS = ["--set", "reproduce.train_sizes=[2, 4]"]
+# the chart structure of the scratch rule only (the previous rule's runs are test_reproduce's)
+SETS = ["--set", "reproduce.train_sizes=[2, 4]", "--set", 'reproduce.structure_rules=["scratch"]']
 GRID = ["--grid", "power.sigma_w=2,5"]
 CELLS = ("000-sigma_w=2", "001-sigma_w=5")
 
@@ -93,7 +93,7 @@ def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
 
 
 def test_a_cell_equals_repro_reproduce_of_the_same_config(swept, tmp_path):
-    config = load_config("smoke", ("reproduce.train_sizes=[2, 4]", "power.sigma_w=5"))
+    config = load_config("smoke", (*SETS[1::2], "power.sigma_w=5"))
     metrics = rp.reproduce(
         config,
         2,
@@ -102,7 +102,7 @@ def test_a_cell_equals_repro_reproduce_of_the_same_config(swept, tmp_path):
         workers=2,
         executor="process",
         quiet=True,
-        report=write_report,
+        report=None,  # metrics.json only: the same metrics as the cell's report job's
     )
     cell = json.loads((swept / CELLS[1] / "metrics.json").read_text())
     assert _metrics_without_times(cell) == _metrics_without_times(metrics)
