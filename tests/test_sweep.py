@@ -213,10 +213,10 @@ def test_reproduce_on_ray_fails_with_one_line_naming_the_seed(local_ray, tmp_pat
     assert "seed 0, evaluate (plain, n = 2) failed: RuntimeError: fault injected" in lines[0]
 
 
-def test_ray_starts_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path, monkeypatch):
-    """The driver keeps one task per CPU submitted: when a job fails, the jobs behind it were
-    never submitted, so nothing is cancelled (a cancel racing a task's reply aborts Ray's
-    driver) and the running job ends on its own."""
+def test_ray_submits_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path, monkeypatch):
+    """The driver keeps two tasks per CPU submitted: when a job fails, the jobs behind them were
+    never submitted, so nothing is cancelled (a cancel crossing a task's reply aborts Ray's
+    driver) and the tasks submitted end on their own."""
     log = tmp_path / "started.txt"
     cancelled: list[object] = []
     monkeypatch.setattr(ray, "cancel", lambda ref, **kw: cancelled.append(ref))
@@ -228,22 +228,22 @@ def test_ray_starts_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path,
         job("slow", os.system, f"echo slow >> {log}; sleep 2"),
         job("bad", operator.truediv, 1, 0),
     ]
-    jobs += [job(f"j{i}", os.system, f"echo j{i} >> {log}") for i in range(4)]
-    with RayExecutor() as ex:  # the module's instance: 2 CPUs, so 2 tasks submitted
-        assert ex.workers == 2
+    jobs += [job(f"j{i}", os.system, f"echo j{i} >> {log}") for i in range(8)]
+    with RayExecutor() as ex:  # the module's instance: 2 CPUs, so 4 tasks submitted
+        assert ex.workers == 2 and ex.SUBMITTED_PER_CPU == 2
         with pytest.raises(JobFailed, match="job bad failed: ZeroDivisionError"):
             ex.run(jobs, lambda job, result: None)
-    deadline = time.monotonic() + 30
-    while not log.exists() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    time.sleep(3)  # the slow job's 2 s, and time for any job started after the failure
-    assert log.read_text().split() == ["slow"] and not cancelled
+    time.sleep(4)  # the slow job's 2 s, and time for any job submitted after the failure
+    started = log.read_text().split()
+    assert "slow" in started and set(started) <= {"slow", "j0", "j1"} and not cancelled
     ran = RayExecutor().__enter__()  # the instance is still usable: the same jobs, no fault
     try:
         ran.run([j for j in jobs if j.key != "bad"], lambda job, result: None)
     finally:
         ran.shutdown()
-    assert sorted(log.read_text().split()) == ["j0", "j1", "j2", "j3", "slow", "slow"]
+    assert sorted(log.read_text().split()) == sorted(
+        [*started, "slow", *(f"j{i}" for i in range(8))]
+    )
 
 
 def test_a_killed_driver_loses_at_most_the_running_jobs(swept, tmp_path):

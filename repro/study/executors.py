@@ -20,23 +20,23 @@ whatever the executor; only where the job's files live differs:
     anew).
 ``ray``
     Every job is a Ray task (`ray.remote`, one CPU each, no retries), on any node of the
-    cluster. The driver keeps one task per CPU of the cluster submitted, fed in the process
-    pool's order (a follow-up first, then the list's order), so Ray never holds a queue of its
-    own. A worker never touches the driver's disk: it writes its input files into a temporary
-    folder of its own node, runs the job there, and returns the files it wrote as bytes in its
-    result; the driver writes them into `Job.folder`, atomically, as each task finishes. The
-    input files come from the results of the tasks it needs (passed as arguments: Ray moves
-    them through its object store) or, for a job finished in an earlier run, from the driver's
-    disk. Nothing assumes a file system shared by the nodes. The cost is moving each recording
-    twice (worker to object store, object store to the driver and to the tasks that read it),
-    a few MB a job.
+    cluster. The driver keeps two tasks per CPU of the cluster submitted (one running, one
+    waiting: `RayExecutor.SUBMITTED_PER_CPU`), fed in the process pool's order (a follow-up
+    first, then the list's order), so Ray holds no long queue of its own. A worker never touches
+    the driver's disk: it writes its input files into a temporary folder of its own node, runs
+    the job there, and returns the files it wrote as bytes in its result; the driver writes them
+    into `Job.folder`, atomically, as each task finishes. The input files come from the results
+    of the tasks it needs (passed as arguments: Ray moves them through its object store) or, for
+    a job finished in an earlier run, from the driver's disk. Nothing assumes a file system
+    shared by the nodes. The cost is moving each recording twice (worker to object store, object
+    store to the driver and to the tasks that read it), a few MB a job.
 
-A job that raises, or whose worker dies, stops the run: no job starts after it, and `run`
-raises `JobFailed` naming the job (its label names the cell and the seed). It never waits for
-a job that cannot finish. The process pool cancels the jobs it has not started; the jobs still
+A job that raises, or whose worker dies, stops the run: `run` submits nothing more and raises
+`JobFailed` naming the job (its label names the cell and the seed). It never waits for a job
+that cannot finish. The process pool cancels the jobs it has not started; the jobs still
 running end with the pool's shutdown. On Ray nothing is cancelled (see `RayExecutor.run`):
-the at most one task per CPU still running ends on its own, its result unread, or when the
-local Ray instance is shut down; a driver's exit ends its tasks on a cluster.
+the at most two tasks per CPU already submitted end on their own, their results unread, or
+when the local Ray instance is shut down; a driver's exit ends its tasks on a cluster.
 
 For tests, ``REPRO_FAULT=<glob>[:raise|:exit]`` in the driver's environment makes every job
 whose key matches the glob raise (or its worker process exit at once) instead of running.
@@ -414,6 +414,11 @@ class RayExecutor(Executor):
 
     name = "ray"
 
+    SUBMITTED_PER_CPU = 2
+    """Tasks kept submitted per CPU of the cluster: one running and one waiting, so that a
+    worker that finishes starts the next task at once (Ray keeps its lease) instead of waiting
+    for the driver to read the result and submit another."""
+
     def __init__(self, workers: int | None = None, address: str | None = None) -> None:
         try:
             import ray
@@ -491,7 +496,7 @@ class RayExecutor(Executor):
 
         try:
             while True:
-                while ready and len(running) < self.workers:
+                while ready and len(running) < self.SUBMITTED_PER_CPU * self.workers:
                     submit(ready.pop())
                 if not running:
                     break
@@ -522,8 +527,9 @@ class RayExecutor(Executor):
             # No ray.cancel: cancelling a task while its worker's reply is in flight trips a
             # check in Ray's core worker (task_manager.cc, "Tried to complete task that was not
             # pending") that aborts the driver with exit code 1 and no message (seen in this
-            # project's CI, Ray 2.61). At most `workers` tasks are running: they end on their
-            # own, their results unread, or with the local instance `shutdown` stops.
+            # project's CI, Ray 2.61). At most SUBMITTED_PER_CPU * `workers` tasks are
+            # submitted: they end on their own, their results unread, or with the local
+            # instance `shutdown` stops.
             running.clear()
 
 
