@@ -208,8 +208,11 @@ def test_reproduce_on_ray_fails_with_one_line_naming_the_seed(local_ray, tmp_pat
         env=env,
     )
     assert result.exit_code == 2
-    lines = result.output.strip().splitlines()
-    assert len(lines) == 1, lines
+    # Ray's driver prints what its raylet reports, when it arrives, as "(raylet) ..." lines on
+    # stdout: in this shared instance, the worker that the previous test's fault killed can be
+    # reported during this run. Every other line is repro's.
+    lines = [ln for ln in result.output.strip().splitlines() if "(raylet)" not in ln]
+    assert len(lines) == 1, result.output
     assert "seed 0, evaluate (plain, n = 2) failed: RuntimeError: fault injected" in lines[0]
 
 
