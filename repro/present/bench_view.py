@@ -50,6 +50,8 @@ def _options(animate: str, sweep: int | None) -> str:
 
 def bench(repeat: int = 3, cases=CASES) -> list[str]:
     """The table's rows (markdown), one per (recording, options); see the module docstring."""
+    if repeat < 1:
+        raise ValueError(f"repeat must be >= 1, got {repeat}")
     rows: list[str] = []
     with tempfile.TemporaryDirectory(prefix="repro-bench-view-") as tmp:
         for name, config_name, sets, views in cases:
@@ -60,19 +62,25 @@ def bench(repeat: int = 3, cases=CASES) -> list[str]:
             if any(sweep for _, sweep in views):
                 dataset = training_set([rec])
                 skill, _ = fit_dataset(dataset, config=recording_config([rec]))
+            analyses = {  # per sweep size (0: no skill); the views of one size share it
+                n: analyze_run(rec, skill if n else None, sweep=n)
+                for n in {sweep or 0 for _, sweep in views}
+            }
             for animate, sweep in views:
-                _, charts, swept = analyze_run(rec, skill if sweep else None, sweep=sweep or 0)
-                best = None
-                for _ in range(repeat):
-                    s = write_view(
-                        rec,
-                        Path(tmp, "view.rrd"),
-                        charts=charts,
-                        skill_sweep=swept,
-                        animate=animate,
-                    )
-                    best = s if best is None or s.seconds < best.seconds else best
-                assert best is not None
+                _, charts, swept = analyses[sweep or 0]
+                best = min(
+                    (
+                        write_view(
+                            rec,
+                            Path(tmp, "view.rrd"),
+                            charts=charts,
+                            skill_sweep=swept,
+                            animate=animate,
+                        )
+                        for _ in range(repeat)
+                    ),
+                    key=lambda summary: summary.seconds,
+                )
                 film = f"{best.animated:,}" + (f" + {best.sweep}" if best.sweep else "")
                 film += f" ({best.frames:,})" if best.frames else ""
                 rows.append(
@@ -86,6 +94,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="runs of each view (best kept)")
     args = parser.parse_args(argv)
+    if args.repeat < 1:
+        parser.error(f"--repeat must be >= 1, got {args.repeat}")
     print("| recording | rollouts | options | animated (frames) | `.rrd` | write |")
     print("|---|---|---|---|---|---|")
     for row in bench(args.repeat):

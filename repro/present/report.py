@@ -143,7 +143,7 @@ def draw_figures(
     The figures fall into independent groups (figure 2, and 3, of each initialisation rule;
     figures 5-7 with the comparisons' figures; figure 4). With ``workers > 1`` the groups are
     drawn by that many processes at once, forked from this one (so they start with matplotlib
-    and the recordings already loaded), the longest first; where this process cannot fork
+    and the recordings already loaded), in the order above; where this process cannot fork
     (`repro.study.executors.worker_context`) or `workers` is 1 they are drawn here, one after
     the other. The files are the same either way.
     """

@@ -52,6 +52,7 @@ import shutil
 import socket
 import tempfile
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -466,10 +467,7 @@ class RayExecutor(Executor):
         ready = _Ready(order, done)
         # the results of finished jobs that a job not yet submitted reads, and how many such
         # jobs are left: a task gets them as arguments (Ray moves them from the object store)
-        left: dict[str, int] = {}
-        for job in order:
-            for k in job.needs:
-                left[k] = left.get(k, 0) + 1
+        left = Counter(k for job in order for k in job.needs)
         results: dict[str, Any] = {}
         for job in done:  # finished earlier: their files travel from the driver's disk
             if job.key in left:
@@ -494,43 +492,40 @@ class RayExecutor(Executor):
                         del left[k]
                         results.pop(k, None)
 
-        try:
-            while True:
-                while ready and len(running) < self.SUBMITTED_PER_CPU * self.workers:
-                    submit(ready.pop())
-                if not running:
-                    break
-                (ref,), _ = ray.wait(list(running), num_returns=1)
-                job = running.pop(ref)
-                try:
-                    result = ray.get(ref)
-                except ray.exceptions.RayTaskError as exc:
-                    cause = exc.cause if exc.cause is not None else exc
-                    raise JobFailed(job, _reason(cause)) from None
-                except ray.exceptions.RayError as exc:
-                    reason = (
-                        "its worker process died"
-                        if isinstance(exc, ray.exceptions.WorkerCrashedError)
-                        else _reason(exc).splitlines()[0][:300]
-                    )
-                    raise JobFailed(job, reason) from None
-                for name, data in result.files.items():
-                    with atomic_output(Path(job.folder, name), force=True) as tmp:
-                        tmp.write_bytes(data)
-                result.files = {}
-                if job.key in left:
-                    results[job.key] = ref
-                ready.finished(job.key)
-                for follow in _follow_ups(on_done(job, result), seen):
-                    ready.follow_up(follow)
-        finally:
-            # No ray.cancel: cancelling a task while its worker's reply is in flight trips a
-            # check in Ray's core worker (task_manager.cc, "Tried to complete task that was not
-            # pending") that aborts the driver with exit code 1 and no message (seen in this
-            # project's CI, Ray 2.61). At most SUBMITTED_PER_CPU * `workers` tasks are
-            # submitted: they end on their own, their results unread, or with the local
-            # instance `shutdown` stops.
-            running.clear()
+        # No ray.cancel, ever: cancelling a task while its worker's reply is in flight trips a
+        # check in Ray's core worker (task_manager.cc, "Tried to complete task that was not
+        # pending") that aborts the driver with exit code 1 and no message (seen in this
+        # project's CI, Ray 2.61). When a job fails, at most SUBMITTED_PER_CPU * `workers`
+        # tasks are submitted: they end on their own, their results unread, or with the local
+        # instance `shutdown` stops.
+        while True:
+            while ready and len(running) < self.SUBMITTED_PER_CPU * self.workers:
+                submit(ready.pop())
+            if not running:
+                break
+            (ref,), _ = ray.wait(list(running), num_returns=1)
+            job = running.pop(ref)
+            try:
+                result = ray.get(ref)
+            except ray.exceptions.RayTaskError as exc:
+                cause = exc.cause if exc.cause is not None else exc
+                raise JobFailed(job, _reason(cause)) from None
+            except ray.exceptions.RayError as exc:
+                reason = (
+                    "its worker process died"
+                    if isinstance(exc, ray.exceptions.WorkerCrashedError)
+                    else _reason(exc).splitlines()[0][:300]
+                )
+                raise JobFailed(job, reason) from None
+            for name, data in result.files.items():
+                with atomic_output(Path(job.folder, name), force=True) as tmp:
+                    tmp.write_bytes(data)
+            result.files = {}
+            if job.key in left:
+                results[job.key] = ref
+            ready.finished(job.key)
+            for follow in _follow_ups(on_done(job, result), seen):
+                ready.follow_up(follow)
 
 
 def make_executor(name: str, workers: int | None = None, address: str | None = None) -> Executor:

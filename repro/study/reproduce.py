@@ -508,10 +508,7 @@ def _write_report(
     the metrics. `names`: how REPORT.md names the two folders, when not as given; `workers`:
     processes drawing the figures, when not the report's default."""
     if report is not None:
-        kwargs: dict[str, Any] = {} if names is None else {"names": names}
-        if workers is not None:
-            kwargs["workers"] = workers
-        return report(rec_dir, out_dir, log=lambda _m: None, **kwargs)
+        return report(rec_dir, out_dir, log=lambda _m: None, names=names, workers=workers)
     metrics, _ = compute_metrics(load_evaluation(rec_dir), rec_dir)
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     write_text(
