@@ -17,7 +17,7 @@ paper's study (`repro.study.reproduce`); the paper's own numbers are not touched
     size reaches it); the mean and 95% interval over seeds when every seed reaches it; and
     ``n_for_mean_curve``, the smallest n at which the mean over seeds is at most 30 cm.
     ``selection_tasks_saved`` (top level): uniform minus active per seed, paired, with its 95%
-    interval over the seeds where both reached 30 cm.
+    bootstrap interval over the seeds where both reached 30 cm.
 
 Cost (paper config, 5 seeds, 2 cores): see README ("Beyond the paper").
 """
@@ -31,9 +31,10 @@ from typing import Any
 import numpy as np
 
 from repro.study.executors import FileRef
+from repro.study.inference import paired_tests
 from repro.study.jobs import _job_train, _with_experiment, test_name, train_name
 from repro.study.jobs import train_name as tn
-from repro.study.measures import _num, t_interval
+from repro.study.measures import _num
 from repro.study.method_eval import (
     _seed_mean,
     evaluate_job,
@@ -41,8 +42,9 @@ from repro.study.method_eval import (
     methods_best,
     methods_metrics,
 )
+from repro.study.statistics import bootstrap_mean
 
-__all__ = ["TASKS_TO_DISTANCE", "collect", "comparison_metrics", "study_jobs"]
+__all__ = ["TASKS_TO_DISTANCE", "collect", "comparison_metrics", "comparison_tests", "study_jobs"]
 
 #: The landing distance before learning that `tasks_to_30cm` asks for (m).
 TASKS_TO_DISTANCE = 0.30
@@ -166,7 +168,7 @@ def _tasks_to(rows: Sequence[dict], seeds: Sequence[int], sizes: Sequence[int]) 
         "ci_high": None,
     }
     if per_seed and all(v is not None for v in per_seed):
-        m, lo, hi = t_interval([float(v) for v in per_seed if v is not None])
+        m, lo, hi = bootstrap_mean([float(v) for v in per_seed if v is not None])
         out.update(mean=_num(m), ci_low=_num(lo), ci_high=_num(hi))
     return out
 
@@ -212,6 +214,27 @@ def comparison_metrics(evaluation: dict) -> dict:
     return out
 
 
+def comparison_tests(evaluation: dict) -> list[dict]:
+    """The paired tests beyond the paper (`repro.study.inference.paired_tests`): the paper's
+    skill ("paper", the study's plain rows) against every other method, and uniform against
+    active selection; [] when neither ran."""
+    seeds = evaluation["seeds"]
+    rows = evaluation["results"]
+    sizes = sorted({int(r["n"]) for r in rows})
+    plain = _plain_rows_as_method(rows, "plain")
+    out: list[dict] = []
+    others = [m for m in evaluation.get("methods") or [] if m not in ("paper", "paper_reuse")]
+    method_rows = evaluation.get("methods_results") or []
+    for m in others:
+        mine = [r for r in method_rows if r["method"] == m]
+        if mine and plain:
+            out += paired_tests(plain, mine, "paper", m, seeds, sizes)
+    active = evaluation.get("selection_results") or []
+    if evaluation.get("compare_selection") and active and plain:
+        out += paired_tests(plain, active, "uniform", "active", seeds, sizes)
+    return out
+
+
 def _paired(uniform: Sequence[int | None], active: Sequence[int | None]) -> dict:
     """Training tasks saved by active selection, uniform minus active per seed, with a 95%
     t-interval over the seeds where both reached 30 cm."""
@@ -221,7 +244,7 @@ def _paired(uniform: Sequence[int | None], active: Sequence[int | None]) -> dict
         for u, a in zip(uniform, active, strict=True)
     ]
     diffs = [float(d) for d in per_seed if d is not None]
-    m, lo, hi = t_interval(diffs) if diffs else (float("nan"),) * 3
+    m, lo, hi = bootstrap_mean(diffs) if diffs else (float("nan"),) * 3
     return {
         "per_seed": per_seed,
         "mean": _num(m),

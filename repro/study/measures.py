@@ -1,5 +1,6 @@
 """The study's measures (pure functions): landing distances, updates to the threshold, the
-t interval of a mean over seeds, a curve over the training-set sizes."""
+t interval of a mean over seeds, a curve over the training-set sizes (with the bootstrap
+interval of `repro.study.statistics`)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from repro.skill.metrics import r_squared
+from repro.study.statistics import bootstrap_mean
 
 __all__ = ["curve", "landing_distances", "t_interval", "updates_to_threshold"]
 
@@ -84,10 +86,13 @@ def t_interval(values, confidence: float = 0.95) -> tuple[float, float, float]:
 
 
 def curve(per_seed: Mapping[int, Sequence[float]]) -> list[dict[str, float | None]]:
-    """Curve points {n, mean, ci_low, ci_high} from per-seed values at each training-set size n."""
+    """Curve points {n, mean, ci_low, ci_high} from per-seed values at each training-set size n:
+    the mean over seeds and its percentile-bootstrap interval over seeds
+    (`repro.study.statistics.bootstrap_mean`; within the range of the values, so a non-negative
+    measure keeps a non-negative interval)."""
     out = []
     for n in sorted(per_seed):
-        m, lo, hi = t_interval(per_seed[n])
+        m, lo, hi = bootstrap_mean(per_seed[n])
         out.append({"n": int(n), "mean": _num(m), "ci_low": _num(lo), "ci_high": _num(hi)})
     return out
 

@@ -1,5 +1,6 @@
 """The other skill methods evaluated like the paper's skill: one job per (seed, method, n), and
-their curves over n with 95% intervals over seeds (metrics.json ``methods``, ``methods_best``)."""
+their curves over n with 95% bootstrap intervals over seeds (metrics.json ``methods``,
+``methods_best``)."""
 
 from __future__ import annotations
 
@@ -98,7 +99,7 @@ def _seed_mean(row: dict, field: str) -> float:
 
 def method_curves(rows: Sequence[dict], sizes: Sequence[int], seeds: Sequence[int]) -> dict:
     """``{measure: curve}`` of one method's rows (`repro.study.reproduce.curve`: mean over seeds of
-    the per-seed mean over held-out tasks, 95% t-interval over seeds)."""
+    the per-seed mean over held-out tasks, 95% percentile-bootstrap interval over seeds)."""
 
     out: dict[str, Any] = {}
     for key, field in MEASURES.items():

@@ -22,7 +22,8 @@ from repro.skill.charts import DEFAULT_N_NEIGHBORS
 from repro.skill.dataset import training_set
 from repro.skill.fitting import chart_report, fit_dataset, recording_config
 from repro.skill.metrics import GROUPS, R2_GROUPS, relative_error
-from repro.study.comparisons import comparison_metrics
+from repro.study.comparisons import comparison_metrics, comparison_tests
+from repro.study.inference import OTHER_CAPS, km_entry, paired_tests, speed_up, updates_km
 from repro.study.jobs import (
     EVALUATION_FILE,
     EVALUATION_FORMAT,
@@ -41,9 +42,9 @@ from repro.study.measures import (
     _num,
     _r2_of_row,
     curve,
-    t_interval,
     updates_to_threshold,
 )
+from repro.study.statistics import INTERVAL_METHOD, bootstrap_mean
 
 __all__ = ["chart_structure", "compute_metrics", "load_evaluation"]
 
@@ -184,7 +185,10 @@ def _policy_curves(table: _Rows) -> tuple[dict, dict]:
     `PER_TASK_CURVES`, its per-seed values (for the report's figures)."""
     metrics: dict[str, Any] = {}
     per_seed_values: dict[str, dict[str, dict[int, list[float]]]] = {}
-    for key, row_field in PER_TASK_CURVES.items():
+    curves = dict(PER_TASK_CURVES)
+    if table.rows and all("motion_error_clipped" in r for r in table.rows):
+        curves["motion_error_clipped"] = "motion_error_clipped"
+    for key, row_field in curves.items():
         metrics[key], per_seed_values[key] = table.curves(partial(_field_mean, row_field))
     metrics["release_state"] = {
         "position_m": table.curves(partial(_field_mean, "release_pos_error_m"))[0],
@@ -229,13 +233,20 @@ def _scratch_updates(recording, threshold: float, cap: int) -> list[tuple[int, b
 
 def _updates_from_scratch(
     config: RunConfig, seeds: Sequence[int], rec_dir: Path
-) -> tuple[dict, list[int]]:
+) -> tuple[dict, list[int], list[tuple[list[int], list[bool]]]]:
     """Figure 7's dashed line from the ``test-scratch`` recordings: metrics.json's
-    ``updates_from_scratch`` (mean and t-interval over seeds of the per-seed mean, median over
-    all tasks, how many hit the cap) and every task's count."""
+    ``updates_from_scratch``, every task's count and every seed's (counts, censored).
+
+    A run that reached the cap unsolved is censored there. The entry holds the plain mean with
+    censored runs counted as the cap (``mean``, with its bootstrap interval over seeds: a lower
+    bound of the mean count), the median over all tasks counting them the same way
+    (``median``), the Kaplan-Meier median and the restricted mean up to the cap (``km_median``,
+    ``rmst``: `repro.study.inference.km_entry`), the same re-censored at each smaller cap of
+    `repro.study.inference.OTHER_CAPS` (``recensored``), how many were censored and the cap."""
     cap = config.reproduce.improve_max_updates
     seed_means: list[float] = []
     counts_all: list[int] = []
+    per_seed: list[tuple[list[int], list[bool]]] = []
     censored = 0
     for s in seeds:
         counts = _scratch_updates(
@@ -244,17 +255,23 @@ def _updates_from_scratch(
         counts_all.extend(c for c, _ in counts)
         censored += sum(1 for _, ok in counts if not ok)
         seed_means.append(float(np.mean([c for c, _ in counts])))
-    m, lo, hi = t_interval(seed_means)
+        per_seed.append(([c for c, _ in counts], [not ok for _, ok in counts]))
+    m, lo, hi = bootstrap_mean(seed_means)
+    km = km_entry(per_seed, cap)
     summary = {
         "mean": _num(m),
         "ci_low": _num(lo),
         "ci_high": _num(hi),
+        "mean_is": "lower bound (censored runs counted as the cap)",
         "median": _num(np.median(counts_all)) if counts_all else None,
+        "km_median": km["km_median"],
+        "rmst": km["rmst"],
         "censored": int(censored),
         "n": len(counts_all),
         "cap": int(cap),
+        "recensored": {str(c): km_entry(per_seed, c) for c in OTHER_CAPS if c < cap},
     }
-    return summary, counts_all
+    return summary, counts_all, per_seed
 
 
 def _chart_structures(evaluation: dict, rec_dir: Path) -> dict[str, list[dict]]:
@@ -384,25 +401,48 @@ def _row_summaries(table: _Rows) -> dict[str, Any]:
     }
 
 
+def _censored_and_paired(table: _Rows, config: RunConfig, seeds, scratch_per_seed) -> dict:
+    """metrics.json's ``interval_method``, ``updates_km``, ``speed_up`` and the plain-against-
+    reuse ``tests`` (`repro.study.inference`)."""
+    cap = config.reproduce.improve_max_updates
+    rows, variants, sizes = table.rows, table.variants, table.sizes
+    out: dict[str, Any] = {
+        "interval_method": INTERVAL_METHOD,
+        "updates_km": updates_km(rows, variants, sizes, seeds, cap),
+        "speed_up": speed_up(scratch_per_seed, rows, variants, sizes, seeds, cap),
+        "tests": [],
+    }
+    if "plain" in variants and "reuse" in variants:
+        plain = [r for r in rows if r["variant"] == "plain"]
+        reuse = [r for r in rows if r["variant"] == "reuse"]
+        out["tests"] = paired_tests(plain, reuse, "plain", "reuse", seeds, sizes)
+    return out
+
+
 def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple[dict, dict]:
     """metrics.json (first) and the extra material REPORT.md and the figures need (second).
 
     Reads only the evaluation file's values and the recordings it names. Each metric family
     has its own function: the policy curves (`_policy_curves`), the updates from scratch
     (`_updates_from_scratch`), the chart structure (`_chart_metrics`), the comparisons beyond
-    the paper (`repro.study.comparisons.comparison_metrics`) and the counts (`_counts`).
+    the paper (`repro.study.comparisons.comparison_metrics`), the censored-count summaries and
+    paired tests (`_censored_and_paired`) and the counts (`_counts`). Every interval is the one
+    ``interval_method`` names (`repro.study.statistics`).
     """
     rec_dir = Path(recording_dir)
     config = from_dict(tomllib.loads(evaluation["config_toml"]))
     seeds = evaluation["seeds"]
     table = _Rows.of(evaluation)
     metrics, per_seed_values = _policy_curves(table)
-    metrics["updates_from_scratch"], scratch_all = _updates_from_scratch(config, seeds, rec_dir)
+    scratch = _updates_from_scratch(config, seeds, rec_dir)
+    metrics["updates_from_scratch"], scratch_all, scratch_per_seed = scratch
+    metrics.update(_censored_and_paired(table, config, seeds, scratch_per_seed))
     structure = _chart_structures(evaluation, rec_dir)
     metrics.update(_chart_metrics(structure, evaluation["init_rule"]))
     metrics["seeds"] = list(seeds)
     metrics["elapsed_s"] = evaluation["elapsed_s"]
     metrics.update(comparison_metrics(evaluation))  # "methods", "selection" (beyond the paper)
+    metrics["tests"] += comparison_tests(evaluation)
     held = _held_out(seeds, rec_dir)
     scratch_censored = metrics["updates_from_scratch"]["censored"]
     metrics["counts"] = _counts(table, config, len(seeds), held, scratch_censored)
