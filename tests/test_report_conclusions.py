@@ -76,30 +76,6 @@ def test_mean_over_counts_only_sizes_from_n_min():
     assert cc.mean_over([pt(20, None)], 20) is None
 
 
-def test_versus_is_close_only_inside_the_band():
-    assert cc.versus(0.30, 0.30).verdict == "close"
-    assert cc.versus(0.30 * 1.24, 0.30).verdict == "close"
-    assert cc.versus(0.30 * 1.3, 0.30).verdict == "apart"
-    assert cc.versus(0.30 * 0.7, 0.30).verdict == "apart"
-    assert cc.versus(0.60, 0.30).ratio == pytest.approx(2.0)
-    assert cc.versus(None, 0.30).verdict == "not measured"
-    assert cc.versus(math.inf, 0.30).verdict == "not measured"
-    assert cc.versus(1.0, 0.0).verdict == "paper is 0"
-
-
-def test_holds_means_at_most_the_bound():
-    assert cc.holds(0.05, 0.06) is True and cc.holds(0.06, 0.06) is True
-    assert cc.holds(0.07, 0.06) is False
-    assert cc.holds(None, 0.06) is None
-
-
-def test_median_saving_is_unbounded_only_at_a_zero_median():
-    assert cc.median_saving(12.0, 1.0) == "ratio"
-    assert cc.median_saving(12.0, 0.0) == "unbounded"
-    assert cc.median_saving(12.0, None) == "unmeasured"
-    assert cc.median_saving(None, 1.0) == "unmeasured"
-
-
 def test_paper_like_split_needs_two_one_sided_charts_split_once_near_the_top():
     assert cc.paper_like_split(PAPER_SPLIT)
     assert not cc.paper_like_split(entry([chart(5, 0), chart(0, 5)], [math.pi / 2 + 0.5]))
@@ -139,17 +115,7 @@ def test_rule_summary_counts_two_chart_seeds_sides_splits_and_families():
     assert (none.two, none.split) == (0, None)
 
 
-def test_reuse_effects_count_the_sizes_where_reuse_is_lower():
-    metrics = {
-        "a": {"plain": curve(1.0, 1.0, 1.0), "reuse": curve(0.5, 2.0, None)},
-        "b": {"plain": curve(None), "reuse": curve(1.0)},
-    }
-    assert cc.reuse_effects(metrics, ("a", "b")) == [("a", 1, 2)]
-    metrics["a"]["reuse"] = curve(0.5, 0.5, 0.5)
-    assert cc.reuse_effects(metrics, ("a",)) == [("a", 3, 3)]
-
-
-def test_reuse_goal_meets_only_at_most_its_bounds_at_its_size():
+def test_reuse_goal_reads_the_distance_at_its_size():
     from repro.present.report_text import _reuse_goal
 
     sizes = [5, 10, 20]
@@ -158,18 +124,12 @@ def test_reuse_goal_meets_only_at_most_its_bounds_at_its_size():
             "plain": curve(0.9, 0.6, 0.3, sizes=sizes),
             "reuse": curve(0.8, 0.30, 0.2, sizes=sizes),
         },
-        "updates_to_threshold": {
-            "plain": curve(3.0, 2.0, 1.0, sizes=sizes),
-            "reuse": curve(3.0, 1.5, 0.5, sizes=sizes),
-        },
     }
     extra = {"samples": {"plain": {10: 10.0}, "reuse": {10: 25.0}}}
     goal = _reuse_goal(metrics, extra)
     assert cc.REUSE_GOAL["n"] == 10 and goal["n"] == 10 and goal["samples"] == (10.0, 25.0)
-    assert goal["reused_per_task"] == 1.5
-    assert goal["distance_before_learning_m"]["meets"] is True  # 30 cm: at most the bound
-    assert goal["updates_to_threshold"]["meets"] is False  # 1.5 > 1
-    metrics["updates_to_threshold"]["reuse"][1]["mean"] = None
+    assert goal["reused_per_task"] == 1.5 and goal["reuse"]["mean"] == 0.30
+    metrics["distance_before_learning_m"]["reuse"][1]["mean"] = None
     assert _reuse_goal(metrics, extra) is None  # not measured: no sentence
 
 
@@ -222,74 +182,6 @@ def test_the_distance_shrinks_while_the_parameter_error_stays_large():
     assert not cc.shrinks_while_error_stays(_metrics(param=(0.05, 0.04)))
 
 
-# -- the summary's claims ----------------------------------------------------------------------
-
-
-def kinds(claims, agrees):
-    return [c.kind for c in claims if c.agrees is agrees]
-
-
-def test_curve_claims_flip_with_the_curves():
-    claims = cc.curve_claims(_metrics())
-    assert [(c.data["key"], c.agrees) for c in claims] == [
-        ("param_error", True),
-        ("distance_before_learning_m", True),
-    ]
-    claims = cc.curve_claims(_metrics(param=(0.4, 0.5), distance=(0.3, 0.9)))
-    assert [c.agrees for c in claims] == [False, False]
-
-
-def test_update_claims_flip_with_the_saving():
-    assert [(c.kind, c.agrees) for c in cc.update_claims(_metrics(updates=(3.0, 2.0)))] == [
-        ("fewer_updates", True)
-    ]
-    # 22 / 4 = 5.5 < 11 / 1.5: fewer updates, but not the paper's saving
-    claims = cc.update_claims(_metrics(updates=(5.0, 4.0)))
-    assert [(c.kind, c.agrees) for c in claims] == [("fewer_updates", True), ("saving", False)]
-    assert claims[1].data == {"factor": 5.5, "paper": 11.0}
-    claims = cc.update_claims(_metrics(updates=(30.0, 30.0)))
-    assert [(c.kind, c.agrees) for c in claims] == [("fewer_updates", False), ("saving", False)]
-
-
-def test_level_claims_flip_with_the_levels():
-    claims = cc.level_claims(
-        _metrics(distance=(0.7, 0.31), param=(0.05, 0.03), motion=(0.05, 0.02))
-    )
-    assert kinds(claims, False) == [] and kinds(claims, True) == ["motion", "motion"]
-    claims = cc.level_claims(_metrics(distance=(0.7, 0.6), param=(0.5, 0.4), motion=(0.1, 0.02)))
-    assert kinds(claims, False) == ["distance", "param_error", "motion"]
-    assert kinds(claims, True) == ["motion"]
-    assert claims[0].data == {"n": 24, "mean": 0.6, "paper": 0.30}
-
-
-def test_chart_claims_flip_with_the_structure():
-    structure = {"nearest": [PAPER_SPLIT] * 4, "scratch": [PAPER_SPLIT]}
-    claims = cc.chart_claims(_metrics(), structure, "nearest")
-    assert [(c.kind, c.agrees) for c in claims] == [("scratch_charts", True), ("paper_split", True)]
-    assert claims[1].data["seeds"] == 4 and claims[1].data["of"] == 4
-    structure = {
-        "nearest": [PAPER_SPLIT] * 3 + [entry([chart(5, 5)])],
-        "scratch": [entry([chart(5, 0), chart(0, 5)], [0.5])],  # 2 charts, not the paper's split
-    }
-    claims = cc.chart_claims(_metrics(), structure, "nearest")
-    assert [(c.kind, c.agrees) for c in claims] == [("paper_split", False)]
-
-
-def test_summary_claims_keep_the_reports_order():
-    structure = {"nearest": [PAPER_SPLIT] * 5}
-    claims = cc.summary_claims(_metrics(distance=(0.9, 0.6)), structure, "nearest")
-    assert [c.kind for c in claims] == [
-        "falls",
-        "falls",
-        "fewer_updates",
-        "distance",
-        "param_error",
-        "motion",
-        "motion",
-        "paper_split",
-    ]
-
-
 # -- the words that say them -------------------------------------------------------------------
 
 
@@ -298,31 +190,7 @@ def say(macro: str, *args) -> str:
     return template.render(args=args)
 
 
-def test_every_claim_is_said_and_its_words_follow_the_verdict():
-    structure = {"nearest": [PAPER_SPLIT] * 5, "scratch": [PAPER_SPLIT]}
-    good = cc.summary_claims(_metrics(updates=(5.0, 4.0)), structure, "nearest")
-    bad = cc.summary_claims(
-        _metrics(param=(0.4, 0.5), distance=(0.3, 0.9), updates=(30.0, 30.0)), {}, "nearest"
-    )
-    said = {c.kind: say("claim", c) for c in good + bad if c.agrees}
-    assert said["falls"].endswith(" falls as n grows")
-    assert said["fewer_updates"] == (
-        "starting from the prediction needs fewer updates than from scratch"
-    )
-    assert said["paper_split"].startswith("under the protocol's `nearest` rule, 5 of 5 seeds")
-    differ = [say("claim", c) for c in bad if not c.agrees]
-    assert "the policy error (figure 5) does not fall as n grows" in differ
-    assert "starting from the prediction does not save updates over learning from scratch" in differ
-    assert say("claim", good[3]) == "the prediction saves a factor 5.5 of updates, not 11"
-    for c in good + bad:
-        assert say("claim", c), c  # every kind has its sentence
-
-
-def test_meets_versus_and_trend_say_the_verdicts():
-    assert [say("meets", v) for v in (True, False, None)] == ["meets", "misses", "was not measured"]
-    assert say("versus", cc.versus(0.31, 0.30)) == "close to the paper's (1.03 times)"
-    assert say("versus", cc.versus(0.60, 0.30)) == "2 times the paper's"
-    assert say("versus", cc.versus(None, 0.30)) == "not measured"
+def test_trend_says_the_curves_ends():
     assert say("trend", cc.trend_ends(curve(0.8, 0.3)), 100, " cm") == (
         "from 80 cm at n = 2 to 30 cm at n = 3"
     )
@@ -345,6 +213,7 @@ def test_rule_summary_is_said_from_its_counts():
 def test_number_filters_and_paragraphs():
     assert cell(pt(2, 0.123, 0.1, 0.2), 100, 1, "%") == "12.3% [10.0, 20.0]"
     assert cell(pt(2, 0.123), 100, 0, " cm") == "12 cm"
+    assert cell({"value": 13.0, "ci_low": 8.0, "ci_high": None}, 1, 0) == "13 [8, unbounded]"
     assert cell(None) == "n/a" and cell(pt(2, None)) == "n/a"
     assert num(2.25) == "2.2" and num(None) == "n/a" and num(math.nan) == "n/a"
     assert paragraph("  one\n  two  \n\nthree ") == "one two three"

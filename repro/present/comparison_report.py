@@ -32,7 +32,9 @@ def context(metrics: dict, sizes: Sequence[int], n_seeds: int) -> dict:
     methods = metrics.get("methods")
     sel = metrics.get("selection") or {}
     return {
-        "methods": methods_context(methods, sizes, n_seeds) if methods else None,
+        "methods": (
+            methods_context(methods, sizes, n_seeds, metrics.get("tests", [])) if methods else None
+        ),
         "selection": (
             selection_context(sel, metrics.get("selection_tasks_saved") or {}, sizes)
             if sel

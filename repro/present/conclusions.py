@@ -1,9 +1,12 @@
 """The report's conclusions: every verdict REPORT.md states, computed from the data.
 
-A sentence of the report that states a conclusion ("the policy error falls as n grows", "lower
-with reuse at 3 of 7 sizes", "meets the 6%", "2 of 5 seeds show the paper's split") is never
-typed beside the number it is about: one small function here decides it from the measured
-values, and the templates (``repro/present/templates/``) only say what it decided. Each
+A sentence of the report that states a conclusion ("consistent with the paper's 70 cm", "reuse
+lands closer", "2 of 5 seeds show the paper's split") is never typed beside the number it is
+about: one small function here decides it from the measured values, and the templates
+(``repro/present/templates/``) only say what it decided. The verdicts against the paper's
+values are the claims table's (`claims_table`): each from an interval (a bootstrap interval over
+seeds, a Clopper-Pearson interval of a share of seeds) against the paper's value and a stated
+margin (`MARGINS`), or from a paired test (`repro.study.inference.paired_tests`). Each
 function has a unit test in ``tests/test_report_conclusions.py`` that feeds it hand-made data
 and checks that the verdict flips when the data does.
 
@@ -18,45 +21,46 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from repro.study.measures import _point
 from repro.study.paper import PAPER
+from repro.study.statistics import clopper_pearson
 
 __all__ = [
+    "MARGINS",
     "MIN_SEEDS",
     "REUSE_GOAL",
-    "Claim",
+    "VERDICTS",
     "RuleSummary",
-    "Versus",
+    "bound_verdict",
+    "claim_verdict",
+    "claims_by_verdict",
+    "claims_table",
     "dimension_reading",
     "falls",
-    "holds",
     "interval_separation",
     "mean_over",
-    "median_saving",
     "no_difference_at_any_n",
+    "own_claims",
+    "paper_claims",
     "paper_like_split",
     "reaches_sooner",
-    "reuse_effects",
     "rule_summary",
     "same_family_seeds",
     "scratch_paper_split",
+    "share_verdict",
     "shrinks_while_error_stays",
-    "summary_claims",
+    "test_claim_verdict",
     "too_few_seeds",
     "trend_ends",
-    "versus",
 ]
 
 MIN_SEEDS = 5
-"""Seeds the issue asks for: with fewer the report warns that the intervals are wide."""
-
-CLOSE = (0.8, 1.25)
-"""A value whose ratio to the paper's lies in this range is "close to the paper's"."""
+"""Seeds below which the report warns that the intervals are wide and most verdicts undecided."""
 
 SPLIT_TOLERANCE = 0.35
 """How far (rad) from straight above the arm (pi/2) a chart split may lie and still count as
@@ -68,10 +72,6 @@ PAPER_LIKE_SEEDS = 4
 LARGE_ERROR = 2.0
 """The relative parameter error "stays large" above this multiple of the paper's value at its
 largest n (3% at n = 15)."""
-
-SAVING_SHORTFALL = 1.5
-"""The saving of updates "is not the paper's" when it is below the paper's factor divided by
-this."""
 
 
 def too_few_seeds(n_seeds: int, wanted: int = MIN_SEEDS) -> bool:
@@ -97,44 +97,10 @@ def mean_over(points: Sequence[Mapping], n_min: int) -> float | None:
     return float(np.mean(vals)) if vals else None
 
 
-@dataclass(frozen=True)
-class Versus:
-    """How a value of ours compares with the paper's: `verdict` is "not measured", "paper is
-    0" (no ratio), "close" (the ratio lies in `CLOSE`) or "apart"."""
-
-    verdict: str
-    ours: float | None
-    ratio: float | None
-
-
-def versus(ours: float | None, paper: float) -> Versus:
-    """Our value against the paper's (see `Versus`)."""
-    if ours is None or not math.isfinite(ours):
-        return Versus("not measured", ours, None)
-    if paper == 0:
-        return Versus("paper is 0", ours, None)
-    r = ours / paper
-    return Versus("close" if CLOSE[0] <= r <= CLOSE[1] else "apart", ours, r)
-
-
-def median_saving(scratch_median: float | None, prediction_median: float | None) -> str:
-    """What the median-over-median saving of updates is: "ratio" (both medians measured, the
-    prediction's above 0), "unbounded" (the prediction's median is 0 updates) or "unmeasured"
-    (a median is missing)."""
-    if scratch_median is None or prediction_median is None:
-        return "unmeasured"
-    return "unbounded" if prediction_median == 0 else "ratio"
-
-
 REUSE_GOAL = {"n": 10, "distance_before_learning_m": 0.30, "updates_to_threshold": 1.0}
 """This reproduction's own goals for trajectory reuse at n = 10 training tasks: at most 30 cm
 before learning and at most 1 update (the paper proposes reuse in its section 8 and gives no
 numbers for it)."""
-
-
-def holds(value: float | None, bound: float) -> bool | None:
-    """Whether a measured value meets a paper bound (at most it); None: not measured."""
-    return None if value is None else value <= bound
 
 
 def paper_like_split(entry: Mapping, tolerance: float = SPLIT_TOLERANCE) -> bool:
@@ -197,19 +163,6 @@ def rule_summary(entries: Sequence[Mapping]) -> RuleSummary:
     )
 
 
-def reuse_effects(metrics: Mapping, keys: Sequence[str]) -> list[tuple[str, int, int]]:
-    """(key, sizes at which the mean is lower with trajectory reuse, sizes where both variants
-    were measured) for each metrics key that has such a size."""
-    out = []
-    for key in keys:
-        plain = [p["mean"] for p in metrics[key]["plain"]]
-        reuse = [p["mean"] for p in metrics[key]["reuse"]]
-        pairs = [(a, b) for a, b in zip(plain, reuse, strict=True) if None not in (a, b)]
-        if pairs:
-            out.append((key, sum(1 for a, b in pairs if b < a), len(pairs)))
-    return out
-
-
 def interval_separation(ours: Sequence[Mapping], other: Sequence[Mapping]) -> tuple[int, int]:
     """(sizes at which our 95% interval lies entirely below the other curve's, sizes at which it
     lies entirely above), over the sizes where both intervals are defined."""
@@ -258,101 +211,247 @@ def param_error_stays(metrics: Mapping) -> float | None:
 
 
 # ----------------------------------------------------------------------------------------------
-# "In short": the claims of the report's first paragraph
+# The claims table: one row a quantitative claim, its verdict from an interval or a paired test
+
+VERDICTS = ("consistent", "differs", "undecided")
+"""The three verdicts of a claim."""
+
+MARGINS: dict[str, float] = {
+    "fig5_policy_error": 0.03,
+    "fig5_motion_error": 0.03,
+    "fig6_distance_n10": 0.25,
+    "fig6_distance_n24": 0.15,
+    "fig7_updates_n9": 2.0,
+    "fig7_updates_n20": 1.5,
+    "fig7_updates_from_scratch": 5.0,
+    "fig7_speed_up": 4.0,
+    "share": 0.5,
+}
+"""How far from the paper's value ours may lie and still agree with it (the claims' margins, by
+claim id or id prefix): 3 percentage points of relative error; 25 cm of distance at n = 10 and
+15 cm at n = 24 (about a third and a half of the paper's values); 2 and 1.5 updates at n = 9
+and 20; 5 updates from scratch; a speed-up within 4 of the paper's 11; for the chart claims, a
+share of seeds of at least 1/2 (the paper's one run showed them, so they must be the typical
+outcome, not every seed's)."""
 
 
-@dataclass(frozen=True)
-class Claim:
-    """One statement of the report's summary: `kind` names the sentence the template says
-    (``templates/macros.md.j2``, macro ``claim``), `agrees` whether it agrees with the paper,
-    `data` the values it states."""
+def claim_verdict(
+    paper: float | None, lo: float | None, hi: float | None, margin: float | None
+) -> str:
+    """A claim's verdict from our interval [lo, hi] and the paper's value +- margin:
+    "consistent" when the interval lies within [paper - margin, paper + margin], "differs" when
+    it excludes the paper's value (and is not inside the margin), "undecided" otherwise (the
+    paper's value inside an interval wider than the margin) or when anything is missing."""
+    vals = (paper, lo, hi, margin)
+    if any(v is None or not math.isfinite(v) for v in vals):
+        return "undecided"
+    assert paper is not None and lo is not None and hi is not None and margin is not None
+    if paper - margin <= lo and hi <= paper + margin:
+        return "consistent"
+    if hi < paper or lo > paper:
+        return "differs"
+    return "undecided"
 
-    kind: str
-    agrees: bool
-    data: dict[str, Any] = field(default_factory=dict)
+
+def share_verdict(lo: float | None, hi: float | None, least: float) -> str:
+    """A share of seeds against "at least `least` of the seeds": "consistent" when the whole
+    interval is at least that, "differs" when the whole interval is below it, else (or with no
+    interval) "undecided"."""
+    if lo is None or hi is None or not (math.isfinite(lo) and math.isfinite(hi)):
+        return "undecided"
+    if lo >= least:
+        return "consistent"
+    return "differs" if hi < least else "undecided"
 
 
-def _mean(p: Mapping | None) -> float | None:
-    return None if p is None else p["mean"]
+def bound_verdict(lo: float | None, hi: float | None, bound: float) -> str:
+    """An interval against "at most `bound`": "consistent" when it lies at or below the bound,
+    "differs" when it lies above, "undecided" otherwise or without an interval."""
+    if lo is None or hi is None or not (math.isfinite(lo) and math.isfinite(hi)):
+        return "undecided"
+    if hi <= bound:
+        return "consistent"
+    return "differs" if lo > bound else "undecided"
 
 
-def curve_claims(metrics: Mapping) -> list[Claim]:
-    """Whether the policy error and the distance before learning fall as n grows."""
+def test_claim_verdict(test_verdict: str | None, expect: str) -> str:
+    """A claim that b is lower ("b lower") or higher ("b higher") than a, from the paired test's
+    verdict: "consistent" when the test shows the expected direction, "differs" when it shows
+    the opposite one, "undecided" when it shows neither (or was not run)."""
+    if test_verdict not in ("b lower", "b higher"):
+        return "undecided"
+    return "consistent" if test_verdict == expect else "differs"
+
+
+test_claim_verdict.__test__ = False  # type: ignore[attr-defined]  # not a pytest test
+
+
+def _row(claim_id: str, paper, ours, lo, hi, margin, verdict: str, **more) -> dict[str, Any]:
+    return {
+        "id": claim_id,
+        "paper": paper,
+        "ours": ours,
+        "ci_low": lo,
+        "ci_high": hi,
+        "margin": margin,
+        "verdict": verdict,
+        **more,
+    }
+
+
+def _margin(claim_id: str) -> float | None:
+    return MARGINS.get(claim_id, MARGINS.get(claim_id.rsplit("_n", 1)[0]))
+
+
+def _curve_claim(claim_id: str, points: list[dict], n: int, paper: float) -> dict:
+    p, n_used = _point(points, n)
+    p = p or {"mean": None, "ci_low": None, "ci_high": None}
+    margin = _margin(claim_id)
+    v = claim_verdict(paper, p["ci_low"], p["ci_high"], margin)
+    return _row(
+        claim_id, paper, p["mean"], p["ci_low"], p["ci_high"], margin, v, n=n, n_used=n_used
+    )
+
+
+def _value_claim(claim_id: str, value: Mapping | None, paper: float, **more) -> dict:
+    value = value or {}
+    lo, hi = value.get("ci_low"), value.get("ci_high")
+    margin = _margin(claim_id)
+    v = claim_verdict(paper, lo, hi, margin)
+    return _row(claim_id, paper, value.get("value"), lo, hi, margin, v, **more)
+
+
+def _share_claim(claim_id: str, flags: Sequence[bool]) -> dict:
+    k, x = len(flags), sum(bool(f) for f in flags)
+    lo, hi = clopper_pearson(x, k) if k else (None, None)
+    lo = None if lo is None or not math.isfinite(lo) else lo
+    hi = None if hi is None or not math.isfinite(hi) else hi
+    margin = MARGINS["share"]
+    v = share_verdict(lo, hi, 1.0 - margin)
+    return _row(claim_id, 1.0, x / k if k else None, lo, hi, margin, v, seeds=x, of=k)
+
+
+def _seed_dimension(dims: Sequence[int | None]) -> int | None:
+    vals = [d for d in dims if d is not None]
+    if not vals:
+        return None
+    c = Counter(vals)
+    best = max(c.values())
+    return min(d for d, m in c.items() if m == best)
+
+
+def _nearest_test(tests: Sequence[Mapping], a: str, b: str, measure: str, n: int) -> Mapping | None:
+    mine = [t for t in tests if (t["a"], t["b"], t["measure"]) == (a, b, measure)]
+    return min(mine, key=lambda t: (abs(t["n"] - n), t["n"])) if mine else None
+
+
+def _test_claim(claim_id: str, test: Mapping | None, expect: str, n: int, **more) -> dict:
+    if test is None:
+        return _row(claim_id, None, None, None, None, None, "undecided", n=n, n_used=None, **more)
+    v = test_claim_verdict(test["verdict"], expect)
+    return _row(
+        claim_id,
+        None,
+        test["median_diff"],
+        test["ci_low"],
+        test["ci_high"],
+        0.0,
+        v,
+        n=n,
+        n_used=test["n"],
+        p_holm=test["p_holm"],
+        pairs=test["pairs"],
+        expect=expect,
+        **more,
+    )
+
+
+def paper_claims(metrics: Mapping, structure: Mapping, init_rule: str) -> list[dict]:
+    """The paper's quantitative claims of section 6, one row each (`claims_table`)."""
     out = []
-    for key in ("param_error", "distance_before_learning_m"):
-        f = falls(metrics[key]["plain"])
-        if f is not None:
-            out.append(Claim("falls", f, {"key": key}))
-    return out
-
-
-def update_claims(metrics: Mapping) -> list[Claim]:
-    """Whether starting from the prediction saves updates over learning from scratch (mean over
-    n >= the paper's last n of figure 7), and whether the saving falls short of the paper's."""
-    n_last, paper_late = PAPER["updates_to_threshold"][-1]
-    paper_factor = PAPER["updates_from_scratch"] / paper_late
-    sc = metrics["updates_from_scratch"]["mean"]
-    late_u = mean_over(metrics["updates_to_threshold"]["plain"], n_last)
-    out = []
-    if sc is not None and late_u is not None:
-        out.append(Claim("fewer_updates", late_u < sc))
-    short = paper_factor / SAVING_SHORTFALL
-    if sc is not None and late_u is not None and late_u > 0 and sc / late_u < short:
-        out.append(Claim("saving", False, {"factor": sc / late_u, "paper": paper_factor}))
-    return out
-
-
-def level_claims(metrics: Mapping) -> list[Claim]:
-    """Where our levels differ from the paper's: the landing distance at the paper's last n of
-    figure 6, the relative parameter error late in figure 5, and whether the predicted motion
-    meets the paper's 6% / 3% (figure 5's bounds)."""
-    out = []
-    n_d, paper_d = PAPER["distance_before_learning_m"][-1]
-    p, _ = _point(metrics["distance_before_learning_m"]["plain"], n_d)
-    if p is not None and p["mean"] is not None and versus(p["mean"], paper_d).verdict != "close":
-        out.append(Claim("distance", False, {"n": p["n"], "mean": p["mean"], "paper": paper_d}))
-    late = param_error_stays(metrics)
-    if late is not None:
-        paper = PAPER["param_error"][-1][1]
-        out.append(Claim("param_error", False, {"mean": late, "paper": paper}))
-    for n, bound in PAPER["param_error"]:
-        p, _ = _point(metrics["motion_error"]["plain"], n)
-        if p is not None and p["mean"] is not None:
-            data = {"n": n, "mean": p["mean"], "bound": bound}
-            out.append(Claim("motion", p["mean"] <= bound, data))
-    return out
-
-
-def chart_claims(metrics: Mapping, structure: Mapping, init_rule: str) -> list[Claim]:
-    """The chart structure: the paper's two charts when learned from scratch (said only when
-    every such seed shows them), and how many seeds of the protocol's rule show the paper's
-    split (agrees from `PAPER_LIKE_SEEDS`)."""
-    out = []
-    if scratch_paper_split(structure):
-        out.append(Claim("scratch_charts", True))
-    main = structure.get(init_rule, [])
-    like = sum(1 for e in main if paper_like_split(e))
+    for n, v in PAPER["param_error"]:
+        out.append(_curve_claim(f"fig5_policy_error_n{n}", metrics["param_error"]["plain"], n, v))
+    for n, v in PAPER["param_error"]:
+        out.append(_curve_claim(f"fig5_motion_error_n{n}", metrics["motion_error"]["plain"], n, v))
+    for n, v in PAPER["distance_before_learning_m"]:
+        points = metrics["distance_before_learning_m"]["plain"]
+        out.append(_curve_claim(f"fig6_distance_n{n}", points, n, v))
+    km = metrics.get("updates_km", {}).get("plain", [])
+    for n, v in PAPER["updates_to_threshold"]:
+        e, n_used = _point(km, n)
+        claim_id = f"fig7_updates_n{n}"
+        out.append(_value_claim(claim_id, (e or {}).get("rmst"), v, n=n, n_used=n_used))
+    sc = metrics["updates_from_scratch"]
     out.append(
-        Claim(
-            "paper_split",
-            like >= PAPER_LIKE_SEEDS,
-            {
-                "rule": init_rule,
-                "seeds": like,
-                "of": len(main),
-                "per_seed": metrics["n_charts"]["per_seed"],
-            },
+        _value_claim("fig7_updates_from_scratch", sc.get("rmst"), PAPER["updates_from_scratch"])
+    )
+    n_late, paper_late = PAPER["updates_to_threshold"][-1]
+    sp, n_used = _point(metrics.get("speed_up", {}).get("plain", []), n_late)
+    paper_speed = PAPER["updates_from_scratch"] / paper_late
+    out.append(
+        _value_claim(
+            "fig7_speed_up", (sp or {}).get("median_ratio"), paper_speed, n=n_late, n_used=n_used
         )
+    )
+    main = structure.get(init_rule, [])
+    out.append(_share_claim("charts_two", [e["n_charts"] == PAPER["n_charts"] for e in main]))
+    out.append(_share_claim("charts_split", [paper_like_split(e) for e in main]))
+    dims = metrics["intrinsic_dimension"]["per_seed"]
+    paper_dim = PAPER["intrinsic_dimension"]
+    out.append(
+        _share_claim("intrinsic_dimension_2", [_seed_dimension(d) == paper_dim for d in dims])
     )
     return out
 
 
-def summary_claims(metrics: Mapping, structure: Mapping, init_rule: str) -> list[Claim]:
-    """Every claim of the summary, in the order the report says them (the agreeing ones, then
-    the differing ones, each in this order)."""
-    return [
-        *curve_claims(metrics),
-        *update_claims(metrics),
-        *level_claims(metrics),
-        *chart_claims(metrics, structure, init_rule),
-    ]
+def own_claims(metrics: Mapping) -> list[dict]:
+    """This reproduction's own claims: trajectory reuse against the plain skill (paired tests at
+    `REUSE_GOAL`'s n) and its goals there, and, when they ran, the paper's skill against each
+    other method and active against uniform selection (paired tests)."""
+    tests = metrics.get("tests", [])
+    n = int(REUSE_GOAL["n"])
+    out = []
+    for key, short in (
+        ("distance_before_learning_m", "distance"),
+        ("updates_to_threshold", "updates"),
+    ):
+        t = _nearest_test(tests, "plain", "reuse", key, n)
+        out.append(_test_claim(f"reuse_{short}_n{n}", t, "b lower", n, measure=key))
+    reuse_curve = metrics["distance_before_learning_m"].get("reuse", [])
+    p, n_used = _point(reuse_curve, n)
+    if p is not None:
+        goal = REUSE_GOAL["distance_before_learning_m"]
+        v = bound_verdict(p["ci_low"], p["ci_high"], goal)
+        out.append(
+            _row(
+                f"reuse_goal_distance_n{n}",
+                goal,
+                p["mean"],
+                p["ci_low"],
+                p["ci_high"],
+                0.0,
+                v,
+                n=n,
+                n_used=n_used,
+            )
+        )
+    for other in [m for m in metrics.get("methods", {}) if m not in ("paper", "paper_reuse")]:
+        t = _nearest_test(tests, "paper", other, "distance_before_learning_m", n)
+        out.append(_test_claim(f"method_{other}_distance_n{n}", t, "b higher", n, method=other))
+    if metrics.get("selection"):
+        t = _nearest_test(tests, "uniform", "active", "distance_before_learning_m", n)
+        out.append(_test_claim(f"selection_distance_n{n}", t, "b lower", n))
+    return out
+
+
+def claims_table(metrics: Mapping, structure: Mapping, init_rule: str) -> list[dict]:
+    """metrics.json ``claims``: every quantitative claim of the paper (`paper_claims`), then this
+    reproduction's own (`own_claims`), each ``{id, paper, ours, ci_low, ci_high, margin, verdict}``
+    (and ``n`` / ``n_used`` where a training-set size applies: the nearest size run when the
+    paper's was not)."""
+    return [*paper_claims(metrics, structure, init_rule), *own_claims(metrics)]
+
+
+def claims_by_verdict(claims: Sequence[Mapping]) -> dict[str, list[str]]:
+    """The claims' ids under each verdict, in the table's order."""
+    return {v: [c["id"] for c in claims if c["verdict"] == v] for v in VERDICTS}

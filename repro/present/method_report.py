@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from repro.core.safeio import atomic_output
-from repro.present.conclusions import interval_separation, no_difference_at_any_n
+from repro.present.conclusions import no_difference_at_any_n
 from repro.present.render import render
 from repro.skill.methods import LABELS
 from repro.study.method_eval import _point, headline_sizes, methods_best
@@ -36,10 +36,12 @@ def _cell(p: dict | None, scale: float, digits: int) -> str:
     return text
 
 
-def methods_context(methods: Mapping[str, dict], sizes: Sequence[int], n_seeds: int) -> dict:
+def methods_context(
+    methods: Mapping[str, dict], sizes: Sequence[int], n_seeds: int, tests: Sequence[dict] = ()
+) -> dict:
     """What ``templates/methods.md.j2`` says: the table's sizes (``cols``) and rows of formatted
-    cells (method label first), the best method at each n per measure, and the verdict's counts
-    (None when the paper's skill is not among the methods)."""
+    cells (method label first), the best method at each n per measure, and, per other method,
+    the paired tests' counts (`_paired`)."""
     cols = headline_sizes(sizes)
     rows = []
     for m in methods:
@@ -65,12 +67,32 @@ def methods_context(methods: Mapping[str, dict], sizes: Sequence[int], n_seeds: 
         "cols": cols,
         "rows": rows,
         "best": best_lines,
-        "verdict": _verdict(methods, sizes),
+        "n_sizes": len(sizes),
+        "paired": _paired(tests),
     }
 
 
+def _paired(tests: Sequence[dict]) -> list[dict]:
+    """Per other method, (sizes where it is higher than the paper's skill, sizes where it is
+    lower) for the distance and the updates, from the paired tests ``a = "paper"``."""
+    out = []
+    for other in dict.fromkeys(t["b"] for t in tests if t["a"] == "paper"):
+        counts = {}
+        for key, short in (
+            ("distance_before_learning_m", "distance"),
+            ("updates_to_threshold", "updates"),
+        ):
+            mine = [t for t in tests if (t["a"], t["b"], t["measure"]) == ("paper", other, key)]
+            counts[short] = (
+                sum(t["verdict"] == "b higher" for t in mine),
+                sum(t["verdict"] == "b lower" for t in mine),
+            )
+        out.append({"label": LABELS.get(other, other), **counts})
+    return out
+
+
 def _best_label(best: str) -> str:
-    return best if best == "no difference" else LABELS.get(best, best)
+    return "intervals overlap" if best == "no difference" else LABELS.get(best, best)
 
 
 def methods_markdown(methods: Mapping[str, dict], sizes: Sequence[int], n_seeds: int) -> str:
@@ -79,29 +101,6 @@ def methods_markdown(methods: Mapping[str, dict], sizes: Sequence[int], n_seeds:
     if not methods:
         return ""
     return render("methods.md.j2", methods=methods_context(methods, sizes, n_seeds))
-
-
-def _verdict(methods: Mapping[str, dict], sizes: Sequence[int]) -> dict | None:
-    """Does charts + SVR beat nearest neighbour and a GP here? For each other method, the sizes
-    at which the paper's skill's 95% interval lies entirely below / above the other's, for the
-    distance and the updates (None without the paper's skill)."""
-    if "paper" not in methods:
-        return None
-    others = [
-        {
-            "label": LABELS[other],
-            "distance": interval_separation(
-                methods["paper"]["distance_before_learning_m"],
-                methods[other]["distance_before_learning_m"],
-            ),
-            "updates": interval_separation(
-                methods["paper"]["updates_to_threshold"], methods[other]["updates_to_threshold"]
-            ),
-        }
-        for other in ("nearest_neighbour", "gp", "one_chart", "linear")
-        if other in methods
-    ]
-    return {"n_sizes": len(sizes), "others": others}
 
 
 def methods_figures(methods: Mapping[str, dict], out_dir, scratch: dict | None = None) -> list:

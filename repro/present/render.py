@@ -36,12 +36,16 @@ TEMPLATES = Path(__file__).with_name("templates")
 
 def cell(p: dict | None, scale: float = 1.0, digits: int = 1, unit: str = "") -> str:
     """A curve point as ``mean [ci_low, ci_high]`` (scaled, to `digits`, `unit` after the mean);
-    ``n/a`` when there is no point or no mean, the mean alone when there is no interval."""
-    if p is None or p["mean"] is None:
+    ``n/a`` when there is no point or no mean, the mean alone when there is no interval. An
+    estimate ``{"value", "ci_low", "ci_high"}`` (metrics.json's Kaplan-Meier entries) is shown
+    the same way; an upper end None beside a lower one is "unbounded"."""
+    mean = None if p is None else p.get("mean", p.get("value"))
+    if p is None or mean is None:
         return "n/a"
-    s = f"{p['mean'] * scale:.{digits}f}{unit}"
+    s = f"{mean * scale:.{digits}f}{unit}"
     if p["ci_low"] is not None:
-        s += f" [{p['ci_low'] * scale:.{digits}f}, {p['ci_high'] * scale:.{digits}f}]"
+        hi = "unbounded" if p["ci_high"] is None else f"{p['ci_high'] * scale:.{digits}f}"
+        s += f" [{p['ci_low'] * scale:.{digits}f}, {hi}]"
     return s
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,7 @@ from repro.present import comparison_report
 from repro.present import conclusions as cc
 from repro.present.render import cell, render
 from repro.skill.metrics import GROUPS, R2_GROUPS
+from repro.study.inference import ALPHA
 from repro.study.jobs import VARIANTS
 from repro.study.measures import _point
 from repro.study.paper import PAPER
@@ -54,13 +56,18 @@ def report_context(ev, metrics, extra, drawn, config, rec_dir, out) -> dict[str,
     """Every name ``REPORT.md.j2`` uses: from the evaluation file `ev`, metrics.json's values
     (`metrics`), `repro.study.results.compute_metrics`'s `extra`, the figures' facts (`drawn`)
     and the run's config."""
+    claims = metrics.get("claims") or cc.claims_table(metrics, extra["structure"], ev["init_rule"])
     speed = _speedups(metrics)
     return {
         **_header(ev, metrics, extra, config, rec_dir, out),
+        "claims": claims,
+        "claim_rows": [_claim_row(c) for c in claims],
+        "by_verdict": cc.claims_by_verdict(claims),
+        "margins": cc.MARGINS,
         **_tables(metrics, speed),
         **_figures(drawn, ev, config),
         "structure_rows": _structure_rows(extra["structure"]),
-        **_differences(metrics, extra, ev, config, speed),
+        **_differences(metrics, extra, ev, config, speed, {c["id"]: c for c in claims}),
         **_protocol(metrics, extra, config),
         **_timing(ev),
         **comparison_report.context(metrics, extra["sizes"], len(ev["seeds"])),
@@ -77,9 +84,60 @@ def _header(ev, metrics, extra, config, rec_dir, out) -> dict[str, Any]:
         "seeds": seeds,
         "few_seeds": cc.too_few_seeds(len(seeds)),
         "min_seeds": cc.MIN_SEEDS,
+        "interval_method": metrics.get("interval_method", ""),
+        "alpha": ALPHA,
+        "calibration": _calibration(metrics.get("calibration"), seeds),
+        "theta_star_source": metrics.get("theta_star"),
+        "ablation": (Path(out) / ".." / "ablation" / "ABLATION.md").is_file(),
         "rec_dir": rec_dir,
         "redraw": command("repro", "report", rec_dir, "--out", out, "--force"),
         "paper": _paper(),
+    }
+
+
+def _calibration(cal: Mapping | None, seeds) -> dict[str, Any] | None:
+    """What the report says of the calibration metrics.json records (None: none recorded): its
+    parameter, value and seeds, and whether those seeds are disjoint from the reported ones."""
+    if not cal:
+        return None
+    used = list(cal.get("seeds") or [])
+    return {**cal, "seeds": used, "disjoint": not set(used) & set(seeds)}
+
+
+_CLAIM_FORMAT = (
+    ("fig5_", 100.0, 1, "%"),
+    ("fig6_", 100.0, 0, " cm"),
+    ("reuse_distance", 100.0, 0, " cm"),
+    ("reuse_goal", 100.0, 0, " cm"),
+    ("method_", 100.0, 0, " cm"),
+    ("selection_", 100.0, 0, " cm"),
+    ("charts_", 100.0, 0, "% of seeds"),
+    ("intrinsic_", 100.0, 0, "% of seeds"),
+    ("", 1.0, 1, ""),
+)
+"""How each claim's numbers are shown (id prefix, scale, digits, unit): the first match."""
+
+
+def _claim_row(c: Mapping) -> dict[str, Any]:
+    """One row of the claims table: the claim and its numbers formatted for the report."""
+    _, scale, digits, unit = next(f for f in _CLAIM_FORMAT if c["id"].startswith(f[0]))
+
+    def fmt(x):
+        return "n/a" if x is None else f"{x * scale:.{digits}f}{unit}"
+
+    ours = fmt(c["ours"])
+    if c["ours"] is None and c.get("unbounded"):
+        ours = "unbounded"
+    if c["ci_low"] is not None or c["ci_high"] is not None:
+        lo = "n/a" if c["ci_low"] is None else f"{c['ci_low'] * scale:.{digits}f}"
+        hi = "unbounded" if c["ci_high"] is None else f"{c['ci_high'] * scale:.{digits}f}"
+        ours += f" [{lo}, {hi}]"
+    margin = c["margin"]
+    return {
+        **c,
+        "paper_cell": fmt(c["paper"]),
+        "ours_cell": ours,
+        "margin_cell": "n/a" if margin is None else f"{margin * scale:.{digits}f}{unit}",
     }
 
 
@@ -95,12 +153,6 @@ def _paper() -> dict[str, Any]:
     }
 
 
-# The paper's numbers (metrics key, scale, digits, unit, the paper's value's format).
-_PAPER_ROWS = (
-    ("param_error", 100.0, 1, "%", "{v:.0f}%"),
-    ("distance_before_learning_m", 100.0, 0, " cm", "{v:.0f} cm"),
-    ("updates_to_threshold", 1.0, 1, "", "{v:.0f}"),
-)
 # The scale-free measures (metrics key, scale, digits, unit), at n = 6 and 15.
 _MEASURE_ROWS = (
     ("motion_error", 100, 1, "%"),
@@ -117,16 +169,13 @@ def _pair(curves: Mapping, n: int, scale: float, digits: int, unit: str = "") ->
 
 
 def _tables(metrics: dict, speed: dict | None) -> dict[str, Any]:
-    """The two tables: the paper's numbers next to ours, and the scale-free measures."""
-    paper_rows = []
-    for key, scale, digits, unit, paper_fmt in _PAPER_ROWS:
-        for n, v in PAPER[key]:
-            n_used = _point(metrics[key]["plain"], n)[1]
-            paper = paper_fmt.format(v=v * scale)
-            row = {"key": key, "n": n, "n_used": n_used, "paper": paper}
-            paper_rows.append(row | _pair(metrics[key], n, scale, digits, unit))
+    """The diagnostics table (the scale-free measures, R^2 and the error's parts) and the
+    numbers the text quotes beside it."""
     rows = []
-    for key, scale, digits, unit in _MEASURE_ROWS:
+    measure_rows = list(_MEASURE_ROWS)
+    if "motion_error_clipped" in metrics:
+        measure_rows.insert(1, ("motion_error_clipped", 100, 1, "%"))
+    for key, scale, digits, unit in measure_rows:
         rows += [
             {"kind": key, "n": n, **_pair(metrics[key], n, scale, digits, unit)}
             for n in _SCALE_FREE_N
@@ -144,7 +193,6 @@ def _tables(metrics: dict, speed: dict | None) -> dict[str, Any]:
             for n in _SCALE_FREE_N
         ]
     return {
-        "paper_rows": paper_rows,
         "scratch": metrics["updates_from_scratch"],
         "speed": speed,
         "n_charts": metrics["n_charts"]["per_seed"],
@@ -154,27 +202,19 @@ def _tables(metrics: dict, speed: dict | None) -> dict[str, Any]:
 
 
 def _speedups(metrics: dict, n: int = 20) -> dict | None:
-    """Figure 7's saving at n (nearest measured size): from-scratch updates over updates from
-    the prediction, mean over mean for each variant and median over median for the plain one
-    (None where not measured; the prediction's median beside it); None when a mean is
-    missing."""
-    sc = metrics["updates_from_scratch"]
-    out: dict[str, Any] = {}
-    for v in metrics["updates_to_threshold"]:
-        p, n_used = _point(metrics["updates_to_threshold"][v], n)
-        if p is None or p["mean"] is None or sc["mean"] is None:
-            return None
+    """Figure 7's speed-up at n (nearest measured size), from metrics.json ``speed_up``: per
+    cap (the stated one, then the re-censored ones), the plain and reuse points ``{n,
+    median_ratio, rmst_ratio, mean_ratio}``; None when not measured."""
+    sp = metrics.get("speed_up")
+    if not sp or not sp.get("plain"):
+        return None
+    caps = [(sp["cap"], sp)] + [(int(c), v) for c, v in sp.get("recensored", {}).items()]
+    out: dict[str, Any] = {"caps": []}
+    for cap, points in caps:
+        p, n_used = _point(points["plain"], n)
+        r = _point(points["reuse"], n)[0] if points.get("reuse") else None
         out["n"] = n_used
-        out[f"{v}_mean"] = sc["mean"] / max(p["mean"], 1e-9)
-    med = metrics.get("updates_to_threshold_median", {}).get("plain")
-    pm = next((p for p in med or [] if p["n"] == out["n"]), None)
-    out["prediction_median"] = pm["median"] if pm else None
-    out["plain_median"] = (
-        sc["median"] / max(pm["median"], 1e-9)
-        if pm and pm["median"] is not None and sc.get("median") is not None
-        else None
-    )
-    out.setdefault("reuse_mean", None)
+        out["caps"].append({"cap": cap, "plain": p, "reuse": r})
     return out
 
 
@@ -218,16 +258,14 @@ def _structure_rows(structure: Mapping[str, list[dict]]) -> list[dict]:
 # "Where we agree and where we do not"
 
 
-def _differences(metrics, extra, ev, config, speed) -> dict[str, Any]:
+def _differences(metrics, extra, ev, config, speed, claims: Mapping[str, dict]) -> dict[str, Any]:
     structure = extra["structure"]
     return {
-        "claims": cc.summary_claims(metrics, structure, ev["init_rule"]),
+        "claim": claims,
         "fig5": _figure5(metrics, extra, config),
         "fig6": _figure6(metrics),
         "fig7": _figure7(metrics, config, speed),
-        "reuse_effects": cc.reuse_effects(
-            metrics, ("param_error", "distance_before_learning_m", "updates_to_threshold")
-        ),
+        "reuse_tests": _test_counts(metrics.get("tests", []), "plain", "reuse"),
         "reuse_goal": _reuse_goal(metrics, extra),
         "charts": {
             "per_seed": metrics["n_charts"]["per_seed"],
@@ -239,25 +277,41 @@ def _differences(metrics, extra, ev, config, speed) -> dict[str, Any]:
     }
 
 
+def _test_counts(tests, a: str, b: str) -> list[dict[str, Any]]:
+    """Per measure, the sizes at which the paired test of b against a found b lower, b higher,
+    or neither (`repro.study.inference.paired_tests`' verdicts)."""
+    out = []
+    for key in dict.fromkeys(t["measure"] for t in tests if (t["a"], t["b"]) == (a, b)):
+        mine = [t for t in tests if (t["a"], t["b"], t["measure"]) == (a, b, key)]
+        out.append(
+            {
+                "key": key,
+                "lower": [t["n"] for t in mine if t["verdict"] == "b lower"],
+                "higher": [t["n"] for t in mine if t["verdict"] == "b higher"],
+                "total": len(mine),
+            }
+        )
+    return out
+
+
 def _figure5(metrics, extra, config) -> dict[str, Any]:
-    """Figure 5's claims (the paper's 6% at n = 6, 3% at n = 15) under each measure."""
+    """Figure 5's numbers (the paper's 6% at n = 6, 3% at n = 15) under each measure."""
 
     def at(curve, n):
         return _point(curve["plain"], n)[0]
 
-    def mean(p):
-        return None if p is None else p["mean"]
-
     out: dict[str, Any] = {}
     for end, (n, bound) in zip(("first", "last"), PAPER["param_error"], strict=True):
-        rel, mot = at(metrics["param_error"], n), at(metrics["motion_error"], n)
         out[end] = {
             "n": n,
             "bound": bound,
-            "rel": rel,
-            "rel_holds": cc.holds(mean(rel), bound),
-            "motion": mot,
-            "motion_holds": cc.holds(mean(mot), bound),
+            "rel": at(metrics["param_error"], n),
+            "motion": at(metrics["motion_error"], n),
+            "clipped": (
+                at(metrics["motion_error_clipped"], n)
+                if "motion_error_clipped" in metrics
+                else None
+            ),
             "abs": at(metrics["param_error_abs"], n),
         }
     n_last = PAPER["param_error"][-1][0]
@@ -265,7 +319,6 @@ def _figure5(metrics, extra, config) -> dict[str, Any]:
     parts = {g: at(metrics["param_error_by_group"][g], n_last) for g in GROUPS}
     moved = extra["theta_star_moved"]
     out |= {
-        "motion_falls": cc.falls(metrics["motion_error"]["plain"]),
         "r2": [(g, p) for g, p in r2.items() if p is not None],
         "parts": [(g, p) for g, p in parts.items() if p is not None],
         "theta_star": config.reproduce.theta_star,
@@ -281,10 +334,8 @@ def _figure6(metrics) -> dict[str, Any]:
     for n, v in PAPER["distance_before_learning_m"]:
         p, n_used = _point(curves["plain"], n)
         r, _ = _point(curves["reuse"], n)
-        versus = cc.versus(p["mean"] if p else None, v)
-        at.append({"n": n, "n_used": n_used, "plain": p, "reuse": r, "paper": v, "versus": versus})
+        at.append({"n": n, "n_used": n_used, "plain": p, "reuse": r, "paper": v})
     return {
-        "falls": cc.falls(curves["plain"]),
         "ends": cc.trend_ends(curves["plain"]),
         "at": at,
         "shrinks_while_error_stays": cc.shrinks_while_error_stays(metrics),
@@ -292,19 +343,16 @@ def _figure6(metrics) -> dict[str, Any]:
 
 
 def _reuse_goal(metrics, extra) -> dict[str, Any] | None:
-    """Trajectory reuse at `conclusions.REUSE_GOAL`'s n (nearest measured size): each goal's
-    plain and reuse means, whether reuse meets it, the mean training-set sizes and the reused
-    policies per training task."""
+    """Trajectory reuse at `conclusions.REUSE_GOAL`'s n (nearest measured size): the distance's
+    plain and reuse points and goal, the mean training-set sizes and the reused policies per
+    training task (None when reuse was not measured there)."""
     n = int(cc.REUSE_GOAL["n"])
-    out: dict[str, Any] = {}
-    for key in ("distance_before_learning_m", "updates_to_threshold"):
-        p, n_used = _point(metrics[key]["plain"], n)
-        r, _ = _point(metrics[key]["reuse"], n)
-        if p is None or r is None or r.get("mean") is None:
-            return None
-        goal = cc.REUSE_GOAL[key]
-        out[key] = {"plain": p, "reuse": r, "goal": goal, "meets": cc.holds(r["mean"], goal)}
-    out["n"] = n_used
+    key = "distance_before_learning_m"
+    p, n_used = _point(metrics[key]["plain"], n)
+    r, _ = _point(metrics[key].get("reuse", []), n)
+    if p is None or r is None or r.get("mean") is None:
+        return None
+    out: dict[str, Any] = {"plain": p, "reuse": r, "goal": cc.REUSE_GOAL[key], "n": n_used}
     plain, reuse = extra["samples"]["plain"].get(n_used), extra["samples"]["reuse"].get(n_used)
     out["samples"] = None if plain is None or reuse is None else (plain, reuse)
     out["reused_per_task"] = None if out["samples"] is None else (reuse - plain) / plain
@@ -312,23 +360,16 @@ def _reuse_goal(metrics, extra) -> dict[str, Any] | None:
 
 
 def _figure7(metrics, config, speed) -> dict[str, Any]:
-    sc = metrics["updates_from_scratch"]
     at = []
+    km = metrics.get("updates_km", {}).get("plain", [])
     for n, v in PAPER["updates_to_threshold"]:
         p, n_used = _point(metrics["updates_to_threshold"]["plain"], n)
-        at.append({"n": n, "n_used": n_used, "plain": p, "paper": v})
-    n_late = PAPER["updates_to_threshold"][-1][0]
+        e, _ = _point(km, n)
+        at.append({"n": n, "n_used": n_used, "plain": p, "km": e, "paper": v})
     return {
-        "scratch": sc,
-        "versus": cc.versus(sc["mean"], PAPER["updates_from_scratch"]),
+        "scratch": metrics["updates_from_scratch"],
         "at": at,
-        "n_late": n_late,
-        "late": cc.mean_over(metrics["updates_to_threshold"]["plain"], n_late),
-        "paper_late": PAPER["updates_to_threshold"][-1][1],
         "speed": speed,
-        "median_saving": (
-            cc.median_saving(sc["median"], speed["prediction_median"]) if speed else None
-        ),
         "sigma_g": config.power.sigma_g,
     }
 
