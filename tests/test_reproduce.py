@@ -65,7 +65,7 @@ def test_every_file_is_written(smoke):
         assert (out / f"fig2_policy_vs_angle_{rule}.svg").is_file()
     assert (out / "metrics.json").is_file()
     text = (out / "REPORT.md").read_text()
-    assert "| quantity | paper | ours, plain |" in text
+    assert "| claim | paper | ours [95%] | margin | rule | verdict |" in text
     for name in rp_report.FIGURES.values():
         assert f"]({name})" in text
     for s in range(SEEDS):
