@@ -36,18 +36,23 @@ def context(metrics: dict, sizes: Sequence[int], n_seeds: int) -> dict:
             methods_context(methods, sizes, n_seeds, metrics.get("tests", [])) if methods else None
         ),
         "selection": (
-            selection_context(sel, metrics.get("selection_tasks_saved") or {}, sizes)
+            selection_context(
+                sel, metrics.get("selection_tasks_saved") or {}, sizes, metrics.get("tests", [])
+            )
             if sel
             else None
         ),
     }
 
 
-def selection_context(sel: dict, saved: dict, sizes: Sequence[int]) -> dict:
+def selection_context(
+    sel: dict, saved: dict, sizes: Sequence[int], tests: Sequence[dict] = ()
+) -> dict:
     """What ``templates/selection.md.j2`` says: the table's sizes and cells (uniform, then
     active), and the verdict: whether active selection's mean curve reaches 30 cm with fewer
     tasks, at how many sizes its distance interval lies below / above uniform's, and the
-    paired saving (None when not measured)."""
+    paired saving (None when not measured), and the paired tests' sizes at which active
+    selection's distance before learning is lower / higher than uniform's."""
     cols = headline_sizes(sizes)
     rows = []
     for name in ("uniform", "active"):
@@ -72,6 +77,20 @@ def selection_context(sel: dict, saved: dict, sizes: Sequence[int]) -> dict:
         "higher": higher,
         "n_sizes": len(u["distance_before_learning_m"]),
         "saved": saved if saved.get("mean") is not None else None,
+        "paired": _paired_sizes(tests, "uniform", "active", "distance_before_learning_m"),
+    }
+
+
+def _paired_sizes(tests: Sequence[dict], a: str, b: str, measure: str) -> dict | None:
+    """The sizes at which the paired test of b against a found b lower / higher (None: not
+    tested)."""
+    mine = [t for t in tests if (t["a"], t["b"], t["measure"]) == (a, b, measure)]
+    if not mine:
+        return None
+    return {
+        "lower": [t["n"] for t in mine if t["verdict"] == "b lower"],
+        "higher": [t["n"] for t in mine if t["verdict"] == "b higher"],
+        "total": len(mine),
     }
 
 
