@@ -25,6 +25,7 @@ from repro.core.config import RunConfig
 from repro.present import comparison_report
 from repro.present import conclusions as cc
 from repro.present.render import cell, render
+from repro.skill.methods import LABELS
 from repro.skill.metrics import GROUPS, R2_GROUPS
 from repro.study.inference import ALPHA
 from repro.study.jobs import VARIANTS
@@ -135,6 +136,7 @@ def _claim_row(c: Mapping) -> dict[str, Any]:
     margin = c["margin"]
     return {
         **c,
+        "method_label": LABELS.get(c.get("method", ""), c.get("method")),
         "paper_cell": fmt(c["paper"]),
         "ours_cell": ours,
         "margin_cell": "n/a" if margin is None else f"{margin * scale:.{digits}f}{unit}",
