@@ -14,8 +14,8 @@ paper's study (`repro.study.reproduce`); the paper's own numbers are not touched
     the first n of them, measured like the uniform one ("uniform" is the study's "plain" rows).
     ``tasks_to_30cm``: per seed, the smallest n (among ``reproduce.train_sizes``) at which the
     seed's mean distance before learning over its held-out tasks is at most 30 cm (None if no
-    size reaches it); the mean and 95% interval over seeds when every seed reaches it; and
-    ``n_for_mean_curve``, the smallest n at which the mean over seeds is at most 30 cm.
+    size reaches it); the mean and 95% bootstrap interval over seeds when every seed reaches it;
+    and ``n_for_mean_curve``, the smallest n at which the mean over seeds is at most 30 cm.
     ``selection_tasks_saved`` (top level): uniform minus active per seed, paired, with its 95%
     bootstrap interval over the seeds where both reached 30 cm.
 
@@ -237,7 +237,7 @@ def comparison_tests(evaluation: dict) -> list[dict]:
 
 def _paired(uniform: Sequence[int | None], active: Sequence[int | None]) -> dict:
     """Training tasks saved by active selection, uniform minus active per seed, with a 95%
-    t-interval over the seeds where both reached 30 cm."""
+    percentile-bootstrap interval over the seeds where both reached 30 cm."""
 
     per_seed: list[int | None] = [
         u - a if u is not None and a is not None else None
