@@ -66,7 +66,6 @@ def _metrics(distance_10=(0.65, 0.13, 1.16)):
         },
         "updates_from_scratch": {"rmst": est(24.7, 13.5, 44.1)},
         "speed_up": {"plain": [{"n": 20, "median_ratio": est(13.0, 8.0, None)}]},
-        "intrinsic_dimension": {"per_seed": [[1, 2], [2, 2], [2]]},
         "tests": [
             {
                 "a": "plain",
@@ -85,8 +84,20 @@ def _metrics(distance_10=(0.65, 0.13, 1.16)):
     }
 
 
-def _entry(n_charts):
-    return {"n_charts": n_charts, "charts": [], "boundaries": []}
+def _entry(n_charts, dims=(1, 2), sizes=(5, 9)):
+    charts = [
+        {"size": s, "intrinsic_dimension": d, "left_of_arm": s, "right_of_arm": 0}
+        for s, d in zip(sizes, dims, strict=True)
+    ]
+    return {"n_charts": n_charts, "charts": charts, "boundaries": []}
+
+
+def test_a_seed_reads_the_dimension_of_its_largest_chart():
+    assert cc.seed_dimension(_entry(2, (1, 2), (5, 9))) == 2
+    assert cc.seed_dimension(_entry(2, (1, 2), (9, 5))) == 1
+    assert cc.seed_dimension(_entry(2, (1, 2), (5, 5))) == 1  # equal sizes: the first
+    assert cc.seed_dimension(_entry(1, (None,), (5,))) is None
+    assert cc.seed_dimension({"n_charts": None, "charts": []}) is None
 
 
 def test_claims_table_rows_and_verdicts():
@@ -112,7 +123,7 @@ def test_claims_table_rows_and_verdicts():
     three = cc.claims_table(_metrics(), {"nearest": [_entry(2)] * 3}, "nearest")
     assert {c["id"]: c for c in three}["charts_two"]["verdict"] == "undecided"  # 3 of 3: [29, 100]%
     assert by_id["charts_split"]["verdict"] == "differs"  # 0 of 6 split: [0, 46]% < 50%
-    assert by_id["intrinsic_dimension_2"]["seeds"] == 2
+    assert by_id["intrinsic_dimension_2"]["seeds"] == 6  # every largest chart is 2-D
     assert by_id["reuse_distance_n10"]["verdict"] == "consistent"
     assert by_id["reuse_updates_n10"]["verdict"] == "undecided"  # no test: undecided
     assert by_id["reuse_goal_distance_n10"]["verdict"] == "differs"  # [40, 60] cm above 30
@@ -133,6 +144,7 @@ def test_the_verdict_words_follow_the_table():
     assert say("verdict", by_id["fig5_policy_error_n15"]) == "consistent with the paper"
     assert say("verdict", by_id["fig6_distance_n10"]) == "undecided"
     assert say("verdict", by_id["reuse_distance_n10"]) == "consistent with the claim"
+    assert say("verdict", by_id["reuse_goal_distance_n10"]) == "differs from the goal"
     assert say("verdict", None) == "not measured"
     from repro.present.report_text import _claim_row
 

@@ -52,6 +52,7 @@ __all__ = [
     "rule_summary",
     "same_family_seeds",
     "scratch_paper_split",
+    "seed_dimension",
     "share_verdict",
     "shrinks_while_error_stays",
     "test_claim_verdict",
@@ -331,13 +332,13 @@ def _share_claim(claim_id: str, flags: Sequence[bool]) -> dict:
     return _row(claim_id, 1.0, x / k if k else None, lo, hi, margin, v, seeds=x, of=k)
 
 
-def _seed_dimension(dims: Sequence[int | None]) -> int | None:
-    vals = [d for d in dims if d is not None]
-    if not vals:
+def seed_dimension(entry: Mapping) -> int | None:
+    """The intrinsic dimension a seed reads: that of its largest chart (the one holding most
+    policies; the first of equal ones), None without a measured chart."""
+    charts = [c for c in entry.get("charts", []) if c.get("intrinsic_dimension") is not None]
+    if not charts:
         return None
-    c = Counter(vals)
-    best = max(c.values())
-    return min(d for d, m in c.items() if m == best)
+    return int(max(charts, key=lambda c: c.get("size", 0))["intrinsic_dimension"])
 
 
 def _nearest_test(tests: Sequence[Mapping], a: str, b: str, measure: str, n: int) -> Mapping | None:
@@ -396,10 +397,9 @@ def paper_claims(metrics: Mapping, structure: Mapping, init_rule: str) -> list[d
     main = structure.get(init_rule, [])
     out.append(_share_claim("charts_two", [e["n_charts"] == PAPER["n_charts"] for e in main]))
     out.append(_share_claim("charts_split", [paper_like_split(e) for e in main]))
-    dims = metrics["intrinsic_dimension"]["per_seed"]
     paper_dim = PAPER["intrinsic_dimension"]
     out.append(
-        _share_claim("intrinsic_dimension_2", [_seed_dimension(d) == paper_dim for d in dims])
+        _share_claim("intrinsic_dimension_2", [seed_dimension(e) == paper_dim for e in main])
     )
     return out
 
