@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from repro.core import safeio
-from repro.study.measures import _point, t_interval
+from repro.study.measures import _point
+from repro.study.statistics import bootstrap_mean
 
 __all__ = [
     "HEADLINE",
@@ -52,7 +53,7 @@ HEADLINE: tuple[Metric, ...] = (
     Metric("updates_9", "updates, n = 9", 1, 1, 4.0, "low"),
     Metric("updates_20", "updates, n = 20", 1, 1, 2.0, "low"),
     Metric("updates_from_scratch", "updates from scratch", 1, 1, 22.0, "paper"),
-    Metric("speedup_20", "speed-up over scratch, n = 20", 1, 1, 11.0, "high"),
+    Metric("speedup_20", "speed-up over scratch, n = 20 (ratio of medians)", 1, 1, 11.0, "high"),
     Metric("n_charts", "charts per seed", 1, 1, 2.0, "paper"),
 )
 """The sweep's headline metrics (plain skill). Each curve metric is read at the paper's n or the
@@ -83,9 +84,11 @@ def sweep_headline(metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """The `HEADLINE` numbers of one metrics.json: each ``{mean, ci_low, ci_high}`` (None where
     not measured), curve points with the ``n`` they were read at.
 
-    The speed-up is the mean updates from scratch over the mean updates from the prediction at
-    n = 20 (nearest size); its band is the range of that ratio over the two intervals. Charts
-    per seed: mean and t-interval over seeds of the protocol rule's chart count.
+    The speed-up at n = 20 (nearest size) is metrics.json's ``speed_up`` ratio of Kaplan-Meier
+    medians, with its bootstrap interval (None where unbounded); a metrics.json without
+    ``speed_up`` falls back to the mean updates from scratch over the mean from the prediction,
+    banded by the range of that ratio over the two intervals. Charts per seed: mean and
+    bootstrap interval over seeds of the protocol rule's chart count.
     """
 
     out: dict[str, dict[str, Any]] = {}
@@ -96,8 +99,13 @@ def sweep_headline(metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
         )
     sc = metrics["updates_from_scratch"]
     out["updates_from_scratch"] = _entry(sc["mean"], sc["ci_low"], sc["ci_high"])
+    speed = metrics.get("speed_up", {}).get("plain")
     p, n_used = _point(metrics["updates_to_threshold"]["plain"], 20)
-    if p is None or p["mean"] is None or sc["mean"] is None:
+    if speed:
+        point, n_used = _point(speed, 20)
+        r = (point or {}).get("median_ratio") or {}
+        out["speedup_20"] = _entry(r.get("value"), r.get("ci_low"), r.get("ci_high"), n_used)
+    elif p is None or p["mean"] is None or sc["mean"] is None:
         out["speedup_20"] = _entry(None)
     else:
         mean = sc["mean"] / max(p["mean"], 1e-9)
@@ -107,7 +115,7 @@ def sweep_headline(metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
             hi = sc["ci_high"] / max(p["ci_low"], 1e-9) if p["ci_low"] > 0 else None
         out["speedup_20"] = _entry(mean, lo, hi, n_used)
     per_seed = [c for c in metrics["n_charts"]["per_seed"] if c is not None]
-    m, lo, hi = t_interval(per_seed)
+    m, lo, hi = bootstrap_mean(per_seed)
     out["n_charts"] = _entry(m, lo, hi)
     return out
 
@@ -200,12 +208,14 @@ def _md_intro(doc: Mapping[str, Any], keys: Sequence[str]) -> list[str]:
         + f", seeds {doc['seeds'][0]}-{doc['seeds'][-1]}, every combination of "
         + (", ".join(f"`{k}` in {doc['grid'][k]}" for k in keys) or "no grid (one cell)")
         + f". {len(doc['cells'])} cell(s) finished. Each number is the mean over seeds with a "
-        "95 % t-interval (plain skill; curve metrics at the paper's n or the nearest measured "
-        "size, noted when different). Policy error: the paper's relative error "
+        "95 % percentile-bootstrap interval over seeds (plain skill; curve metrics at the "
+        "paper's n or the nearest measured size, noted when different). Policy error: the "
+        "paper's relative error "
         "||theta_pred - theta*|| / ||theta*||; motion error: the relative error of the desired "
-        "joint trajectory up to the release; updates: PoWER updates to 5 cm; speed-up: mean "
-        "updates from scratch over mean updates from the prediction (band: the ratio's range "
-        "over the two intervals). Each cell's REPORT.md has the whole account.",
+        "joint trajectory up to the release; updates: PoWER updates to 5 cm; speed-up: the "
+        "Kaplan-Meier median of the updates from scratch over that from the prediction (updates "
+        "censored at the cap; an open upper end is unbounded). Each cell's REPORT.md has the "
+        "whole account.",
         "",
     ]
 
