@@ -24,7 +24,6 @@ import dmc_dart
 from dmc_dart import geometry
 from repro.core import safeio
 from repro.present import comparison_report, figures
-from repro.present.conclusions import claims_table
 from repro.present.figures import ArmThrow
 from repro.present.report_text import report_markdown
 from repro.skill.dataset import training_set
@@ -123,7 +122,6 @@ def report(
     out.mkdir(parents=True, exist_ok=True)
     evaluation = load_evaluation(rec_dir)
     metrics, extra = compute_metrics(evaluation, rec_dir)
-    metrics["claims"] = claims_table(metrics, extra["structure"], evaluation["init_rule"])
     if workers is None:
         workers = min(2, os.cpu_count() or 1)
     drawn = draw_figures(evaluation, metrics, extra, rec_dir, out, workers=workers)

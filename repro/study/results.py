@@ -22,6 +22,7 @@ from repro.skill.charts import DEFAULT_N_NEIGHBORS
 from repro.skill.dataset import training_set
 from repro.skill.fitting import chart_report, fit_dataset, recording_config
 from repro.skill.metrics import GROUPS, R2_GROUPS, relative_error
+from repro.study.claims import claims_table
 from repro.study.comparisons import comparison_metrics, comparison_tests
 from repro.study.inference import OTHER_CAPS, km_entry, paired_tests, speed_up, updates_km
 from repro.study.jobs import (
@@ -426,7 +427,8 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
     has its own function: the policy curves (`_policy_curves`), the updates from scratch
     (`_updates_from_scratch`), the chart structure (`_chart_metrics`), the comparisons beyond
     the paper (`repro.study.comparisons.comparison_metrics`), the censored-count summaries and
-    paired tests (`_censored_and_paired`) and the counts (`_counts`). Every interval is the one
+    paired tests (`_censored_and_paired`), the counts (`_counts`) and, last, the claims table
+    read from all of them (`repro.study.claims.claims_table`). Every interval is the one
     ``interval_method`` names (`repro.study.statistics`).
     """
     rec_dir = Path(recording_dir)
@@ -446,6 +448,7 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
     held = _held_out(seeds, rec_dir)
     scratch_censored = metrics["updates_from_scratch"]["censored"]
     metrics["counts"] = _counts(table, config, len(seeds), held, scratch_censored)
+    metrics["claims"] = claims_table(metrics, structure, evaluation["init_rule"])
     extra = {
         "config": config,
         "sizes": table.sizes,
