@@ -13,7 +13,9 @@
 ``tests``
     Paired comparisons over (seed, held-out task) pairs: the Wilcoxon signed-rank test, Holm's
     correction across the training-set sizes of one comparison (a, b, measure), the median
-    paired difference b - a with a bootstrap interval over seeds, and a verdict.
+    paired difference b - a with a bootstrap interval over seeds, and a verdict. Update counts
+    are compared as recorded, a censored improvement counting as the cap on either side: both
+    sides share the cap, so the test compares min(T, cap), which is defined for every pair.
 """
 
 from __future__ import annotations
