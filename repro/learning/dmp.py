@@ -166,10 +166,14 @@ class DMP:
         self._x_resp = np.ascontiguousarray(xs.T)  # (1 + n_basis, n)
         self._v_resp = np.ascontiguousarray(vs.T)
 
-    def trajectory(self, thetas, n_steps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def trajectory(
+        self, thetas, n_steps: int | None = None, *, clip: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Desired angle and velocity, each (B, n_steps + 1), clipped to the joint range.
 
         `n_steps` (default max_steps) limits the result to the steps t_0 .. t_{n_steps}.
+        ``clip=False``: the DMP's own trajectory, before the clip (what a policy asks for, for
+        comparing policies whose clipped trajectories coincide).
         """
         thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
         n = (
@@ -183,7 +187,7 @@ class DMP:
         # so a policy's trajectory does not depend on what else is in its batch.
         x = np.einsum("bk,kt->bt", coeff, self._x_resp[:, :n])
         xd = np.einsum("bk,kt->bt", coeff, self._v_resp[:, :n])
-        return _clip(x, xd, self.config)
+        return _clip(x, xd, self.config) if clip else (x, xd)
 
     def release_steps(self, thetas) -> np.ndarray:
         """Release step of each policy in the batch."""

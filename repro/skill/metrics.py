@@ -23,8 +23,12 @@ theta*.
     depend on how a group is scaled.
 ``motion_error``
     The relative error of what the policy asks the arm to do: the desired angle of the actuated
-    joint (the DMP's clipped trajectory, tracked by the motor) from t = 0 to theta*'s release,
-    ``||q_pred - q*|| / ||q*||``.
+    joint from t = 0 to theta*'s release, ``||q_pred - q*|| / ||q*||``, on the DMP's unclipped
+    trajectory (the primary measure). With ``clipped=True`` on the trajectory clipped to the
+    joint range (what the motor tracks): its numerator can only shrink (the clip moves no two
+    angles further apart), and where theta*'s desired angle sits at the clip (+-2.5 rad) any
+    prediction past the clip scores zero error there, however far it is from theta*; so it is
+    usually the lower of the two and hides errors of g and the weights that the clip masks.
 ``release_errors``
     Where and how the dart leaves the hand: the release position error (m) and the relative
     error of the release velocity ``||v_pred - v*|| / ||v*||``.
@@ -121,13 +125,15 @@ def r_squared(sq_pred, sq_mean) -> float:
     return 1.0 - a / b if b > 0 else float("nan")
 
 
-def motion_error(pred, truth, dmp: DMP) -> np.ndarray:
-    """Relative error of the desired joint-2 trajectory from t = 0 to theta*'s release."""
+def motion_error(pred, truth, dmp: DMP, *, clipped: bool = False) -> np.ndarray:
+    """Relative error of the desired joint-2 trajectory from t = 0 to theta*'s release:
+    unclipped (default), or clipped to the joint range (``clipped=True``; see the module
+    docstring for why it is usually lower)."""
     p, t = _pair(pred, truth)
     r = dmp.release_steps(t)
     n_steps = int(max(int(r.max()), 1))
-    qp, _ = dmp.trajectory(p, n_steps=n_steps)
-    qt, _ = dmp.trajectory(t, n_steps=n_steps)
+    qp, _ = dmp.trajectory(p, n_steps=n_steps, clip=clipped)
+    qt, _ = dmp.trajectory(t, n_steps=n_steps, clip=clipped)
     upto = np.arange(qp.shape[1])[None, :] < np.maximum(r, 1)[:, None]
     num = np.sqrt(np.sum(np.where(upto, (qp - qt) ** 2, 0.0), axis=1))
     den = np.sqrt(np.sum(np.where(upto, qt**2, 0.0), axis=1))

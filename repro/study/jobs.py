@@ -49,7 +49,9 @@ __all__ = [
 
 EVALUATION_FILE = "evaluation.json"
 EVALUATION_FORMAT = "repro-evaluation"
-EVALUATION_VERSION = 2
+EVALUATION_VERSION = 3
+"""3: ``motion_error`` is the unclipped trajectory's (``motion_error_clipped`` beside it) and
+theta* comes from ``reproduce.theta_star_pool``; an older file's numbers mean other things."""
 VARIANTS = ("plain", "reuse")
 """Skill variants: "plain" (solved tasks' final policies) and "reuse" (plus PoWER's trajectory)."""
 METRICS = ("param_error", "distance_before_learning_m", "updates_to_threshold")
@@ -286,6 +288,7 @@ PER_TASK_FIELDS = (
     "param_error_by_group",
     "sq_error_by_group",
     "motion_error",
+    "motion_error_clipped",
     "release_pos_error_m",
     "release_vel_error",
     "distance_m",
@@ -294,7 +297,10 @@ PER_TASK_FIELDS = (
     "improved",
     "predicted_chart",
 )
-"""The per-held-out-task lists of an evaluation row (of the paper's skill or another method)."""
+"""The per-held-out-task lists of an evaluation row (of the paper's skill or another method).
+``motion_error`` is `repro.skill.metrics.motion_error` of the unclipped desired trajectory,
+``motion_error_clipped`` the same of the trajectory clipped to the joint range (usually lower:
+see there)."""
 
 
 def reuse_rules(config: RunConfig, reused: bool) -> ReuseRules | None:
@@ -423,6 +429,7 @@ def _policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -
     parts = m.error_by_group(p, truth)
     sq = m.squared_errors(p, truth, mean, engine.dmp)
     motion = m.motion_error(p, truth, engine.dmp)
+    motion_clipped = m.motion_error(p, truth, engine.dmp, clipped=True)
     sim_p = engine.simulate(p, (0.0, dmc_dart.ROOM_HEIGHT))
     sim_t = engine.simulate(truth, (0.0, dmc_dart.ROOM_HEIGHT))
     pos_err, vel_err = m.release_errors(
@@ -436,6 +443,7 @@ def _policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -
             g: [float(sq[g]["pred"][j]), float(sq[g]["mean"][j])] for g in m.R2_GROUPS
         }
         row["motion_error"][i] = float(motion[j])
+        row["motion_error_clipped"][i] = float(motion_clipped[j])
         row["release_pos_error_m"][i] = float(pos_err[j])
         row["release_vel_error"][i] = float(vel_err[j])
         first = _first_hit_policy(test, test.tasks[i], threshold)

@@ -63,7 +63,8 @@ Recordings folder (``recordings/<name>/``, kept so that `report` can redraw ever
 ``evaluation.json``: the resolved config (TOML), seeds, rules, command line, worker count,
 machine load, per-stage times, the SHA-256 of every recording (checked by `report`), and in
 ``results`` one row per (seed, variant, n) holding per held-out task: ``param_error`` (None when
-the task has no theta*), ``distance_m``, ``hit`` (x, z), ``updates`` (capped), ``improved``
+the task has no theta*), ``motion_error``, ``motion_error_clipped``, ``distance_m``, ``hit``
+(x, z), ``updates`` (capped), ``improved``
 (reached the threshold within the cap), ``predicted_chart``; plus ``n_samples``, ``n_charts``.
 
 Report folder: the figures (`FIGURES`), ``REPORT.md`` and ``metrics.json`` with
