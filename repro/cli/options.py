@@ -8,9 +8,10 @@ that command.
 
     @click.command()
     @config_options
-    @seeds_option("Root seeds 0..N-1 of every cell.")
+    @seeds_option("Root seeds of every cell.")
+    @first_seed_option()
     @quiet_option()
-    def sweep(config_source, overrides, seeds, quiet): ...
+    def sweep(config_source, overrides, seeds, first_seed, quiet): ...
 
 Imports only click (`repro --help` stays instant).
 """
@@ -28,6 +29,7 @@ __all__ = [
     "config_option",
     "config_options",
     "executor_options",
+    "first_seed_option",
     "force_option",
     "json_option",
     "out_file_option",
@@ -36,12 +38,17 @@ __all__ = [
     "quiet_option",
     "recording_argument",
     "recordings_folder_option",
+    "seed_list",
     "seeds_option",
     "set_option",
     "workers_option",
 ]
 
 Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
+
+MAX_SEED = 2**63 - 1
+"""The largest root seed: `repro.core.config.MAX_SEED`, repeated here (that module is not
+imported by ``--help``), the upper bound of ``repro run --seed``."""
 
 EXECUTORS = ("ray", "process", "inline")
 """Where a study's jobs can run: `repro.study.executors.EXECUTORS`, repeated here because that
@@ -83,10 +90,38 @@ config_options = _together(config_option, set_option)
 
 
 def seeds_option(help: str) -> Decorator:
-    """``--seeds N`` (1..100, default 5): the root seeds 0..N-1 of a study."""
+    """``--seeds N`` (1..100, default 5): the number of root seeds of a study (from
+    ``--first-seed``, default 0)."""
     return click.option(
         "--seeds", type=click.IntRange(1, 100), default=5, show_default=True, help=help
     )
+
+
+def first_seed_option() -> Decorator:
+    """``--first-seed S`` (0..`MAX_SEED`, default 0): a study's root seeds are S .. S+N-1 (N the
+    ``--seeds``), so studies on disjoint seeds (a calibration's, another report's) can be run
+    and reported side by side; `seed_list` checks S+N-1."""
+    return click.option(
+        "--first-seed",
+        "first_seed",
+        type=click.IntRange(0, MAX_SEED),
+        default=0,
+        show_default=True,
+        help="The first root seed: the study runs seeds S .. S+N-1 (N: --seeds).",
+    )
+
+
+def seed_list(first_seed: int, seeds: int) -> list[int]:
+    """The root seeds ``first_seed .. first_seed + seeds - 1`` of ``--first-seed`` and
+    ``--seeds``; a last seed past `MAX_SEED` is a usage error (one line, exit code 2)."""
+    last = first_seed + seeds - 1
+    if last > MAX_SEED:
+        raise click.BadParameter(
+            f"--first-seed {first_seed} with --seeds {seeds} ends at seed {last}, past the "
+            f"largest seed {MAX_SEED}",
+            param_hint="'--first-seed'",
+        )
+    return list(range(first_seed, first_seed + seeds))
 
 
 def workers_option() -> Decorator:

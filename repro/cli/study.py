@@ -23,11 +23,13 @@ from repro.cli.group import Interrupted, command_line
 from repro.cli.options import (
     config_options,
     executor_options,
+    first_seed_option,
     force_option,
     json_option,
     out_folder_option,
     quiet_option,
     recordings_folder_option,
+    seed_list,
     seeds_option,
     workers_option,
 )
@@ -78,7 +80,11 @@ def _load_config(config_source, overrides):
 
 @click.command()
 @config_options
-@seeds_option("Number of root seeds (0..N-1); every curve is averaged over them with a 95% band.")
+@seeds_option(
+    "Number of root seeds (S..S+N-1, S the --first-seed); every curve is averaged over them "
+    "with a 95% band."
+)
+@first_seed_option()
 @out_folder_option("Folder for the figures, metrics.json and REPORT.md.", default="reports/paper")
 @recordings_folder_option(
     "Folder for the recordings it makes. Default: recordings/<name of OUT>.", default=None
@@ -94,7 +100,17 @@ def _load_config(config_source, overrides):
 @force_option("Replace an earlier reproduction in these folders.")
 @quiet_option()
 def reproduce(
-    config_source, overrides, seeds, out, recordings_dir, workers, executor, address, force, quiet
+    config_source,
+    overrides,
+    seeds,
+    first_seed,
+    out,
+    recordings_dir,
+    workers,
+    executor,
+    address,
+    force,
+    quiet,
 ):
     """Rerun the paper's experiments (figures 2-7) over several seeds, with and without reuse.
 
@@ -120,7 +136,8 @@ def reproduce(
 
     if seeds < 1:
         raise ValueError("--seeds must be >= 1")
-    config = load_config(config_source, overrides)
+    study_seeds = seed_list(first_seed, seeds)
+    config = load_config(config_source, overrides).check_study(study_seeds)
     rec_dir = recordings_dir or default_recordings_dir(out)
     # both folders must be writable before minutes of learning start
     _check_report_folder(out, force)
@@ -132,7 +149,7 @@ def reproduce(
                 stack.enter_context(safeio.replacing_files(out, _report_file))
             metrics = run_reproduction(
                 config,
-                seeds,
+                study_seeds,
                 out,
                 rec_dir,
                 workers=workers,
@@ -169,7 +186,8 @@ def reproduce(
     help="A swept setting and its values, e.g. --grid power.sigma_w=5,10,20 (repeatable: every "
     "combination is a cell).",
 )
-@seeds_option("Root seeds 0..N-1 of every cell.")
+@seeds_option("Number of root seeds (S..S+N-1) of every cell.")
+@first_seed_option()
 @out_folder_option("Folder for sweep.json, SWEEP.md, the figures and one folder a cell.")
 @executor_options(
     default="ray",
@@ -188,7 +206,18 @@ def reproduce(
 @force_option("Replace an earlier sweep in OUT.")
 @quiet_option()
 def sweep(
-    config_source, overrides, grid, seeds, out, executor, address, workers, resume, force, quiet
+    config_source,
+    overrides,
+    grid,
+    seeds,
+    first_seed,
+    out,
+    executor,
+    address,
+    workers,
+    resume,
+    force,
+    quiet,
 ):
     """Run the section-6 study for every combination of --grid values, over many seeds.
 
@@ -210,7 +239,7 @@ def sweep(
             base=config_source,
             grid=parsed,
             sets=overrides,
-            seeds=seeds,
+            seeds=seed_list(first_seed, seeds),
             executor=executor,
             address=address,
             workers=workers,
@@ -250,7 +279,8 @@ def report(recordings_dir, out, force):
 
 @click.command()
 @config_options
-@seeds_option("Root seeds 0..N-1 of every step.")
+@seeds_option("Number of root seeds (S..S+N-1) of every step.")
+@first_seed_option()
 @out_folder_option(
     "Folder for ablation.json, ABLATION.md and each step's metrics.json.",
     default="reports/ablation",
@@ -262,7 +292,9 @@ def report(recordings_dir, out, force):
 @workers_option()
 @force_option("Replace an earlier ablation in these folders.")
 @quiet_option()
-def ablation(config_source, overrides, seeds, out, recordings_dir, workers, force, quiet):
+def ablation(
+    config_source, overrides, seeds, first_seed, out, recordings_dir, workers, force, quiet
+):
     """Run the study once per design choice: the previous design, each change, exploration.
 
     Each step is the section-6 study (plain skill, sizes 6, 9, 10, 15, 20, 24) with the step's
@@ -273,6 +305,7 @@ def ablation(config_source, overrides, seeds, out, recordings_dir, workers, forc
     from repro.core import safeio
     from repro.study.ablation import run_ablation
 
+    study_seeds = seed_list(first_seed, seeds)
     _load_config(config_source, overrides)  # a bad --set fails here, before anything runs
     # both folders must be writable, and an earlier ablation is kept unless --force
     if os.path.exists(os.path.join(out, "ablation.json")) and not force:
@@ -286,7 +319,7 @@ def ablation(config_source, overrides, seeds, out, recordings_dir, workers, forc
         out,
         recordings_dir,
         base=config_source or "paper",
-        seeds=seeds,
+        seeds=study_seeds,
         workers=workers,
         extra_overrides=overrides,
         command_line=command_line(),
@@ -309,15 +342,20 @@ def ablation(config_source, overrides, seeds, out, recordings_dir, workers, forc
     show_default=True,
     help="Comma-separated values to try.",
 )
-@seeds_option("Root seeds 0..N-1 of every value.")
+@seeds_option("Number of root seeds (S..S+N-1) of every value.")
+@first_seed_option()
 @workers_option()
 @json_option("Print the rows as JSON.")
-def calibrate(config_source, overrides, param, values, seeds, workers, as_json):
+def calibrate(config_source, overrides, param, values, seeds, first_seed, workers, as_json):
     """Updates PoWER needs from scratch on the held-out tasks, for several values of a setting.
 
     The paper reports 22 updates from scratch but not its exploration widths; this prints, for
     each value of PARAM, the mean over seeds (95% interval), the median and the number of runs
     censored at the cap (reproduce.improve_max_updates). Writes nothing. Seconds per value.
+
+    Calibrate on seeds no study reports (``make calibrate``: --first-seed 100 --seeds 20, the
+    config's ``[calibration]`` seeds, which `repro reproduce`, `sweep` and `ablation` then
+    refuse); the first line says whether the seeds are the config's calibration seeds.
     """
     from repro.study.ablation import calibrate as run_calibration
 
@@ -327,19 +365,27 @@ def calibrate(config_source, overrides, param, values, seeds, workers, as_json):
         raise ValueError(f"--values takes comma-separated numbers, got {values!r}") from None
     if not numbers:
         raise ValueError("--values needs at least one number")
+    study_seeds = seed_list(first_seed, seeds)
     for v in numbers:
-        _load_config(config_source, (*overrides, f"{param}={v!r}"))
+        config = _load_config(config_source, (*overrides, f"{param}={v!r}"))
     rows = run_calibration(
         param,
         numbers,
         base=config_source or "paper",
-        seeds=seeds,
+        seeds=study_seeds,
         extra_overrides=overrides,
         workers=workers,
     )
     if as_json:
         click.echo(json.dumps(rows, indent=1))
         return
+    cal = config.calibration
+    which = (
+        "the config's calibration seeds"
+        if study_seeds == cal.seeds
+        else f"not the config's calibration seeds {cal.first_seed}-{cal.seeds[-1]}"
+    )
+    click.echo(f"seeds {study_seeds[0]}-{study_seeds[-1]} ({which}); target {cal.target:g} updates")
     click.echo(f"{param:>16}  mean updates [95% CI]   median  censored (cap)")
     for r in rows:
         ci = "" if r["ci_low"] != r["ci_low"] else f" [{r['ci_low']:.1f}, {r['ci_high']:.1f}]"

@@ -1,6 +1,7 @@
 """Run configuration: TOML files, built-in configs, ``--set`` overrides, validation.
 
-A configuration has six sections (experiment, power, policy, skill, recording, reproduce);
+A configuration has seven sections (experiment, power, policy, skill, recording, reproduce,
+calibration);
 every key, its meaning and default is below (the defaults are the paper's protocol,
 `configs/paper.toml` spells them out). Unknown sections or keys, values of the wrong type and
 out-of-range values are refused with a one-line `ConfigError` before anything runs.
@@ -16,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -27,6 +29,9 @@ SOLVED_BY = ("rollout", "policy")
 UPDATE_RULES = ("feature", "feature_full", "identity")
 TASK_SCALINGS = ("room", "standardize", "none")
 SELECTIONS = ("uniform", "active")
+THETA_STAR_POOLS = ("unused", "all")
+MAX_SEED = 2**63 - 1
+"""The largest root seed (`repro run --seed`, a study's ``--first-seed`` + ``--seeds`` - 1)."""
 #: Skill methods `repro reproduce` can compare (repro.skill.methods; `repro fit --method`).
 METHOD_NAMES = ("paper", "paper_reuse", "nearest_neighbour", "one_chart", "gp", "linear")
 
@@ -148,6 +153,13 @@ class ReproduceConfig:
     """The known good solution theta* of a held-out task (figure 5): "policy" (PoWER's mean
     policy theta_k once it lands within the threshold itself) or "rollout" (the first
     exploration rollout within the threshold)."""
+    theta_star_pool: str = "unused"
+    """Which training solutions theta* of a held-out task is warm-started from (the nearest
+    solved one): "unused" (the training tasks with index >= max(train_sizes), which no
+    evaluated skill is fitted on, so theta* does not inherit a training solution of the skill
+    it scores; needs experiment.n_tasks > max(train_sizes)) or "all" (every training task: the
+    old rule, kept for the ablation; a held-out task near one of the first n training tasks
+    then starts from a solution the skill was fitted on, which lowers its error)."""
     methods: list[str] = field(default_factory=lambda: list(METHOD_NAMES))
     """Skill methods compared on the same held-out tasks (repro.skill.methods): "paper" and
     "paper_reuse" are the plain and reuse curves themselves; the others are extra evaluations
@@ -162,6 +174,29 @@ class ReproduceConfig:
 
 
 @dataclass(frozen=True)
+class CalibrationConfig:
+    """Which seeds and target calibrated a setting the paper does not give (`make calibrate`),
+    so that the seeds a study reports can be kept apart from them."""
+
+    param: str = "power.sigma_g"
+    """The calibrated setting (section.key)."""
+    first_seed: int = 100
+    """Root seeds first_seed .. first_seed + n_seeds - 1 were used to calibrate it."""
+    n_seeds: int = 20
+    """Number of calibration seeds."""
+    target: float = 22.0
+    """The paper's value it was calibrated to (mean PoWER updates from scratch on the held-out
+    tasks: the paper's 22)."""
+    disjoint: bool = True
+    """A study (`repro reproduce`, `sweep`, `ablation`) refuses seeds among the calibration
+    seeds: numbers measured on the seeds a value was tuned on are in-sample."""
+
+    @property
+    def seeds(self) -> list[int]:
+        return list(range(self.first_seed, self.first_seed + self.n_seeds))
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """A whole run's configuration."""
 
@@ -171,6 +206,7 @@ class RunConfig:
     skill: SkillConfig = field(default_factory=SkillConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     reproduce: ReproduceConfig = field(default_factory=ReproduceConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
 
     def validate(self) -> RunConfig:
         e, p, r = self.experiment, self.power, self.recording
@@ -221,13 +257,6 @@ class RunConfig:
             (min(p.sigma_lambda, p.sigma_g, p.sigma_w) >= 0, "power.sigma_* must be >= 0"),
             (0 < self.policy.lambda0 <= 1, "policy.lambda0 must be in (0, 1]"),
             (r.traj_stride >= 1, "recording.traj_stride must be >= 1"),
-            (
-                all(r in INIT_RULES for r in self.reproduce.structure_rules)
-                and len(set(self.reproduce.structure_rules)) == len(self.reproduce.structure_rules),
-                "reproduce.structure_rules must be distinct names among "
-                + ", ".join(INIT_RULES)
-                + f", got {self.reproduce.structure_rules!r}",
-            ),
             (self.reproduce.n_test_tasks >= 1, "reproduce.n_test_tasks must be >= 1"),
             (
                 len(self.reproduce.train_sizes) >= 1
@@ -241,6 +270,7 @@ class RunConfig:
             ),
             (self.reproduce.reuse_max_per_task >= 1, "reproduce.reuse_max_per_task must be >= 1"),
             (self.reproduce.improve_max_updates >= 0, "reproduce.improve_max_updates >= 0"),
+            *self._pool_and_calibration_checks(),
         ]
         for ok, message in checks:
             if not ok:
@@ -252,6 +282,28 @@ class RunConfig:
                 if isinstance(v, float) and not math.isfinite(v):
                     raise ConfigError(f"invalid config: {section.name}.{f.name} is not finite")
         return self
+
+    def _pool_and_calibration_checks(self) -> list[tuple[bool, str]]:
+        """`validate`'s (ok, message) checks of reproduce.structure_rules,
+        reproduce.theta_star_pool and [calibration]."""
+        param = self.calibration.param
+        return [
+            (
+                all(r in INIT_RULES for r in self.reproduce.structure_rules)
+                and len(set(self.reproduce.structure_rules)) == len(self.reproduce.structure_rules),
+                "reproduce.structure_rules must be distinct names among "
+                + ", ".join(INIT_RULES)
+                + f", got {self.reproduce.structure_rules!r}",
+            ),
+            (
+                self.reproduce.theta_star_pool in THETA_STAR_POOLS,
+                f"reproduce.theta_star_pool must be one of {', '.join(THETA_STAR_POOLS)}",
+            ),
+            (
+                param.count(".") == 1 and all(param.split(".")),
+                f"calibration.param must be section.key, got {param!r}",
+            ),
+        ]
 
     def _check_bounds(self) -> None:
         """Upper (and lower) bounds that fit the domain and the machine: refused before
@@ -273,12 +325,45 @@ class RunConfig:
             ("reproduce.train_sizes", max(q.train_sizes, default=2), 2, 1000, ""),
             ("reproduce.reuse_max_per_task", q.reuse_max_per_task, 1, 10_000, ""),
             ("reproduce.improve_max_updates", q.improve_max_updates, 0, 10_000, ""),
+            ("calibration.first_seed", self.calibration.first_seed, 0, MAX_SEED, ""),
+            ("calibration.n_seeds", self.calibration.n_seeds, 1, 1000, ""),
+            (
+                "calibration.first_seed + n_seeds - 1",
+                self.calibration.first_seed + self.calibration.n_seeds - 1,
+                0,
+                MAX_SEED,
+                "",
+            ),
         ]
         for name, value, lo, hi, unit in bounds:
             if not lo <= value <= hi:
                 raise ConfigError(
                     f"invalid config: {name} must be in [{lo:g}, {hi:g}]{unit}, got {value!r}"
                 )
+
+    def check_study(self, seeds: Sequence[int]) -> RunConfig:
+        """What a section-6 study of these root seeds needs beyond `validate` (which any
+        `repro run` config passes): raises `ConfigError` (one line) when
+
+        - ``calibration.disjoint`` and a seed is among the calibration seeds;
+        - ``reproduce.theta_star_pool = "unused"`` leaves no training task outside every
+          evaluated training set (experiment.n_tasks <= max(train_sizes)).
+        """
+        q, cal = self.reproduce, self.calibration
+        overlap = sorted(set(seeds) & set(cal.seeds))
+        if cal.disjoint and overlap:
+            raise ConfigError(
+                f"seeds {_span(overlap)} are calibration seeds ({cal.param} was calibrated on "
+                f"seeds {_span(cal.seeds)}): choose other seeds with --first-seed, or --set "
+                "calibration.disjoint=false"
+            )
+        if q.theta_star_pool == "unused" and self.experiment.n_tasks <= max(q.train_sizes):
+            raise ConfigError(
+                'invalid config: reproduce.theta_star_pool = "unused" needs experiment.n_tasks '
+                f"({self.experiment.n_tasks}) > max(reproduce.train_sizes) "
+                f"({max(q.train_sizes)}): no training task is left to warm-start theta* from"
+            )
+        return self
 
     def to_toml(self) -> str:
         """The resolved configuration as TOML text (what recordings carry)."""
@@ -290,6 +375,16 @@ class RunConfig:
                 lines.append(f"{f.name} = {_toml_value(getattr(sub, f.name))}")
             lines.append("")
         return "\n".join(lines)
+
+
+def _span(seeds: Sequence[int]) -> str:
+    """``3`` or ``100-119`` (a sorted run of seeds; ``a, b, ...`` when not consecutive)."""
+    s = sorted(seeds)
+    if len(s) == 1:
+        return str(s[0])
+    if s == list(range(s[0], s[-1] + 1)):
+        return f"{s[0]}-{s[-1]}"
+    return ", ".join(str(x) for x in s[:5]) + (", ..." if len(s) > 5 else "")
 
 
 def _toml_value(v: Any) -> str:

@@ -24,7 +24,9 @@ The calibration
 The paper gives no exploration widths. `calibrate` learns every held-out task of every seed
 from the default policy (figure 7's dashed line) for each of several values of one setting and
 reports the mean, median and censored count of the updates needed: the paper's 22 is the target
-of ``power.sigma_g`` (``make calibrate``).
+of ``power.sigma_g`` (``make calibrate``). It runs on seeds no study reports (the config's
+``[calibration]`` seeds, 100-119, which `repro reproduce`, `sweep` and `ablation` refuse), so
+the reported updates from scratch are measured out of sample.
 """
 
 from __future__ import annotations
@@ -92,6 +94,7 @@ STEPS: tuple[tuple[str, tuple[str, ...]], ...] = (
         ),
     ),
     ("+ calibrated exploration (paper config)", ()),
+    ("theta* from all training tasks (leaky)", ("reproduce.theta_star_pool=all",)),
     ("sigma_w = 1", ("power.sigma_w=1.0",)),
     ("sigma_w = 20", ("power.sigma_w=20.0",)),
     ("sigma_w = 50", ("power.sigma_w=50.0",)),
@@ -99,7 +102,10 @@ STEPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("sigma_g x 1.4", ("power.sigma_g=SCALE:1.4",)),
 )
 """Named configurations of the ablation: ``--set`` overrides of the paper config. A value
-``SCALE:f`` multiplies the paper config's own value by f."""
+``SCALE:f`` multiplies the paper config's own value by f. The "leaky" row warm-starts each
+held-out task's theta* from the nearest of all training solutions (the old rule), among them
+the first n the skill is fitted on: its difference from the paper config's row is the size of
+that leak."""
 
 HEADLINE_KEYS = (
     "param_error_6",
@@ -172,7 +178,7 @@ def run_ablation(
     recordings_dir: str | os.PathLike = "recordings/ablation",
     *,
     base: str = "paper",
-    seeds: int = 5,
+    seeds: int | Sequence[int] = 5,
     steps: Sequence[tuple[str, Sequence[str]]] = STEPS,
     sizes: Sequence[int] = ABLATION_SIZES,
     workers: int = 2,
@@ -180,21 +186,29 @@ def run_ablation(
     command_line: str = "",
     log: Callable[[str], None] = lambda _m: None,
 ) -> list[dict]:
-    """Runs every step of the ablation and writes ablation.json and ABLATION.md (see above)."""
+    """Runs every step of the ablation and writes ablation.json and ABLATION.md (see above).
+
+    `seeds`: root seeds, or a count k for seeds 0..k-1. Every step's config is checked for the
+    study (`RunConfig.check_study`: theta*'s pool, calibration seeds) before the first runs.
+    """
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    seed_list = _seed_list(seeds)
     base_config = load_config(base, tuple(extra_overrides))
     size_override = "reproduce.train_sizes=[" + ", ".join(str(n) for n in sizes) + "]"
-    entries: list[dict] = []
+    planned = []
     for name, overrides in steps:
         resolved = _resolve(base_config, overrides)
         config = load_config(base, (*extra_overrides, *resolved, size_override))
+        planned.append((name, resolved, config.check_study(seed_list)))
+    out.mkdir(parents=True, exist_ok=True)
+    entries: list[dict] = []
+    for name, resolved, config in planned:
         slug = _slug(name)
         log(f"ablation: {name} ({', '.join(resolved) or 'no overrides'})")
         metrics = reproduce(
             config,
-            seeds,
+            seed_list,
             out / slug,
             Path(recordings_dir) / slug,
             workers=workers,
@@ -214,14 +228,19 @@ def run_ablation(
                 "elapsed_s": metrics["elapsed_s"]["total"]["wall_s"],
             }
         )
-        _write(out, base, seeds, entries)
+        _write(out, base, seed_list, entries)
     return entries
 
 
-def _write(out: Path, base: str, seeds: int, entries: list[dict]) -> None:
+def _seed_list(seeds: int | Sequence[int]) -> list[int]:
+    """Root seeds from a count k (0..k-1) or a sequence."""
+    return list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+
+
+def _write(out: Path, base: str, seeds: list[int], entries: list[dict]) -> None:
     doc = {
         "base_config": base,
-        "seeds": list(range(seeds)),
+        "seeds": seeds,
         "paper": {"name": "paper (reported in its text)", "headline": PAPER_HEADLINE},
         "steps": entries,
     }
@@ -273,7 +292,11 @@ def ablation_markdown(doc: dict) -> str:
         "skill, one configuration a row. Each cell is the mean over seeds with a 95 % "
         "t-interval; the policy error is the paper's relative error "
         "||theta_pred - theta*|| / ||theta*||, the motion error the relative error of the "
-        "desired joint trajectory up to theta*'s release; updates are PoWER updates to 5 cm.",
+        "desired joint trajectory up to theta*'s release (unclipped; 'clipped': of the "
+        "trajectory clipped to the joint range, lower since a prediction past the clip where "
+        "theta* sits at it scores no error); updates are PoWER updates to 5 cm. theta* is "
+        "learned from the nearest training solution outside every training set, except in the "
+        "'leaky' row.",
         "",
         head,
         rule,
@@ -295,18 +318,20 @@ def calibrate(
     values: Sequence[float],
     *,
     base: str = "paper",
-    seeds: int = 5,
+    seeds: int | Sequence[int] = 5,
     extra_overrides: Sequence[str] = (),
     workers: int = 2,
 ) -> list[dict]:
-    """Figure 7's from-scratch learning of the held-out tasks for each value of `key`.
+    """Figure 7's from-scratch learning of the held-out tasks for each value of `key`, over the
+    root seeds `seeds` (a count k: 0..k-1).
 
     Returns one row a value: ``{value, mean, ci_low, ci_high, median, censored, n, cap}``
     (updates to the threshold; the mean is over seeds of the per-seed means, censored runs
     counted at the cap).
     """
     configs = [load_config(base, (*extra_overrides, f"{key}={v!r}")) for v in values]
-    jobs = [(c, s) for c in configs for s in range(seeds)]
+    seed_list = _seed_list(seeds)
+    jobs = [(c, s) for c in configs for s in seed_list]
     if workers > 1:
         with worker_pool(workers) as pool:
             results = list(pool.map(scratch_updates_job, *zip(*jobs, strict=True)))
@@ -314,7 +339,8 @@ def calibrate(
         results = [scratch_updates_job(c, s) for c, s in jobs]
     rows = []
     for i, (value, config) in enumerate(zip(values, configs, strict=True)):
-        per_seed = results[i * seeds : (i + 1) * seeds]
+        k = len(seed_list)
+        per_seed = results[i * k : (i + 1) * k]
         counts = [c for r in per_seed for c, _ in r]
         m, lo, hi = t_interval([np.mean([c for c, _ in r]) for r in per_seed])
         rows.append(

@@ -39,11 +39,14 @@ __all__ = [
     "METRICS",
     "ReproduceError",
     "VARIANTS",
+    "calibration_entry",
     "default_recordings_dir",
     "learn_and_record",
     "predicted_name",
     "scratch_name",
     "test_name",
+    "theta_star_entry",
+    "theta_star_pool",
     "train_name",
 ]
 
@@ -164,6 +167,7 @@ def learn_and_record(
     *,
     command_line: str = "",
     engine=None,
+    provenance: dict | None = None,
 ) -> list:
     """Learns each task from its own initial policy with PoWER and records it like `repro run`.
 
@@ -171,7 +175,8 @@ def learn_and_record(
     `repro.recording.run.run_experiment`
     chooses each initial policy among the run's own earlier tasks; here they are given (the
     nearest *training* solution, or a skill's prediction), which is the only difference. Each
-    task learns with its own seed `seeds[i]`.
+    task learns with its own seed `seeds[i]`. The recording's provenance holds ``init`` (the
+    rule's name, `init_rule`) and `provenance`.
 
     Returns the `repro.learning.experiment.TaskOutcome` of every task.
     """
@@ -185,7 +190,7 @@ def learn_and_record(
             seeds,
             command_line=command_line,
             overwrite=True,
-            provenance={"init": init_rule},
+            provenance={"init": init_rule, **(provenance or {})},
         )
     plan = GivenPlan(targets, seeds, theta0s, sources, init_rule)
     try:
@@ -248,15 +253,79 @@ def scratch_updates_job(config: RunConfig, seed: int) -> list[tuple[int, bool]]:
     return out
 
 
+THETA_STAR_RULES = {
+    "unused": "nearest-unused-training-task",
+    "all": "nearest-training-task",
+}
+"""The init rule the held-out recording names, per ``reproduce.theta_star_pool``."""
+
+
+def theta_star_pool(config: RunConfig) -> range:
+    """Positions (in learning order) of the training tasks theta* may be warm-started from:
+    with ``reproduce.theta_star_pool = "unused"`` those at or past max(train_sizes), which no
+    evaluated skill is fitted on (skills take the first n tasks); with "all" every one."""
+    n_tasks = config.experiment.n_tasks
+    if config.reproduce.theta_star_pool == "all":
+        return range(n_tasks)
+    return range(min(max(config.reproduce.train_sizes), n_tasks), n_tasks)
+
+
+def theta_star_entry(config: RunConfig) -> dict[str, Any]:
+    """metrics.json ``theta_star``: how each held-out task's known solution was found.
+
+    ``rule`` the init rule of the held-out recordings (`THETA_STAR_RULES`), ``pool`` which
+    training tasks it chose from (``reproduce.theta_star_pool``), ``pool_tasks`` their first and
+    last position, ``solved_by`` ``reproduce.theta_star``.
+    """
+    pool = theta_star_pool(config)
+    which = config.reproduce.theta_star_pool
+    size = max(config.reproduce.train_sizes)
+    tasks = (
+        f"training task {pool.start}"
+        if len(pool) == 1
+        else f"training tasks {pool.start}-{pool.stop - 1}"
+    )
+    described = (
+        f"{tasks}: never in a training set (n <= {size})"
+        if which == "unused"
+        else f"all training tasks 0-{pool.stop - 1}, the first n of which each skill is fitted on"
+    )
+    return {
+        "rule": THETA_STAR_RULES[which],
+        "pool": which,
+        "pool_description": described,
+        "pool_tasks": [pool.start, pool.stop - 1],
+        "solved_by": config.reproduce.theta_star,
+    }
+
+
+def calibration_entry(config: RunConfig) -> dict[str, Any]:
+    """metrics.json ``calibration``: the calibrated setting (``calibration.param``), its value
+    in this config, the seeds and the target it was calibrated on, and whether a study's seeds
+    must avoid them."""
+    cal = config.calibration
+    section, key = cal.param.split(".", 1)
+    value = getattr(getattr(config, section, None), key, None)
+    return {
+        "param": cal.param,
+        "value": value,
+        "seeds": cal.seeds,
+        "target": cal.target,
+        "disjoint": cal.disjoint,
+    }
+
+
 def _job_test(config: RunConfig, seed: int, train_path: str, path: str, command_line: str) -> dict:
-    """Held-out tasks of one seed, each from the nearest solved training task's solution."""
+    """Held-out tasks of one seed, each from the nearest solved solution of the training tasks
+    in theta*'s pool (`theta_star_pool`)."""
 
     t0 = time.process_time()
     train = _read(train_path)
+    pool = theta_star_pool(config)
     solved = [
         (t.task_id, np.array([t.target_x, t.target_z]), t.final_policy)
-        for t in train.tasks
-        if t.solved
+        for i, t in enumerate(train.tasks)
+        if t.solved and i in pool
     ]
     targets, seeds = _test_tasks(config, seed)
     theta0s, sources = [], []
@@ -271,9 +340,10 @@ def _job_test(config: RunConfig, seed: int, train_path: str, path: str, command_
         seeds,
         np.array(theta0s),
         sources,
-        "nearest-training-task",
+        THETA_STAR_RULES[config.reproduce.theta_star_pool],
         path,
         command_line=command_line,
+        provenance={"theta_star_pool": theta_star_entry(config)["pool_description"]},
     )
     return {
         "solved": int(sum(o.solved for o in outcomes)),

@@ -28,8 +28,11 @@ so stages overlap and a stage's wall time spans its first job's start to its las
     training tasks were, so that each has a known good solution theta*: PoWER until the 5 cm
     threshold (``reproduce.theta_star``: "policy", the mean policy itself lands there; or
     "rollout", the first rollout does), each task initialised from the solution of the
-    *nearest solved training task*
-    (``test-s<seed>.mcap``). Initialising from training solutions, rather than from earlier test
+    *nearest solved training task of the pool* (``test-s<seed>.mcap``;
+    ``reproduce.theta_star_pool``: "unused", the training tasks with index >= max(train_sizes),
+    which no evaluated skill is fitted on; "all", every training task, the old rule, under which
+    a theta* may start from one of the very solutions the skill was fitted on and its error is
+    lower for it). Initialising from training solutions, rather than from earlier test
     tasks, keeps theta* in the same throw family as the skill's training data: with warm starts the
     family a solution belongs to is inherited, and a theta* from another family would measure the
     family, not the skill. Separately, every held-out task is learned from the default policy
@@ -76,7 +79,12 @@ Report folder: the figures (`FIGURES`), ``REPORT.md`` and ``metrics.json`` with
 ``param_error_abs``, ``param_error_vs_first_rollout``, ``motion_error``
     the same curves for the measures beside figure 5 (repro.skill.metrics): the absolute parameter
     error, the relative error against the first hitting rollout instead of theta*, and the
-    relative error of the desired joint trajectory up to theta*'s release;
+    relative error of the desired joint trajectory up to theta*'s release, unclipped (the
+    evaluation rows also hold ``motion_error_clipped``, of the trajectory clipped to the joint
+    range: lower, since a clipped prediction scores no error where theta* sits at the clip);
+``theta_star``, ``calibration``
+    which training solutions theta* was warm-started from (`theta_star_entry`) and which
+    setting was calibrated on which seeds to which target (`calibration_entry`);
 ``release_state``
     ``{position_m, velocity_rel}``, each ``{"plain", "reuse"}`` curves: the dart's release
     position error (m) and relative release velocity error;
@@ -229,7 +237,7 @@ def prepare_study(
         raise ReproduceError(f"seeds must be a positive count or distinct seeds >= 0, got {seeds}")
     if not variants or any(v not in VARIANTS for v in variants):
         raise ReproduceError(f"variants must be among {', '.join(VARIANTS)}, got {variants}")
-    config = config.validate()
+    config = config.validate().check_study(seed_list)
     rec_dir = (
         Path(recordings_dir) if recordings_dir is not None else default_recordings_dir(out_dir)
     )
@@ -636,7 +644,7 @@ def reproduce(
     config : RunConfig
         E.g. ``load_config("paper")``.
     seeds : int or sequence of int
-        Root seeds; an int k means seeds 0..k-1.
+        Root seeds (an int k: 0..k-1); a seed's numbers do not depend on the others.
     out_dir : path
         Report folder: figures, ``metrics.json``, ``REPORT.md`` (created if missing).
     recordings_dir : path, optional
@@ -668,8 +676,8 @@ def reproduce(
 
     Raises
     ------
-    ReproduceError
-        Bad seeds or workers, or an earlier reproduction in the way without `force`.
+    ReproduceError, repro.core.config.ConfigError
+        Bad seeds, workers or config (`RunConfig.check_study`), or a reproduction in the way.
     repro.study.executors.JobFailed
         A job raised or its worker died (the message names the seed and the stage).
     """

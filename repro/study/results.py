@@ -31,8 +31,10 @@ from repro.study.jobs import (
     ReproduceError,
     _read,
     _sha256,
+    calibration_entry,
     scratch_name,
     test_name,
+    theta_star_entry,
     train_name,
 )
 from repro.study.measures import (
@@ -401,6 +403,8 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
     structure = _chart_structures(evaluation, rec_dir)
     metrics.update(_chart_metrics(structure, evaluation["init_rule"]))
     metrics["seeds"] = list(seeds)
+    metrics["theta_star"] = theta_star_entry(config)
+    metrics["calibration"] = calibration_entry(config)
     metrics["elapsed_s"] = evaluation["elapsed_s"]
     metrics.update(comparison_metrics(evaluation))  # "methods", "selection" (beyond the paper)
     held = _held_out(seeds, rec_dir)

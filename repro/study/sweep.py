@@ -507,7 +507,7 @@ def run_sweep(
     base: str | None = None,
     grid: Mapping[str, Sequence[str]] | None = None,
     sets: Sequence[str] = (),
-    seeds: int = 5,
+    seeds: int | Sequence[int] = 5,
     executor: str = "ray",
     address: str | None = None,
     workers: int | None = None,
@@ -522,17 +522,23 @@ def run_sweep(
     ``report`` draws each cell's figures and REPORT.md (`repro.present.report.report`, which the CLI
     hands in, as `repro.study.reproduce.reproduce` takes it); None: each cell's metrics.json only.
 
+    ``seeds``: the root seeds of every cell, or a count k for seeds 0..k-1 (sweep.json and each
+    cell's evaluation.json name them; ``--resume`` keeps only cells of the same seeds).
+
     Raises `SweepError` (one line) for a sweep that cannot start, or for a failed job (naming
-    its cell and seed), after every finished cell has been written.
+    its cell and seed), after every finished cell has been written; `ConfigError` for a cell
+    whose config cannot be studied on these seeds (`RunConfig.check_study`).
     """
 
     grid = dict(grid or {})
-    if seeds < 1:
-        raise SweepError(f"--seeds must be >= 1, got {seeds}")
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    if not seed_list or len(set(seed_list)) != len(seed_list) or min(seed_list) < 0:
+        raise SweepError(f"--seeds must be >= 1 distinct seeds >= 0, got {seeds}")
     if resume and force:
         raise SweepError("--resume and --force contradict each other: pass one")
-    seed_list = list(range(seeds))
     cells = plan_cells(base, grid, sets)  # every config is checked before anything starts
+    for cell in cells:
+        cell.config.check_study(seed_list)
     out = Path(out_dir)
     earlier = _earlier_sweep(out, cells, resume=resume, force=force)
     safeio.check_folder_writable(out)
@@ -558,7 +564,7 @@ def run_sweep(
             log(f"sweep: {cell.label}: {kept}")
     driver = _SweepDriver(todo, ex, summary, len(cells), log)
     log(
-        f"sweep: {len(cells)} cell(s) x {seeds} seed(s), {len(todo)} to run "
+        f"sweep: {len(cells)} cell(s) x {len(seed_list)} seed(s), {len(todo)} to run "
         f"({driver.n_jobs} jobs), executor {ex.name}; into {out}"
     )
     if summary.entries or not todo:  # the cells kept from an earlier run, before any job runs
