@@ -44,18 +44,19 @@ demo: $(STAMP)
 		$(PAPER_SKILL_ONLY) --set 'reproduce.structure_rules=[]'
 	@echo "open reports/demo/REPORT.md; recordings kept in recordings/demo/"
 
-## reproduce: the paper's section 6 (configs/paper.toml, 5 seeds: the paper's skill, plain and with reuse; the chart structure also from scratch), into reports/paper/
+## reproduce: the paper's section 6 (configs/paper.toml, seeds 0-19: the paper's skill, plain and with reuse; the chart structure also from scratch), into reports/paper/
 reproduce: $(STAMP)
-	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/paper --force \
+	$(BIN)/repro reproduce --config paper --seeds 20 --out reports/paper --force \
 		$(PAPER_SKILL_ONLY) --set 'reproduce.structure_rules=["scratch"]'
 
 ## beyond: the same study plus the other skill methods, active task selection and the chart structure under the previous-task rule (repro reproduce --config paper as it stands), into reports/beyond/
 beyond: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/beyond --force
 
-## calibrate: updates from scratch for several sigma_g (the paper's 22 is the target)
+## calibrate: updates from scratch for several sigma_g (the paper's 22 is the target) on seeds 100-119, which no study reports
 calibrate: $(STAMP)
-	$(BIN)/repro calibrate --config paper --param power.sigma_g --values 0.25,0.3,0.35,0.4,0.5
+	$(BIN)/repro calibrate --config paper --param power.sigma_g --values 0.25,0.3,0.35,0.4,0.5 \
+		--first-seed 100 --seeds 20
 
 ## ablation: the study once per design choice, into reports/ablation/
 ablation: $(STAMP)
