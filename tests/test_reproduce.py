@@ -1,6 +1,6 @@
 """`repro reproduce` / `repro report` (repro.study.reproduce, repro.present.figures).
 
-A smoke reproduction (configs/smoke.toml: 4 training tasks, 3 held-out tasks, sizes [2, 3, 4],
+A smoke reproduction (configs/smoke.toml: 5 training tasks, 3 held-out tasks, sizes [2, 3, 4],
 2 seeds, 2 worker processes) runs once per module; the tests check its files, that `report`
 redraws the same metrics from the saved files alone, and the metric functions on hand-checked
 cases.
@@ -324,7 +324,8 @@ def test_arm_points_end_at_the_recorded_release_position(smoke):
 def test_chart_structure_reports_the_split(smoke):
     rec = rp_jobs._read(smoke["rec"] / rp_jobs.train_name(0, "scratch"))
     s = rp_results.chart_structure(rec)
-    assert s["tasks"] == 4 and s["solved"] <= 4
+    n_tasks = smoke["config"].experiment.n_tasks
+    assert s["tasks"] == n_tasks and s["solved"] <= n_tasks
     assert s["n_charts"] == len(s["charts"]) == len(s["sizes"])
     assert sum(s["sizes"]) == s["solved"]
     assert len(s["boundaries"]) >= s["n_charts"] - 1
