@@ -94,9 +94,11 @@ def test_run_prints_a_plain_line_per_task_with_best_distance_when_not_a_terminal
 def test_run_draws_a_live_bar_with_the_best_distance_so_far_on_a_terminal(tmp_path, monkeypatch):
     term = _Terminal()
     monkeypatch.setattr(sys, "stderr", term)
-    run_experiment(load_config("smoke"), 0, tmp_path / "r.mcap", quiet=False)
+    config = load_config("smoke")
+    run_experiment(config, 0, tmp_path / "r.mcap", quiet=False)
     text = term.getvalue()
-    assert "\r" in text and "run:" in text and "4/4 tasks" in text
+    n = config.experiment.n_tasks
+    assert "\r" in text and "run:" in text and f"{n}/{n} tasks" in text
     assert re.search(r"task \d update \d+/30, best so far [\d.]+ cm", text)
     assert re.search(r"\rtask 3 \(.*\) m (NOT )?solved after", text)  # printed above the bar
 
