@@ -48,8 +48,8 @@ so stages overlap and a stage's wall time spans its first job's start to its las
     the predicted policy to reach the threshold, capped at ``reproduce.improve_max_updates``
     (figure 7). Every learning on a held-out task, here and in ``test``, uses that task's own seed,
     so plain, reuse, warm-started and from-scratch learning meet identical random streams. The job
-    (seed 0, plain, n = 5 or the nearest size) also records its learning,
-    ``predicted-s0-n<n>.mcap``, for figure 4c.
+    (the study's first seed S, plain, n = 5 or the nearest size) also records its learning,
+    ``predicted-s<S>-n<n>.mcap``, for figure 4c.
 ``report``
     `report`: metrics, figures, REPORT.md, from the files above only.
 
