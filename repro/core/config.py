@@ -157,9 +157,9 @@ class ReproduceConfig:
     """Which training solutions theta* of a held-out task is warm-started from (the nearest
     solved one): "unused" (the training tasks with index >= max(train_sizes), which no
     evaluated skill is fitted on, so theta* does not inherit a training solution of the skill
-    it scores; needs experiment.n_tasks > max(train_sizes)) or "all" (every training task: the
-    old rule, kept for the ablation; a held-out task near one of the first n training tasks
-    then starts from a solution the skill was fitted on, which lowers its error)."""
+    it scores; needs experiment.n_tasks > max(train_sizes)) or "all" (every training task: a
+    held-out task near one of the first n then starts from a solution the skill at n was
+    fitted on, which lowers its error; `repro ablation` shows by how much)."""
     methods: list[str] = field(default_factory=lambda: list(METHOD_NAMES))
     """Skill methods compared on the same held-out tasks (repro.skill.methods): "paper" and
     "paper_reuse" are the plain and reuse curves themselves; the others are extra evaluations
@@ -193,6 +193,7 @@ class CalibrationConfig:
 
     @property
     def seeds(self) -> list[int]:
+        """The calibration seeds, first_seed .. first_seed + n_seeds - 1."""
         return list(range(self.first_seed, self.first_seed + self.n_seeds))
 
 
