@@ -39,17 +39,22 @@ __all__ = [
     "METRICS",
     "ReproduceError",
     "VARIANTS",
+    "calibration_entry",
     "default_recordings_dir",
     "learn_and_record",
     "predicted_name",
     "scratch_name",
     "test_name",
+    "theta_star_entry",
+    "theta_star_pool",
     "train_name",
 ]
 
 EVALUATION_FILE = "evaluation.json"
 EVALUATION_FORMAT = "repro-evaluation"
-EVALUATION_VERSION = 2
+EVALUATION_VERSION = 3
+"""3: ``motion_error`` is the unclipped trajectory's (``motion_error_clipped`` beside it) and
+theta* comes from ``reproduce.theta_star_pool``; an older file's numbers mean other things."""
 VARIANTS = ("plain", "reuse")
 """Skill variants: "plain" (solved tasks' final policies) and "reuse" (plus PoWER's trajectory)."""
 METRICS = ("param_error", "distance_before_learning_m", "updates_to_threshold")
@@ -162,6 +167,7 @@ def learn_and_record(
     *,
     command_line: str = "",
     engine=None,
+    provenance: dict | None = None,
 ) -> list:
     """Learns each task from its own initial policy with PoWER and records it like `repro run`.
 
@@ -169,7 +175,8 @@ def learn_and_record(
     `repro.recording.run.run_experiment`
     chooses each initial policy among the run's own earlier tasks; here they are given (the
     nearest *training* solution, or a skill's prediction), which is the only difference. Each
-    task learns with its own seed `seeds[i]`.
+    task learns with its own seed `seeds[i]`. The recording's provenance holds ``init`` (the
+    rule's name, `init_rule`) and `provenance`.
 
     Returns the `repro.learning.experiment.TaskOutcome` of every task.
     """
@@ -183,7 +190,7 @@ def learn_and_record(
             seeds,
             command_line=command_line,
             overwrite=True,
-            provenance={"init": init_rule},
+            provenance={"init": init_rule, **(provenance or {})},
         )
     plan = GivenPlan(targets, seeds, theta0s, sources, init_rule)
     try:
@@ -246,15 +253,79 @@ def scratch_updates_job(config: RunConfig, seed: int) -> list[tuple[int, bool]]:
     return out
 
 
+THETA_STAR_RULES = {
+    "unused": "nearest-unused-training-task",
+    "all": "nearest-training-task",
+}
+"""The init rule the held-out recording names, per ``reproduce.theta_star_pool``."""
+
+
+def theta_star_pool(config: RunConfig) -> range:
+    """Positions (in learning order) of the training tasks theta* may be warm-started from:
+    with ``reproduce.theta_star_pool = "unused"`` those at or past max(train_sizes), which no
+    evaluated skill is fitted on (skills take the first n tasks); with "all" every one."""
+    n_tasks = config.experiment.n_tasks
+    if config.reproduce.theta_star_pool == "all":
+        return range(n_tasks)
+    return range(min(max(config.reproduce.train_sizes), n_tasks), n_tasks)
+
+
+def theta_star_entry(config: RunConfig) -> dict[str, Any]:
+    """metrics.json ``theta_star``: how each held-out task's known solution was found.
+
+    ``rule`` the init rule of the held-out recordings (`THETA_STAR_RULES`), ``pool`` which
+    training tasks it chose from (``reproduce.theta_star_pool``), ``pool_tasks`` their first and
+    last position, ``solved_by`` ``reproduce.theta_star``.
+    """
+    pool = theta_star_pool(config)
+    which = config.reproduce.theta_star_pool
+    size = max(config.reproduce.train_sizes)
+    tasks = (
+        f"training task {pool.start}"
+        if len(pool) == 1
+        else f"training tasks {pool.start}-{pool.stop - 1}"
+    )
+    described = (
+        f"{tasks}: never in a training set (n <= {size})"
+        if which == "unused"
+        else f"all training tasks 0-{pool.stop - 1}, the first n of which each skill is fitted on"
+    )
+    return {
+        "rule": THETA_STAR_RULES[which],
+        "pool": which,
+        "pool_description": described,
+        "pool_tasks": [pool.start, pool.stop - 1],
+        "solved_by": config.reproduce.theta_star,
+    }
+
+
+def calibration_entry(config: RunConfig) -> dict[str, Any]:
+    """metrics.json ``calibration``: the calibrated setting (``calibration.param``), its value
+    in this config, the seeds and the target it was calibrated on, and whether a study's seeds
+    must avoid them."""
+    cal = config.calibration
+    section, key = cal.param.split(".", 1)
+    value = getattr(getattr(config, section, None), key, None)
+    return {
+        "param": cal.param,
+        "value": value,
+        "seeds": cal.seeds,
+        "target": cal.target,
+        "disjoint": cal.disjoint,
+    }
+
+
 def _job_test(config: RunConfig, seed: int, train_path: str, path: str, command_line: str) -> dict:
-    """Held-out tasks of one seed, each from the nearest solved training task's solution."""
+    """Held-out tasks of one seed, each from the nearest solved solution of the training tasks
+    in theta*'s pool (`theta_star_pool`)."""
 
     t0 = time.process_time()
     train = _read(train_path)
+    pool = theta_star_pool(config)
     solved = [
         (t.task_id, np.array([t.target_x, t.target_z]), t.final_policy)
-        for t in train.tasks
-        if t.solved
+        for i, t in enumerate(train.tasks)
+        if t.solved and i in pool
     ]
     targets, seeds = _test_tasks(config, seed)
     theta0s, sources = [], []
@@ -269,9 +340,10 @@ def _job_test(config: RunConfig, seed: int, train_path: str, path: str, command_
         seeds,
         np.array(theta0s),
         sources,
-        "nearest-training-task",
+        THETA_STAR_RULES[config.reproduce.theta_star_pool],
         path,
         command_line=command_line,
+        provenance={"theta_star_pool": theta_star_entry(config)["pool_description"]},
     )
     return {
         "solved": int(sum(o.solved for o in outcomes)),
@@ -286,6 +358,7 @@ PER_TASK_FIELDS = (
     "param_error_by_group",
     "sq_error_by_group",
     "motion_error",
+    "motion_error_clipped",
     "release_pos_error_m",
     "release_vel_error",
     "distance_m",
@@ -294,7 +367,10 @@ PER_TASK_FIELDS = (
     "improved",
     "predicted_chart",
 )
-"""The per-held-out-task lists of an evaluation row (of the paper's skill or another method)."""
+"""The per-held-out-task lists of an evaluation row (of the paper's skill or another method).
+``motion_error`` is `repro.skill.metrics.motion_error` of the unclipped desired trajectory,
+``motion_error_clipped`` the same of the trajectory clipped to the joint range (usually lower:
+see there)."""
 
 
 def reuse_rules(config: RunConfig, reused: bool) -> ReuseRules | None:
@@ -423,6 +499,7 @@ def _policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -
     parts = m.error_by_group(p, truth)
     sq = m.squared_errors(p, truth, mean, engine.dmp)
     motion = m.motion_error(p, truth, engine.dmp)
+    motion_clipped = m.motion_error(p, truth, engine.dmp, clipped=True)
     sim_p = engine.simulate(p, (0.0, dmc_dart.ROOM_HEIGHT))
     sim_t = engine.simulate(truth, (0.0, dmc_dart.ROOM_HEIGHT))
     pos_err, vel_err = m.release_errors(
@@ -436,6 +513,7 @@ def _policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -
             g: [float(sq[g]["pred"][j]), float(sq[g]["mean"][j])] for g in m.R2_GROUPS
         }
         row["motion_error"][i] = float(motion[j])
+        row["motion_error_clipped"][i] = float(motion_clipped[j])
         row["release_pos_error_m"][i] = float(pos_err[j])
         row["release_vel_error"][i] = float(vel_err[j])
         first = _first_hit_policy(test, test.tasks[i], threshold)
