@@ -10,7 +10,6 @@ import pytest
 from scipy.stats import spearmanr
 
 from repro.skill.charts import (
-    DART_EXPLORATION_SIGMA,
     analyze_charts,
     attach_small_charts,
     chart_sweep,
@@ -22,6 +21,8 @@ from repro.skill.charts import (
     residual_variance,
 )
 
+#: Exploration widths of the (lambda, g, weights) groups that `dart_like_policies` is noisy on.
+SIGMA = (0.05, 1.0, 20.0)
 _FREQ = np.random.default_rng(1).uniform(0.5, 2.0, 35)
 _PHASE = np.random.default_rng(2).uniform(0.0, 6.0, 35)
 
@@ -56,15 +57,22 @@ def lifted_manifold(z: np.ndarray, rng: np.random.Generator, noise: float) -> np
 
 def test_groups_scaling_divides_each_group_by_sigma_and_sqrt_size() -> None:
     theta = np.arange(2 * 37, dtype=float).reshape(2, 37)
-    f = policy_features(theta)  # default: dart groups, PoWER sigma, equal group weights
-    np.testing.assert_allclose(f[:, 0], theta[:, 0] / 0.05)
-    np.testing.assert_allclose(f[:, 1], theta[:, 1] / 1.0)
-    np.testing.assert_allclose(f[:, 2:], theta[:, 2:] / (20.0 * np.sqrt(35)))
-    unweighted = policy_features(theta, "groups", group_weights=None)
+    f = policy_features(theta, group_scales=(0.02, 0.35, 5.0))  # dart groups, equal weights
+    np.testing.assert_allclose(f[:, 0], theta[:, 0] / 0.02)
+    np.testing.assert_allclose(f[:, 1], theta[:, 1] / 0.35)
+    np.testing.assert_allclose(f[:, 2:], theta[:, 2:] / (5.0 * np.sqrt(35)))
+    unweighted = policy_features(theta, "groups", group_scales=SIGMA, group_weights=None)
     np.testing.assert_allclose(unweighted[:, 2:], theta[:, 2:] / 20.0)
-    custom = policy_features(theta, "groups", group_weights=[1.0, 1.0, 0.0])
+    custom = policy_features(theta, group_scales=SIGMA, group_weights=[1.0, 1.0, 0.0])
     assert np.all(custom[:, 2:] == 0.0)
-    assert DART_EXPLORATION_SIGMA == (0.05, 1.0, 20.0)
+
+
+def test_groups_scaling_has_no_default_widths() -> None:
+    theta = np.zeros((3, 37))
+    for call in (policy_features, analyze_charts):
+        with pytest.raises(ValueError, match="needs group_scales"):
+            call(theta)
+    assert policy_features(theta, "raw").shape == (3, 37)  # only "groups" needs them
 
 
 def test_standardize_and_raw() -> None:
@@ -91,7 +99,7 @@ def test_standardize_and_raw() -> None:
 )
 def test_policy_features_rejects_bad_options(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
-        policy_features(np.zeros((4, 37)), **kwargs)
+        policy_features(np.zeros((4, 37)), **{"group_scales": SIGMA, **kwargs})
 
 
 def test_policy_features_rejects_bad_arrays() -> None:
@@ -111,9 +119,10 @@ def test_groups_separate_the_two_throw_families_where_raw_does_not() -> None:
     rng = np.random.default_rng(0)
     u = rng.uniform(0.0, 10.0, 60)
     theta = dart_like_policies(u, rng, w_noise=15.0)
-    for k, n_charts, sizes in chart_sweep(policy_features(theta, "groups"), [4, 5, 6, 8]):
+    feats = policy_features(theta, "groups", group_scales=SIGMA)
+    for k, n_charts, sizes in chart_sweep(feats, [4, 5, 6, 8]):
         assert n_charts == 2, (k, sizes)
-    n_charts, labels = count_charts(policy_features(theta), 5)
+    n_charts, labels = count_charts(feats, 5)
     right = u >= 5
     assert n_charts == 2
     assert np.array_equal(labels == labels[np.argmax(right)], right)
@@ -137,7 +146,7 @@ def test_one_manifold_gives_one_chart() -> None:
     rng = np.random.default_rng(4)
     u = rng.uniform(0.0, 5.0, 40)  # left family only
     theta = dart_like_policies(u, rng, w_noise=15.0)
-    analysis = analyze_charts(theta)
+    analysis = analyze_charts(theta, group_scales=SIGMA)
     assert analysis.n_charts == 1
     assert np.all(analysis.labels == 0)
     assert analysis.strays == ()
@@ -273,7 +282,7 @@ def test_disconnected_chart_is_refused_by_isomap_helpers() -> None:
 def test_analyze_charts_on_dart_like_data() -> None:
     rng = np.random.default_rng(0)
     u = rng.uniform(0.0, 10.0, 60)
-    analysis = analyze_charts(dart_like_policies(u, rng, w_noise=15.0))
+    analysis = analyze_charts(dart_like_policies(u, rng, w_noise=15.0), group_scales=SIGMA)
     assert analysis.n_charts == 2 and sum(analysis.sizes) == 60
     for chart in analysis.charts:
         assert chart.embedding is not None and chart.embedding.shape == (chart.members.size, 2)

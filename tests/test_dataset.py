@@ -9,7 +9,7 @@ from repro.core.config import load_config
 from repro.learning.engine import Engine
 from repro.recording.run import run_experiment
 from repro.skill.dataset import ReuseRules, training_set
-from repro.skill.fitting import fit_dataset, sample_charts
+from repro.skill.fitting import fit_dataset, recording_config, sample_charts
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,7 @@ def test_reused_samples_obey_the_rules(recording, source):
 
 def test_reused_samples_inherit_their_tasks_chart(recording):
     ds = training_set([recording], reuse=ReuseRules(source="rollouts", max_per_task=3))
-    skill, analysis = fit_dataset(ds, n_neighbors=2)
+    skill, analysis = fit_dataset(ds, n_neighbors=2, config=recording_config([recording]))
     labels = sample_charts(ds, analysis)
     finals = ds.source == "final"
     np.testing.assert_array_equal(labels[finals], analysis.labels)

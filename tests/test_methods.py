@@ -15,7 +15,7 @@ from repro.core.config import ConfigError, load_config
 from repro.skill.estimator import load_skill, save_skill
 from repro.skill.methods import METHOD_NAMES, check_method, make_method, predict_std
 from repro.study.method_eval import best_at_each_n
-from tests.test_skill import smooth_skill, surface
+from tests.test_skill import SIGMA, smooth_skill, surface
 
 RNG = np.random.default_rng(0)
 
@@ -70,7 +70,7 @@ def test_two_charts_chart_methods_keep_the_families_apart() -> None:
     truth = smooth_skill(ut)
     g_err = {}
     for m in ("paper", "gp", "one_chart", "linear"):
-        skill = make_method(m).fit(tau, theta)
+        skill = make_method(m).set_params(group_scales=SIGMA).fit(tau, theta)
         pred = skill.predict(surface(ut))
         g_err[m] = float(np.abs(pred[:, 1] - truth[:, 1]).mean())
         if m in ("paper", "gp"):

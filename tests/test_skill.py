@@ -25,6 +25,10 @@ from repro.skill.estimator import (
     save_skill,
 )
 
+#: Exploration widths of the (lambda, g, weights) groups the charts of `smooth_skill` are found
+#: with (its weights span tens, as PoWER's explored ones did).
+SIGMA = (0.05, 1.0, 20.0)
+
 
 def surface(u: np.ndarray) -> np.ndarray:
     """Target (x, z) in metres at arc length u in [0, 10] along left wall, ceiling, right wall."""
@@ -78,7 +82,7 @@ def test_no_expected_failures_are_claimed() -> None:
 
 def test_two_families_two_charts_and_close_training_fit(two_family_data) -> None:
     u, tau, theta = two_family_data
-    skill = ParameterizedSkill().fit(tau, theta)
+    skill = ParameterizedSkill(group_scales=SIGMA).fit(tau, theta)
     assert skill.n_charts_ == 2 and skill.n_outputs_ == 37
     right = u >= 5
     right_chart = skill.chart_labels_[np.argmax(right)]
@@ -98,7 +102,7 @@ def test_two_families_two_charts_and_close_training_fit(two_family_data) -> None
 
 def test_one_chart_means_no_classifier() -> None:
     u = np.random.default_rng(1).uniform(0.0, 4.5, 30)
-    skill = ParameterizedSkill().fit(surface(u), smooth_skill(u))
+    skill = ParameterizedSkill(group_scales=SIGMA).fit(surface(u), smooth_skill(u))
     assert skill.n_charts_ == 1 and skill.classifier_ is None
     np.testing.assert_array_equal(skill.predict_chart(surface(u)), 0)
 
@@ -106,7 +110,7 @@ def test_one_chart_means_no_classifier() -> None:
 def test_swapped_sub_estimators_are_cloned_and_used(two_family_data) -> None:
     _, tau, theta = two_family_data
     clf, reg = KNeighborsClassifier(n_neighbors=1), KNeighborsRegressor(n_neighbors=1)
-    skill = ParameterizedSkill(classifier=clf, regressor=reg).fit(tau, theta)
+    skill = ParameterizedSkill(group_scales=SIGMA, classifier=clf, regressor=reg).fit(tau, theta)
     assert isinstance(skill.classifier_, KNeighborsClassifier) and skill.classifier_ is not clf
     assert all(isinstance(r, KNeighborsRegressor) and r is not reg for r in skill.regressors_)
     assert not hasattr(reg, "n_features_in_")  # the template itself stays unfitted
@@ -139,10 +143,14 @@ def test_one_dimensional_target_gives_one_dimensional_prediction() -> None:
 
 def test_task_standardization_makes_the_skill_unit_free(two_family_data) -> None:
     _, tau, theta = two_family_data
-    metres = ParameterizedSkill().fit(tau, theta).predict(tau)
-    cm = ParameterizedSkill().fit(100 * tau, theta).predict(100 * tau)
+    metres = ParameterizedSkill(group_scales=SIGMA).fit(tau, theta).predict(tau)
+    cm = ParameterizedSkill(group_scales=SIGMA).fit(100 * tau, theta).predict(100 * tau)
     np.testing.assert_allclose(cm, metres, rtol=1e-6, atol=1e-6)
-    raw_cm = ParameterizedSkill(task_scaling="none").fit(100 * tau, theta).predict(100 * tau)
+    raw_cm = (
+        ParameterizedSkill(group_scales=SIGMA, task_scaling="none")
+        .fit(100 * tau, theta)
+        .predict(100 * tau)
+    )
     assert not np.allclose(raw_cm, metres, atol=1e-3)  # gamma is then in 1/cm^2
 
 
@@ -166,7 +174,7 @@ def test_bad_parameters_raise_value_error(params: dict, match: str) -> None:
 @pytest.mark.parametrize("regressor", [None, KNeighborsRegressor(n_neighbors=2)])
 def test_save_load_roundtrip_is_bitwise(tmp_path: Path, two_family_data, regressor) -> None:
     _, tau, theta = two_family_data
-    skill = ParameterizedSkill(regressor=regressor).fit(tau, theta)
+    skill = ParameterizedSkill(group_scales=SIGMA, regressor=regressor).fit(tau, theta)
     meta = {"recordings": ["runs/a.mcap"], "n_samples": 60, "charts": [0, 1], "gamma": 5.0}
     path = tmp_path / "skill.skops"
     save_skill(skill, path, meta)
@@ -245,15 +253,17 @@ def test_save_rejects_bad_input(tmp_path: Path) -> None:
 
 def test_fixed_task_lengths_set_the_kernel_width_in_task_units(two_family_data) -> None:
     _, tau, theta = two_family_data
-    fixed = ParameterizedSkill(task_scaling="fixed", task_lengths=(4.0, 3.0)).fit(tau, theta)
+    fixed = ParameterizedSkill(
+        group_scales=SIGMA, task_scaling="fixed", task_lengths=(4.0, 3.0)
+    ).fit(tau, theta)
     np.testing.assert_array_equal(fixed.task_scale_, [4.0, 3.0])
     # The same as dividing the inputs by the lengths and using raw inputs.
-    raw = ParameterizedSkill(task_scaling="none").fit(tau / [4.0, 3.0], theta)
+    raw = ParameterizedSkill(group_scales=SIGMA, task_scaling="none").fit(tau / [4.0, 3.0], theta)
     np.testing.assert_allclose(fixed.predict(tau), raw.predict(tau / [4.0, 3.0]), atol=1e-9)
     # Unlike "standardize", the scaling does not depend on which tasks are in the training set.
-    half = ParameterizedSkill(task_scaling="fixed", task_lengths=(4.0, 3.0)).fit(
-        tau[:20], theta[:20]
-    )
+    half = ParameterizedSkill(
+        group_scales=SIGMA, task_scaling="fixed", task_lengths=(4.0, 3.0)
+    ).fit(tau[:20], theta[:20])
     np.testing.assert_array_equal(half.task_scale_, fixed.task_scale_)
     with pytest.raises(ValueError, match="task_lengths"):
         ParameterizedSkill(task_scaling="fixed").fit(tau, theta)

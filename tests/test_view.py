@@ -33,6 +33,7 @@ from repro.recording import RecordingError, read_recording
 from repro.recording.run import run_experiment
 from repro.skill.analysis import analyze_run, solved_charts
 from repro.skill.estimator import ParameterizedSkill, save_skill
+from repro.skill.fitting import chart_scales, recording_config
 
 SWEEP = 8  # skill sweep targets in these tests (the default is 40)
 
@@ -57,7 +58,8 @@ def skill_path(rec, tmp_path_factory):
     X = np.array([[t.target_x, t.target_z] for t in solved])
     Y = np.array([t.final_policy for t in solved])
     path = tmp_path_factory.mktemp("skill") / "skill.skops"
-    save_skill(ParameterizedSkill().fit(X, Y), path, metadata={})
+    skill = ParameterizedSkill(group_scales=chart_scales(recording_config([rec])))
+    save_skill(skill.fit(X, Y), path, metadata={})
     return path
 
 

@@ -4,9 +4,10 @@ The Rerun view (`repro.present.view`) only draws; the numbers it draws that are 
 recording are computed here, in the skill stage, and handed to it as plain dataclasses of
 arrays:
 
-* `solved_charts`: the charts of a recording's solved tasks (`repro.skill.charts.analyze_charts`
-  on their final policies, the skill's defaults), each chart's 2-D ISOMAP embedding and a
-  one-line note -> `SolvedCharts`.
+* `solved_charts`: the charts of a recording's solved tasks (their final policies), found by
+  the same analysis as `repro fit` and the report (`repro.skill.fitting.solution_charts`: the
+  run's recorded exploration widths), each chart's 2-D ISOMAP embedding and a one-line note
+  -> `SolvedCharts`.
 * `skill_sweep`: a fitted skill's predicted throws for targets spread along the surface,
   simulated with `repro.learning.engine.Engine` (hits, release states, joint trajectories), its
   predicted parameter curves and classifier regions, with the skill's chart indices matched to
@@ -32,8 +33,9 @@ from scipy.optimize import linear_sum_assignment
 import dmc_dart
 from repro.learning.engine import Engine
 from repro.recording import Recording, read_recording
-from repro.skill.charts import DEFAULT_N_NEIGHBORS, analyze_charts
+from repro.skill.charts import DEFAULT_N_NEIGHBORS
 from repro.skill.estimator import load_skill
+from repro.skill.fitting import recording_config, solution_charts
 
 __all__ = [
     "DEFAULT_SWEEP",
@@ -152,9 +154,11 @@ def _full_embedding(geo: Any, n: int) -> np.ndarray | None:
 def solved_charts(recording: Recording, skill: Any = None) -> SolvedCharts:
     """The charts of ``recording``'s solved tasks (their final policies), with ISOMAP embeddings.
 
-    `analyze_charts` with the skill's defaults; k is the skill's ``n_neighbors`` when a fitted
-    skill is given (else `DEFAULT_N_NEIGHBORS`), clipped to the number of solved tasks - 2.
-    Fewer than 4 solved tasks: no charts (``labels`` and ``n_charts`` None, the note says why).
+    `repro.skill.fitting.solution_charts`, as `repro fit` finds them: the exploration widths of
+    the recording's own config (a recording without one is a ValueError), k the skill's
+    ``n_neighbors`` when a fitted skill is given (else `DEFAULT_N_NEIGHBORS`), clipped to the
+    number of solved tasks - 1. Fewer than 4 solved tasks: no charts (``labels`` and
+    ``n_charts`` None, the note says why).
     """
     tasks = _solved(recording)
     if len(tasks) < _MIN_SOLVED:
@@ -164,8 +168,8 @@ def solved_charts(recording: Recording, skill: Any = None) -> SolvedCharts:
     k = DEFAULT_N_NEIGHBORS
     if skill is not None and getattr(skill, "n_neighbors", None):
         k = int(skill.n_neighbors)
-    k = max(1, min(k, len(tasks) - 2))
-    analysis = analyze_charts(finals, n_neighbors=k)
+    analysis = solution_charts(finals, k, recording_config([recording]))
+    k = analysis.n_neighbors
     n_charts = int(analysis.n_charts)
     note = (
         f"{n_charts} chart{'s' if n_charts != 1 else ''} ({analysis.n_components} kNN "

@@ -12,11 +12,13 @@ in four explicit steps:
    and a kNN graph was measured to be one single component, although the left and right throw
    families separate cleanly in (lambda, g). The default, ``scale="groups"``,
    therefore divides each parameter group (lambda / g / weights) by its PoWER exploration
-   standard deviation (the run's own, `repro.skill.fitting.chart_scales`; the generic default is
-   (0.05, 1.0, 20)): one unit is then one typical exploration step in every group, so noise is
-   comparable across groups. Each group is further divided by the square root of its
-   number of columns (``group_weights="equal"``), so that its expected squared-distance
-   contribution does not grow with its size: lambda, g and the 35 weights get an equal say.
+   standard deviation, which the caller must give (``group_scales``: the run's own, read from
+   its config by `repro.skill.fitting.chart_scales`; there is no default, because the widths
+   differ between configs and a wrong one changes the charts found): one unit is then one
+   typical exploration step in every group, so noise is comparable across groups. Each group
+   is further divided by the square root of its number of columns (``group_weights="equal"``),
+   so that its expected squared-distance contribution does not grow with its size: lambda, g
+   and the 35 weights get an equal say.
    ``"standardize"`` (z-score per column) and ``"raw"`` are offered for comparison. Measured on
    real recordings (`make reproduce`, the 60 final policies of a seed learned from scratch,
    seeds 0 and 1): ``"groups"`` finds the two throw families (g > 0 right, g < 0 left) as 2
@@ -71,7 +73,6 @@ threadpool_limits(limits=1, user_api="openmp")
 
 __all__ = [
     "DART_GROUPS",
-    "DART_EXPLORATION_SIGMA",
     "DEFAULT_N_NEIGHBORS",
     "DEFAULT_MIN_GAIN",
     "StrayComponent",
@@ -90,10 +91,6 @@ __all__ = [
 
 #: Column ranges ``(start, stop)`` (half-open) of the dart policy ``[lambda, g, w_1..w_35]``.
 DART_GROUPS: tuple[tuple[int, int], ...] = ((0, 1), (1, 2), (2, 37))
-#: PoWER exploration standard deviation of each group in :data:`DART_GROUPS`
-#: (lambda: phase units, g: rad, w: DMP weight units) of the design before the fidelity work;
-#: `repro.skill.fitting.chart_scales` uses each run's own recorded exploration instead.
-DART_EXPLORATION_SIGMA: tuple[float, ...] = (0.05, 1.0, 20.0)
 #: Default number of neighbours of the kNN graph (the paper does not give one; 5 suits the
 #: 20-60 policies of the paper's experiments, see :func:`chart_sweep` to check stability).
 DEFAULT_N_NEIGHBORS = 5
@@ -136,12 +133,27 @@ def _check_groups(groups: Sequence[Sequence[int]], n_dims: int) -> list[tuple[in
     return ranges
 
 
+def _check_scales(group_scales: Sequence[float] | None, n_groups: int) -> np.ndarray:
+    """The group scales as an array: ``n_groups`` positive numbers, required (no default)."""
+    if group_scales is None:
+        raise ValueError(
+            "scale='groups' needs group_scales: one exploration width per policy group (the "
+            "run's, repro.skill.fitting.chart_scales)"
+        )
+    scales = np.asarray(group_scales, dtype=float)
+    if scales.shape != (n_groups,) or not np.all(scales > 0):
+        raise ValueError(
+            f"group_scales must hold {n_groups} positive numbers, got {list(group_scales)}"
+        )
+    return scales
+
+
 def policy_features(
     thetas: Any,
     scale: Scale = "groups",
     *,
     groups: Sequence[Sequence[int]] = DART_GROUPS,
-    group_scales: Sequence[float] = DART_EXPLORATION_SIGMA,
+    group_scales: Sequence[float] | None = None,
     group_weights: GroupWeights = "equal",
 ) -> np.ndarray:
     """Map policies to the space in which the neighbour graph measures distances.
@@ -152,15 +164,17 @@ def policy_features(
         Policy parameter vectors, one a row.
     scale : {"groups", "standardize", "raw"}, default "groups"
         ``"groups"``: each column group ``groups[j]`` is divided by ``group_scales[j]`` and then
-        multiplied by its group weight (see ``group_weights``). The default groups and scales are
-        the dart layout ``[lambda | g | w_1..w_35]`` and PoWER's exploration standard deviations
-        (0.05, 1.0, 20), so one unit is one typical exploration step in every group.
+        multiplied by its group weight (see ``group_weights``). With the dart layout
+        ``[lambda | g | w_1..w_35]`` and the run's PoWER exploration standard deviations as
+        scales, one unit is one typical exploration step in every group.
         ``"standardize"``: z-score each column (constant columns are only centred).
         ``"raw"``: the vectors unchanged.
     groups : sequence of (start, stop), default :data:`DART_GROUPS`
         Half-open column ranges; they must cover every column exactly once. Only for "groups".
-    group_scales : sequence of float, default :data:`DART_EXPLORATION_SIGMA`
-        One positive scale per group. Only for "groups".
+    group_scales : sequence of float
+        One positive scale per group, e.g. the run's exploration widths
+        (`repro.skill.fitting.chart_scales`). Required for "groups" (None: ValueError);
+        ignored otherwise.
     group_weights : "equal", sequence of float or None, default "equal"
         ``"equal"``: weight ``1 / sqrt(group size)``, so that each group's expected contribution
         to a squared distance is independent of its number of columns (lambda, g and the 35
@@ -175,7 +189,8 @@ def policy_features(
     Raises
     ------
     ValueError
-        If the array is not 2-D and finite, ``scale`` is unknown, or the groups do not fit.
+        If the array is not 2-D and finite, ``scale`` is unknown, the groups do not fit, or
+        "groups" is asked for without ``group_scales``.
     """
     x = _as_2d_float("thetas", thetas)
     if scale == "raw":
@@ -187,11 +202,7 @@ def policy_features(
     if scale != "groups":
         raise ValueError(f"unknown scale {scale!r}; expected 'groups', 'standardize' or 'raw'")
     ranges = _check_groups(groups, x.shape[1])
-    scales = np.asarray(group_scales, dtype=float)
-    if scales.shape != (len(ranges),) or not np.all(scales > 0):
-        raise ValueError(
-            f"group_scales must hold {len(ranges)} positive numbers, got {list(group_scales)}"
-        )
+    scales = _check_scales(group_scales, len(ranges))
     if isinstance(group_weights, str):
         if group_weights != "equal":
             raise ValueError(f"unknown group_weights {group_weights!r}; expected 'equal'")
@@ -619,7 +630,7 @@ def analyze_charts(
     scale: Scale = "groups",
     *,
     groups: Sequence[Sequence[int]] = DART_GROUPS,
-    group_scales: Sequence[float] = DART_EXPLORATION_SIGMA,
+    group_scales: Sequence[float] | None = None,
     group_weights: GroupWeights = "equal",
     min_chart_size: int | None = None,
     max_dim: int = 5,
@@ -635,7 +646,8 @@ def analyze_charts(
     n_neighbors : int, default :data:`DEFAULT_N_NEIGHBORS`
         kNN graph and ISOMAP neighbours.
     scale, groups, group_scales, group_weights
-        Representation, see :func:`policy_features`.
+        Representation, see :func:`policy_features` (``group_scales`` is required for
+        "groups", the default).
     min_chart_size : int or None, default None
         Smallest chart; None means :func:`default_min_chart_size` (``n_neighbors + 2``).
     max_dim : int, default 5

@@ -85,7 +85,6 @@ from sklearn.utils import Tags
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from repro.skill.charts import (
-    DART_EXPLORATION_SIGMA,
     DART_GROUPS,
     DEFAULT_N_NEIGHBORS,
     attach_small_charts,
@@ -130,7 +129,9 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
     groups : sequence of (start, stop) or None, default None
         Column groups for "groups"; None means the dart layout ``[lambda | g | w_1..w_35]``.
     group_scales : sequence of float or None, default None
-        Per-group scales for "groups"; None means PoWER's exploration sigma (0.05, 1.0, 20).
+        Per-group scales for "groups": the run's PoWER exploration widths
+        (`repro.skill.fitting.chart_scales`). Needed only to find charts with "groups" (fit
+        without ``charts=``); None there is a ValueError, not a guess.
     group_weights : "equal", sequence of float or None, default "equal"
         Per-group weights for "groups" (see :func:`repro.skill.charts.policy_features`).
     task_scaling : {"standardize", "fixed", "none"}, default "standardize"
@@ -243,9 +244,12 @@ class ParameterizedSkill(RegressorMixin, BaseEstimator):
             raise ValueError(
                 f"unknown scale {self.scale!r}; expected 'auto', 'groups', 'standardize' or 'raw'"
             )
-        scales = DART_EXPLORATION_SIGMA if self.group_scales is None else self.group_scales
         return policy_features(
-            Y, scale, groups=groups, group_scales=scales, group_weights=self.group_weights
+            Y,
+            scale,
+            groups=groups,
+            group_scales=self.group_scales,
+            group_weights=self.group_weights,
         )
 
     # -- fitting ---------------------------------------------------------------------------

@@ -66,10 +66,31 @@ def chart_scales(config: RunConfig | None) -> tuple[float, ...]:
 
     One unit is then one exploration step of that run in every group
     (`repro.skill.charts.policy_features`). A group the run did not explore (sigma 0) keeps scale 1:
-    its values are then the same in every solution and add nothing to a distance.
+    its values are then the same in every solution and add nothing to a distance. ``config`` is
+    the recordings' own (`recording_config`); None (recordings without a config this version
+    reads) is a ValueError: the charts depend on the widths, and no default is right for every
+    run.
     """
-    p = (config or RunConfig()).power
+    if config is None:
+        raise ValueError(
+            "the recordings carry no run config this version reads, so their exploration "
+            "widths (power.sigma_*), which chart discovery scales the policies by, are unknown"
+        )
+    p = config.power
     return tuple(float(s) if s > 0 else 1.0 for s in (p.sigma_lambda, p.sigma_g, p.sigma_w))
+
+
+def solution_charts(
+    policies: np.ndarray, n_neighbors: int, config: RunConfig | None
+) -> charts_mod.ChartAnalysis:
+    """The charts of tasks' solutions (one policy a row): the one chart analysis `repro fit`,
+    the report, the evaluation and `repro view` all use.
+
+    `repro.skill.charts.analyze_charts` with the run's exploration widths (`chart_scales` of
+    ``config``, the recordings' own) and ``n_neighbors`` clipped to ``len(policies) - 1``.
+    """
+    k = max(1, min(int(n_neighbors), len(policies) - 1))
+    return charts_mod.analyze_charts(policies, n_neighbors=k, group_scales=chart_scales(config))
 
 
 def task_settings(config: RunConfig | None) -> dict:
@@ -86,12 +107,13 @@ def make_skill(
 ) -> ParameterizedSkill:
     """The paper's skill (linear classifier, one Gaussian SVR of gamma 5 per parameter).
 
-    `config` (the recordings' own; None: the paper config's defaults) sets the task inputs'
-    scaling (``skill.task_scaling``) and the chart features' group scales (`chart_scales`).
+    `config` (the recordings' own) sets the task inputs' scaling (``skill.task_scaling``; None:
+    the paper config's) and the chart features' group scales (`chart_scales`; None: none, so the
+    skill can be fitted only with given charts, as `fit_dataset` does, or on policies that are
+    not dart policies).
     """
-    return ParameterizedSkill(
-        n_neighbors=n_neighbors, group_scales=chart_scales(config), **task_settings(config)
-    )
+    scales = None if config is None else chart_scales(config)
+    return ParameterizedSkill(n_neighbors=n_neighbors, group_scales=scales, **task_settings(config))
 
 
 def recording_config(recordings) -> RunConfig | None:
@@ -123,10 +145,8 @@ def fit_dataset(
         raise ValueError(
             f"need at least 2 solved tasks to fit a skill, the recordings hold {finals.size}"
         )
-    k = min(n_neighbors, finals.size - 1)
-    analysis = charts_mod.analyze_charts(
-        dataset.policies[finals], n_neighbors=k, group_scales=chart_scales(config)
-    )
+    analysis = solution_charts(dataset.policies[finals], n_neighbors, config)
+    k = analysis.n_neighbors
     labels = sample_charts(dataset, analysis)
     skill = make_skill(k, config).fit(dataset.tasks, dataset.policies, charts=labels)
     return skill, analysis

@@ -56,10 +56,16 @@ from sklearn.linear_model import Ridge
 from sklearn.neighbors import KNeighborsRegressor
 
 from repro.core.config import METHOD_NAMES, RunConfig
-from repro.skill import charts as charts_mod
 from repro.skill.charts import DEFAULT_N_NEIGHBORS
 from repro.skill.estimator import ParameterizedSkill
-from repro.skill.fitting import chart_scales, fit_dataset, make_skill, sample_charts, task_settings
+from repro.skill.fitting import (
+    chart_scales,
+    fit_dataset,
+    make_skill,
+    sample_charts,
+    solution_charts,
+    task_settings,
+)
 
 __all__ = ["CHART_METHODS", "LABELS", "check_method", "fit_method", "make_method", "predict_std"]
 
@@ -112,7 +118,7 @@ def make_method(
     if name == "gp":
         return ParameterizedSkill(
             n_neighbors=n_neighbors,
-            group_scales=chart_scales(config),
+            group_scales=None if config is None else chart_scales(config),
             regressor=gp_regressor(),
             **tasks,
         )
@@ -150,9 +156,7 @@ def fit_method(
         )
     k = min(n_neighbors, finals.size - 1)
     if name == "gp":
-        analysis = charts_mod.analyze_charts(
-            dataset.policies[finals], n_neighbors=k, group_scales=chart_scales(config)
-        )
+        analysis = solution_charts(dataset.policies[finals], n_neighbors, config)
         labels = sample_charts(dataset, analysis)
         with warnings.catch_warnings():  # a hyperparameter at its bound is not an error here
             warnings.simplefilter("ignore", category=ConvergenceWarning)

@@ -88,8 +88,9 @@ Choices
   curves in every plot share it. Charts use a categorical palette (chart 0 blue, 1 orange,
   2 green, ...).
 * **Charts.** The charts shown are found on this recording's solved tasks by
-  `repro.skill.analysis.solved_charts` (`repro.skill.charts.analyze_charts`, the skill's
-  defaults) and handed to `write_view`. With a skill, `repro.skill.analysis.skill_sweep`
+  `repro.skill.analysis.solved_charts` (`repro.skill.fitting.solution_charts`, the analysis
+  `repro fit` and the report use, with the recording's own exploration widths) and handed to
+  `write_view`. With a skill, `repro.skill.analysis.skill_sweep`
   matches its own chart indices (classifier regions, predicted curves, sweep) to those charts
   by the best one-to-one overlap on the recorded targets, so equal colours mean the same family.
 * **Parameter plots.** Rerun's 2-D view has equal axis scales and no axis ticks, so each
