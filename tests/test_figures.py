@@ -5,6 +5,7 @@ chart the classifier picks, fig3 coloured by arc length, the paper's values in t
 from __future__ import annotations
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import to_rgba
 
 from repro.present import figures
@@ -95,3 +96,31 @@ def test_fig3_is_coloured_by_arc_length(tmp_path):
     colours = fig.axes[0].collections[0].get_array()
     np.testing.assert_array_equal(colours, u)
     assert (tmp_path / "fig3.svg").is_file()
+
+
+def test_a_wide_baseline_interval_and_long_labels_stay_legible(tmp_path):
+    curves = {"skill": [{"n": n, "mean": 3.0, "ci_low": 0.0, "ci_high": 6.0} for n in (2, 10, 30)]}
+    long_label = "paper, reported in text: " + ", ".join(
+        f"{v}% (a long note) at n = {v}" for v in (6, 3)
+    )
+    fig = figures.curve_figure(
+        tmp_path / "fig.png",
+        curves,
+        ylabel="updates",
+        title="t",
+        paper=[(6, 6.0), (15, 3.0)],
+        paper_label=long_label,
+        baseline={"mean": 25.0, "ci_low": -17.0, "ci_high": 67.0},
+        baseline_label="from scratch (ours)",
+    )
+    ax = fig.axes[0]
+    top = ax.get_ylim()[1]
+    assert 25.0 < top < 67.0  # the limits follow the lines, not the baseline's interval
+    (bar,) = [ln for ln in ax.get_lines() if ln.get_label() == "from scratch (ours), 95% interval"]
+    x = np.asarray(bar.get_xdata(), dtype=float)
+    assert np.all(x > 30) and np.all(x < ax.get_xlim()[1])  # right of the curves, inside
+    np.testing.assert_allclose(bar.get_ydata(), [0.0, top])  # cut at the top...
+    assert any(t.get_text() == "to 67" for t in ax.texts)  # ...with its real end written
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    box = fig.legends[0].get_window_extent(renderer)
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.width  # the legend is not cut off

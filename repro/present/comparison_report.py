@@ -12,6 +12,7 @@ from pathlib import Path
 
 from repro.core.safeio import atomic_output
 from repro.present.conclusions import interval_separation, reaches_sooner
+from repro.present.figures import figure_files
 from repro.present.method_report import _cell, methods_context, methods_figures
 from repro.study.comparisons import TASKS_TO_DISTANCE
 from repro.study.method_eval import (
@@ -103,7 +104,7 @@ def draw(metrics: dict, out: Path) -> list[str]:
                 if pts and all(p["ci_low"] is not None for p in pts):
                     ax.fill_between(
                         n,
-                        [p["ci_low"] * scale for p in pts],
+                        [max(0.0, p["ci_low"]) * scale for p in pts],  # the measures are >= 0
                         [p["ci_high"] * scale for p in pts],
                         alpha=0.15,
                     )
@@ -111,11 +112,14 @@ def draw(metrics: dict, out: Path) -> list[str]:
                 ax.axhline(100 * TASKS_TO_DISTANCE, color="k", ls=":", lw=1, label="30 cm")
             ax.set_xlabel("training tasks n")
             ax.set_ylabel(ylabel)
-            ax.legend(fontsize=8)
+            ax.set_ylim(bottom=0)
+            ax.legend(fontsize=8, loc="best")
         fig.suptitle("Uniform vs active task selection (paper's skill, 95% bands over seeds)")
         fig.tight_layout()
-        with atomic_output(out / "selection_figure.png", force=True) as tmp:
-            fig.savefig(tmp, format="png", dpi=110)
+        for file in figure_files(out / "selection_figure.png"):  # PNG and SVG, as every figure
+            with atomic_output(file, force=True) as tmp:
+                meta = {"Date": None} if file.suffix == ".svg" else {}
+                fig.savefig(tmp, format=file.suffix[1:], dpi=110, metadata=meta)
         plt.close(fig)
         files.append("selection_figure.png")
     return files

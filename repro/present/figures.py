@@ -11,8 +11,10 @@ Conventions: curves are ``[{"n", "mean", "ci_low", "ci_high"}, ...]`` (None wher
 the mean is a line with markers, the 95 % interval a translucent band (clipped at zero: every
 measure is non-negative), the paper's reported values black crosses whose legend entry says
 they are the values reported in the paper's text, with the values; figure 7's from-scratch
-baseline a dashed line with its band, both in the legend. Legends sit outside the axes so that
-they never cover a line.
+baseline a dashed line, its interval a grey bar right of the curves (cut at the top of the axes,
+its end written there: a band across the plot would fill it), both in the legend. The y axis
+fits the lines, not the widest band. Legends sit below the axes so that they never cover a
+line, their long labels wrapped so that they fit the figure.
 
 Every figure is written twice, ``NAME.png`` (150 dpi, about 1200 px wide for one panel) and
 ``NAME.svg`` (vector, for a paper), with fonts of 11-13 pt (`STYLE`). Each drawing function
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import os
+import textwrap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +34,7 @@ from typing import TypeVar
 import matplotlib as mpl
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
@@ -122,6 +126,22 @@ def _series(points: Sequence[dict], scale: float):
     return n, col("mean"), col("ci_low"), col("ci_high")
 
 
+#: Longest legend line (characters) before a label wraps, so that two columns (the second the
+#: longer) fit an 8-inch figure at the legend's 10 pt.
+LEGEND_WRAP = 66
+
+
+def _wrapped(text: str) -> str:
+    return "\n".join(textwrap.wrap(text, LEGEND_WRAP)) if len(text) > LEGEND_WRAP else text
+
+
+def _legend_below(fig: Figure, handles: list, ncols: int = 2) -> None:
+    """The legend under the axes (never over a line or a band), long labels wrapped so that
+    it stays inside the figure."""
+    labels = [_wrapped(h.get_label()) for h in handles]
+    fig.legend(handles, labels, loc="outside lower center", ncols=ncols, frameon=False)
+
+
 @_styled
 def curve_figure(
     path: str | os.PathLike,
@@ -136,6 +156,8 @@ def curve_figure(
     paper_baseline: float | None = None,
     paper_label: str | None = None,
     paper_unit: str = "",
+    dashed: Sequence[str] = (),
+    band_alpha: float = 0.2,
 ) -> Figure:
     """Figures 5-7: metric against the number of training tasks, several curves with bands.
 
@@ -146,33 +168,34 @@ def curve_figure(
     ylabel, title : axis label and title.
     scale : factor applied to every value (e.g. 100 for % or cm).
     paper : (n, value) reference marks (already scaled).
-    baseline : {mean, ci_low, ci_high} drawn as a dashed horizontal line with its band.
+    baseline : {mean, ci_low, ci_high} drawn as a dashed horizontal line; its interval is a
+        grey bar right of the curves (not a band across the plot, which a wide interval would
+        fill), cut at the top of the axes with its upper end written there.
     paper_baseline : the paper's value for the baseline (dotted line).
     paper_label : legend text of the marks; default `paper_label(paper, paper_unit)`.
+    dashed : labels of curves drawn dashed (e.g. one that often lies on another).
+    band_alpha : opacity of the curves' bands.
     """
     fig = Figure(figsize=(8.0, 5.0), layout="constrained")
     ax = fig.add_subplot()
     handles: list = []
     for (label, pts), color in zip(curves.items(), COLORS, strict=False):
         n, m, lo, hi = _series(pts, scale)
-        (line,) = ax.plot(n, m, "o-", color=color, label=label, ms=5, lw=2)
+        style = "o--" if label in dashed else "o-"
+        (line,) = ax.plot(n, m, style, color=color, label=label, ms=5, lw=2)
         handles.append(line)
         ok = np.isfinite(lo) & np.isfinite(hi)
         if ok.any():
-            ax.fill_between(n[ok], np.maximum(lo[ok], 0.0), hi[ok], color=color, alpha=0.2, lw=0)
+            lo_c = np.maximum(lo[ok], 0.0)
+            ax.fill_between(n[ok], lo_c, hi[ok], color=color, alpha=band_alpha, lw=0)
     if any(np.isfinite(_series(pts, scale)[2]).any() for pts in curves.values()):
         handles.append(Patch(color="0.5", alpha=0.3, label="95% interval over seeds"))
+    base = None
     if baseline is not None and baseline.get("mean") is not None:
-        m = baseline["mean"] * scale
         label = baseline_label or "baseline"
-        handles.append(ax.axhline(m, color="0.25", ls="--", lw=1.8, label=label))
-        if baseline.get("ci_low") is not None:
-            lo_b, hi_b = max(0.0, baseline["ci_low"] * scale), baseline["ci_high"] * scale
-            handles.append(
-                ax.axhspan(
-                    lo_b, hi_b, color="0.5", alpha=0.15, lw=0, label=f"{label}, 95% interval"
-                )
-            )
+        base = (baseline, label)
+        base_line = ax.axhline(baseline["mean"] * scale, color="0.25", ls="--", lw=1.8, label=label)
+        handles.append(base_line)
     if paper_baseline is not None:
         handles.append(
             ax.axhline(
@@ -191,16 +214,57 @@ def curve_figure(
     ax.set_xlabel("number of training tasks n")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
-    # Room for every line (means, baselines, paper marks); bands may be cut at twice that.
+    _set_ylim(ax, curves, scale)
+    if base is not None and base[0].get("ci_low") is not None:
+        bar = _baseline_bar(ax, curves, base[0], scale, f"{base[1]}, 95% interval")
+        handles.insert(handles.index(base_line) + 1, bar)
+    ax.grid(alpha=0.3)
+    _legend_below(fig, handles)
+    return _save(fig, path)
+
+
+def _set_ylim(ax, curves: dict[str, Sequence[dict]], scale: float) -> None:
+    """From 0 to room for every line drawn so far (means, baselines, paper marks); the
+    curves' bands may be cut at twice that."""
     ys = [np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines()]
     top = max((float(np.nanmax(y)) for y in ys if np.isfinite(y).any()), default=1.0)
     highs = [_series(pts, scale)[3] for pts in curves.values()]
     band = max((float(np.nanmax(h)) for h in highs if np.isfinite(h).any()), default=0.0)
     ax.set_ylim(0, max(1.15 * top, min(band, 2.0 * top)))
-    ax.grid(alpha=0.3)
-    # below the axes: never over a line or a band
-    fig.legend(handles=handles, loc="outside lower center", ncols=2, frameon=False)
-    return _save(fig, path)
+
+
+def _baseline_bar(ax, curves: dict[str, Sequence[dict]], baseline: dict, scale: float, label: str):
+    """The baseline's 95% interval as a vertical grey bar right of the curves, cut at the top
+    of the axes (its upper end then written beside an arrow); returns its legend handle."""
+    ns = [float(p["n"]) for pts in curves.values() for p in pts] or [0.0, 1.0]
+    x0, x1 = min(ns), max(ns)
+    pad = 0.04 * max(x1 - x0, 1.0)
+    ax.set_xlim(x0 - pad, x1 + 3.5 * pad)
+    x = x1 + 2.2 * pad
+    lo, hi = max(0.0, baseline["ci_low"] * scale), baseline["ci_high"] * scale
+    y_top = ax.get_ylim()[1]
+    (bar,) = ax.plot(
+        [x, x],
+        [lo, min(hi, y_top)],
+        color="0.55",
+        lw=9,
+        alpha=0.6,
+        solid_capstyle="butt",
+        label=label,
+    )
+    if hi > y_top:  # an arrow at the cut, the interval's real upper end left of it
+        ax.plot([x], [y_top], "^", color="0.3", ms=7, clip_on=False)
+        ax.text(
+            x - 0.9 * pad,
+            0.985 * y_top,
+            f"to {hi:.3g}",
+            ha="right",
+            va="top",
+            fontsize=9,
+            color="0.25",
+            bbox={"fc": "white", "ec": "none", "alpha": 0.85, "pad": 1.5},
+        )
+    return bar
 
 
 def _paper_text(points: Sequence[tuple[float, float]], unit: str) -> str:
@@ -310,7 +374,8 @@ def isomap_figure(
     residual_variance : (max_dim,) residual variance for d = 1..max_dim (NaN when undefined).
     intrinsic_dim : the elbow-rule dimension (marked), or None.
     """
-    fig = Figure(figsize=(12.0, 5.0), layout="constrained")
+    # wspace: the colour bar's label well apart from the residual plot's y label
+    fig = Figure(figsize=(12.0, 5.0), layout=ConstrainedLayoutEngine(wspace=0.07))
     ax = fig.add_subplot(1, 2, 1)
     if embedding is not None and embedding.shape[1] >= 2:
         sc = ax.scatter(
@@ -391,13 +456,15 @@ def _room(ax) -> None:
     ax.grid(alpha=0.2)
 
 
-def _strobe(ax, throw: ArmThrow, n_poses: int, dark: float, light: float, cmap=None) -> None:
+def _strobe(
+    ax, throw: ArmThrow, n_poses: int, dark: float, light: float, cmap=None, ls: str = "-"
+) -> None:
     T = throw.arm.shape[0]
     idx = np.unique(np.linspace(0, T - 1, min(n_poses, T)).round().astype(int))
     for i, t in enumerate(idx):
         f = (i + 1) / len(idx)
         color = str(light - (light - dark) * f) if cmap is None else cmap(0.25 + 0.6 * f)
-        ax.plot(throw.arm[t, :, 0], throw.arm[t, :, 1], "-", color=color, lw=1.5)
+        ax.plot(throw.arm[t, :, 0], throw.arm[t, :, 1], ls, color=color, lw=1.5)
 
 
 @_styled
@@ -411,8 +478,9 @@ def arm_motion_figure(
     Parameters
     ----------
     panels : (title, throw, optional second throw) per panel; the second throw (e.g. the
-        predicted policy's, before learning) is drawn whole in orange: its arm motion
-        (stroboscopic, lighter), its hand path and its dashed flight.
+        predicted policy's, before learning) is drawn whole in orange, dashed and on top of the
+        first (so that it stays visible where the two coincide, as when the prediction needed
+        no update): its arm motion (stroboscopic), its hand path and its flight.
     n_poses : arm poses drawn per throw.
     """
     import matplotlib
@@ -422,11 +490,6 @@ def arm_motion_figure(
     for k, (title, throw, other) in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), k + 1)
         _room(ax)
-        if other is not None:
-            _strobe(ax, other, n_poses, 0.0, 0.0, cmap=oranges)
-            ax.plot(other.arm[:, 3, 0], other.arm[:, 3, 1], color="tab:orange", lw=1.2, ls=":")
-            ax.plot(other.flight[:, 0], other.flight[:, 1], "--", color="tab:orange", lw=1.6)
-            ax.plot(*other.hit, "x", color="tab:orange", ms=9, mew=2)
         _strobe(ax, throw, n_poses, dark=0.1, light=0.8)
         ax.plot(throw.arm[:, 3, 0], throw.arm[:, 3, 1], color="tab:blue", lw=1.2, alpha=0.8)
         ax.plot(throw.arm[-1, :, 0], throw.arm[-1, :, 1], "o-", color="k", lw=2.5, ms=4)
@@ -434,9 +497,13 @@ def arm_motion_figure(
         ax.plot(*throw.target, "o", mfc="none", mec="tab:green", ms=14, mew=2.5)
         ax.plot(*throw.hit, "x", color="tab:red", ms=9, mew=2)
         text = f"thrown: {100 * throw.distance:.1f} cm off"
-        if other is not None:
-            text = f"predicted: {100 * other.distance:.0f} cm off\n" + text
-        ax.text(0.03, 0.04, text, transform=ax.transAxes, fontsize=10, va="bottom")
+        if other is not None:  # on top, dashed: the thrown motion shows through the gaps
+            _strobe(ax, other, n_poses, 0.0, 0.0, cmap=oranges, ls="--")
+            ax.plot(other.arm[:, 3, 0], other.arm[:, 3, 1], color="tab:orange", lw=1.4, ls=":")
+            ax.plot(other.flight[:, 0], other.flight[:, 1], "--", color="tab:orange", lw=2.0)
+            ax.plot(*other.hit, "+", color="tab:orange", ms=13, mew=2.2)
+            text = f"predicted: {100 * other.distance:.1f} cm off\n" + text
+        ax.text(0.06, 0.07, text, transform=ax.transAxes, fontsize=10, va="bottom")
         ax.set_title(title)
     handles = [
         Line2D([], [], color="0.45", lw=1.5, label="arm poses to release (darker = later)"),
@@ -458,8 +525,20 @@ def arm_motion_figure(
     ]
     if any(other is not None for _, _, other in panels):
         handles += [
-            Line2D([], [], color=oranges(0.6), lw=1.5, label="predicted policy: arm poses"),
-            Line2D([], [], color="tab:orange", lw=1.6, ls="--", label="predicted: flight, hit"),
+            Line2D(
+                [], [], color=oranges(0.6), lw=1.5, ls="--", label="predicted policy: arm poses"
+            ),
+            Line2D(
+                [],
+                [],
+                color="tab:orange",
+                lw=2.0,
+                ls="--",
+                marker="+",
+                ms=11,
+                mew=2.2,
+                label="predicted: flight, hit",
+            ),
         ]
     fig.legend(handles=handles, loc="outside lower center", ncols=4, frameon=False)
     fig.suptitle("Figure 4: recorded arm motion up to release, and the dart's flight")

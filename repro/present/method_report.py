@@ -8,8 +8,9 @@ says (`methods_context`), the verdict's counts with `repro.present.conclusions`.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
-from repro.core.safeio import atomic_output
+from repro.present import figures
 from repro.present.conclusions import interval_separation, no_difference_at_any_n
 from repro.present.render import render
 from repro.skill.methods import LABELS
@@ -105,13 +106,9 @@ def _verdict(methods: Mapping[str, dict], sizes: Sequence[int]) -> dict | None:
 
 
 def methods_figures(methods: Mapping[str, dict], out_dir, scratch: dict | None = None) -> list:
-    """Figures 5-7 with one line (and its 95% band) per method; returns the file names."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = list(methods)
+    """Figures 5-7 with one line (and its 95% band) per method, drawn as the paper's figures
+    (`repro.present.figures.curve_figure`: PNG and SVG, legend below, bands clipped at 0, the
+    from-scratch level on figure 7); returns the PNG names."""
     spec = [
         ("methods_figure5.png", "param_error", 100.0, "relative policy error (%)", "Figure 5"),
         (
@@ -125,33 +122,20 @@ def methods_figures(methods: Mapping[str, dict], out_dir, scratch: dict | None =
     ]
     written = []
     for fname, key, scale, ylabel, title in spec:
-        fig, ax = plt.subplots(figsize=(6.4, 4.2))
-        for m in names:
-            pts = [p for p in methods[m][key] if p["mean"] is not None]
-            if not pts:
-                continue
-            n = [p["n"] for p in pts]
-            ax.plot(  # dashed: one_chart often equals paper (a single chart found)
-                n,
-                [p["mean"] * scale for p in pts],
-                marker="o",
-                ms=3,
-                ls="--" if m == "one_chart" else "-",
-                label=LABELS.get(m, m),
-            )
-            lo = [p["ci_low"] for p in pts]
-            hi = [p["ci_high"] for p in pts]
-            if all(v is not None for v in lo + hi):
-                ax.fill_between(n, [v * scale for v in lo], [v * scale for v in hi], alpha=0.12)
-        if key == "updates_to_threshold" and scratch and scratch.get("mean") is not None:
-            ax.axhline(scratch["mean"], color="k", ls="--", lw=1, label="from scratch")
-        ax.set_xlabel("training tasks n")
-        ax.set_ylabel(ylabel)
-        ax.set_title(f"{title}, one line per skill method (95% bands over seeds)")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        with atomic_output(out_dir / fname, force=True) as tmp:
-            fig.savefig(tmp, format="png", dpi=110)
-        plt.close(fig)
+        curves = {
+            LABELS.get(m, m): [p for p in methods[m][key] if p["mean"] is not None] for m in methods
+        }
+        has_scratch = key == "updates_to_threshold" and scratch and scratch.get("mean") is not None
+        figures.curve_figure(
+            Path(out_dir) / fname,
+            {label: pts for label, pts in curves.items() if pts},
+            ylabel=ylabel,
+            title=f"{title}, one line per skill method (95% bands over seeds)",
+            scale=scale,
+            baseline=scratch if has_scratch else None,
+            baseline_label="from scratch",
+            dashed=[LABELS.get("one_chart", "one_chart")],  # it often equals the paper's skill
+            band_alpha=0.1,
+        )
         written.append(fname)
     return written
