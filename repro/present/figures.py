@@ -29,7 +29,7 @@ import textwrap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import matplotlib as mpl
 import numpy as np
@@ -306,7 +306,7 @@ def policy_vs_angle_figure(
     ca, cp, cl = curve_angles[order], curve_policies[order], curve_labels[order]
     breaks = np.flatnonzero(cl[1:] != cl[:-1]) + 1
     segments = np.split(np.arange(ca.size), breaks)
-    handles: dict[str, object] = {}
+    handles: dict[str, Any] = {}
     for k, j in enumerate(params):
         ax = fig.add_subplot(rows, cols, k + 1)
         for c in np.unique(labels):
@@ -322,29 +322,36 @@ def policy_vs_angle_figure(
                 handles[f"skill's prediction, classifier picks chart {c}"] = line
         for b in boundaries:
             handles["classifier switches chart"] = ax.axvline(b, color="k", ls="--", lw=1.2)
-        ax.axvline(np.pi / 2, color="0.45", ls=":", lw=1.2)
+        handles["pi/2: target straight above the arm"] = ax.axvline(
+            np.pi / 2, color="0.45", ls=":", lw=1.2
+        )
+        # named above the axes, where no point, curve or boundary can cross it (the title
+        # sits on the left; the curve spans the whole surface, so pi/2 is near the middle)
         ax.text(
             np.pi / 2,
-            1.0,
-            " pi/2: above the arm",
+            1.01,
+            "pi/2",
             transform=ax.get_xaxis_transform(),
-            ha="left",
-            va="top",
+            ha="center",
+            va="bottom",
             fontsize=9,
             color="0.3",
         )
-        ax.set_title(_param_name(j))
+        ax.set_title(_param_name(j), loc="left")
         ax.set_xlabel("target angle (rad)")
         ax.grid(alpha=0.25)
+    names = sorted(handles, key=_legend_rank)
     fig.legend(
-        handles=list(handles.values()),
-        labels=list(handles.keys()),
-        loc="outside lower center",
-        ncols=3,
-        frameon=False,
+        [handles[t] for t in names], names, loc="outside lower center", ncols=3, frameon=False
     )
     fig.suptitle(title)
     return _save(fig, path)
+
+
+def _legend_rank(label: str) -> tuple[int, str]:
+    """Figure 2's legend order: the tasks, then the predictions, each by chart; then the lines."""
+    kinds = ("chart ", "skill's ")
+    return next((i for i, k in enumerate(kinds) if label.startswith(k)), len(kinds)), label
 
 
 def chart_color(chart) -> str:
