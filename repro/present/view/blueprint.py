@@ -15,6 +15,7 @@ import numpy as np
 
 import dmc_dart
 from repro.present.view.data import _Run
+from repro.present.view.plots import policy_pca
 from repro.present.view.style import TIMELINE_ROLLOUT, TIMELINE_TASK, _param_name, _range
 from repro.skill.analysis import SolvedCharts
 
@@ -166,6 +167,8 @@ def _policy_tab(run: _Run, params: Sequence[int]) -> Any:
         name="Policy paths: PCA of theta_k",
         origin="/policy/pca",
         contents=["+ $origin/**", "- $origin/axes"],
+        # room for the task labels beside the outermost points
+        visual_bounds=_points_bounds(policy_pca(thetas)[0], 0.12) if len(thetas) > 1 else None,
     )
     return rrb.Horizontal(
         rrb.Vertical(
@@ -190,6 +193,21 @@ def _policy_tab(run: _Run, params: Sequence[int]) -> Any:
     )
 
 
+def _points_bounds(points: np.ndarray, margin: float = 0.08) -> Any:
+    """2-D points (NaN rows ignored) with a margin of ``margin`` times their larger extent:
+    the viewer's own default bounds cut off the outlying points (and their labels) of a
+    spread-out set."""
+    import rerun.blueprint as rrb
+
+    pts = points[~np.isnan(points[:, 0])]
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = margin * max(float(np.max(hi - lo)), 1e-6)
+    return rrb.VisualBounds2D(
+        x_range=[float(lo[0]) - pad, float(hi[0]) + pad],
+        y_range=[float(lo[1]) - pad, float(hi[1]) + pad],
+    )
+
+
 def _manifold_tab(charts: SolvedCharts, params: Sequence[int], with_skill: bool) -> Any:
     """Manifold: targets by chart and one ISOMAP view per chart; parameter plots."""
     import rerun.blueprint as rrb
@@ -199,6 +217,7 @@ def _manifold_tab(charts: SolvedCharts, params: Sequence[int], with_skill: bool)
             name=f"ISOMAP, chart {c}",
             origin="/",
             contents=[f"+ manifold/isomap/chart_{c}/**"],
+            visual_bounds=_points_bounds(e),
         )
         for c, e in enumerate(charts.embeddings)
         if e is not None
