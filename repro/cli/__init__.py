@@ -6,6 +6,7 @@ runs it too). Its commands live by family, each a few lines over the library:
 * `repro.cli.recording`: run, inspect, verify, bench;
 * `repro.cli.skill`: fit, predict;
 * `repro.cli.study`: reproduce, report, sweep, ablation, calibrate;
+* `repro.cli.compare`: compare;
 * `repro.cli.viewer`: view;
 
 with what they share in `repro.cli.options` (the options several commands take, defined once)
@@ -27,7 +28,7 @@ import os
 
 import click
 
-from repro.cli import recording, skill, study, viewer
+from repro.cli import compare, recording, skill, study, viewer
 from repro.cli.group import ReproGroup
 
 __all__ = ["main"]
@@ -57,6 +58,7 @@ for _command in (
     study.sweep,
     study.ablation,
     study.calibrate,
+    compare.compare,
     viewer.view,
 ):
     main.add_command(_command)
