@@ -327,7 +327,7 @@ def test_official_mcap_reader_agrees(written):
 
 def test_generic_protobuf_decoder_from_file_schema_only(written, run):
     """Decode with classes built only from the schema records in the file (what Rerun and
-    Foxglove do), never from repro.schemas."""
+    Foxglove do), never from repro.recording.schemas."""
     path, _ = written
     decoded: dict[str, list] = {}
     with open(path, "rb") as f:
@@ -794,7 +794,7 @@ def test_rerun_cli_decodes_the_protobuf_fields(written, run, tmp_path):
 
 @pytest.mark.parametrize("chunk_size", [1 << 20, 2000])
 def test_fast_encoder_writes_the_same_bytes_as_protobuf(tmp_path, run, monkeypatch, chunk_size):
-    """The writer's fast encoder (`repro.wire`) gives the same file, byte for byte, as
+    """The writer's fast encoder (`repro.recording.wire`) gives the same file, byte for byte, as
     protobuf's own serialization (messages go through mcap's public add_message either way)."""
     info, tasks = run
     files = []

@@ -1,4 +1,4 @@
-"""repro.wire: the vectorised /rollout encoder gives protobuf's own bytes, row for row."""
+"""repro.recording.wire: the vectorised /rollout encoder gives protobuf's own bytes, row for row."""
 
 from __future__ import annotations
 

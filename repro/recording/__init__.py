@@ -20,9 +20,9 @@ Layout of a file
     DataEnd (CRC of the whole data section), summary section, Footer, magic
 
 Messages are protobuf (schema encoding "protobuf", schema data = a serialized
-``FileDescriptorSet`` from `repro.schemas`), so Rerun and Foxglove decode every field without
-our code. Chunks are zstd-compressed and carry a CRC of their uncompressed content; the DataEnd
-record carries a CRC of every byte before it and the footer a CRC of the summary.
+``FileDescriptorSet`` from `repro.recording.schemas`), so Rerun and Foxglove decode every field
+without our code. Chunks are zstd-compressed and carry a CRC of their uncompressed content; the
+DataEnd record carries a CRC of every byte before it and the footer a CRC of the summary.
 
 Choices
 -------

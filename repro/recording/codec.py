@@ -20,7 +20,8 @@ from repro.recording.records import (
 from repro.recording.schemas import PACKAGE, message_class
 
 _FAST_ENCODE = True
-"""Encode /rollout with `repro.wire.encode_rollouts` (tests switch it off to compare files)."""
+"""Encode /rollout with `repro.recording.wire.encode_rollouts` (tests switch it off to compare
+files)."""
 _MESSAGE_CLASSES = {r: message_class(f"{PACKAGE}.{m}") for r, m in RECORD_MESSAGES.items()}
 R = TypeVar("R")
 
@@ -68,8 +69,8 @@ def decode_record(record_type: type[R], msg: Any) -> R:
 def _encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
     """One serialized /rollout message per row; ``first_index`` is row 0's batch position.
 
-    `repro.wire.encode_rollouts` lays the bytes out with numpy; it is byte-identical to
-    protobuf's own serialization (`repro.wire.encode_rollouts_reference`, used when
+    `repro.recording.wire.encode_rollouts` lays the bytes out with numpy; it is byte-identical to
+    protobuf's own serialization (`repro.recording.wire.encode_rollouts_reference`, used when
     ``_FAST_ENCODE`` is off; tests compare the two)."""
     if _FAST_ENCODE:
         return wire.encode_rollouts(batch, first_index)

@@ -15,9 +15,8 @@ whatever the executor; only where the job's files live differs:
     order, follow-ups first, one job per idle worker. The workers write straight into
     `Job.folder` (one machine, one disk). On Linux they are forked from the driver when it
     runs no other thread and its OpenMP runtime has one (`worker_context`), and each dies with
-    the driver (`worker_pool`): they start with the study's code already imported (about
-    0.1 s, against about 4 s a worker for "spawn", which imports scikit-learn, SciPy and MuJoCo
-    anew).
+    the driver (`worker_pool`): they start with the study's code already imported, where a
+    "spawn" worker would import scikit-learn, SciPy and MuJoCo anew.
 ``ray``
     Every job is a Ray task (`ray.remote`, one CPU each, no retries), on any node of the
     cluster. The driver keeps two tasks per CPU of the cluster submitted (one running, one
@@ -334,7 +333,8 @@ class InlineExecutor(Executor):
 
 
 class ProcessExecutor(Executor):
-    """A pool of `workers` spawned processes on this machine."""
+    """A pool of `workers` processes on this machine, forked where safe, else spawned
+    (`worker_context`)."""
 
     name = "process"
 

@@ -13,8 +13,8 @@ The study is a list of jobs with dependencies (`study_jobs`): a seed's held-out 
 its training run has ended, its evaluations when both have, whatever the other seeds are doing,
 so stages overlap and a stage's wall time spans its first job's start to its last job's end.
 ``startup``
-    Start the workers (a process pool, start method "spawn": a fresh interpreter, no MuJoCo
-    threads or open files inherited through ``fork``; or Ray's) and import everything once in
+    Start the workers (a process pool, forked from the driver where that is safe, else
+    spawned: `repro.study.executors.worker_context`; or Ray's) with everything imported once in
     each.
 ``train``
     For every seed, ``repro run`` on the training tasks (config ``experiment.n_tasks``, the
