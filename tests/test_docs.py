@@ -1,0 +1,145 @@
+"""The generated documentation (docs/CLI.md, docs/CONFIG.md, README's generated blocks) equals
+what its generators write, and `python -m repro.cli.docs --check` (make check-docs) catches a
+hand edit, names the stale file and says how to rewrite it."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from repro.cli import main as repro_main
+from repro.cli.docs import BLOCKS, FILES, cli_markdown, replace_block
+from repro.cli.docs import main as docs_main
+from repro.core.config import RunConfig
+from repro.present.docs import config_markdown, key_range, results_markdown
+from tests.test_compare import _metrics
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _copy(tmp_path: Path, metrics: dict | None) -> Path:
+    """A repository root with this README and docs/, and a synthetic results/paper."""
+    root = tmp_path / "repo"
+    (root / "docs").mkdir(parents=True)
+    shutil.copy(ROOT / "README.md", root / "README.md")
+    for name in FILES:
+        shutil.copy(ROOT / name, root / name)
+    if metrics is not None:
+        (root / "results/paper").mkdir(parents=True)
+        (root / "results/paper/metrics.json").write_text(json.dumps(metrics))
+    return root
+
+
+def _docs(root: Path, *args: str):
+    return CliRunner().invoke(docs_main, [*args, "--root", str(root)])
+
+
+def test_committed_cli_and_config_docs_are_fresh():
+    for name, generate in FILES.items():
+        assert (ROOT / name).read_text() == generate(ROOT), f"{name} is stale: make results"
+
+
+def test_committed_readme_blocks_are_fresh():
+    if not (ROOT / "results/paper/metrics.json").is_file():
+        pytest.skip("results/paper/metrics.json is not there yet (make results writes it)")
+    text = (ROOT / "README.md").read_text()
+    for name, generate in BLOCKS.items():
+        assert replace_block(text, name, generate(ROOT)) == text, f"README.md:{name} is stale"
+
+
+def test_check_passes_after_write_and_fails_on_a_hand_edit(tmp_path):
+    root = _copy(tmp_path, _metrics())
+    assert _docs(root, "--write").exit_code == 0
+    result = _docs(root, "--check")
+    assert result.exit_code == 0, result.output
+    readme = (root / "README.md").read_text()
+    begin = readme.index("<!-- generated:results:begin -->")
+    row = readme.index("| updates from scratch |", begin)
+    edited = readme[:row] + readme[row:].replace("22.0 [12.0, 32.0]", "22.0 [12.0, 33.0]", 1)
+    assert edited != readme
+    (root / "README.md").write_text(edited)
+    result = _docs(root, "--check")
+    assert result.exit_code == 1
+    assert "stale: README.md" in result.output and "--write" in result.output
+    assert "33.0" in result.output  # the diff shows the edited line
+    assert _docs(root, "--write").exit_code == 0
+    assert (root / "README.md").read_text() == readme
+
+
+@pytest.mark.parametrize("name", list(FILES))
+def test_check_names_an_edited_generated_file(tmp_path, name):
+    root = _copy(tmp_path, _metrics())
+    _docs(root, "--write")
+    path = root / name
+    path.write_text(path.read_text().replace("|", "¦", 1))
+    result = _docs(root, "--check")
+    assert result.exit_code == 1
+    assert f"stale: {name}" in result.output
+    assert result.output.strip().splitlines()[-1].startswith("error: stale generated docs: ")
+
+
+def test_check_without_results_is_one_error_line(tmp_path):
+    root = _copy(tmp_path, None)
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": "disable"}
+    done = subprocess.run(
+        [sys.executable, "-m", "repro.cli.docs", "--check", "--root", str(root)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: results/paper/metrics.json is missing")
+    assert "make results" in lines[0]
+
+
+def test_readme_without_a_block_is_an_error(tmp_path):
+    root = _copy(tmp_path, _metrics())
+    text = (root / "README.md").read_text().replace("<!-- generated:commands:end -->", "")
+    (root / "README.md").write_text(text)
+    result = _docs(root, "--check")
+    assert result.exit_code == 2
+    assert "README.md has no block <!-- generated:commands:begin -->" in result.output
+
+
+def test_cli_doc_holds_every_command_s_help():
+    text = cli_markdown()
+    for name, command in repro_main.commands.items():
+        assert f"## repro {name}\n" in text
+        assert f"Usage: repro {name} [OPTIONS]" in text
+        for param in command.params:
+            for opt in getattr(param, "opts", []):
+                if opt.startswith("--"):
+                    assert opt in text, (name, opt)
+
+
+def test_config_doc_holds_every_key_with_its_enforced_range():
+    text = config_markdown()
+    defaults = RunConfig()
+    for section in ("experiment", "power", "policy", "skill", "recording", "reproduce"):
+        for key, value in vars(getattr(defaults, section)).items():
+            assert f"| `{section}.{key}` |" in text
+            assert key_range(section, key, value)
+    assert key_range("experiment", "n_tasks", 60) == "in [1, 10000]"
+    assert key_range("power", "sigma_g", 0.35) == "in [0, 10] rad"
+    assert key_range("power", "update", "feature") == "one of feature, feature_full, identity"
+    assert key_range("recording", "trajectories", True) == "true or false"
+
+
+def test_results_table_shows_the_metrics_and_the_claims():
+    m = _metrics()
+    text = results_markdown(m, {"commit": "0123456789abcdef", "command": "make reproduce"})
+    assert "| updates from scratch | 22.0 | 22.0 [12.0, 32.0] |  |" in text
+    assert "| distance before learning, n = 24 (cm) | 30 | 30 [20, 40] | 24 |" in text
+    assert "| `fig6_distance_24` | 0.3 | 0.25 [0.16, 0.34] | consistent |" in text
+    assert "3 seeds" in text and "`0123456789ab`" in text and "`make reproduce`" in text
+    del m["claims"]
+    assert "| claim |" not in results_markdown(m)
