@@ -30,8 +30,8 @@ def library_versions() -> dict[str, str]:
     """Versions for `RunInfo.versions`: repro, python, numpy, mujoco, dm_control, scikit-learn,
     mcap, protobuf (installed distribution metadata; nothing is imported).
 
-    Read once per process (reading the metadata costs about 10 ms, as much as recording a
-    tenth of the paper run): the modules a process has imported do not change version under it.
+    Read once per process (reading the metadata is not free, and a run asks for it often): the
+    modules a process has imported do not change version under it.
     """
     return dict(_library_versions())
 
@@ -68,7 +68,7 @@ def make_provenance(argv: Sequence[str] | None = None) -> dict[str, str]:
 def git_commit() -> str:
     """The checkout's commit (``-dirty`` if tracked files differ from it), or "unknown".
 
-    Asked of git once per process (two subprocesses, about 8 ms): a `repro` command records
+    Asked of git once per process (two subprocesses): a `repro` command records
     the code it started with, even if files change while it runs.
     """
     repo = Path(__file__).resolve().parents[2]  # the checkout holding repro/recording/

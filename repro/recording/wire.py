@@ -1,8 +1,8 @@
 """A vectorised encoder of ``repro.Rollout`` messages in protobuf's wire format.
 
-Why: `RecordingWriter` writes one /rollout message per rollout (3240 in the paper
+Why: `RecordingWriter` writes one /rollout message per rollout (thousands in the paper
 run). Building a protobuf message object per rollout (``tolist()`` of every array, then
-``SerializeToString``) cost about 12 us a message, most of the recording's overhead. Here the
+``SerializeToString``) was most of the recording's overhead (`repro bench` measures it). Here the
 fixed-width fields of a whole batch are laid out with numpy in one go, and each message is a
 join of a few byte slices.
 

@@ -244,7 +244,7 @@ def worker_context():
     child).
 
     A forked worker starts with everything the driver has imported (scikit-learn, SciPy,
-    MuJoCo, the study's code): about 0.1 s against about 4 s a worker to import them anew. It
+    MuJoCo, the study's code), where a spawned one imports them anew. It
     inherits no job state that matters: the jobs' results depend on their arguments only
     (tests/test_executors.py compares a forked pool's results with inline ones)."""
     import multiprocessing
