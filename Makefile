@@ -3,21 +3,38 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
-STAMP  := $(VENV)/.installed
+# The installs: STAMP the package and its runtime dependencies only (what demo, reproduce and the
+# other study targets need); VIEW_STAMP adds the Rerun SDK (make view); DEV_STAMP adds the dev
+# tools, Ray, Playwright and Rerun (setup, the tests, lint, and the sweeps, which run on Ray).
+STAMP      := $(VENV)/.installed
+VIEW_STAMP := $(VENV)/.installed-view
+DEV_STAMP  := $(VENV)/.installed-dev
 export MUJOCO_GL ?= disable
 
-.PHONY: setup test test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean
+.PHONY: setup test test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean results check-docs
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,ray,web]'
+	$(BIN)/python -m pip install --quiet -e .
 	touch $(STAMP)
+
+$(VIEW_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[view]'
+	touch $(VIEW_STAMP)
+
+$(DEV_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,ray,web,view]'
+	touch $(DEV_STAMP)
+
+# the targets that need more than the runtime install (their own rules below list $(STAMP) too)
+setup test test-slow lint sweep bench-sweep: $(DEV_STAMP)
+view: $(VIEW_STAMP)
 
 # The paper's skill only (plain and with reuse): the comparisons beyond the paper turned off.
 PAPER_SKILL_ONLY := --set 'reproduce.methods=["paper", "paper_reuse"]' --set reproduce.compare_selection=false
 
-## setup: create .venv and install repro with its dev extras (idempotent)
+## setup: create .venv and install repro with its dev tools, Ray, Playwright and Rerun (idempotent)
 setup: $(STAMP)
 
 ## test: the default test suite (slow checks excluded)
@@ -30,8 +47,8 @@ test-slow: $(STAMP)
 
 ## lint: ruff and mypy
 lint: $(STAMP)
-	$(BIN)/ruff check repro dmc_dart tests
-	$(BIN)/ruff format --check repro dmc_dart tests
+	$(BIN)/ruff check repro dmc_dart tests examples
+	$(BIN)/ruff format --check repro dmc_dart tests examples
 	$(BIN)/mypy
 
 ## bench: simulator speed (fast engine vs dm_control loop) and recording cost
@@ -80,6 +97,26 @@ $(DEMO_REC):
 view: $(STAMP) $(DEMO_REC)
 	$(BIN)/repro fit $(DEMO_REC) --out recordings/demo/skill.skops --force
 	$(BIN)/repro view $(DEMO_REC) --skill recordings/demo/skill.skops --out recordings/demo/view.rrd --force
+
+RESULTS := paper:reproduce beyond:beyond ablation:ablation
+
+## results: the reference outputs in results/ (make reproduce, beyond and ablation, each folder with PROVENANCE.json: commit and command), then the generated docs
+results: $(STAMP)
+	$(MAKE) reproduce
+	$(MAKE) beyond
+	$(MAKE) ablation
+	commit=$$(git rev-parse HEAD); dirty=$$(test -z "$$(git status --porcelain -- repro dmc_dart configs)" && echo false || echo true); \
+	for pair in $(RESULTS); do \
+		name=$${pair%%:*}; target=$${pair##*:}; \
+		rm -rf results/$$name && mkdir -p results && cp -R reports/$$name results/$$name && \
+		printf '{"commit": "%s", "dirty": %s, "command": "make %s", "copied_from": "reports/%s"}\n' \
+			"$$commit" "$$dirty" "$$target" "$$name" > results/$$name/PROVENANCE.json || exit 1; \
+	done
+	$(BIN)/python -m repro.cli.docs --write
+
+## check-docs: exits 0 only when docs/CLI.md, docs/CONFIG.md and README's generated blocks equal what their generators write from the code and results/
+check-docs: $(STAMP)
+	$(BIN)/python -m repro.cli.docs --check
 
 clean:
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache .mypy_cache

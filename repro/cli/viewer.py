@@ -62,8 +62,14 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, th
     `rerun OUT` or `rerun --serve-web OUT --bind 127.0.0.1` (printed as they run from here, e.g.
     `.venv/bin/rerun OUT` when the environment is not activated).
     """
+    import importlib.util
     import warnings
 
+    if importlib.util.find_spec("rerun") is None:
+        raise ValueError(
+            "repro view needs the Rerun SDK, which the runtime install (make demo) leaves out: "
+            "pip install 'repro[view]', or make view / make setup in a clone"
+        )
     from repro.core import safeio
     from repro.core.commands import command
     from repro.present import view as rview
