@@ -1,4 +1,4 @@
-"""The `repro` command line: a thin shell over the library (see README.md for every command).
+"""The `repro` command line: a thin shell over the library (docs/CLI.md: every command).
 
 `main` is the click group (the ``repro`` entry point of pyproject.toml; ``python -m repro.cli``
 runs it too). Its commands live by family, each a few lines over the library:
@@ -10,7 +10,9 @@ runs it too). Its commands live by family, each a few lines over the library:
 * `repro.cli.viewer`: view;
 
 with what they share in `repro.cli.options` (the options several commands take, defined once)
-and `repro.cli.group` (how failures and signals reach the user).
+and `repro.cli.group` (how failures and signals reach the user). `repro.cli.docs` (``python -m
+repro.cli.docs --write`` / ``--check``) writes and checks the documentation generated from these
+commands, the config and the committed results.
 
 Heavy imports happen inside the commands so that ``repro --help`` is instant. Every expected
 failure (bad config, bad target, unreadable recording or skill file, existing output, any

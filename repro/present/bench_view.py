@@ -2,8 +2,8 @@
 
 ``python -m repro.present.bench_view`` runs seed 0 of the smoke config, the paper config and the
 paper config with ``experiment.init = "scratch"`` (recorded into a temporary folder), then writes
-the views that docs/RECORDING.md's "Size and speed" table lists: the default film, every rollout
-animated, no film, and (paper) with a fitted skill and a 40-throw sweep. It prints that table's
+the views docs/RECORDING.md's "Size and speed" describes: the default film, every rollout
+animated, no film, and (paper) with a fitted skill and a 40-throw sweep. It prints the table's
 rows. ``write`` is `ViewSummary.seconds`: `write_view` on a recording already in memory (the
 analysis handed to it, computed before, is not included), the best of ``--repeat`` runs.
 
