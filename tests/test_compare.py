@@ -160,3 +160,11 @@ def test_bad_input_is_one_error_line_and_exit_2(tmp_path, case, side):
     assert len(lines) == 1 and lines[0].startswith("error: ") and says in lines[0], lines
     with pytest.raises(ValueError, match=says):
         read_metrics(bad)
+
+
+def test_a_malformed_headline_is_an_error_not_a_traceback(tmp_path):
+    broken = _metrics()
+    broken["updates_to_threshold"] = {"reuse": []}  # no plain curve
+    result = _run(_write(tmp_path / "a", _metrics()), _write(tmp_path / "b", broken))
+    assert result.exit_code == 2
+    assert result.output.startswith("error: B's metrics.json has no readable headline")

@@ -118,7 +118,10 @@ def results_block(root: Path) -> str:
     provenance = None
     if (folder / "PROVENANCE.json").is_file():
         provenance = json.loads((folder / "PROVENANCE.json").read_text())
-    return results_markdown(read_metrics(folder), provenance)
+    try:
+        return results_markdown(read_metrics(folder), provenance)
+    except (KeyError, TypeError, IndexError, AttributeError) as exc:
+        raise DocsError(f"{RESULTS / 'metrics.json'} has no readable headline ({exc!r})") from None
 
 
 def _config_markdown() -> str:

@@ -44,8 +44,17 @@ __all__ = [
 HEADLINE_KEYS: tuple[str, ...] = tuple(m.key for m in HEADLINE)
 """The headline quantities compared besides the claims, in the order they are listed."""
 
-REQUIRED_KEYS = ("param_error", "distance_before_learning_m", "updates_to_threshold", "seeds")
-"""What makes a JSON file a repro metrics.json (`repro report` writes every one of them)."""
+REQUIRED_KEYS = (
+    "param_error",
+    "motion_error",
+    "distance_before_learning_m",
+    "updates_to_threshold",
+    "updates_from_scratch",
+    "n_charts",
+    "seeds",
+)
+"""What makes a JSON file a repro metrics.json: the keys the headline quantities are read from
+(`repro report` writes every one of them)."""
 
 _METRICS = {m.key: m for m in HEADLINE}
 
@@ -150,11 +159,15 @@ def _claim_rows(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[Row]:
     return rows
 
 
-def _headline_rows(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[Row]:
+def _headline(metrics: Mapping[str, Any], which: str) -> dict[str, dict[str, Any]]:
     try:
-        ha, hb = sweep_headline(a), sweep_headline(b)
-    except (KeyError, TypeError, IndexError) as exc:
-        raise CompareError(f"a metrics.json lacks a headline quantity ({exc})") from None
+        return sweep_headline(metrics)
+    except (KeyError, TypeError, IndexError, AttributeError) as exc:
+        raise CompareError(f"{which}'s metrics.json has no readable headline ({exc!r})") from None
+
+
+def _headline_rows(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[Row]:
+    ha, hb = _headline(a, "A"), _headline(b, "B")
     rows = []
     for key in HEADLINE_KEYS:
         ea, eb = ha[key], hb[key]
