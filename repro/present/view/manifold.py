@@ -30,6 +30,7 @@ from repro.present.view.style import (
     _dim,
     _param_name,
     _range,
+    _shade,
 )
 from repro.skill.analysis import SkillSweep, SolvedCharts
 
@@ -124,10 +125,11 @@ def _log_task_space(
     if sweep is not None:
         log.static(
             "manifold/task_space/regions",
-            rr.Points2D(
+            rr.Points2D(  # small and under everything else, the room's labels included
                 sweep.region_points,
-                colors=[_dim(_chart_color(c)) for c in sweep.region_charts],
-                radii=0.03,
+                colors=[_shade(_chart_color(c)) for c in sweep.region_charts],
+                radii=0.018,
+                draw_order=-20.0,
             ),
         )
         log.static(

@@ -79,6 +79,17 @@ def _dim(color: tuple[int, int, int]) -> tuple[int, int, int, int]:
     return (color[0], color[1], color[2], 90)
 
 
+def _shade(color: tuple[int, int, int]) -> tuple[int, int, int]:
+    """``color`` halfway to mid grey, opaque: a background shade that reads the same on the
+    dark and the light theme (the viewer darkens a translucent point rather than blending it
+    with the background, so `_dim`'s alpha shades turn near-black on a light one)."""
+    return (
+        (color[0] + 128) // 2,
+        (color[1] + 128) // 2,
+        (color[2] + 128) // 2,
+    )
+
+
 def _range(
     values: Any, *, floor: float | None = None, quantile: float = 1.0
 ) -> tuple[float, float]:
