@@ -208,12 +208,20 @@ def test_returns_and_start_policy() -> None:
 
 
 def test_creps_on_the_dart_domain_improves_on_the_start_policy(engine) -> None:
+    # Measured with seeds 0-5: the median distance on these 20 targets fell from 3.04 m to
+    # 0.56-2.19 m (at most 0.72 of the start's) after 1000 rollouts in batches of 100.
     targets = dmc_dart.surface_point(np.linspace(0.5, 9.5, 20))
-    result = run_creps_dart(engine, 600, targets, DartCrepsConfig(rollouts_per_update=60), seed=0)
-    before, after = result.checkpoints[0], result.checkpoints[600]
+    config = DartCrepsConfig(rollouts_per_update=100)
+    result = run_creps_dart(engine, 1000, targets, config, seed=0, checkpoints=(500,))
+    before, after = result.checkpoints[0], result.checkpoints[1000]
+    assert sorted(result.checkpoints) == [0, 500, 1000]
     assert len(result.updates) == 10
     assert max(u.kl for u in result.updates) <= 0.5 * (1 + KL_TOLERANCE)
-    assert np.median(after) < 0.75 * np.median(before)
+    assert np.median(after) < 0.8 * np.median(before)
+    # Same seed, same run.
+    again = run_creps_dart(engine, 200, targets, config, seed=0)
+    first = run_creps_dart(engine, 200, targets, config, seed=0)
+    np.testing.assert_array_equal(again.checkpoints[200], first.checkpoints[200])
 
 
 @pytest.fixture(scope="module")

@@ -76,8 +76,10 @@ class DartCrepsConfig:
 
     epsilon: float = 0.5
     """KL bound per update (nats)."""
-    rollouts_per_update: int = 100
-    """Rollouts (each with its own target) per update."""
+    rollouts_per_update: int = 400
+    """Rollouts (each with its own target) per update. The weighted regression fits
+    37 x (1 + n_centres) coefficients from an effective sample of about a third of these;
+    small batches let the covariance collapse onto a poorly fitted mean."""
     widths: tuple[float, float, float] = (0.1, 2.0, 20.0)
     """Initial standard deviations of lambda, g and each DMP weight."""
     lambda0: float = 0.5
