@@ -179,3 +179,24 @@ def test_each_stage_says_what_it_holds_and_may_import(package):
     assert "import" in doc.lower(), (
         f"{init.relative_to(ROOT)}: its docstring says what it may import"
     )
+
+
+PURE_LEARNERS = ("repro.learning.power", "repro.learning.creps")
+"""The policy-search algorithms on the learning stage: arrays in, arrays out. They import no
+project module, no simulator and no I/O; the engine and the drivers (`repro.learning.experiment`,
+`repro.learning.creps_dart`) run the rollouts."""
+PURE_IMPORTS = {"__future__", "collections", "dataclasses", "math", "typing", "numpy", "scipy"}
+
+
+@pytest.mark.parametrize("module", PURE_LEARNERS)
+def test_the_learners_are_pure(module):
+    path = MODULES[module]
+    assert _layer(module) == LAYERS.index("repro.learning")
+    assert not list(_imports(path)), f"{module} imports a project module"
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            found.add(node.module.split(".")[0])
+    assert found <= PURE_IMPORTS, f"{module} imports {sorted(found - PURE_IMPORTS)}"
