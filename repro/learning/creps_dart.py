@@ -15,9 +15,10 @@ Context features (:func:`rbf_features`)
     wall, right for the right wall), which a linear function of (x, z) cannot follow, and
     RBFs of ``u`` let each stretch of the surface have its own local linear map. The same
     features (with a constant) serve as the baseline ``V(tau)``. Limitation: the policy is one
-    Gaussian; where the two swing directions meet (u about 4-5 m) its mean passes between
-    them (g (100 + w) = 0 is a throw that does not swing) and such targets can be missed by
-    metres; a mixture of policies would be needed there.
+    Gaussian, so along the surface its mean must switch continuously from one swing direction
+    (g > 0) to the other (g < 0); in between it passes through throws that barely swing, and
+    targets on that stretch (on the left wall or the left of the ceiling, where depends on the
+    run) can be missed by metres. A mixture of policies would be needed there.
 
 Return (``reward``)
     REPS weights samples by ``exp(R / eta)`` and is not invariant to a non-linear transform of
