@@ -98,6 +98,29 @@ def test_reported_kl_is_the_sample_kl_of_the_dual_weights() -> None:
     np.testing.assert_allclose(p2, p, atol=1e-6)
 
 
+@pytest.mark.parametrize("scale", [1e-8, 1.0, 1e8])
+@pytest.mark.parametrize("seed", range(5))
+def test_the_kl_bound_holds_for_any_return_scale_and_outliers(seed: int, scale: float) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 200))
+    psi = np.hstack([np.ones((n, 1)), rng.normal(size=(n, int(rng.integers(0, 4))))])
+    returns = scale * rng.standard_cauchy(n)  # heavy tails: a few huge advantages
+    for epsilon in (0.05, 0.5, 2.0):
+        _, _, p, _ = solve_dual(returns, psi, epsilon)
+        assert np.isfinite(p).all()
+        assert sample_kl(p) <= epsilon * (1.0 + KL_TOLERANCE)
+
+
+def test_policy_is_an_immutable_value() -> None:
+    learner = _bandit(0, n_updates=1)
+    with pytest.raises(ValueError, match="read-only"):
+        learner.policy.a[0] = 5.0
+    a0 = np.zeros(2)
+    policy = LinearGaussianPolicy.initial(a0, np.ones(2), n_features=1)
+    a0[0] = 3.0
+    assert policy.a[0] == 0.0
+
+
 def test_equal_returns_give_uniform_weights_and_no_kl() -> None:
     psi = np.ones((5, 1))
     eta, _, p, _ = solve_dual(np.full(5, -3.0), psi, 0.5)

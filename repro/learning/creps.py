@@ -166,6 +166,11 @@ class LinearGaussianPolicy:
     """(D, D) covariance Sigma, symmetric positive definite."""
 
     def __post_init__(self) -> None:
+        # Own read-only float copies: a policy is a value, nobody can change it in place.
+        for name in ("a", "A", "cov"):
+            value = np.array(getattr(self, name), dtype=np.float64)
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
         d = self.a.shape[0] if self.a.ndim == 1 else -1
         if d < 1 or self.A.ndim != 2 or self.A.shape[0] != d or self.cov.shape != (d, d):
             raise ValueError(
