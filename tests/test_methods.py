@@ -15,7 +15,7 @@ from repro.core.config import ConfigError, load_config
 from repro.skill.estimator import load_skill, save_skill
 from repro.skill.methods import METHOD_NAMES, check_method, make_method, predict_std
 from repro.study.method_eval import best_at_each_n
-from tests.test_skill import smooth_skill, surface
+from tests.skill_problems import smooth_skill, surface
 
 RNG = np.random.default_rng(0)
 
@@ -27,16 +27,27 @@ def _linear_problem(n: int, rng=RNG):
     return X, X @ A + np.array([0.2, -0.1, 1.0]), A
 
 
+# Every method is a `ParameterizedSkill`: they differ in their sub-estimators (scikit-learn's
+# own, checked by scikit-learn) and in whether they find charts. tests/test_skill.py checks the
+# class with charts (paper, paper_reuse, gp: gp adds a regressor and group scales); the code
+# path left, no charts (nearest_neighbour, one_chart, linear), is checked here once.
 @parametrize_with_checks(
     [  # the dart room's fixed task lengths fit 2 task parameters only: generic scaling here
-        make_method(m).set_params(task_scaling="standardize", task_lengths=None)
-        if m != "nearest_neighbour"
-        else make_method(m)
-        for m in ("nearest_neighbour", "one_chart", "gp", "linear")
+        make_method("one_chart").set_params(task_scaling="standardize", task_lengths=None)
     ],
 )
 def test_methods_are_sklearn_regressors(estimator, check: Callable) -> None:
     check(estimator)
+
+
+def test_every_method_is_the_checked_class_with_or_without_charts() -> None:
+    """What makes one check without charts enough: every method is a `ParameterizedSkill`,
+    with charts (checked in tests/test_skill.py) or without (checked above)."""
+    from repro.skill.estimator import ParameterizedSkill
+
+    for m in METHOD_NAMES:
+        est = make_method(m)
+        assert type(est) is ParameterizedSkill and est.charting in ("knn", "none"), m
 
 
 def test_linear_recovers_a_linear_map_and_the_others_approach_it() -> None:
@@ -116,13 +127,8 @@ def test_registry_rejects_unknown_names_in_one_line() -> None:
 
 
 @pytest.fixture(scope="module")
-def smoke_mcap(tmp_path_factory):
-    path = tmp_path_factory.mktemp("methods") / "smoke.mcap"
-    result = CliRunner().invoke(
-        main, ["run", "--config", "smoke", "--set", "experiment.n_tasks=6", "--out", str(path)]
-    )
-    assert result.exit_code == 0, result.output
-    return path
+def smoke_mcap(smoke_recording):
+    return smoke_recording  # shared (tests/conftest.py): read-only
 
 
 def test_fit_method_cli(smoke_mcap, tmp_path) -> None:
