@@ -1,5 +1,118 @@
-"""Shared test set-up: physics only, no rendering back-end."""
+"""Shared test set-up: physics only, no rendering back-end, and the inputs many tests read.
 
+The session fixtures below are built once per test session, whatever the number of
+pytest-xdist workers: the first worker that needs one builds it under a file lock in the
+session's base temporary folder, the others wait and read it (`_built_once`). They are
+read-only by contract: a test that changes one of their files copies it first (into its own
+`tmp_path`).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
 import os
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
 
 os.environ.setdefault("MUJOCO_GL", "disable")
+
+
+def _session_root(tmp_path_factory) -> Path:
+    """The session's base temporary folder, one for all the xdist workers (each worker's own
+    is a subfolder of it)."""
+    root = tmp_path_factory.getbasetemp()
+    return root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root
+
+
+def _built_once(tmp_path_factory, name: str, build: Callable[[Path], object]):
+    """`build(folder)`'s JSON result, computed once per session in ``<session tmp>/<name>``."""
+    root = _session_root(tmp_path_factory)
+    folder, done = root / name, root / f"{name}.json"
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            folder.mkdir(exist_ok=True)
+            done.write_text(json.dumps(build(folder)))
+    return json.loads(done.read_text())
+
+
+#: `repro run` settings of the shared smoke recording (seed 0): 6 tasks of the smoke config.
+SMOKE_RUN = ("--config", "smoke", "--set", "experiment.n_tasks=6")
+
+
+@pytest.fixture(scope="session")
+def smoke_recording(tmp_path_factory) -> Path:
+    """`repro run --config smoke --set experiment.n_tasks=6` (seed 0): a complete recording."""
+    from click.testing import CliRunner
+
+    from repro.cli import main
+
+    def build(folder: Path) -> str:
+        path = folder / "smoke.mcap"
+        result = CliRunner().invoke(main, ["run", *SMOKE_RUN, "--out", str(path), "--quiet"])
+        assert result.exit_code == 0, result.output
+        return str(path)
+
+    return Path(_built_once(tmp_path_factory, "smoke-recording", build))
+
+
+@pytest.fixture(scope="session")
+def smoke_skill(smoke_recording, tmp_path_factory) -> Path:
+    """`repro fit` of `smoke_recording` (the paper's skill, and its compiled predictor)."""
+    from click.testing import CliRunner
+
+    from repro.cli import main
+
+    def build(folder: Path) -> str:
+        path = folder / "skill.skops"
+        result = CliRunner().invoke(main, ["fit", str(smoke_recording), "--out", str(path)])
+        assert result.exit_code == 0, result.output
+        return str(path)
+
+    return Path(_built_once(tmp_path_factory, "smoke-skill", build))
+
+
+@pytest.fixture(scope="session")
+def smoke_study(tmp_path_factory) -> dict:
+    """`repro reproduce --config smoke --seeds 2` on the process pool (2 workers), with its
+    report and figures: {"rec", "out", "metrics", "log", "config"}."""
+    from repro.core.config import load_config
+    from repro.present.report import report as write_report
+    from repro.study import reproduce as rp
+
+    base = tmp_path_factory.mktemp("smoke-study")
+    rec, out = base / "recordings", base / "report"
+    lines: list[str] = []
+    metrics = rp.reproduce(
+        load_config("smoke"),
+        2,
+        out,
+        rec,
+        workers=2,
+        log=lines.append,
+        command_line="test",
+        report=write_report,
+    )
+    return {
+        "rec": rec,
+        "out": out,
+        "metrics": metrics,
+        "log": lines,
+        "config": load_config("smoke"),
+    }
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """A local Ray instance with 2 CPUs, for one module (mark it `xdist_group("ray")`).
+
+    Module-scoped, not session-scoped: while Ray runs, this process holds Ray's threads, and a
+    process pool started then spawns its workers (`repro.study.executors.worker_context`)
+    instead of forking them; after `ray.shutdown` the next module's pools fork again."""
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    yield ray
+    ray.shutdown()

@@ -29,13 +29,8 @@ def runner():
 
 
 @pytest.fixture(scope="module")
-def smoke_mcap(tmp_path_factory):
-    path = tmp_path_factory.mktemp("cli") / "smoke.mcap"
-    result = CliRunner().invoke(
-        main, ["run", "--config", "smoke", "--set", "experiment.n_tasks=6", "--out", str(path)]
-    )
-    assert result.exit_code == 0, result.output
-    return path
+def smoke_mcap(smoke_recording):
+    return smoke_recording  # shared (tests/conftest.py): read-only
 
 
 def test_usage_errors_are_one_line(runner):

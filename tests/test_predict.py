@@ -24,16 +24,10 @@ def runner():
 
 
 @pytest.fixture(scope="module")
-def skill_file(tmp_path_factory):
-    d = tmp_path_factory.mktemp("predict")
-    mcap, skill = d / "run.mcap", d / "skill.skops"
-    r = CliRunner()
-    run = ["run", "--config", "smoke", "--set", "experiment.n_tasks=6", "--out", str(mcap)]
-    assert r.invoke(main, [*run, "--quiet"]).exit_code == 0
-    result = r.invoke(main, ["fit", str(mcap), "--out", str(skill)])
-    assert result.exit_code == 0, result.output
-    assert compiled_path(skill).is_file()
-    return skill
+def skill_file(smoke_skill):
+    """The shared smoke skill (tests/conftest.py: `repro fit` of the 6-task smoke run)."""
+    assert compiled_path(smoke_skill).is_file()
+    return smoke_skill
 
 
 def _synthetic(n_charts, seed=0):

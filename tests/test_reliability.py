@@ -41,16 +41,10 @@ def runner():
 
 
 @pytest.fixture(scope="module")
-def smoke(tmp_path_factory):
-    """A complete 6-task recording and a skill fitted on it (never modified by the tests)."""
-    folder = tmp_path_factory.mktemp("reliability")
-    path = folder / "smoke.mcap"
-    result = CliRunner().invoke(main, ["run", *SMOKE, "--out", str(path), "--quiet"])
-    assert result.exit_code == 0, result.output
-    skill = folder / "skill.skops"
-    result = CliRunner().invoke(main, ["fit", str(path), "--out", str(skill)])
-    assert result.exit_code == 0, result.output
-    return path, skill
+def smoke(smoke_recording, smoke_skill):
+    """A complete 6-task recording (`SMOKE`, seed 0) and a skill fitted on it (the shared ones of
+    tests/conftest.py: never modified by the tests)."""
+    return smoke_recording, smoke_skill
 
 
 def one_line_error(result, pattern: str, code: int = 2) -> str:

@@ -1,9 +1,9 @@
 """`repro reproduce` / `repro report` (repro.study.reproduce, repro.present.figures).
 
 A smoke reproduction (configs/smoke.toml: 4 training tasks, 3 held-out tasks, sizes [2, 3, 4],
-2 seeds, 2 worker processes) runs once per module; the tests check its files, that `report`
-redraws the same metrics from the saved files alone, and the metric functions on hand-checked
-cases.
+2 seeds, 2 worker processes: `smoke_study` of tests/conftest.py) runs once per session; the
+tests check its files, that `report` redraws the same metrics from the saved files alone, and
+the metric functions on hand-checked cases.
 """
 
 from __future__ import annotations
@@ -27,27 +27,9 @@ SEEDS = 2
 
 
 @pytest.fixture(scope="module")
-def smoke(tmp_path_factory):
-    base = tmp_path_factory.mktemp("repro")
-    rec, out = base / "recordings", base / "report"
-    lines: list[str] = []
-    metrics = rp.reproduce(
-        load_config("smoke"),
-        SEEDS,
-        out,
-        rec,
-        workers=2,
-        log=lines.append,
-        command_line="test",
-        report=write_report,
-    )
-    return {
-        "rec": rec,
-        "out": out,
-        "metrics": metrics,
-        "log": lines,
-        "config": load_config("smoke"),
-    }
+def smoke(smoke_study):
+    """The shared smoke study (tests/conftest.py: 2 seeds, process pool, report and figures)."""
+    return smoke_study
 
 
 # -- end to end --------------------------------------------------------------------------------
