@@ -1,10 +1,18 @@
-"""`repro sweep` (repro.study.sweep, repro.study.executors) on a local Ray instance limited to 2
-CPUs.
+"""`repro sweep` (repro.study.sweep, repro.study.executors).
 
-One tiny sweep (the smoke config, power.sigma_w = 2 and 5, 2 seeds, sizes 2 and 4) runs once per
-module on Ray; the tests check its files, that a cell equals `repro reproduce` of the same config
-(run on the process pool: the same study, another executor), --resume, bad input, and that a job
-that raises, or whose worker dies, fails the sweep with one line naming its cell and seed.
+One real sweep (the smoke config, power.sigma_w = 2 and 5, 2 seeds, sizes 2 and 4) runs once
+per module on a local Ray instance of 2 CPUs that the sweep starts and stops itself; the tests
+check its files and that a cell equals `repro reproduce` of the same config (run on the process
+pool: the same study, another executor). The driver's contracts (a failing job or report is
+named with its cell and seed, --resume runs only what is missing, a killed driver loses at most
+the running jobs, a cell's report runs before the jobs not started) are checked on stub studies
+(tests/sweep_stubs.py: jobs that write a few bytes) on the inline and process executors; the
+executors' own failure contract on stub jobs on all three, Ray included.
+
+Every test of this module runs on one pytest-xdist worker (the `sweep` group): the real sweep is
+built once, and the module's Ray instance (`local_ray`, last in the file) starts after every
+test that starts a process pool here, which would otherwise spawn its workers (Ray's threads)
+instead of forking them.
 """
 
 from __future__ import annotations
@@ -26,7 +34,16 @@ import repro.study.results as rp_results
 from repro.cli import main
 from repro.core.config import load_config
 from repro.study import reproduce as rp
-from repro.study.executors import Job, JobFailed, RayExecutor
+from repro.study.executors import (
+    InlineExecutor,
+    Job,
+    JobFailed,
+    ProcessExecutor,
+    RayExecutor,
+)
+from tests import sweep_stubs
+
+pytestmark = pytest.mark.xdist_group("sweep")
 
 ray = pytest.importorskip("ray")
 
@@ -34,14 +51,6 @@ ray = pytest.importorskip("ray")
 SETS = ["--set", "reproduce.train_sizes=[2, 4]", "--set", 'reproduce.structure_rules=["scratch"]']
 GRID = ["--grid", "power.sigma_w=2,5"]
 CELLS = ("000-sigma_w=2", "001-sigma_w=5")
-
-
-@pytest.fixture(scope="module")
-def local_ray():
-    """One local Ray instance with 2 CPUs for the module (every sweep below connects to it)."""
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
-    yield
-    ray.shutdown()
 
 
 def _sweep(out, *extra, env=None):
@@ -55,13 +64,15 @@ def _metrics_without_times(m: dict) -> dict:
 
 
 @pytest.fixture(scope="module")
-def swept(local_ray, tmp_path_factory):
+def swept(tmp_path_factory):
+    """The real sweep, on a local Ray instance of 2 CPUs started and shut down by the sweep."""
     out = tmp_path_factory.mktemp("sweep") / "out"
-    result = _sweep(out)
+    result = _sweep(out, "--workers", "2")
     assert result.exit_code == 0, result.output
     return out
 
 
+@pytest.mark.integration
 def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
     doc = json.loads((swept / "sweep.json").read_text())
     assert doc["grid"] == {"power.sigma_w": [2.0, 5.0]}
@@ -92,6 +103,7 @@ def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
     assert (swept / "sweep_power.sigma_w.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.integration
 def test_a_cell_equals_repro_reproduce_of_the_same_config(swept, tmp_path):
     config = load_config("smoke", (*SETS[1::2], "power.sigma_w=5"))
     metrics = rp.reproduce(
@@ -109,34 +121,184 @@ def test_a_cell_equals_repro_reproduce_of_the_same_config(swept, tmp_path):
     assert metrics["elapsed_s"].keys() == cell["elapsed_s"].keys()
 
 
-def test_an_existing_sweep_is_refused_without_resume_or_force(swept):
-    before = (swept / "sweep.json").read_bytes()
-    result = _sweep(swept)
+# -- the driver's contracts, on stub studies ------------------------------------------------------
+
+EXECUTORS = [["--executor", "inline"], ["--executor", "process", "--workers", "1"]]
+
+
+@pytest.fixture
+def stubs(monkeypatch, tmp_path):
+    """Stub studies in `repro.study.sweep` (tests/sweep_stubs.py); returns the file that lists
+    the jobs as they start."""
+    sweep_stubs.install(monkeypatch.setattr)
+    log = tmp_path / "started.txt"
+    monkeypatch.setenv("REPRO_STUB_LOG", str(log))
+    return log
+
+
+def _stub_sweep(out, *extra, env=None):
+    args = ["sweep", "--config", "smoke", *GRID, "--seeds", "2", "--out", str(out), *extra]
+    return CliRunner().invoke(main, args, env=env)
+
+
+def _started(log: Path) -> list[str]:
+    return log.read_text().split() if log.exists() else []
+
+
+@pytest.mark.parametrize("executor", EXECUTORS, ids=["inline", "process"])
+def test_a_cells_report_runs_before_the_jobs_not_started(stubs, tmp_path, executor):
+    """One worker: cell 000's report, a follow-up of its last job, runs before cell 001's
+    evaluations, which were ready before it; sweep.json lists both cells."""
+    result = _stub_sweep(tmp_path / "out", *executor)
+    assert result.exit_code == 0, result.output
+    started = _started(stubs)
+    assert len(started) == len(set(started)) == 2 * (3 * 2 + 1)
+    report0 = started.index(f"{CELLS[0]}/report")
+    assert report0 < started.index(f"{CELLS[1]}/evaluate-s0")
+    assert started.index(f"{CELLS[0]}/evaluate-s1") < report0
+    doc = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    assert [c["dir"] for c in doc["cells"]] == list(CELLS)
+    for d in CELLS:
+        metrics = json.loads((tmp_path / "out" / d / "metrics.json").read_text())
+        assert len(metrics["values"]) == 6 and not (tmp_path / "out" / d / ".jobs.jsonl").exists()
+
+
+@pytest.mark.parametrize("executor", EXECUTORS, ids=["inline", "process"])
+@pytest.mark.parametrize(
+    ("fault", "reason"), [("raise", "fault injected"), ("exit", "worker process died")]
+)
+def test_a_failing_job_fails_the_sweep_with_one_line_naming_cell_and_seed(
+    stubs, tmp_path, executor, fault, reason
+):
+    out = tmp_path / "out"
+    result = _stub_sweep(out, *executor, env={"REPRO_FAULT": f"{CELLS[1]}/test-s1:{fault}"})
+    assert result.exit_code == 2, result.output
+    errors = [line for line in result.output.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1
+    line = errors[0]
+    assert "cell 001 (power.sigma_w=5), seed 1, test failed" in line and reason in line, line
+    assert "--resume" in line
+    # the cells that finished are written; the failed cell keeps its finished jobs for --resume
+    doc = json.loads((out / "sweep.json").read_text()) if (out / "sweep.json").exists() else None
+    finished = [] if doc is None else [c["dir"] for c in doc["cells"]]
+    assert CELLS[1] not in finished
+    for d in finished:
+        assert (out / d / "metrics.json").is_file()
+    assert not (out / CELLS[1] / "metrics.json").exists()
+    journal = (out / CELLS[1] / ".jobs.jsonl").read_text().splitlines()
+    assert f"{CELLS[1]}/train-s1" in {json.loads(x).get("key") for x in journal[1:]}
+
+
+def test_an_existing_sweep_is_refused_without_resume_or_force(stubs, tmp_path):
+    out = tmp_path / "out"
+    assert _stub_sweep(out, "--executor", "inline").exit_code == 0
+    before = (out / "sweep.json").read_bytes()
+    result = _stub_sweep(out, "--executor", "inline")
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and "already holds a sweep" in lines[0] and "--resume" in lines[0]
-    assert (swept / "sweep.json").read_bytes() == before
+    assert (out / "sweep.json").read_bytes() == before
 
 
-def test_resume_recomputes_only_the_removed_cell(swept, tmp_path):
-    import shutil
-
+@pytest.mark.parametrize("executor", EXECUTORS, ids=["inline", "process"])
+def test_resume_recomputes_only_the_removed_cell(stubs, tmp_path, executor):
     out = tmp_path / "out"
-    shutil.copytree(swept, out)
+    assert _stub_sweep(out, *executor).exit_code == 0
     kept = out / CELLS[0] / "recordings" / "evaluation.json"
     kept_mtime = kept.stat().st_mtime_ns
     removed = json.loads((out / CELLS[1] / "metrics.json").read_text())
+    import shutil
+
     shutil.rmtree(out / CELLS[1])
-    result = _sweep(out, "--resume")
+    stubs.unlink()
+    result = _stub_sweep(out, *executor, "--resume")
     assert result.exit_code == 0, result.output
     assert "cell 000 (power.sigma_w=2) finished earlier, kept" in result.output
     ran = [line for line in result.output.splitlines() if line.startswith("  [")]
-    assert ran and all("cell 001" in line for line in ran)
+    assert len(ran) == 6 and all("cell 001" in line for line in ran)
+    assert all(key.startswith(CELLS[1]) for key in _started(stubs))
     assert kept.stat().st_mtime_ns == kept_mtime
-    again = json.loads((out / CELLS[1] / "metrics.json").read_text())
-    assert _metrics_without_times(again) == _metrics_without_times(removed)
+    assert json.loads((out / CELLS[1] / "metrics.json").read_text()) == removed
     doc = json.loads((out / "sweep.json").read_text())
     assert [c["dir"] for c in doc["cells"]] == list(CELLS)
+
+
+@pytest.mark.parametrize("executor", EXECUTORS, ids=["inline", "process"])
+def test_a_failed_report_job_is_named_and_resume_runs_only_the_report(stubs, tmp_path, executor):
+    """A cell's report is a job of the executor: when it fails the sweep says so in one line,
+    the cell's jobs stay finished, and --resume draws the report alone."""
+    out = tmp_path / "out"
+    base = ["--grid", "power.sigma_w=2", *executor]
+    args = ["sweep", "--config", "smoke", "--seeds", "2", "--out", str(out), *base]
+    failed = CliRunner().invoke(main, args, env={"REPRO_FAULT": "*/report"})
+    assert failed.exit_code == 2
+    lines = failed.output.strip().splitlines()
+    assert "cell 000 (power.sigma_w=2), report failed" in lines[-1]
+    assert "fault injected" in lines[-1] and "--resume" in lines[-1]
+    assert not (out / CELLS[0] / "metrics.json").exists()
+    stubs.unlink()
+    done = CliRunner().invoke(main, [*args, "--resume"])
+    assert done.exit_code == 0, done.output
+    assert not [line for line in done.output.splitlines() if line.startswith("  [")]
+    assert _started(stubs) == [f"{CELLS[0]}/report"]
+    got = json.loads((out / CELLS[0] / "metrics.json").read_text())
+    assert sorted(got["values"]) == sorted(
+        f"{CELLS[0]}/{stage}-s{s}" for stage in ("train", "test", "evaluate") for s in (0, 1)
+    )
+    assert (out / CELLS[0] / "REPORT.md").is_file()
+
+
+@pytest.mark.integration
+def test_a_killed_driver_loses_at_most_the_running_jobs(tmp_path):
+    """SIGKILL of the driver (a subprocess, process pool of 2) mid-sweep, then --resume: the
+    finished jobs are not run again, at most the 2 running ones are, and the result equals an
+    uninterrupted sweep's."""
+    stub = Path(sweep_stubs.__file__)
+    log = tmp_path / "started.txt"
+    env = {**os.environ, "MUJOCO_GL": "disable", "REPRO_STUB_LOG": str(log)}
+    env["PYTHONPATH"] = os.pathsep.join([str(stub.parents[1]), env.get("PYTHONPATH", "")])
+
+    def sweep(out: Path, *extra: str) -> list[str]:
+        args = [sys.executable, str(stub), "sweep", "--config", "smoke", "--seeds", "3"]
+        return [*args, "--grid", "power.sigma_w=2", "--out", str(out), *extra]
+
+    out = tmp_path / "out"
+    pool = ["--executor", "process", "--workers", "2"]
+    slow = {**env, "REPRO_STUB_PAUSE": "0.5"}
+    proc = subprocess.Popen(
+        sweep(out, *pool), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=slow
+    )
+    journal = out / CELLS[0] / ".jobs.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if journal.is_file() and len(journal.read_text().splitlines()) >= 4:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    kept = set()
+    for line in journal.read_text().splitlines()[1:]:
+        try:
+            kept.add(json.loads(line)["key"])
+        except ValueError:
+            pass  # a line cut short by the kill
+    assert 3 <= len(kept) < 9
+    before = _started(log)
+    done = subprocess.run(sweep(out, *pool, "--resume"), capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr
+    assert "jobs finished earlier, kept" in done.stderr
+    again = _started(log)[len(before) :]
+    assert not kept & set(again)  # no finished job runs again
+    assert len(set(before) & set(again)) <= 2  # the jobs running at the kill, at most
+    assert len(again) == 9 - len(kept) + 1  # the others and the report
+    got = json.loads((out / CELLS[0] / "metrics.json").read_text())
+    whole = tmp_path / "whole"
+    clean = subprocess.run(sweep(whole, "--executor", "inline"), capture_output=True, env=env)
+    assert clean.returncode == 0, clean.stderr
+    assert got == json.loads((whole / CELLS[0] / "metrics.json").read_text())
+
+
+# -- input checks ----------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize(
@@ -172,35 +334,54 @@ def test_without_ray_the_ray_executor_is_one_line_saying_how_to_install(tmp_path
     assert "--executor process" in lines[0]
 
 
+# -- the executors' failure contract, and Ray (the module's instance, started last) -----------
+
+
+def _stub_jobs(folder: Path) -> list[Job]:
+    """Stub jobs: each writes a few bytes."""
+    return [
+        Job(
+            f"j{i}",
+            f"job j{i}",
+            "test",
+            os.system,
+            (f"echo j{i} > {folder / f'j{i}.txt'}",),
+            str(folder),
+        )
+        for i in range(4)
+    ]
+
+
 @pytest.mark.parametrize(
-    ("fault", "reason"), [("raise", "fault injected"), ("exit", "worker process died")]
+    ("fault", "reason"),
+    [("raise", "RuntimeError: fault injected"), ("exit", "worker process died")],
 )
-def test_a_failing_job_fails_the_sweep_with_one_line_naming_cell_and_seed(
-    local_ray, tmp_path, fault, reason
+@pytest.mark.parametrize(
+    "make", ["inline", "process", pytest.param("ray", marks=pytest.mark.integration)]
+)
+def test_a_failing_job_is_named_on_every_executor(
+    request, tmp_path, monkeypatch, make, fault, reason
 ):
-    out = tmp_path / "out"
-    env = {"REPRO_FAULT": f"{CELLS[1]}/test-s1:{fault}"}
-    t0 = time.monotonic()
-    result = _sweep(out, env=env)
-    assert time.monotonic() - t0 < 120
-    assert result.exit_code == 2, result.output
-    errors = [line for line in result.output.splitlines() if line.startswith("error:")]
-    assert len(errors) == 1
-    line = errors[0]
-    assert "cell 001 (power.sigma_w=5), seed 1, test failed" in line and reason in line, line
-    assert "--resume" in line
-    # the cells that finished are written; the failed cell keeps its finished jobs for --resume
-    doc = json.loads((out / "sweep.json").read_text()) if (out / "sweep.json").exists() else None
-    finished = [] if doc is None else [c["dir"] for c in doc["cells"]]
-    assert CELLS[1] not in finished
-    for d in finished:
-        assert (out / d / "metrics.json").is_file()
-    assert not (out / CELLS[1] / "metrics.json").exists()
-    assert (out / CELLS[1] / ".jobs.jsonl").is_file()
+    """A job that raises, or whose worker dies, stops the run with `JobFailed` naming it, on
+    every executor (Ray: the module's instance; the pool: one worker, since a dead worker
+    breaks the whole pool and every job running in it fails with it)."""
+    if make == "ray":
+        request.getfixturevalue("local_ray")
+    monkeypatch.setenv("REPRO_FAULT", f"j2:{fault}")
+    ex = {"inline": InlineExecutor, "process": lambda: ProcessExecutor(1), "ray": RayExecutor}[
+        make
+    ]()
+    done: list[str] = []
+    with ex, pytest.raises(JobFailed, match="job j2 failed") as info:
+        ex.run(_stub_jobs(tmp_path), lambda job, result: done.append(job.key))
+    assert reason in str(info.value) and "\n" not in str(info.value)
+    assert "j2" not in done and not (tmp_path / "j2.txt").exists()
 
 
+@pytest.mark.integration
 def test_reproduce_on_ray_fails_with_one_line_naming_the_seed(local_ray, tmp_path):
-    env = {"REPRO_FAULT": "evaluate-s0-plain-n2"}
+    """The study's first job fails: the run stops there, with one line naming its seed."""
+    env = {"REPRO_FAULT": "train-s0"}
     result = CliRunner().invoke(
         main,
         ["reproduce", "--config", "smoke", "--seeds", "1", "--out", str(tmp_path / "o")]
@@ -209,13 +390,15 @@ def test_reproduce_on_ray_fails_with_one_line_naming_the_seed(local_ray, tmp_pat
     )
     assert result.exit_code == 2
     # Ray's driver prints what its raylet reports, when it arrives, as "(raylet) ..." lines on
-    # stdout: in this shared instance, the worker that the previous test's fault killed can be
+    # stdout: in this shared instance, the worker that an earlier test's fault killed can be
     # reported during this run. Every other line is repro's.
     lines = [ln for ln in result.output.strip().splitlines() if "(raylet)" not in ln]
     assert len(lines) == 1, result.output
-    assert "seed 0, evaluate (plain, n = 2) failed: RuntimeError: fault injected" in lines[0]
+    assert "seed 0, train (" in lines[0]
+    assert "failed: RuntimeError: fault injected" in lines[0]
 
 
+@pytest.mark.integration
 def test_ray_submits_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path, monkeypatch):
     """The driver keeps two tasks per CPU submitted: when a job fails, the jobs behind them were
     never submitted, so nothing is cancelled (a cancel crossing a task's reply aborts Ray's
@@ -247,60 +430,3 @@ def test_ray_submits_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path
     assert sorted(log.read_text().split()) == sorted(
         [*started, "slow", *(f"j{i}" for i in range(8))]
     )
-
-
-def test_a_killed_driver_loses_at_most_the_running_jobs(swept, tmp_path):
-    """SIGKILL of the driver mid-sweep, then --resume: the finished jobs are not run again and
-    the result equals an uninterrupted sweep's (process executor: no Ray start-up here)."""
-    out = tmp_path / "out"
-    args = [sys.executable, "-m", "repro.cli", "sweep", "--config", "smoke", *SETS]
-    args += ["--grid", "power.sigma_w=2", "--seeds", "2", "--out", str(out)]
-    args += ["--executor", "process", "--workers", "2"]
-    env = {**os.environ, "MUJOCO_GL": "disable"}
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-    journal = out / "000-sigma_w=2" / ".jobs.jsonl"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if journal.is_file() and len(journal.read_text().splitlines()) >= 6:
-            break
-        time.sleep(0.1)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    finished = len(journal.read_text().splitlines()) - 1
-    assert finished >= 5
-    done = subprocess.run([*args, "--resume"], capture_output=True, text=True, env=env)
-    assert done.returncode == 0, done.stderr
-    assert "jobs finished earlier, kept" in done.stderr
-    ran = [line for line in done.stderr.splitlines() if line.startswith("  [")]
-    total = len(rp.study_jobs(_study(tmp_path)))
-    assert len(ran) <= total - finished
-    whole = json.loads((swept / CELLS[0] / "metrics.json").read_text())  # uninterrupted, on Ray
-    got = json.loads(Path(out / CELLS[0] / "metrics.json").read_text())
-    assert _metrics_without_times(got) == _metrics_without_times(whole)
-
-
-def _study(tmp_path):
-    config = load_config("smoke", ("reproduce.train_sizes=[2, 4]",))
-    return rp.prepare_study(config, 2, tmp_path / "x", tmp_path / "x" / "r")
-
-
-def test_a_failed_report_job_is_named_and_resume_runs_only_the_report(swept, tmp_path):
-    """A cell's report is a job of the executor: when it fails the sweep says so in one line,
-    the cell's jobs stay finished, and --resume draws the report alone (process executor)."""
-    out = tmp_path / "out"
-    args = ["--grid", "power.sigma_w=2", "--executor", "process", "--workers", "2"]
-    runner = CliRunner()
-    base = ["sweep", "--config", "smoke", *SETS, "--seeds", "2", "--out", str(out), *args]
-    failed = runner.invoke(main, base, env={"REPRO_FAULT": "*/report"})
-    assert failed.exit_code == 2
-    lines = failed.output.strip().splitlines()
-    assert "cell 000 (power.sigma_w=2), report failed" in lines[-1]
-    assert "fault injected" in lines[-1] and "--resume" in lines[-1]
-    assert not (out / CELLS[0] / "metrics.json").exists()
-    done = runner.invoke(main, [*base, "--resume"])
-    assert done.exit_code == 0, done.output
-    assert not [line for line in done.output.splitlines() if line.startswith("  [")]
-    got = json.loads((out / CELLS[0] / "metrics.json").read_text())
-    whole = json.loads((swept / CELLS[0] / "metrics.json").read_text())
-    assert _metrics_without_times(got) == _metrics_without_times(whole)
-    assert (out / CELLS[0] / "REPORT.md").is_file()
