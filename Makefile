@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 export MUJOCO_GL ?= disable
 
-.PHONY: setup test test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean
+.PHONY: setup test test-fast test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -20,9 +20,13 @@ PAPER_SKILL_ONLY := --set 'reproduce.methods=["paper", "paper_reuse"]' --set rep
 ## setup: create .venv and install repro with its dev extras (idempotent)
 setup: $(STAMP)
 
-## test: the default test suite (slow checks excluded)
+## test: the default test suite, what CI runs (slow checks excluded), on 2 processes
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
+
+## test-fast: the unit tests only, while editing (no integration or slow checks)
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m 'not integration and not slow'
 
 ## test-slow: only the long checks
 test-slow: $(STAMP)
