@@ -19,6 +19,17 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
+#: Fixtures whose tests are integration tests whatever else they do (whole studies, Ray).
+INTEGRATION_FIXTURES = ("smoke_study", "local_ray")
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Marks `integration` every test that uses a fixture of `INTEGRATION_FIXTURES`."""
+    for item in items:
+        if any(name in INTEGRATION_FIXTURES for name in getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.integration)
+
 
 def _session_root(tmp_path_factory) -> Path:
     """The session's base temporary folder, one for all the xdist workers (each worker's own

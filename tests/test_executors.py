@@ -117,6 +117,7 @@ def test_pool_workers_give_the_inline_results_and_start_once(tmp_path):
         t.join()
 
 
+@pytest.mark.integration
 @pytest.mark.skipif(
     sys.platform != "linux", reason="reads /proc; the parent-death signal is Linux's"
 )

@@ -101,6 +101,7 @@ def test_run_draws_a_live_bar_with_the_best_distance_so_far_on_a_terminal(tmp_pa
     assert re.search(r"\rtask 3 \(.*\) m (NOT )?solved after", text)  # printed above the bar
 
 
+@pytest.mark.integration
 def test_reproduce_shows_each_stage_across_worker_processes_on_a_terminal(tmp_path, capsys):
     cfg = load_config("smoke", ("reproduce.train_sizes=[2, 4]", "reproduce.n_test_tasks=2"))
     rp.reproduce(
@@ -160,6 +161,7 @@ def demo(tmp_path_factory):
     return base, result
 
 
+@pytest.mark.integration
 def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo):
     _, result = demo
     err = result.stderr
@@ -172,6 +174,7 @@ def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo):
         assert re.search(rf"^{stage}: {n}/{n} {unit} \(100%\), [\d.]+ s elapsed$", err, re.M), stage
 
 
+@pytest.mark.integration
 def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(demo):
     base, _ = demo
     text = (base / "report" / "REPORT.md").read_text()
@@ -182,6 +185,7 @@ def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(demo
     assert "report written to" in done.stdout
 
 
+@pytest.mark.integration
 def test_the_config_printed_by_inspect_reruns_as_printed_to_the_same_digest(at_root, tmp_path):
     runner = CliRunner()
     src = tmp_path / "src.mcap"
@@ -210,6 +214,7 @@ def test_the_config_printed_by_inspect_reruns_as_printed_to_the_same_digest(at_r
     assert done.returncode == 0 and "equal" in done.stdout, done.stdout + done.stderr
 
 
+@pytest.mark.integration
 def test_the_viewer_command_printed_by_view_names_a_program_that_runs(at_root, tmp_path):
     runner = CliRunner()
     src = tmp_path / "r.mcap"
@@ -224,6 +229,7 @@ def test_the_viewer_command_printed_by_view_names_a_program_that_runs(at_root, t
     assert done.returncode == 0 and "rerun" in done.stdout.lower(), done.stderr
 
 
+@pytest.mark.integration
 def test_the_recover_hint_of_a_damaged_file_runs_as_printed(at_root, tmp_path):
     runner = CliRunner()
     src = tmp_path / "r.mcap"

@@ -151,6 +151,7 @@ def test_stale_compiled_file_is_not_used(skill_file, tmp_path):
     np.testing.assert_allclose(compiled.predict(q), skill.predict(q), rtol=0, atol=1e-9)
 
 
+@pytest.mark.integration
 def test_fast_path_imports_neither_scikit_learn_nor_dm_control(skill_file):
     code = (
         "import sys\n"

@@ -517,6 +517,7 @@ def test_copy_from_refuses_another_run(tmp_path, run):
             w.copy_from(completed_prefix(path))
 
 
+@pytest.mark.integration
 def test_killed_writer_loses_only_the_task_in_progress(tmp_path):
     """A real SIGKILL after task 2 (and half of task 3): tasks 0-2 survive."""
     path = tmp_path / "killed.mcap"
@@ -762,6 +763,7 @@ def _rerun_cli() -> str | None:
     return str(exe) if exe.exists() else shutil.which("rerun")
 
 
+@pytest.mark.integration
 def test_rerun_cli_decodes_the_protobuf_fields(written, run, tmp_path):
     exe = _rerun_cli()
     if exe is None:

@@ -311,6 +311,7 @@ def test_force_replaces_atomically_under_an_injected_failure(
     assert not (tmp_path / "good.json").exists()
 
 
+@pytest.mark.integration
 def test_ctrl_c_during_run_force_keeps_the_old_file(runner, smoke, tmp_path, monkeypatch):
     out = tmp_path / "good.mcap"
     shutil.copy(smoke[0], out)
@@ -340,6 +341,7 @@ def _interrupt(proc, lines) -> str:
     return stderr
 
 
+@pytest.mark.integration
 def test_a_lock_held_across_two_real_processes(tmp_path):
     out = tmp_path / "run.mcap"
     args = [*slow_run(1000), "--out", str(out)]
@@ -370,6 +372,7 @@ def test_a_lock_held_across_two_real_processes(tmp_path):
     assert temporaries(tmp_path) == []
 
 
+@pytest.mark.integration
 def test_sigint_of_a_real_run_then_resume_reaches_the_uninterrupted_digest(runner, tmp_path):
     args = slow_run(12)
     ref = tmp_path / "ref.mcap"
@@ -404,6 +407,7 @@ def _file_size_limit(limit: int):
     return preexec
 
 
+@pytest.mark.integration
 def test_disk_full_through_a_file_size_limit(smoke, tmp_path):
     good = tmp_path / "good.mcap"
     shutil.copy(smoke[0], good)
@@ -727,6 +731,7 @@ def test_view_spawn_without_a_display_is_one_line_and_writes_nothing(
     assert not out.exists()
 
 
+@pytest.mark.integration
 def test_serve_on_a_busy_port_fails_instead_of_reporting_success(smoke, tmp_path):
     from repro.present import view
 
@@ -855,6 +860,7 @@ def test_report_force_keeps_the_old_report_when_redrawing_fails(runner, tmp_path
     assert not [p for p in tmp_path.rglob(".repro-replaced*")]
 
 
+@pytest.mark.integration
 def test_a_viewer_that_exits_at_start_is_one_line(runner, smoke, tmp_path, monkeypatch):
     from repro.present import view
 
@@ -872,6 +878,7 @@ def test_a_viewer_that_exits_at_start_is_one_line(runner, smoke, tmp_path, monke
     assert out.is_file()  # the .rrd itself is complete
 
 
+@pytest.mark.integration
 def test_temporaries_of_killed_writers_are_removed_unless_in_use(runner, smoke, tmp_path):
     import fcntl
 

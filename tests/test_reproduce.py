@@ -172,11 +172,22 @@ def test_reproduce_refuses_to_overwrite_without_force(smoke, tmp_path):
         )
 
 
+@pytest.mark.integration
 def test_one_seed_in_process(tmp_path):
-    """workers=1 runs in this process; with one seed the intervals are undefined (None)."""
+    """workers=1 runs in this process; with one seed the intervals are undefined (None), and
+    the report is drawn (the protocol's rule only: the other rules and the comparisons are the
+    smoke study's)."""
     cfg = load_config("smoke", ("reproduce.train_sizes=[2]", "reproduce.n_test_tasks=2"))
     m = rp.reproduce(
-        cfg, [3], tmp_path / "out", tmp_path / "rec", workers=1, quiet=True, report=write_report
+        cfg,
+        [3],
+        tmp_path / "out",
+        tmp_path / "rec",
+        workers=1,
+        quiet=True,
+        other_rules=False,
+        comparisons=False,
+        report=write_report,
     )
     point = m["param_error"]["plain"][0]
     assert point["n"] == 2 and point["mean"] is not None
@@ -455,6 +466,7 @@ def test_uniform_vs_active_selection(smoke):
     assert (smoke["out"] / "selection_figure.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.integration
 def test_comparisons_leave_the_papers_numbers_unchanged(tmp_path):
     cfg = load_config("smoke", ("reproduce.train_sizes=[2, 3]", "reproduce.n_test_tasks=2"))
     kw = {"workers": 1, "quiet": True, "other_rules": False}

@@ -107,6 +107,7 @@ def _cli(*args, **kw):
     )
 
 
+@pytest.mark.integration
 def test_resume_after_a_real_kill_gives_the_uninterrupted_content(tmp_path):
     overrides = ["--set", "experiment.n_tasks=12", "--set", "experiment.init=scratch"]
     full = tmp_path / "full.mcap"

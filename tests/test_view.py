@@ -388,6 +388,7 @@ def _vulkan_driver() -> bool:
     return any(glob.glob(os.path.join(d, "*.json")) for d in dirs)
 
 
+@pytest.mark.integration
 def test_headless_screenshot_shows_the_default_blueprint(full_view, tmp_path):
     try:
         rerun_executable()
@@ -413,6 +414,7 @@ def test_headless_screenshot_shows_the_default_blueprint(full_view, tmp_path):
     assert near >= 200, f"the arm is not drawn ({near} pixels of its colour)"
 
 
+@pytest.mark.integration
 def test_serve_web_serves_on_loopback(full_view):
     try:
         rerun_executable()
