@@ -16,8 +16,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 os.environ.setdefault("MUJOCO_GL", "disable")
+
+# Hypothesis: no deadline (a loaded host makes any example slow) and no example database (no
+# .hypothesis folder in the checkout; a failure prints its example and the seed to rerun it).
+settings.register_profile("repro", deadline=None, database=None, print_blob=True)
+settings.load_profile("repro")
 
 #: Fixtures whose tests are integration tests whatever else they do (whole studies, Ray).
 INTEGRATION_FIXTURES = ("smoke_study", "local_ray")

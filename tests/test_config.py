@@ -1,8 +1,10 @@
 """Run configuration (issue 3)."""
 
+import hypothesis.strategies as st
 import pytest
+from hypothesis import given
 
-from repro.core.config import ConfigError, builtin_names, load_config
+from repro.core.config import INIT_RULES, UPDATE_RULES, ConfigError, builtin_names, load_config
 
 
 def test_builtin_configs_load_and_default_is_paper():
@@ -19,6 +21,52 @@ def test_overrides_and_round_trip(tmp_path):
     path = tmp_path / "c.toml"
     path.write_text(c.to_toml())
     assert load_config(str(path)) == c
+
+
+def _number(lo: float, hi: float):
+    """Floats in [lo, hi] and their override text (repr: what a user could type)."""
+    return st.floats(lo, hi, allow_nan=False).map(repr)
+
+
+#: override key -> the text of values a config accepts for it
+_OVERRIDES = {
+    "experiment.n_tasks": st.integers(1, 10_000).map(str),
+    "experiment.max_updates": st.integers(0, 10_000).map(str),
+    "experiment.threshold": _number(1e-6, 9.99),
+    "experiment.init": st.sampled_from(INIT_RULES).map(lambda v: f'"{v}"'),
+    "power.sigma_w": _number(0, 1000),
+    "power.sigma_g": _number(0, 10),
+    "power.sigma_lambda": _number(0, 1),
+    "power.n_best": st.integers(1, 10_000).map(str),
+    "power.update": st.sampled_from(UPDATE_RULES).map(lambda v: f'"{v}"'),
+    "policy.g0": _number(-10, 10),
+    "recording.trajectories": st.sampled_from(["true", "false"]),
+    "reproduce.n_test_tasks": st.integers(1, 1000).map(str),
+    "reproduce.train_sizes": st.lists(st.integers(2, 1000), min_size=1, max_size=5, unique=True)
+    .map(sorted)
+    .map(str),
+}
+
+
+@given(
+    st.dictionaries(st.sampled_from(sorted(_OVERRIDES)), st.just(None), max_size=6).flatmap(
+        lambda keys: st.fixed_dictionaries({k: _OVERRIDES[k] for k in keys})
+    )
+)
+def test_any_overrides_round_trip_through_the_resolved_toml(tmp_path_factory, overrides):
+    """Whatever values are set, the resolved TOML (what recordings carry) loads back to the
+    same config, and every override reads back as the value set."""
+    import tomllib
+
+    items = tuple(f"{k}={v}" for k, v in overrides.items())
+    c = load_config("smoke", items)
+    path = tmp_path_factory.mktemp("toml") / "c.toml"
+    path.write_text(c.to_toml())
+    assert load_config(str(path)) == c
+    resolved = tomllib.loads(c.to_toml())
+    for key, text in overrides.items():
+        section, name = key.split(".")
+        assert resolved[section][name] == tomllib.loads(f"v = {text}")["v"], key
 
 
 @pytest.mark.parametrize(

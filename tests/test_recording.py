@@ -14,9 +14,11 @@ import sys
 import textwrap
 from pathlib import Path
 
+import hypothesis.strategies as st
 import numpy as np
 import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from hypothesis import HealthCheck, given, settings
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
@@ -613,18 +615,39 @@ def test_bit_flip_in_a_compressed_chunk_is_detected_and_recoverable(tmp_path, wr
             assert rec.provenance["recovered_from"] == str(bad)
 
 
-def test_every_single_bit_flip_in_a_complete_file_is_detected(tmp_path):
+@pytest.fixture(scope="module")
+def small_file(tmp_path_factory) -> tuple[Path, list[int]]:
+    """A complete 2-task recording and the offsets the bit-flip tests flip: every 5th byte and
+    each of the last 300 (the summary and the footer)."""
     info, tasks = make_run(n_tasks=2, batch=2, max_updates=2)
-    path, bad = tmp_path / "small.mcap", tmp_path / "bad.mcap"
+    path = tmp_path_factory.mktemp("flips") / "small.mcap"
     write_run(path, info, tasks)
     size = path.stat().st_size
-    offsets = sorted(set(range(0, size, 5)) | set(range(size - 300, size)))
+    return path, sorted(set(range(0, size, 5)) | set(range(size - 300, size)))
+
+
+def _flip_is_detected(path: Path, bad: Path, offset: int) -> None:
+    flip_bit(path, bad, offset, bit=(offset * 3) % 8)
+    with pytest.raises(RecordingError):
+        read_recording(bad)
+    if offset >= 8:  # past the leading magic, summarize reports instead of raising
+        assert summarize(bad)["status"] == "damaged", offset
+
+
+@settings(max_examples=60, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_a_single_bit_flip_in_a_complete_file_is_detected(small_file, tmp_path, data):
+    """A sample of the offsets of `test_every_single_bit_flip_in_a_complete_file_is_detected`
+    (each example writes its own damaged copy, so the shared tmp_path is safe)."""
+    path, offsets = small_file
+    _flip_is_detected(path, tmp_path / "bad.mcap", data.draw(st.sampled_from(offsets)))
+
+
+@pytest.mark.slow
+def test_every_single_bit_flip_in_a_complete_file_is_detected(small_file, tmp_path):
+    path, offsets = small_file
     for offset in offsets:
-        flip_bit(path, bad, offset, bit=(offset * 3) % 8)
-        with pytest.raises(RecordingError):
-            read_recording(bad)
-        if offset >= 8:  # past the leading magic, summarize reports instead of raising
-            assert summarize(bad)["status"] == "damaged", offset
+        _flip_is_detected(path, tmp_path / "bad.mcap", offset)
 
 
 def test_bit_flip_in_an_interrupted_file_is_detected(tmp_path, run):

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import hypothesis.extra.numpy as hnp
+import hypothesis.strategies as st
 import numpy as np
 import pytest
+from hypothesis import given, settings
 
 from repro.learning.engine import Engine
 from repro.recording import RolloutBatch, wire
@@ -142,3 +145,44 @@ def test_the_encoders_layout_follows_the_schemas_doubles():
     ):
         with pytest.raises(ImportError, match="update the encoder"):
             wire._check_layout(bad)
+
+
+# -- arbitrary arrays (Hypothesis) -------------------------------------------------------------
+
+_any_double = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@st.composite
+def _batches(draw):
+    """A batch of arbitrary doubles (NaN, infinities, -0.0 and subnormals included), counters
+    and joint trajectories of arbitrary float32 angles and lengths (empty ones included)."""
+    n = draw(st.integers(1, 6))
+    dim = draw(st.sampled_from([0, 1, 2, 37]))
+
+    def doubles(*shape):
+        return draw(hnp.arrays(np.float64, shape, elements=_any_double))
+
+    lengths = draw(st.lists(st.integers(0, 40), min_size=n, max_size=n))
+    angles = st.floats(allow_nan=True, allow_infinity=True, width=32)
+    return RolloutBatch(
+        task_id=draw(st.integers(0, 2**32 - 1)),
+        update=draw(st.integers(0, 2**32 - 1)),
+        first_rollout=draw(st.integers(0, 2**40)),
+        thetas=doubles(n, dim),
+        returns=doubles(n),
+        hits=doubles(n, 2),
+        distances=doubles(n),
+        surfaces=draw(hnp.arrays(np.int64, n, elements=st.integers(0, 3))),
+        release_steps=draw(hnp.arrays(np.int64, n, elements=st.integers(0, 2**32 - 1))),
+        release_times=doubles(n),
+        release_pos=doubles(n, 2),
+        release_vel=doubles(n, 2),
+        traj_dt=draw(_any_double),
+        joint_traj=[draw(hnp.arrays(np.float32, (k, 3), elements=angles)) for k in lengths],
+    )
+
+
+@settings(max_examples=150)
+@given(batch=_batches(), first_index=st.integers(0, 2**31))
+def test_arbitrary_batches_match_protobuf(batch, first_index):
+    assert_same(batch, first_index)
