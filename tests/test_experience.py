@@ -20,7 +20,6 @@ from repro.cli import main
 from repro.core.commands import command, program
 from repro.core.config import load_config
 from repro.core.progress import Bar
-from repro.present.report import report as write_report
 from repro.recording.run import run_experiment
 from repro.study import reproduce as rp
 
@@ -113,7 +112,7 @@ def test_reproduce_shows_each_stage_across_worker_processes_on_a_terminal(tmp_pa
         other_rules=False,
         progress_tty=True,
         log=lambda _m: None,
-        report=write_report,
+        report=None,  # the bars are the jobs': the report is drawn by the driver, after them
     )
     err = capsys.readouterr().err
     assert "\r" in err
