@@ -31,10 +31,15 @@ INTEGRATION_FIXTURES = ("smoke_study", "local_ray")
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    """Marks `integration` every test that uses a fixture of `INTEGRATION_FIXTURES`."""
+    """Marks `integration` every test that uses a fixture of `INTEGRATION_FIXTURES`, and puts
+    every user of `local_ray` in the xdist group "ray" (one worker: one Ray instance at a time,
+    each module's started after the pools of its other tests)."""
     for item in items:
-        if any(name in INTEGRATION_FIXTURES for name in getattr(item, "fixturenames", ())):
+        names = getattr(item, "fixturenames", ())
+        if any(name in INTEGRATION_FIXTURES for name in names):
             item.add_marker(pytest.mark.integration)
+        if "local_ray" in names:
+            item.add_marker(pytest.mark.xdist_group("ray"))
 
 
 def _session_root(tmp_path_factory) -> Path:
@@ -124,7 +129,7 @@ def smoke_study(tmp_path_factory) -> dict:
 
 @pytest.fixture(scope="module")
 def local_ray():
-    """A local Ray instance with 2 CPUs, for one module (mark it `xdist_group("ray")`).
+    """A local Ray instance with 2 CPUs, for one module (its users are in the xdist group "ray").
 
     Module-scoped, not session-scoped: while Ray runs, this process holds Ray's threads, and a
     process pool started then spawns its workers (`repro.study.executors.worker_context`)

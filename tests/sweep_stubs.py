@@ -121,6 +121,39 @@ def report_job(study) -> Job:
     )
 
 
+#: REPRO_FAULT modes and the reason a failure names for each
+FAULTS = [("raise", "RuntimeError: fault injected"), ("exit", "worker process died")]
+
+
+def echo_jobs(folder: Path) -> list[Job]:
+    """Four jobs j0..j3 of an executor, each writing a few bytes into ``<folder>/<key>.txt``."""
+    return [
+        Job(
+            f"j{i}",
+            f"job j{i}",
+            "test",
+            os.system,
+            (f"echo j{i} > {folder / f'j{i}.txt'}",),
+            str(folder),
+        )
+        for i in range(4)
+    ]
+
+
+def a_failing_job_is_named(ex, folder: Path, reason: str) -> None:
+    """Runs `echo_jobs` on `ex` with REPRO_FAULT set on j2 (by the caller): the run stops with
+    one line naming j2 and `reason`, and j2 neither ran nor was reported done."""
+    import pytest
+
+    from repro.study.executors import JobFailed
+
+    done: list[str] = []
+    with ex, pytest.raises(JobFailed, match="job j2 failed") as info:
+        ex.run(echo_jobs(folder), lambda job, result: done.append(job.key))
+    assert reason in str(info.value) and "\n" not in str(info.value)
+    assert "j2" not in done and not (folder / "j2.txt").exists()
+
+
 def install(set_attr) -> None:
     """Swaps the stubs into `repro.study.sweep` (``set_attr(module, name, value)``)."""
     import repro.study.sweep as sweep

@@ -1,24 +1,21 @@
 """`repro sweep` (repro.study.sweep, repro.study.executors).
 
-One real sweep (the smoke config, power.sigma_w = 2 and 5, 2 seeds, sizes 2 and 4) runs once
-per module on a local Ray instance of 2 CPUs that the sweep starts and stops itself; the tests
-check its files and that a cell equals `repro reproduce` of the same config (run on the process
-pool: the same study, another executor). The driver's contracts (a failing job or report is
-named with its cell and seed, --resume runs only what is missing, a killed driver loses at most
-the running jobs, a cell's report runs before the jobs not started) are checked on stub studies
-(tests/sweep_stubs.py: jobs that write a few bytes) on the inline and process executors; the
-executors' own failure contract on stub jobs on all three, Ray included.
+One real sweep (the smoke config, power.sigma_w = 2 and 5, 2 seeds, sizes 2 and 4, the paper's
+skill only) runs once per module on a local Ray instance of 2 CPUs that the sweep starts and
+stops itself; the tests check its files and that a cell equals `repro reproduce` of the same
+config (run on the process pool: the same study, another executor). Both run on one
+pytest-xdist worker (the group "sweep"), so the sweep is built once.
 
-Every test of this module runs on one pytest-xdist worker (the `sweep` group): the real sweep is
-built once, and the module's Ray instance (`local_ray`, last in the file) starts after every
-test that starts a process pool here, which would otherwise spawn its workers (Ray's threads)
-instead of forking them.
+The driver's contracts (a failing job or report is named with its cell and seed, --resume runs
+only what is missing, a killed driver loses at most the running jobs, a cell's report runs
+before the jobs not started) are checked on stub studies (tests/sweep_stubs.py: jobs that
+write a few bytes) on the inline and process executors, and the executors' failure contract on
+stub jobs (Ray's in tests/test_ray.py).
 """
 
 from __future__ import annotations
 
 import json
-import operator
 import os
 import signal
 import subprocess
@@ -36,19 +33,17 @@ from repro.core.config import load_config
 from repro.study import reproduce as rp
 from repro.study.executors import (
     InlineExecutor,
-    Job,
-    JobFailed,
     ProcessExecutor,
-    RayExecutor,
 )
 from tests import sweep_stubs
 
-pytestmark = pytest.mark.xdist_group("sweep")
-
 ray = pytest.importorskip("ray")
 
-# the chart structure of the scratch rule only (the previous rule's runs are test_reproduce's)
+# the chart structure of the scratch rule only (the previous rule's runs are test_reproduce's),
+# the paper's skill only (as `make sweep`: the comparisons are the smoke study's)
 SETS = ["--set", "reproduce.train_sizes=[2, 4]", "--set", 'reproduce.structure_rules=["scratch"]']
+SETS += ["--set", 'reproduce.methods=["paper", "paper_reuse"]']
+SETS += ["--set", "reproduce.compare_selection=false"]
 GRID = ["--grid", "power.sigma_w=2,5"]
 CELLS = ("000-sigma_w=2", "001-sigma_w=5")
 
@@ -73,6 +68,7 @@ def swept(tmp_path_factory):
 
 
 @pytest.mark.integration
+@pytest.mark.xdist_group("sweep")
 def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
     doc = json.loads((swept / "sweep.json").read_text())
     assert doc["grid"] == {"power.sigma_w": [2.0, 5.0]}
@@ -104,6 +100,7 @@ def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
 
 
 @pytest.mark.integration
+@pytest.mark.xdist_group("sweep")
 def test_a_cell_equals_repro_reproduce_of_the_same_config(swept, tmp_path):
     config = load_config("smoke", (*SETS[1::2], "power.sigma_w=5"))
     metrics = rp.reproduce(
@@ -334,99 +331,16 @@ def test_without_ray_the_ray_executor_is_one_line_saying_how_to_install(tmp_path
     assert "--executor process" in lines[0]
 
 
-# -- the executors' failure contract, and Ray (the module's instance, started last) -----------
+# -- the executors' failure contract (Ray's: tests/test_ray.py) -------------------------------
 
 
-def _stub_jobs(folder: Path) -> list[Job]:
-    """Stub jobs: each writes a few bytes."""
-    return [
-        Job(
-            f"j{i}",
-            f"job j{i}",
-            "test",
-            os.system,
-            (f"echo j{i} > {folder / f'j{i}.txt'}",),
-            str(folder),
-        )
-        for i in range(4)
-    ]
-
-
+@pytest.mark.parametrize(("fault", "reason"), sweep_stubs.FAULTS)
 @pytest.mark.parametrize(
-    ("fault", "reason"),
-    [("raise", "RuntimeError: fault injected"), ("exit", "worker process died")],
+    "make", [InlineExecutor, lambda: ProcessExecutor(1)], ids=["inline", "process"]
 )
-@pytest.mark.parametrize(
-    "make", ["inline", "process", pytest.param("ray", marks=pytest.mark.integration)]
-)
-def test_a_failing_job_is_named_on_every_executor(
-    request, tmp_path, monkeypatch, make, fault, reason
-):
+def test_a_failing_job_is_named_on_every_executor(tmp_path, monkeypatch, make, fault, reason):
     """A job that raises, or whose worker dies, stops the run with `JobFailed` naming it, on
-    every executor (Ray: the module's instance; the pool: one worker, since a dead worker
-    breaks the whole pool and every job running in it fails with it)."""
-    if make == "ray":
-        request.getfixturevalue("local_ray")
+    every executor (the pool: one worker, since a dead worker breaks the whole pool and every
+    job running in it fails with it; Ray: tests/test_ray.py)."""
     monkeypatch.setenv("REPRO_FAULT", f"j2:{fault}")
-    ex = {"inline": InlineExecutor, "process": lambda: ProcessExecutor(1), "ray": RayExecutor}[
-        make
-    ]()
-    done: list[str] = []
-    with ex, pytest.raises(JobFailed, match="job j2 failed") as info:
-        ex.run(_stub_jobs(tmp_path), lambda job, result: done.append(job.key))
-    assert reason in str(info.value) and "\n" not in str(info.value)
-    assert "j2" not in done and not (tmp_path / "j2.txt").exists()
-
-
-@pytest.mark.integration
-def test_reproduce_on_ray_fails_with_one_line_naming_the_seed(local_ray, tmp_path):
-    """The study's first job fails: the run stops there, with one line naming its seed."""
-    env = {"REPRO_FAULT": "train-s0"}
-    result = CliRunner().invoke(
-        main,
-        ["reproduce", "--config", "smoke", "--seeds", "1", "--out", str(tmp_path / "o")]
-        + ["--recordings", str(tmp_path / "r"), "--executor", "ray", "--quiet"],
-        env=env,
-    )
-    assert result.exit_code == 2
-    # Ray's driver prints what its raylet reports, when it arrives, as "(raylet) ..." lines on
-    # stdout: in this shared instance, the worker that an earlier test's fault killed can be
-    # reported during this run. Every other line is repro's.
-    lines = [ln for ln in result.output.strip().splitlines() if "(raylet)" not in ln]
-    assert len(lines) == 1, result.output
-    assert "seed 0, train (" in lines[0]
-    assert "failed: RuntimeError: fault injected" in lines[0]
-
-
-@pytest.mark.integration
-def test_ray_submits_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path, monkeypatch):
-    """The driver keeps two tasks per CPU submitted: when a job fails, the jobs behind them were
-    never submitted, so nothing is cancelled (a cancel crossing a task's reply aborts Ray's
-    driver) and the tasks submitted end on their own."""
-    log = tmp_path / "started.txt"
-    cancelled: list[object] = []
-    monkeypatch.setattr(ray, "cancel", lambda ref, **kw: cancelled.append(ref))
-
-    def job(key, fn, *args):
-        return Job(key, f"job {key}", "test", fn, args, str(tmp_path))
-
-    jobs = [
-        job("slow", os.system, f"echo slow >> {log}; sleep 2"),
-        job("bad", operator.truediv, 1, 0),
-    ]
-    jobs += [job(f"j{i}", os.system, f"echo j{i} >> {log}") for i in range(8)]
-    with RayExecutor() as ex:  # the module's instance: 2 CPUs, so 4 tasks submitted
-        assert ex.workers == 2 and ex.SUBMITTED_PER_CPU == 2
-        with pytest.raises(JobFailed, match="job bad failed: ZeroDivisionError"):
-            ex.run(jobs, lambda job, result: None)
-    time.sleep(4)  # the slow job's 2 s, and time for any job submitted after the failure
-    started = log.read_text().split()
-    assert "slow" in started and set(started) <= {"slow", "j0", "j1"} and not cancelled
-    ran = RayExecutor().__enter__()  # the instance is still usable: the same jobs, no fault
-    try:
-        ran.run([j for j in jobs if j.key != "bad"], lambda job, result: None)
-    finally:
-        ran.shutdown()
-    assert sorted(log.read_text().split()) == sorted(
-        [*started, "slow", *(f"j{i}" for i in range(8))]
-    )
+    sweep_stubs.a_failing_job_is_named(make(), tmp_path, reason)
