@@ -20,13 +20,17 @@ PAPER_SKILL_ONLY := --set 'reproduce.methods=["paper", "paper_reuse"]' --set rep
 ## setup: create .venv and install repro with its dev extras (idempotent)
 setup: $(STAMP)
 
-## test: the default test suite, what CI runs (slow checks excluded), on 2 processes
+# pytest-xdist processes of make test and test-fast (loadgroup: the tests of one xdist_group,
+# e.g. those of the module's Ray instance, run on one process)
+TEST_JOBS ?= 2
+
+## test: the default test suite, what CI runs (slow checks excluded), on TEST_JOBS processes
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadgroup
 
 ## test-fast: the unit tests only, while editing (no integration or slow checks)
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m 'not integration and not slow'
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadgroup -m 'not integration and not slow'
 
 ## test-slow: only the long checks
 test-slow: $(STAMP)

@@ -32,14 +32,14 @@ INTEGRATION_FIXTURES = ("smoke_study", "local_ray")
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Marks `integration` every test that uses a fixture of `INTEGRATION_FIXTURES`, and puts
-    every user of `local_ray` in the xdist group "ray" (one worker: one Ray instance at a time,
-    each module's started after the pools of its other tests)."""
+    its users in one xdist group per fixture (one worker runs them: the other does not wait for
+    the smoke study to be built, and one Ray instance runs at a time)."""
     for item in items:
         names = getattr(item, "fixturenames", ())
-        if any(name in INTEGRATION_FIXTURES for name in names):
+        used = [name for name in INTEGRATION_FIXTURES if name in names]
+        if used:
             item.add_marker(pytest.mark.integration)
-        if "local_ray" in names:
-            item.add_marker(pytest.mark.xdist_group("ray"))
+            item.add_marker(pytest.mark.xdist_group(used[0]))
 
 
 def _session_root(tmp_path_factory) -> Path:
@@ -129,7 +129,7 @@ def smoke_study(tmp_path_factory) -> dict:
 
 @pytest.fixture(scope="module")
 def local_ray():
-    """A local Ray instance with 2 CPUs, for one module (its users are in the xdist group "ray").
+    """A local Ray instance with 2 CPUs, for one module (its users are in one xdist group).
 
     Module-scoped, not session-scoped: while Ray runs, this process holds Ray's threads, and a
     process pool started then spawns its workers (`repro.study.executors.worker_context`)

@@ -2,9 +2,9 @@
 job is named, a failure submits nothing more and cancels nothing, and `repro reproduce` on Ray
 fails with one line naming the seed. (The real sweep on Ray is tests/test_sweep.py's.)
 
-Its own module, in the xdist group "ray": the instance is shut down once the module's tests are
-done, before the worker runs any other module's (a pool started while Ray runs spawns its workers
-instead of forking them).
+Its own module, in the xdist group "local_ray": the instance is shut down once the module's
+tests are done, before the worker runs any other module's (a pool started while Ray runs spawns
+its workers instead of forking them).
 """
 
 from __future__ import annotations
