@@ -1,8 +1,8 @@
 """`repro sweep` (repro.study.sweep, repro.study.executors).
 
 One real sweep (the smoke config, power.sigma_w = 2 and 5, 2 seeds, sizes 2 and 4, the paper's
-skill only) runs once per module on a local Ray instance of 2 CPUs that the sweep starts and
-stops itself; the tests check its files and that a cell equals `repro reproduce` of the same
+skill only) runs once per module on a local Ray instance of 2 CPUs, shut down once it is
+done; the tests check its files and that a cell equals `repro reproduce` of the same
 config (run on the process pool: the same study, another executor). Both run on one
 pytest-xdist worker (the group "sweep"), so the sweep is built once.
 
@@ -60,9 +60,14 @@ def _metrics_without_times(m: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    """The real sweep, on a local Ray instance of 2 CPUs started and shut down by the sweep."""
+    """The real sweep, on a local Ray instance of 2 CPUs that is shut down once it is done (the
+    process-pool tests that follow fork their workers again)."""
     out = tmp_path_factory.mktemp("sweep") / "out"
-    result = _sweep(out, "--workers", "2")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        result = _sweep(out)
+    finally:
+        ray.shutdown()
     assert result.exit_code == 0, result.output
     return out
 
