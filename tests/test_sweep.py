@@ -251,7 +251,7 @@ def test_a_failed_report_job_is_named_and_resume_runs_only_the_report(stubs, tmp
 
 
 @pytest.mark.integration
-def test_a_killed_driver_loses_at_most_the_running_jobs(tmp_path):
+def test_a_killed_driver_loses_at_most_the_running_jobs(tmp_path, monkeypatch):
     """SIGKILL of the driver (a subprocess, process pool of 2) mid-sweep, then --resume: the
     finished jobs are not run again, at most the 2 running ones are, and the result equals an
     uninterrupted sweep's."""
@@ -294,9 +294,10 @@ def test_a_killed_driver_loses_at_most_the_running_jobs(tmp_path):
     assert len(set(before) & set(again)) <= 2  # the jobs running at the kill, at most
     assert len(again) == 9 - len(kept) + 1  # the others and the report
     got = json.loads((out / CELLS[0] / "metrics.json").read_text())
-    whole = tmp_path / "whole"
-    clean = subprocess.run(sweep(whole, "--executor", "inline"), capture_output=True, env=env)
-    assert clean.returncode == 0, clean.stderr
+    whole = tmp_path / "whole"  # uninterrupted, in this process
+    sweep_stubs.install(monkeypatch.setattr)
+    clean = CliRunner().invoke(main, [*sweep(whole, "--executor", "inline")[2:]])
+    assert clean.exit_code == 0, clean.output
     assert got == json.loads((whole / CELLS[0] / "metrics.json").read_text())
 
 
