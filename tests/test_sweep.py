@@ -63,11 +63,14 @@ def swept(tmp_path_factory):
     """The real sweep, on a local Ray instance of 2 CPUs that is shut down once it is done (the
     process-pool tests that follow fork their workers again)."""
     out = tmp_path_factory.mktemp("sweep") / "out"
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
     try:
         result = _sweep(out)
     finally:
-        ray.shutdown()
+        if started:
+            ray.shutdown()
     assert result.exit_code == 0, result.output
     return out
 
