@@ -11,7 +11,7 @@ VIEW_STAMP := $(VENV)/.installed-view
 DEV_STAMP  := $(VENV)/.installed-dev
 export MUJOCO_GL ?= disable
 
-.PHONY: setup test test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean results check-docs
+.PHONY: setup test test-fast test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean results check-docs
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -28,7 +28,7 @@ $(DEV_STAMP): $(STAMP)
 	touch $(DEV_STAMP)
 
 # the targets that need more than the runtime install (their own rules below list $(STAMP) too)
-setup test test-slow lint sweep bench-sweep: $(DEV_STAMP)
+setup test test-fast test-slow lint sweep bench-sweep: $(DEV_STAMP)
 view: $(VIEW_STAMP)
 
 # The paper's skill only (plain and with reuse): the comparisons beyond the paper turned off.
@@ -37,9 +37,17 @@ PAPER_SKILL_ONLY := --set 'reproduce.methods=["paper", "paper_reuse"]' --set rep
 ## setup: create .venv and install repro with its dev tools, Ray, Playwright and Rerun (idempotent)
 setup: $(STAMP)
 
-## test: the default test suite (slow checks excluded)
+# pytest-xdist processes of make test and test-fast (loadgroup: the tests of one xdist_group,
+# e.g. those of the module's Ray instance, run on one process)
+TEST_JOBS ?= 2
+
+## test: the default test suite, what CI runs (slow checks excluded), on TEST_JOBS processes
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadgroup
+
+## test-fast: the unit tests only, while editing (no integration or slow checks)
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadgroup -m 'not integration and not slow'
 
 ## test-slow: only the long checks
 test-slow: $(STAMP)

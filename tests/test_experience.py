@@ -20,7 +20,6 @@ from repro.cli import main
 from repro.core.commands import command, program
 from repro.core.config import load_config
 from repro.core.progress import Bar
-from repro.present.report import report as write_report
 from repro.recording.run import run_experiment
 from repro.study import reproduce as rp
 
@@ -103,6 +102,7 @@ def test_run_draws_a_live_bar_with_the_best_distance_so_far_on_a_terminal(tmp_pa
     assert re.search(r"\rtask 3 \(.*\) m (NOT )?solved after", text)  # printed above the bar
 
 
+@pytest.mark.integration
 def test_reproduce_shows_each_stage_across_worker_processes_on_a_terminal(tmp_path, capsys):
     cfg = load_config("smoke", ("reproduce.train_sizes=[2, 4]", "reproduce.n_test_tasks=2"))
     rp.reproduce(
@@ -114,7 +114,7 @@ def test_reproduce_shows_each_stage_across_worker_processes_on_a_terminal(tmp_pa
         other_rules=False,
         progress_tty=True,
         log=lambda _m: None,
-        report=write_report,
+        report=None,  # the bars are the jobs': the report is drawn by the driver, after them
     )
     err = capsys.readouterr().err
     assert "\r" in err
@@ -162,6 +162,7 @@ def demo(tmp_path_factory):
     return base, result
 
 
+@pytest.mark.integration
 def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo):
     _, result = demo
     err = result.stderr
@@ -174,6 +175,7 @@ def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo):
         assert re.search(rf"^{stage}: {n}/{n} {unit} \(100%\), [\d.]+ s elapsed$", err, re.M), stage
 
 
+@pytest.mark.integration
 def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(demo):
     base, _ = demo
     text = (base / "report" / "REPORT.md").read_text()
@@ -184,6 +186,7 @@ def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(demo
     assert "report written to" in done.stdout
 
 
+@pytest.mark.integration
 def test_the_config_printed_by_inspect_reruns_as_printed_to_the_same_digest(at_root, tmp_path):
     runner = CliRunner()
     src = tmp_path / "src.mcap"
@@ -212,6 +215,7 @@ def test_the_config_printed_by_inspect_reruns_as_printed_to_the_same_digest(at_r
     assert done.returncode == 0 and "equal" in done.stdout, done.stdout + done.stderr
 
 
+@pytest.mark.integration
 def test_the_viewer_command_printed_by_view_names_a_program_that_runs(at_root, tmp_path):
     runner = CliRunner()
     src = tmp_path / "r.mcap"
@@ -226,6 +230,7 @@ def test_the_viewer_command_printed_by_view_names_a_program_that_runs(at_root, t
     assert done.returncode == 0 and "rerun" in done.stdout.lower(), done.stderr
 
 
+@pytest.mark.integration
 def test_the_recover_hint_of_a_damaged_file_runs_as_printed(at_root, tmp_path):
     runner = CliRunner()
     src = tmp_path / "r.mcap"

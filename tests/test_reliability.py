@@ -41,16 +41,10 @@ def runner():
 
 
 @pytest.fixture(scope="module")
-def smoke(tmp_path_factory):
-    """A complete 6-task recording and a skill fitted on it (never modified by the tests)."""
-    folder = tmp_path_factory.mktemp("reliability")
-    path = folder / "smoke.mcap"
-    result = CliRunner().invoke(main, ["run", *SMOKE, "--out", str(path), "--quiet"])
-    assert result.exit_code == 0, result.output
-    skill = folder / "skill.skops"
-    result = CliRunner().invoke(main, ["fit", str(path), "--out", str(skill)])
-    assert result.exit_code == 0, result.output
-    return path, skill
+def smoke(smoke_recording, smoke_skill):
+    """A complete 6-task recording (`SMOKE`, seed 0) and a skill fitted on it (the shared ones of
+    tests/conftest.py: never modified by the tests)."""
+    return smoke_recording, smoke_skill
 
 
 def one_line_error(result, pattern: str, code: int = 2) -> str:
@@ -317,6 +311,7 @@ def test_force_replaces_atomically_under_an_injected_failure(
     assert not (tmp_path / "good.json").exists()
 
 
+@pytest.mark.integration
 def test_ctrl_c_during_run_force_keeps_the_old_file(runner, smoke, tmp_path, monkeypatch):
     out = tmp_path / "good.mcap"
     shutil.copy(smoke[0], out)
@@ -346,6 +341,7 @@ def _interrupt(proc, lines) -> str:
     return stderr
 
 
+@pytest.mark.integration
 def test_a_lock_held_across_two_real_processes(tmp_path):
     out = tmp_path / "run.mcap"
     args = [*slow_run(1000), "--out", str(out)]
@@ -376,6 +372,7 @@ def test_a_lock_held_across_two_real_processes(tmp_path):
     assert temporaries(tmp_path) == []
 
 
+@pytest.mark.integration
 def test_sigint_of_a_real_run_then_resume_reaches_the_uninterrupted_digest(runner, tmp_path):
     args = slow_run(12)
     ref = tmp_path / "ref.mcap"
@@ -410,6 +407,7 @@ def _file_size_limit(limit: int):
     return preexec
 
 
+@pytest.mark.integration
 def test_disk_full_through_a_file_size_limit(smoke, tmp_path):
     good = tmp_path / "good.mcap"
     shutil.copy(smoke[0], good)
@@ -733,6 +731,7 @@ def test_view_spawn_without_a_display_is_one_line_and_writes_nothing(
     assert not out.exists()
 
 
+@pytest.mark.integration
 def test_serve_on_a_busy_port_fails_instead_of_reporting_success(smoke, tmp_path):
     from repro.present import view
 
@@ -861,6 +860,7 @@ def test_report_force_keeps_the_old_report_when_redrawing_fails(runner, tmp_path
     assert not [p for p in tmp_path.rglob(".repro-replaced*")]
 
 
+@pytest.mark.integration
 def test_a_viewer_that_exits_at_start_is_one_line(runner, smoke, tmp_path, monkeypatch):
     from repro.present import view
 
@@ -878,6 +878,7 @@ def test_a_viewer_that_exits_at_start_is_one_line(runner, smoke, tmp_path, monke
     assert out.is_file()  # the .rrd itself is complete
 
 
+@pytest.mark.integration
 def test_temporaries_of_killed_writers_are_removed_unless_in_use(runner, smoke, tmp_path):
     import fcntl
 

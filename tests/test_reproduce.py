@@ -1,9 +1,9 @@
 """`repro reproduce` / `repro report` (repro.study.reproduce, repro.present.figures).
 
 A smoke reproduction (configs/smoke.toml: 5 training tasks, 3 held-out tasks, sizes [2, 3, 4],
-2 seeds, 2 worker processes) runs once per module; the tests check its files, that `report`
-redraws the same metrics from the saved files alone, and the metric functions on hand-checked
-cases.
+2 seeds, 2 worker processes: `smoke_study` of tests/conftest.py) runs once per session; the
+tests check its files, that `report` redraws the same metrics from the saved files alone, and
+the metric functions on hand-checked cases.
 """
 
 from __future__ import annotations
@@ -27,27 +27,9 @@ SEEDS = 2
 
 
 @pytest.fixture(scope="module")
-def smoke(tmp_path_factory):
-    base = tmp_path_factory.mktemp("repro")
-    rec, out = base / "recordings", base / "report"
-    lines: list[str] = []
-    metrics = rp.reproduce(
-        load_config("smoke"),
-        SEEDS,
-        out,
-        rec,
-        workers=2,
-        log=lines.append,
-        command_line="test",
-        report=write_report,
-    )
-    return {
-        "rec": rec,
-        "out": out,
-        "metrics": metrics,
-        "log": lines,
-        "config": load_config("smoke"),
-    }
+def smoke(smoke_study):
+    """The shared smoke study (tests/conftest.py: 2 seeds, process pool, report and figures)."""
+    return smoke_study
 
 
 # -- end to end --------------------------------------------------------------------------------
@@ -190,11 +172,22 @@ def test_reproduce_refuses_to_overwrite_without_force(smoke, tmp_path):
         )
 
 
+@pytest.mark.integration
 def test_one_seed_in_process(tmp_path):
-    """workers=1 runs in this process; with one seed the intervals are undefined (None)."""
+    """workers=1 runs in this process; with one seed the intervals are undefined (None), and
+    the report is drawn (the protocol's rule only: the other rules and the comparisons are the
+    smoke study's)."""
     cfg = load_config("smoke", ("reproduce.train_sizes=[2]", "reproduce.n_test_tasks=2"))
     m = rp.reproduce(
-        cfg, [3], tmp_path / "out", tmp_path / "rec", workers=1, quiet=True, report=write_report
+        cfg,
+        [3],
+        tmp_path / "out",
+        tmp_path / "rec",
+        workers=1,
+        quiet=True,
+        other_rules=False,
+        comparisons=False,
+        report=write_report,
     )
     point = m["param_error"]["plain"][0]
     assert point["n"] == 2 and point["mean"] is not None
@@ -474,6 +467,7 @@ def test_uniform_vs_active_selection(smoke):
     assert (smoke["out"] / "selection_figure.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.integration
 def test_comparisons_leave_the_papers_numbers_unchanged(tmp_path):
     cfg = load_config("smoke", ("reproduce.train_sizes=[2, 3]", "reproduce.n_test_tasks=2"))
     kw = {"workers": 1, "quiet": True, "other_rules": False}
