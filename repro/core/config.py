@@ -339,7 +339,13 @@ def _coerce(section: str, key: str, value: Any, typ: type) -> Any:
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"invalid config: {name} must be a number, got {value!r}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond a float's range (about 1.8e308)
+            digits = int(math.log10(abs(value))) + 1
+            raise ConfigError(
+                f"invalid config: {name} is out of range, got an integer of {digits} digits"
+            ) from None
     if not isinstance(value, str):
         raise ConfigError(f"invalid config: {name} must be a string, got {value!r}")
     return value
@@ -370,21 +376,58 @@ def from_dict(data: dict) -> RunConfig:
     return RunConfig(**kwargs).validate()
 
 
-def _parse_value(text: str) -> Any:
+def _parse_value(key: str, text: str) -> Any:
+    """The value of ``--set key=text`` (not TOML: the text itself, a bare word)."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise ConfigError(f"--set {key}: the value is nested too deeply") from None
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise ConfigError(f"--set {key}: {_first_line(exc)}") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _read_config_file(path: Path) -> str:
+    """The text of the config file ``path``; refuses what is not a readable UTF-8 regular file
+    (a directory, a device such as /dev/zero, a FIFO: reading one could block or never end)."""
+    if not path.exists():
+        raise ConfigError(f"config file {path} does not exist")
+    if path.is_dir():
+        raise ConfigError(f"config file {path} is a directory")
+    if not path.is_file():
+        raise ConfigError(f"config file {path} is not a regular file (a device or a pipe)")
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"config file {path} is not a text file (not UTF-8 at byte {exc.start})"
+        ) from None
+
+
+def _parse_toml(text: str, source: str) -> dict:
+    """The TOML document ``text`` of the config ``source``, or a one-line ConfigError."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config {source} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"config {source}: arrays or tables nested too deeply") from None
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise ConfigError(f"config {source}: {_first_line(exc)}") from None
 
 
 def load_config(source: str | None = None, overrides: tuple[str, ...] = ()) -> RunConfig:
     """Loads a config from a path or built-in name (None: the paper's) and applies overrides."""
     source = source or "paper"
     path = Path(source)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise ConfigError(f"config file {source} does not exist")
-        text = path.read_text()
+    if path.suffix == ".toml" or path.exists() or path.is_symlink():
+        text = _read_config_file(path)
     elif source in builtin_names():
         text = (resources.files("repro") / "configs" / f"{source}.toml").read_text()
     else:
@@ -392,10 +435,7 @@ def load_config(source: str | None = None, overrides: tuple[str, ...] = ()) -> R
             f"no config file or built-in config named {source!r} "
             f"(built-in: {', '.join(builtin_names())})"
         )
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config {source} is not valid TOML: {exc}") from None
+    data = _parse_toml(text, source)
     for item in overrides:
         if "=" not in item or "." not in item.split("=", 1)[0]:
             raise ConfigError(f"--set takes section.key=value, got {item!r}")
@@ -404,5 +444,5 @@ def load_config(source: str | None = None, overrides: tuple[str, ...] = ()) -> R
         data.setdefault(section, {})
         if not isinstance(data[section], dict):
             raise ConfigError(f"invalid config: [{section}] must be a table")
-        data[section][name] = _parse_value(value.strip())
+        data[section][name] = _parse_value(key.strip(), value.strip())
     return from_dict(data)
