@@ -8,10 +8,26 @@ stays instant.
 from __future__ import annotations
 
 import os
+import sys
 
 import click
 
+from repro.cli.group import Interrupted
+
 __all__ = ["view"]
+
+
+def _import_rerun_quietly() -> None:
+    """Imports rerun with its Rust log lines off (unless RUST_LOG says otherwise): a failed
+    write would add Rust's own ERROR and WARN lines to the command's one ``error:`` line. The
+    viewer processes started later get the environment as it was."""
+    if "rerun" in sys.modules or "RUST_LOG" in os.environ:
+        return
+    os.environ["RUST_LOG"] = "off"
+    try:
+        import rerun  # noqa: F401
+    finally:
+        del os.environ["RUST_LOG"]
 
 
 @click.command()
@@ -80,6 +96,7 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, th
     if task is not None and task < 0:
         raise ValueError(f"--task must be >= 0, got {task}")
     out = out or os.path.splitext(recording)[0] + ".rrd"
+    _import_rerun_quietly()
     inputs = [p for p in (recording, skill_file) if p is not None]
     safeio.check_output(out, force=force, inputs=inputs)
     if screenshot:
@@ -116,10 +133,9 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, th
             click.echo(f"serving the web viewer at {web.url} (Ctrl-C stops)")
             try:
                 web.process.wait()
-            except KeyboardInterrupt:
+            except KeyboardInterrupt as exc:  # Ctrl-C (130) or SIGTERM (143), as for any command
                 web.terminate()
-                click.echo("stopped the web viewer", err=True)
-                return
+                raise Interrupted.after(exc, "stopped the web viewer") from None
             raise rview.ViewerError(f"the web viewer exited with code {web.process.returncode}")
     except RuntimeError as exc:  # ViewerError, screenshot failures
         raise ValueError(str(exc)) from None

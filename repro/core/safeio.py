@@ -26,6 +26,7 @@ import contextlib
 import errno
 import fcntl
 import os
+import resource
 import signal
 import stat
 import sys
@@ -42,6 +43,7 @@ __all__ = [
     "create_locked",
     "describe_error",
     "exclusive_lock",
+    "failed_write",
     "init_worker",
     "remove_stale_temporaries",
     "replacing_files",
@@ -390,6 +392,30 @@ def init_worker(parent_pid: int) -> None:
         ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
     if os.getppid() != parent_pid:  # the parent died before the line above: go now
         os._exit(1)
+
+
+LOW_SPACE = 16 << 20
+"""Free bytes under which a folder's file system counts as full (`failed_write`)."""
+
+
+def failed_write(path: str | os.PathLike[str], detail: object) -> OSError:
+    """The OSError of a write to ``path`` that a library reported only in words (``detail``):
+    Rerun's file writer stops with "File-writer thread shut down prematurely" whatever the
+    cause. ENOSPC when the file system of ``path`` has under `LOW_SPACE` bytes free, else
+    EFBIG when a file size limit (``ulimit -f``) is set, else EIO with the library's words:
+    the likely causes, in that order."""
+    p = Path(path)
+    try:
+        fs = os.statvfs(p.parent if str(p.parent) else ".")
+        free = fs.f_bavail * fs.f_frsize
+    except OSError:
+        free = LOW_SPACE
+    if free < LOW_SPACE:
+        return _oserror(errno.ENOSPC, p)
+    if resource.getrlimit(resource.RLIMIT_FSIZE)[0] != resource.RLIM_INFINITY:
+        return _oserror(errno.EFBIG, p)
+    text = " ".join(str(detail).split()) or "the write failed"
+    return _oserror(errno.EIO, p, text)
 
 
 def describe_error(exc: BaseException) -> str:

@@ -296,7 +296,10 @@ def _write_rrd(tmp: Path, out: Path, parts: _Parts) -> tuple[int, _Log]:
         _log_skill(log, sweep)
         more, _ = _film(log, "skill", _sweep_throws(sweep), t_end + int(0.5e9))
         frames += more
-    stream.flush()
+    try:
+        stream.flush()
+    except RuntimeError as exc:  # rerun's file writer stopped (disk full, ulimit -f...)
+        raise safeio.failed_write(out, exc) from None
     stream.disconnect()
     if tmp.stat().st_size == 0:
         raise OSError(errno.EIO, "rerun wrote nothing", str(out))
