@@ -289,9 +289,11 @@ def test_force_replaces_atomically_under_an_injected_failure(
         shutil.copy(smoke[0], out)
         args = ["run", *SMOKE, "--out", str(out), "--quiet"]
         if command == "run --resume":
-            # an interrupted file: resume fails on its 3rd new task, the original must stay
+            # an interrupted file with a completed task (one without any starts afresh):
+            # resume fails on its 3rd new task, the original must stay
             data = smoke[0].read_bytes()
-            out.write_bytes(data[: len(data) // 3])
+            out.write_bytes(data[: len(data) * 2 // 3])
+            assert rec.summarize(out)["tasks"] >= 1
             args.append("--resume")
         else:
             args.append("--force")

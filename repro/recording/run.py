@@ -191,6 +191,10 @@ def _open_output(stack, final_path: Path, config, root_seed: int, plan, resume, 
             f"{final_path} exists; pass --force to overwrite it or --resume to continue it"
         )
     safeio.remove_stale_temporaries(final_path)
+    if resume and _started_only(final_path):
+        # nothing to continue and nothing to lose: a new journal in place, under the lock
+        writer = open_writer(final_path, config, root_seed, seeds, command_line=cl, overwrite=True)
+        return _Output(writer, "new", final_path)
     prefix = rec.completed_prefix(final_path) if resume else None
     if prefix is not None:
         if prefix.run_info.config_toml != config.to_toml():
@@ -224,6 +228,44 @@ def _open_output(stack, final_path: Path, config, root_seed: int, plan, resume, 
     return _Output(writer, "resume", write_path, len(prefix.tasks), next_rollout)
 
 
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _started_only(path: Path) -> bool:
+    """Whether ``path`` is what a run killed during its start-up leaves: an empty file, the
+    beginning of the MCAP magic, or the beginning of a repro recording without a completed task
+    (`repro.recording.summarize` reads it as truncated, with no task)."""
+    with open(path, "rb") as f:
+        head = f.read(len(_MCAP_MAGIC))
+    if len(head) < len(_MCAP_MAGIC):
+        return _MCAP_MAGIC.startswith(head)
+    try:
+        summary = rec.summarize(path)
+    except rec.RecordingError:  # not MCAP, not repro's
+        return False
+    return summary["status"] == "truncated" and summary["tasks"] == 0
+
+
+def _identity(path: Path) -> tuple[int, int]:
+    st = os.stat(path)
+    return st.st_dev, st.st_ino
+
+
+def _check_written(path: Path, identity: tuple[int, int], n_tasks: int) -> None:
+    """Raises `RunFailed` unless ``path`` still names the file the run wrote (``identity``):
+    a file removed, or its folder, during the run leaves nothing on disk, though every write
+    succeeded."""
+    try:
+        same = _identity(path) == identity
+    except OSError:
+        same = False
+    if not same:
+        raise RunFailed(
+            f"{path} was removed or replaced during the run (or its folder was): the run's "
+            f"{n_tasks} tasks are not recorded there"
+        )
+
+
 def run_experiment(
     config: RunConfig,
     root_seed: int,
@@ -253,6 +295,7 @@ def run_experiment(
                 stack, final_path, config, root_seed, plan, resume, force, command_line
             )
         writer, mode, write_path = opened.writer, opened.mode, opened.write_path
+        identity = None if write_path is None else _identity(write_path)
         start_task, next_rollout = opened.start_task, opened.next_rollout
         progress = Progress(exp.n_tasks, quiet=quiet)
         progress.done = start_task
@@ -284,6 +327,8 @@ def run_experiment(
             raise _stopped(
                 exc, mode, final_path, write_path, start_task + written, written, exp.n_tasks
             ) from exc
+        if final_path is not None and identity is not None:
+            _check_written(final_path, identity, exp.n_tasks)
     elapsed = time.perf_counter() - t0
     updates = [o.updates_used for o in outcomes]
     return {
