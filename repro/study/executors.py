@@ -19,7 +19,7 @@ whatever the executor; only where the job's files live differs:
     0.1 s, against about 4 s a worker for "spawn", which imports scikit-learn, SciPy and MuJoCo
     anew).
 ``ray``
-    Every job is a Ray task (`ray.remote`, one CPU each, no retries), on any node of the
+    Every job is a Ray task (`ray.remote`, one CPU each), on any node of the
     cluster. The driver keeps two tasks per CPU of the cluster submitted (one running, one
     waiting: `RayExecutor.SUBMITTED_PER_CPU`), fed in the process pool's order (a follow-up
     first, then the list's order), so Ray holds no long queue of its own. A worker never touches
@@ -31,7 +31,9 @@ whatever the executor; only where the job's files live differs:
     shared by the nodes. The cost is moving each recording twice (worker to object store, object
     store to the driver and to the tasks that read it), a few MB a job.
 
-A job that raises, or whose worker dies, stops the run: `run` submits nothing more and raises
+On Ray, a job whose worker process or node dies is run again, up to
+`RayExecutor.MAX_RETRIES` times, before it counts as failed. A job that raises, or whose
+worker dies (on Ray: on every try), stops the run: `run` submits nothing more and raises
 `JobFailed` naming the job (its label names the cell and the seed). It never waits for a job
 that cannot finish. The process pool cancels the jobs it has not started; the jobs still
 running end with the pool's shutdown. On Ray nothing is cancelled (see `RayExecutor.run`):
@@ -44,6 +46,7 @@ whose key matches the glob raise (or its worker process exit at once) instead of
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import fnmatch
 import heapq
@@ -53,7 +56,7 @@ import socket
 import tempfile
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +80,8 @@ __all__ = [
 ]
 
 EXECUTORS = ("ray", "process", "inline")
+LOCAL_HOST = "127.0.0.1"
+"""The address a local Ray instance listens on (its node IP: every port it opens)."""
 RAY_MISSING = (
     "the ray executor needs Ray: pip install 'repro[ray]' (or pip install ray), "
     "or pass --executor process"
@@ -408,10 +413,39 @@ def _ray_execute(job: Job, *needed: JobResult) -> JobResult:
         shutil.rmtree(workdir, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def _loopback_only(ray: Any, local: bool) -> Iterator[None]:
+    """While a ``local`` Ray instance starts: its node IP is the loopback address, so that every
+    port of its processes listens on 127.0.0.1 only. Ray turns a node IP of 127.0.0.1 into the
+    machine's network address unless clusters are disabled, as Ray does on macOS and Windows
+    (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``, read by this process's Ray at import and by the
+    instance's processes, which inherit it)."""
+    if not local:
+        yield
+        return
+    constants = ray._private.ray_constants
+    saved = os.environ.get(_RAY_CLUSTERS), constants.ENABLE_RAY_CLUSTER
+    os.environ[_RAY_CLUSTERS] = "0"
+    constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        if saved[0] is None:
+            os.environ.pop(_RAY_CLUSTERS, None)
+        else:
+            os.environ[_RAY_CLUSTERS] = saved[0]
+        constants.ENABLE_RAY_CLUSTER = saved[1]
+
+
+_RAY_CLUSTERS = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
 class RayExecutor(Executor):
     """Every job a Ray task. `address` None: the RAY_ADDRESS environment variable if set, else a
-    local Ray instance with `workers` CPUs (None: all of them), shut down afterwards; "auto" or
-    "host:port": a running cluster, left running."""
+    new local Ray instance with `workers` CPUs (None: all of them), listening on 127.0.0.1 only
+    and started whatever an earlier, dead session left in Ray's temp folder (Ray's
+    address="local"), shut down afterwards; "auto" or "host:port": a running cluster, left
+    running."""
 
     name = "ray"
 
@@ -419,6 +453,11 @@ class RayExecutor(Executor):
     """Tasks kept submitted per CPU of the cluster: one running and one waiting, so that a
     worker that finishes starts the next task at once (Ray keeps its lease) instead of waiting
     for the driver to read the result and submit another."""
+
+    MAX_RETRIES = 3
+    """Times Ray runs a job again when its worker process or its node dies (a system failure;
+    an exception the job raises is never retried: it stops the run at once). A job is a pure
+    function of its arguments, its files travel in its result: running it again is safe."""
 
     def __init__(self, workers: int | None = None, address: str | None = None) -> None:
         try:
@@ -440,19 +479,38 @@ class RayExecutor(Executor):
                 "log_to_driver": False,
                 "configure_logging": False,
             }
-            if self.address is None:
+            address = self.address
+            if address is None:
+                # "local": a new instance whatever an earlier session left behind (a dead
+                # cluster's address in ray_current_cluster would be connected to instead),
+                # listening on the loopback interface only
+                address = "local"
                 kwargs["num_cpus"] = self.workers
+                kwargs["_node_ip_address"] = LOCAL_HOST
                 env = {k: v for k, v in os.environ.items() if k in ("MUJOCO_GL", "REPRO_FAULT")}
                 kwargs["runtime_env"] = {"env_vars": env} if env else None
             try:
-                ray.init(address=self.address, **kwargs)
+                with _loopback_only(ray, self.address is None):
+                    ray.init(address=address, **kwargs)
             except ConnectionError as exc:
                 raise ValueError(f"cannot reach the Ray cluster at {self.address}: {exc}") from None
             self._started = True
         self.workers = max(1, int(ray.cluster_resources().get("CPU", self.workers)))
-        self._task = ray.remote(num_cpus=1, max_retries=0)(_ray_execute)
-        warm = ray.remote(num_cpus=1, max_retries=0)(_warm)
+        retries = self.MAX_RETRIES
+        self._task = ray.remote(num_cpus=1, max_retries=retries)(_ray_execute)
+        warm = ray.remote(num_cpus=1, max_retries=retries)(_warm)
         return float(sum(ray.get([warm.remote() for _ in range(self.workers)])))
+
+    def _lost(self, exc: BaseException) -> str:
+        """Why a task that did not raise has no result: its worker or its node died on every
+        try, or another failure of Ray's (its first line)."""
+        errors = self._ray.exceptions
+        tries = f"on each of its {self.MAX_RETRIES + 1} tries"
+        if isinstance(exc, errors.NodeDiedError | errors.LocalRayletDiedError):
+            return f"its node was lost {tries}"
+        if isinstance(exc, errors.WorkerCrashedError):
+            return f"its worker process died {tries} (or its node was lost)"
+        return _reason(exc).splitlines()[0][:300]
 
     def shutdown(self, interrupted=False):
         if self._started:
@@ -511,12 +569,7 @@ class RayExecutor(Executor):
                 cause = exc.cause if exc.cause is not None else exc
                 raise JobFailed(job, _reason(cause)) from None
             except ray.exceptions.RayError as exc:
-                reason = (
-                    "its worker process died"
-                    if isinstance(exc, ray.exceptions.WorkerCrashedError)
-                    else _reason(exc).splitlines()[0][:300]
-                )
-                raise JobFailed(job, reason) from None
+                raise JobFailed(job, self._lost(exc)) from None
             for name, data in result.files.items():
                 with atomic_output(Path(job.folder, name), force=True) as tmp:
                     tmp.write_bytes(data)
