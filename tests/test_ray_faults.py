@@ -8,6 +8,7 @@ stale ``ray_current_cluster`` file it holds does not disturb other users of /tmp
 import ipaddress
 import operator
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -35,6 +36,7 @@ def stale_ray():
         yield executor
     finally:
         executor.shutdown()
+        shutil.rmtree(temp, ignore_errors=True)
         if saved is None:
             os.environ.pop("RAY_TMPDIR", None)
         else:
