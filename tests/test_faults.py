@@ -103,10 +103,10 @@ def test_a_float_setting_beyond_a_float_is_one_line(runner, tmp_path):
 
 def test_an_integer_beyond_pythons_digit_limit_is_one_line(runner, tmp_path):
     result = runner.invoke(main, ["run", *SMOKE, "--set", "experiment.n_tasks=1" + "0" * 5000])
-    one_line_error(result, "--set experiment.n_tasks: Exceeds the limit")
+    one_line_error(result, "--set experiment.n_tasks: an integer of more than 4300 digits")
     config = tmp_path / "long.toml"
     config.write_text("[experiment]\nn_tasks = 1" + "0" * 5000 + "\n")
-    with pytest.raises(ConfigError, match=f"config {config}: Exceeds the limit"):
+    with pytest.raises(ConfigError, match=f"config {config}: an integer of more than 4300 digits"):
         load_config(str(config))
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -384,13 +385,11 @@ def _parse_value(key: str, text: str) -> Any:
         return text
     except RecursionError:
         raise ConfigError(f"--set {key}: the value is nested too deeply") from None
-    except ValueError as exc:  # an integer of more digits than Python converts
-        raise ConfigError(f"--set {key}: {_first_line(exc)}") from None
+    except ValueError:  # an integer of more digits than Python converts
+        raise ConfigError(f"--set {key}: {_TOO_LONG}") from None
 
 
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
+_TOO_LONG = f"an integer of more than {sys.get_int_max_str_digits()} digits"
 
 
 def _read_config_file(path: Path) -> str:
@@ -418,8 +417,8 @@ def _parse_toml(text: str, source: str) -> dict:
         raise ConfigError(f"config {source} is not valid TOML: {exc}") from None
     except RecursionError:
         raise ConfigError(f"config {source}: arrays or tables nested too deeply") from None
-    except ValueError as exc:  # an integer of more digits than Python converts
-        raise ConfigError(f"config {source}: {_first_line(exc)}") from None
+    except ValueError:  # an integer of more digits than Python converts
+        raise ConfigError(f"config {source}: {_TOO_LONG}") from None
 
 
 def load_config(source: str | None = None, overrides: tuple[str, ...] = ()) -> RunConfig:
