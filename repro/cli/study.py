@@ -119,8 +119,7 @@ def reproduce(
     fitted on the first n tasks (plain and with trajectory reuse) are evaluated on the held-out
     tasks (policy error, landing distance before learning, PoWER updates to the threshold).
     Writes OUT/*.png, OUT/metrics.json, OUT/REPORT.md, and keeps the recordings (plus
-    evaluation.json) so `repro report` can redraw everything. Paper config, 5 seeds: a few
-    minutes on 2 cores.
+    evaluation.json) so `repro report` can redraw everything.
 
     Beyond the paper (repro.study.comparisons), on the same held-out tasks: the other skill methods
     of `reproduce.methods` (nearest_neighbour, one_chart, gp, linear) and, with
@@ -300,7 +299,7 @@ def ablation(
     Each step is the section-6 study (plain skill, sizes 6, 9, 10, 15, 20, 24) with the step's
     --set overrides of the base config (default paper; --set applies to every step). Writes
     OUT/ablation.json and OUT/ABLATION.md (one table, the paper's row on top) and each step's
-    metrics.json. Paper config, 5 seeds: about 10 minutes on 2 cores.
+    metrics.json.
     """
     from repro.core import safeio
     from repro.study.ablation import run_ablation

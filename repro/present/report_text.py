@@ -14,7 +14,7 @@ template.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +83,7 @@ def _header(ev, metrics, extra, config, rec_dir, out) -> dict[str, Any]:
         "n_test_tasks": config.reproduce.n_test_tasks,
         "sizes": extra["sizes"],
         "seeds": seeds,
+        "seeds_text": seed_range(seeds),
         "few_seeds": cc.too_few_seeds(len(seeds)),
         "min_seeds": cc.MIN_SEEDS,
         "interval_method": metrics.get("interval_method", ""),
@@ -102,7 +103,20 @@ def _calibration(cal: Mapping | None, seeds) -> dict[str, Any] | None:
     if not cal:
         return None
     used = list(cal.get("seeds") or [])
-    return {**cal, "seeds": used, "disjoint": not set(used) & set(seeds)}
+    return {
+        **cal,
+        "seeds": used,
+        "seeds_text": seed_range(used),
+        "disjoint": not set(used) & set(seeds),
+    }
+
+
+def seed_range(seeds: Sequence[int]) -> str:
+    """Seeds as the reader reads them: "0-19" for a run of consecutive seeds, else the list."""
+    s = [int(x) for x in seeds]
+    if len(s) > 2 and s == list(range(s[0], s[0] + len(s))):
+        return f"{s[0]}-{s[-1]}"
+    return ", ".join(str(x) for x in s)
 
 
 _CLAIM_FORMAT = (

@@ -12,7 +12,7 @@ base config (``paper``). It writes
 
 ``OUT/ablation.json``
     a list of ``{"name", "overrides", "headline": {...}}`` (`HEADLINE_KEYS`, each
-    ``{mean, ci_low, ci_high}`` over seeds with a 95 % t-interval, ``n_charts_per_seed`` a
+    ``{mean, ci_low, ci_high}`` over seeds with a 95 % percentile-bootstrap interval, ``n_charts_per_seed`` a
     list), plus the paper's row;
 ``OUT/ABLATION.md``
     one table, the paper's row on top;
@@ -281,7 +281,7 @@ _COLUMNS = (
 
 
 def ablation_markdown(doc: dict) -> str:
-    """ABLATION.md: one table, the paper's row on top (95 % t-intervals over seeds)."""
+    """ABLATION.md: one table, the paper's row on top (95 % bootstrap intervals over seeds)."""
     head = "| configuration | overrides | " + " | ".join(c[1] for c in _COLUMNS) + " |"
     rule = "|" + "---|" * (len(_COLUMNS) + 2)
     lines = [
@@ -290,7 +290,7 @@ def ablation_markdown(doc: dict) -> str:
         f"Written by `repro ablation` (`make ablation`): the section-6 study on the "
         f"`{doc['base_config']}` config with seeds {doc['seeds'][0]}-{doc['seeds'][-1]}, plain "
         "skill, one configuration a row. Each cell is the mean over seeds with a 95 % "
-        "t-interval; the policy error is the paper's relative error "
+        "percentile-bootstrap interval over seeds; the policy error is the paper's relative error "
         "||theta_pred - theta*|| / ||theta*||, the motion error the relative error of the "
         "desired joint trajectory up to theta*'s release (unclipped; 'clipped': of the "
         "trajectory clipped to the joint range, lower since a prediction past the clip where "

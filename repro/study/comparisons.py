@@ -18,8 +18,6 @@ paper's study (`repro.study.reproduce`); the paper's own numbers are not touched
     and ``n_for_mean_curve``, the smallest n at which the mean over seeds is at most 30 cm.
     ``selection_tasks_saved`` (top level): uniform minus active per seed, paired, with its 95%
     bootstrap interval over the seeds where both reached 30 cm.
-
-Cost (paper config, 5 seeds, 2 cores): see README ("Beyond the paper").
 """
 
 from __future__ import annotations

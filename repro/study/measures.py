@@ -1,6 +1,6 @@
 """The study's measures (pure functions): landing distances, updates to the threshold, the
-t interval of a mean over seeds, a curve over the training-set sizes (with the bootstrap
-interval of `repro.study.statistics`)."""
+t interval of a mean (kept for callers that ask for it), a curve over the training-set sizes
+(with the bootstrap interval of `repro.study.statistics`)."""
 
 from __future__ import annotations
 
