@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tomllib
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -49,7 +50,13 @@ from repro.study.measures import (
 )
 from repro.study.statistics import INTERVAL_METHOD, bootstrap_mean
 
-__all__ = ["chart_structure", "compute_metrics", "load_evaluation"]
+__all__ = [
+    "chart_structure",
+    "compute_metrics",
+    "learning_curve",
+    "load_evaluation",
+    "predicted_recordings",
+]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -277,6 +284,101 @@ def _updates_from_scratch(
     return summary, counts_all, per_seed
 
 
+def learning_curve(
+    recordings: Sequence, threshold: float, *, mean_in_batch: bool = True
+) -> list[dict]:
+    """The distance of the mean policy after each PoWER update, over every task of
+    `recordings` (one recording per seed): ``[{update, mean, ci_low, ci_high, still_learning}]``.
+
+    A task's distance after k updates is that of batch k's mean policy theta_k: its own throw,
+    row 0 of the batch when ``power.include_mean`` is on (`mean_in_batch`), else the batch's
+    median rollout distance. Learning stops at the first batch holding a rollout within
+    `threshold` (the figure 7 count) or at the cap; the curves are right-censored there. A
+    solved task's distance from that update on is its solution's (the rollout that reached the
+    threshold), carried forward: it stays solved. A task stopped at the cap unsolved keeps its
+    last distance. ``still_learning`` is the share of all tasks not solved after k updates
+    (the runs stopped at the cap stay in it to the end). ``mean`` is the mean over seeds of the
+    mean over each seed's tasks, with its bootstrap interval over seeds
+    (`repro.study.statistics.bootstrap_mean`). The curve runs to the last update any task
+    reached."""
+    per_seed: list[list[np.ndarray]] = []
+    solved_at: list[float] = []
+    for rec in recordings:
+        table, runs = rec.rollouts, []
+        for t in rec.tasks:
+            rows = slice(t.first_rollout, t.last_rollout + 1)
+            upd, dist = np.asarray(table.update[rows]), np.asarray(table.distances[rows], float)
+            first = np.asarray(table.index[rows]) == 0
+            k_max = int(upd.max()) if upd.size else -1
+            d = np.array(
+                [_batch_distance(dist, upd == k, first, mean_in_batch) for k in range(k_max + 1)]
+            )
+            hit = np.flatnonzero(dist <= threshold)
+            if hit.size:
+                k = int(upd[hit[0]])
+                d = np.append(d[:k], np.min(dist[upd == k]))
+                solved_at.append(k)
+            else:
+                solved_at.append(np.inf)
+            runs.append(d)
+        per_seed.append(runs)
+    lengths = [len(d) for runs in per_seed for d in runs]
+    if not lengths:
+        return []
+    horizon = max(lengths)
+    solved = np.array(solved_at)
+    out = []
+    for k in range(horizon):
+        seed_means = [
+            float(np.mean([d[min(k, len(d) - 1)] for d in runs])) for runs in per_seed if runs
+        ]
+        m, lo, hi = bootstrap_mean(seed_means)
+        out.append(
+            {
+                "update": k,
+                "mean": _num(m),
+                "ci_low": _num(lo),
+                "ci_high": _num(hi),
+                "still_learning": float(np.mean(solved > k)),
+            }
+        )
+    return out
+
+
+def _batch_distance(dist: np.ndarray, batch: np.ndarray, first: np.ndarray, mean: bool) -> float:
+    """One batch's distance for `learning_curve`: its mean policy's throw (its row 0) when the
+    batch holds one, else the median over the batch."""
+    own = dist[batch & first]
+    return float(own[0]) if mean and own.size else float(np.median(dist[batch]))
+
+
+_PREDICTED = re.compile(r"predicted-s(\d+)-n(\d+)\.mcap")
+
+
+def _learning_curves(evaluation: dict, config: RunConfig, rec_dir: Path) -> dict[str, list]:
+    """metrics.json's ``learning_curves``: `learning_curve` from scratch (every seed's
+    ``test-scratch`` recording) and from the skill's prediction at each n whose improvement
+    runs were recorded (``prediction n=K``: the ``predicted-*`` recordings, of the seeds that
+    have one)."""
+    threshold, mean_in_batch = config.experiment.threshold, config.power.include_mean
+    read = partial(learning_curve, threshold=threshold, mean_in_batch=mean_in_batch)
+    out = {"scratch": read([_read(rec_dir / scratch_name(s)) for s in evaluation["seeds"]])}
+    for n, names in predicted_recordings(evaluation).items():
+        out[f"prediction n={n}"] = read([_read(rec_dir / name) for name, _ in names])
+    return out
+
+
+def predicted_recordings(evaluation: dict) -> dict[int, list[tuple[str, int]]]:
+    """The recorded improvement runs from the skill's prediction: per training-set size n (in
+    order), the ``(recording name, seed)`` of every seed that has one."""
+    found: dict[int, list[tuple[str, int]]] = {}
+    for name in sorted(evaluation["recordings"]):
+        match = _PREDICTED.fullmatch(name)
+        if match:
+            found.setdefault(int(match[2]), []).append((name, int(match[1])))
+    return dict(sorted(found.items()))
+
+
 def _chart_structures(evaluation: dict, rec_dir: Path) -> dict[str, list[dict]]:
     """Per initialisation rule (the protocol's first), `chart_structure` of every seed's
     training recording under that rule."""
@@ -441,6 +543,7 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
     scratch = _updates_from_scratch(config, seeds, rec_dir)
     metrics["updates_from_scratch"], scratch_all, scratch_per_seed = scratch
     metrics.update(_censored_and_paired(table, config, seeds, scratch_per_seed))
+    metrics["learning_curves"] = _learning_curves(evaluation, config, rec_dir)
     structure = _chart_structures(evaluation, rec_dir)
     metrics.update(_chart_metrics(structure, evaluation["init_rule"]))
     metrics["seeds"] = list(seeds)
