@@ -44,6 +44,7 @@ from repro.learning.dmp import PARAM_NAMES
 __all__ = [
     "ArmThrow",
     "curve_figure",
+    "learning_curves_figure",
     "policy_vs_angle_figure",
     "isomap_figure",
     "arm_motion_figure",
@@ -219,6 +220,98 @@ def curve_figure(
         bar = _baseline_bar(ax, curves, base[0], scale, f"{base[1]}, 95% interval")
         handles.insert(handles.index(base_line) + 1, bar)
     ax.grid(alpha=0.3)
+    _legend_below(fig, handles)
+    return _save(fig, path)
+
+
+@_styled
+def learning_curves_figure(
+    path: str | os.PathLike,
+    curves: dict[str, Sequence[dict]],
+    *,
+    threshold: float,
+    cap: int,
+    title: str,
+    scale: float = 100.0,
+    unit: str = "cm",
+) -> Figure:
+    """PoWER learning one held-out task: the mean policy's distance after each update (top, log
+    scale) and the share of runs still learning (bottom), one line per starting point.
+
+    Parameters
+    ----------
+    path : path of the PNG (the SVG goes beside it).
+    curves : label -> points {update, mean, ci_low, ci_high, still_learning} (metrics.json's
+        ``learning_curves``); the band is the interval over seeds where one is defined.
+    threshold : the success radius (m), a dotted horizontal line.
+    cap : the learning's cap on updates; a curve whose runs reach it unsolved ends in an open
+        circle, labelled with the share stopped there (right-censored).
+    title : the figure's title.
+    scale, unit : factor applied to distances and their unit (default cm).
+    """
+    fig = Figure(figsize=(8.0, 6.5), layout="constrained")
+    ax, share = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1.2))
+    handles: list = []
+    banded = False
+    for (label, pts), color in zip(curves.items(), COLORS, strict=False):
+        if not pts:
+            continue
+        k = np.array([p["update"] for p in pts], dtype=float)
+        m, lo, hi = (
+            np.array([np.nan if p[c] is None else p[c] * scale for p in pts], dtype=float)
+            for c in ("mean", "ci_low", "ci_high")
+        )
+        (line,) = ax.plot(k, m, "-", color=color, lw=2, label=label)
+        handles.append(line)
+        ok = np.isfinite(lo) & np.isfinite(hi) & (hi > 0)
+        if ok.any():
+            banded = True
+            ax.fill_between(k[ok], np.maximum(lo[ok], 1e-3), hi[ok], color=color, alpha=0.2, lw=0)
+        left = np.array([p["still_learning"] for p in pts], dtype=float)
+        share.step(k, 100 * left, where="post", color=color, lw=2)
+        if k[-1] >= cap and left[-1] > 0:
+            ax.plot(k[-1], m[-1], "o", mfc="white", mec=color, mew=2, ms=8, zorder=5)
+            share.plot(k[-1], 100 * left[-1], "o", mfc="white", mec=color, mew=2, ms=8)
+            share.annotate(
+                f"{100 * left[-1]:.0f}% stopped at the cap",
+                (k[-1], 100 * left[-1]),
+                xytext=(-6, 6),
+                textcoords="offset points",
+                ha="right",
+                color=color,
+            )
+    if banded:
+        handles.append(Patch(color="0.5", alpha=0.3, label="95% interval over seeds"))
+    handles.append(
+        ax.axhline(
+            threshold * scale,
+            color="k",
+            ls=":",
+            lw=1.5,
+            label=f"threshold {threshold * scale:g} {unit}",
+        )
+    )
+    handles.append(
+        Line2D(
+            [],
+            [],
+            ls="",
+            marker="o",
+            mfc="white",
+            mec="0.3",
+            mew=2,
+            ms=8,
+            label="cap reached, some runs unsolved (right-censored)",
+        )
+    )
+    ax.set_yscale("log")
+    ax.set_ylabel(f"mean policy's distance ({unit})")
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    share.set_ylim(0, 105)
+    share.set_ylabel("still learning (%)")
+    share.set_xlabel("PoWER updates")
+    share.grid(alpha=0.3)
     _legend_below(fig, handles)
     return _save(fig, path)
 

@@ -31,7 +31,7 @@ from repro.skill.fitting import fit_dataset, recording_config
 from repro.study.executors import worker_context, worker_pool
 from repro.study.jobs import VARIANTS, _log_default, _read, train_name
 from repro.study.paper import PAPER
-from repro.study.results import compute_metrics, load_evaluation
+from repro.study.results import compute_metrics, load_evaluation, predicted_recordings
 
 __all__ = ["FIGURES", "arm_points", "draw_figures", "report"]
 
@@ -43,6 +43,7 @@ FIGURES = {
     "fig5b": "fig5b_motion_error.png",
     "fig6": "fig6_distance_before_learning.png",
     "fig7": "fig7_updates_to_threshold.png",
+    "fig7b": "fig7b_learning_curves.png",
 }
 """Figure files written by `report` (plus ``fig2_policy_vs_angle_<rule>.png`` per other rule)."""
 
@@ -150,7 +151,7 @@ def draw_figures(
     rules = [evaluation["init_rule"], *evaluation["other_rules"]]
     groups: list[tuple[Callable[..., Any], tuple]] = [
         *[(_draw_charts, (evaluation, extra, rec_dir, out, rule)) for rule in rules],
-        (_draw_curves, (evaluation, metrics, out)),
+        (_draw_curves, (evaluation, metrics, extra["config"], out)),
         (_draw_arm_motion, (evaluation, rec_dir, out)),
     ]
     if workers > 1 and worker_context().get_start_method() == "fork":
@@ -165,12 +166,19 @@ def draw_figures(
         if file is not None:
             fig2_files[rule] = file
         fig3_info = info or fig3_info
-    return {"files": FIGURES, "fig2_files": fig2_files, "fig3_info": fig3_info, "fig4": results[-1]}
+    return {
+        "files": FIGURES,
+        "fig2_files": fig2_files,
+        "fig3_info": fig3_info,
+        "fig4": results[-1],
+        "fig7b": results[len(rules)],
+    }
 
 
-def _draw_curves(evaluation: dict, metrics: dict, out: Path) -> None:
+def _draw_curves(evaluation: dict, metrics: dict, config, out: Path) -> dict:
     """Figures 5-7 (and 5b): the learning curves, plain and with trajectory reuse; and the
-    comparisons' figures (beyond the paper: one line per method, uniform vs active)."""
+    comparisons' figures (beyond the paper: one line per method, uniform vs active); and figure
+    7b, PoWER's learning curves from scratch and from the prediction."""
     labels = {"plain": "skill (final policies only)", "reuse": "skill + trajectory reuse"}
     variants = [v for v in VARIANTS if v in evaluation.get("variants", VARIANTS)]
     figures.curve_figure(
@@ -213,7 +221,32 @@ def _draw_curves(evaluation: dict, metrics: dict, out: Path) -> None:
         baseline_label="from scratch (ours)",
         paper_baseline=PAPER["updates_from_scratch"],
     )
+    seeds = {
+        f"prediction n={n}": [seed for _, seed in names]
+        for n, names in predicted_recordings(evaluation).items()
+    }
+    named = {
+        "from scratch"
+        if source == "scratch"
+        else f"from the skill's prediction, {source[len('prediction ') :]} "
+        f"(seed {', '.join(map(str, seeds[source]))})": points
+        for source, points in metrics["learning_curves"].items()
+    }
+    figures.learning_curves_figure(
+        out / FIGURES["fig7b"],
+        named,
+        threshold=config.experiment.threshold,
+        cap=config.reproduce.improve_max_updates,
+        title="Figure 7b: PoWER learning a held-out task, from scratch and from the skill",
+    )
     comparison_report.draw(metrics, out)
+    return {
+        "cap": config.reproduce.improve_max_updates,
+        "sources": list(metrics["learning_curves"]),
+        "prediction_seeds": {
+            n: [seed for _, seed in names] for n, names in predicted_recordings(evaluation).items()
+        },
+    }
 
 
 def _draw_charts(

@@ -37,7 +37,8 @@ __all__ = ["FigureFacts", "report_context", "report_markdown"]
 FigureFacts = Mapping[str, Any]
 """What `repro.present.report.draw_figures` drew that the text names: ``files`` (figure key ->
 file), ``fig2_files`` (rule -> file), ``fig3_info`` (``note`` of chart 0's ISOMAP) and ``fig4``
-(tasks ``a``, ``b``, ``c`` and the throws ``c_pred``, ``c_final`` of figure 4)."""
+(tasks ``a``, ``b``, ``c`` and the throws ``c_pred``, ``c_final`` of figure 4), ``fig7b`` (figure
+7b's ``cap``, ``sources`` and the seeds of each recorded ``prediction_seeds``)."""
 
 
 def report_markdown(
@@ -226,6 +227,7 @@ def _figures(drawn: FigureFacts, ev: dict, config: RunConfig) -> dict[str, Any]:
         "figures": drawn["files"],
         "fig2_files": drawn["fig2_files"],
         "fig3_note": drawn["fig3_info"].get("note"),
+        "fig7b": drawn.get("fig7b"),
         "fig4": {
             "a": fig4["a"],
             "b": fig4["b"],
