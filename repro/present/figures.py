@@ -270,16 +270,7 @@ def learning_curves_figure(
         left = np.array([p["still_learning"] for p in pts], dtype=float)
         share.step(k, 100 * left, where="post", color=color, lw=2)
         if k[-1] >= cap and left[-1] > 0:
-            ax.plot(k[-1], m[-1], "o", mfc="white", mec=color, mew=2, ms=8, zorder=5)
-            share.plot(k[-1], 100 * left[-1], "o", mfc="white", mec=color, mew=2, ms=8)
-            share.annotate(
-                f"{100 * left[-1]:.0f}% stopped at the cap",
-                (k[-1], 100 * left[-1]),
-                xytext=(-6, 6),
-                textcoords="offset points",
-                ha="right",
-                color=color,
-            )
+            _censored_end(ax, share, (k[-1], m[-1], 100 * left[-1]), color)
     if banded:
         handles.append(Patch(color="0.5", alpha=0.3, label="95% interval over seeds"))
     handles.append(
@@ -314,6 +305,22 @@ def learning_curves_figure(
     share.grid(alpha=0.3)
     _legend_below(fig, handles)
     return _save(fig, path)
+
+
+def _censored_end(ax, share, end: tuple[float, float, float], color) -> None:
+    """Figure 7b's open circles where a curve ends at the cap with runs unsolved, and the
+    share stopped there. `end`: (update, distance, share in %)."""
+    k, m, left = end
+    ax.plot(k, m, "o", mfc="white", mec=color, mew=2, ms=8, zorder=5)
+    share.plot(k, left, "o", mfc="white", mec=color, mew=2, ms=8)
+    share.annotate(
+        f"{left:.0f}% stopped at the cap",
+        (k, left),
+        xytext=(-6, 6),
+        textcoords="offset points",
+        ha="right",
+        color=color,
+    )
 
 
 def _set_ylim(ax, curves: dict[str, Sequence[dict]], scale: float) -> None:
