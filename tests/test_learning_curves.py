@@ -97,3 +97,59 @@ def test_figure_marks_censored_runs(tmp_path):
     assert top.get_yscale() == "log"
     ys = {line.get_label(): line.get_ydata() for line in top.get_lines()}
     assert list(ys["from scratch"]) == pytest.approx([100 * p["mean"] for p in censored])
+
+
+@pytest.fixture(scope="module")
+def small_view(tmp_path_factory):
+    """A 4-task run from scratch, its recording and its view's entities and file."""
+    from repro.core.config import load_config
+    from repro.present.view import read_rrd, write_view
+    from repro.recording import read_recording
+    from repro.recording.run import run_experiment
+
+    folder = tmp_path_factory.mktemp("learning")
+    config = load_config("smoke", ("experiment.n_tasks=4", "experiment.init=scratch"))
+    run_experiment(config, 0, folder / "run.mcap", quiet=True)
+    rec = read_recording(folder / "run.mcap")
+    summary = write_view(rec, folder / "run.rrd", animate="none")
+    return rec, read_rrd(summary.path), summary.path
+
+
+def _rows(path, entity: str, component: str) -> dict[int, list]:
+    """Task id -> the component's value of the entity's row at that task."""
+    from rerun.chunk import RrdReader
+
+    out = {}
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        tasks = batch.column("task").cast("int64").to_pylist()
+        for task, value in zip(tasks, batch.column(component).to_pylist(), strict=True):
+            out[task] = value
+    return out
+
+
+def test_view_shows_each_tasks_learning_at_its_id(small_view):
+    rec, ents, path = small_view
+    for name in ("distance_rollouts", "return_rollouts", "distance_updates", "return_updates"):
+        ent = ents[f"/learning/{name}"]
+        assert ent.rows == len(rec.tasks)
+        assert sorted(ent.times["task"]) == [t.task_id for t in rec.tasks]
+        assert sorted(ent.times["rollout"]) == [t.first_rollout for t in rec.tasks]
+    for name in ("frames", "labels", "threshold"):
+        assert ents[f"/learning/{name}"].static_rows > 0
+    points = _rows(path, "/learning/distance_rollouts", "Points2D:positions")
+    for t in rec.tasks:
+        n = t.last_rollout + 1 - t.first_rollout
+        xy = np.array(points[t.task_id])
+        assert len(xy) == n
+        assert np.all(np.diff(xy[:, 0]) > 0)  # against the rollout index within the task
+        d = rec.rollouts.distances[t.first_rollout : t.last_rollout + 1]
+        order = np.argsort(d)
+        assert np.all(np.diff(xy[order, 1]) >= -1e-6)  # a farther throw is drawn higher
+    updates = _rows(path, "/learning/distance_updates", "Points2D:positions")
+    for t in rec.tasks:
+        assert len(updates[t.task_id]) == sum(1 for u in rec.updates if u.task_id == t.task_id)
+    labels = _rows(path, "/learning/axes", "Points2D:labels")
+    assert any(f"task {rec.tasks[0].task_id} at the cursor" in x for x in labels[0])

@@ -15,7 +15,7 @@ import numpy as np
 
 import dmc_dart
 from repro.present.view.data import _Run
-from repro.present.view.plots import policy_pca
+from repro.present.view.plots import LEARNING_BOUNDS, policy_pca
 from repro.present.view.style import TIMELINE_ROLLOUT, TIMELINE_TASK, _param_name, _range
 from repro.skill.analysis import SolvedCharts
 
@@ -137,22 +137,39 @@ def _overview_tab(run: _Run) -> Any:
     )
 
 
-def _power_tab(run: _Run) -> Any:
-    """PoWER: distance, return, updates and best distance per task."""
+def _learning_view() -> Any:
+    """*Task at the cursor: its learning*: the four plots of ``learning/`` (distance and return
+    against the rollout and the update index within the task)."""
     import rerun.blueprint as rrb
 
-    return rrb.Grid(
-        _distance_view(run),
-        _plot(
-            run,
-            "Return: rollouts, update means",
-            ["+ progress/return/**", "+ progress/mean_return/**"],
-            (0.0, 1.05),
+    return rrb.Spatial2DView(
+        name="Task at the cursor: its learning (x: rollout / update in the task)",
+        origin="/",
+        contents=["+ learning/**"],
+        visual_bounds=rrb.VisualBounds2D(
+            x_range=list(LEARNING_BOUNDS[0]), y_range=list(LEARNING_BOUNDS[1])
         ),
-        _updates_view(),
-        _best_view(run),
-        _distance_view(run, zoom=True),
-        grid_columns=2,
+    )
+
+
+def _power_tab(run: _Run) -> Any:
+    """PoWER: distance, return, updates and best distance per task, and the task at the cursor
+    learning."""
+    import rerun.blueprint as rrb
+
+    return rrb.Vertical(
+        rrb.Horizontal(
+            _distance_view(run),
+            _plot(
+                run,
+                "Return: rollouts, update means",
+                ["+ progress/return/**", "+ progress/mean_return/**"],
+                (0.0, 1.05),
+            ),
+        ),
+        _learning_view(),
+        rrb.Horizontal(_updates_view(), _best_view(run), _distance_view(run, zoom=True)),
+        row_shares=[3, 3, 2],
         name="PoWER",
     )
 

@@ -1,9 +1,10 @@
 """The one place that talks to the Rerun stream, and the small drawing helpers all parts share.
 
-`_Log` wraps a ``rerun.RecordingStream``: static rows (`_Log.static`) and columns of rows on
-the timelines (`_Log.columns`), remembering every entity path written (the summary counts
-them). `_strips` packs equal-length polylines for rerun-sdk, `_crosses` draws a hit,
-`_series_style` styles one plotted series, `_log_z_up` flips a 2-D root so that z points up.
+`_Log` wraps a ``rerun.RecordingStream``: static rows (`_Log.static`), single rows at given
+times (`_Log.at`) and columns of rows on the timelines (`_Log.columns`), remembering every
+entity path written (the summary counts them). `_strips` packs equal-length polylines for
+rerun-sdk, `_crosses` draws a hit, `_series_style` styles one plotted series, `_log_z_up` flips
+a 2-D root so that z points up.
 """
 
 from __future__ import annotations
@@ -25,6 +26,14 @@ class _Log:
     def static(self, path: str, *archetypes: Any) -> None:
         self.entities.add(path)
         self.stream.log(path, *archetypes, static=True)
+
+    def at(self, path: str, times: dict[str, int], *archetypes: Any) -> None:
+        """One row at the given sequence times (e.g. a task's id on the task timeline)."""
+        self.entities.add(path)
+        for name, value in times.items():
+            self.stream.set_time(name, sequence=int(value))
+        self.stream.log(path, *archetypes)
+        self.stream.reset_time()
 
     def columns(self, path: str, indexes: dict[str, Any], columns: Any) -> None:
         """send_columns; replay_time values are nanoseconds, the other timelines sequences."""

@@ -4,7 +4,11 @@
 distance so far and mean return of every update, updates used and best distance per task (also
 as bars against the task). ``policy/...`` (`_log_policy`): the mean policy theta_k of every
 update per plotted parameter, and each task's path through parameter space in the first two
-principal components of all theta_k (`policy_pca`).
+principal components of all theta_k (`policy_pca`). ``learning/...`` (`_log_learning`): the
+task at the cursor learning, four small plots of one 2-D view redrawn at each task's id on the
+task timeline (and at its first rollout on the rollout timeline): distance and return of each
+of its rollouts against the rollout index within the task, and per update the mean policy's
+distance and the batch's mean return against the update index within the task.
 """
 
 from __future__ import annotations
@@ -17,10 +21,13 @@ from repro.present.view.data import _Run
 from repro.present.view.log import _Log, _series_style
 from repro.present.view.style import (
     _GRID_COLOR,
+    _ROOM_COLOR,
+    _UNSOLVED_COLOR,
     TIMELINE_ROLLOUT,
     TIMELINE_TASK,
     TIMELINE_UPDATE,
     _param_name,
+    _range,
     _task_name,
 )
 
@@ -91,6 +98,107 @@ def _log_progress(log: _Log, run: _Run) -> None:
             np.array([t.updates_used for t in rec.tasks], dtype=np.int64), color=(120, 200, 255)
         ),
     )
+
+
+#: The four plots of ``learning/`` side by side (display units, y up): name -> x of its left
+#: edge; each is `_PANEL` wide and high, its bottom at y = 0.
+_PANEL = (4.2, 2.6)
+_PANELS = {
+    "distance_rollouts": 0.0,
+    "distance_updates": 5.6,
+    "return_rollouts": 11.2,
+    "return_updates": 16.8,
+}
+_TITLES = {
+    "distance_rollouts": "distance (m) of each rollout",
+    "distance_updates": "mean policy's distance (m), per update",
+    "return_rollouts": "return of each rollout",
+    "return_updates": "mean return of the batch, per update",
+}
+#: Where the learning view frames ``learning/`` (x, then y in Rerun's y-down 2-D space).
+LEARNING_BOUNDS = ((-1.0, 21.6), (-4.0, 0.7))
+
+
+def _panel_xy(panel: str, x: np.ndarray, y: np.ndarray, y_max: float) -> np.ndarray:
+    """Points of one `_PANELS` plot: x already in 0..1, y in 0..`y_max` (clipped)."""
+    x0, (w, h) = _PANELS[panel], _PANEL
+    yy = np.clip(np.asarray(y, dtype=float) / y_max, 0.0, 1.02)
+    return np.stack([x0 + w * np.asarray(x, dtype=float), h * yy], axis=1)
+
+
+def _log_learning(log: _Log, run: _Run) -> None:
+    """The task at the cursor learning: ``learning/<panel>/...`` at each task's id (task
+    timeline) and first rollout (rollout timeline); the frames, titles and the threshold are
+    static. Distances are drawn on one scale for every task (up to the 99th percentile of all
+    rollouts, larger ones at the top edge), the x axis fits each task (its end is labelled).
+    The mean policy of an update is its own throw in the batch (row 0 when
+    ``power.include_mean``), else the batch's best."""
+    import rerun as rr
+
+    rec, ro = run.rec, run.rec.rollouts
+    d_max = _range(ro.distances, floor=0.0, quantile=0.99)[1] if len(ro) else 1.0
+    w, h = _PANEL
+    frames, labels, label_pos = [], [], []
+    for panel, x0 in _PANELS.items():
+        frames.append([[x0, h], [x0, 0.0], [x0 + w, 0.0]])
+        labels += [_TITLES[panel], "0"]
+        label_pos += [[x0 + 0.5 * w, h + 0.35], [x0 - 0.3, 0.0]]
+        labels.append(f"{d_max:.2g}" if panel.startswith("distance") else "1")
+        label_pos.append([x0 - 0.3, h])
+    log.static("learning", rr.Transform3D(scale=[1.0, -1.0, 1.0]))
+    log.static("learning/frames", rr.LineStrips2D(frames, colors=[_GRID_COLOR], radii=-1.0))
+    log.static(
+        "learning/labels",
+        rr.Points2D(label_pos, labels=labels, radii=0.0, colors=[_ROOM_COLOR]),
+    )
+    thr = [
+        _panel_xy(p, np.array([0.0, 1.0]), np.full(2, run.threshold), d_max)
+        for p in ("distance_rollouts", "distance_updates")
+    ]
+    log.static("learning/threshold", rr.LineStrips2D(thr, colors=[_UNSOLVED_COLOR], radii=-1.0))
+    for k, t in enumerate(rec.tasks):
+        times = {TIMELINE_TASK: t.task_id, TIMELINE_ROLLOUT: t.first_rollout}
+        color = tuple(int(c) for c in run.task_colors[k])
+        rows = slice(t.first_rollout, t.last_rollout + 1)
+        n = t.last_rollout + 1 - t.first_rollout
+        x = np.arange(n) / max(n - 1, 1)
+        for what, values, y_max in (
+            ("distance", ro.distances[rows], d_max),
+            ("return", ro.returns[rows], 1.0),
+        ):
+            pts = _panel_xy(f"{what}_rollouts", x, values, y_max)
+            log.at(f"learning/{what}_rollouts", times, rr.Points2D(pts, colors=[color], radii=-2.0))
+        ups = [u for u in rec.updates if u.task_id == t.task_id]
+        mean_d = []
+        for u in ups:
+            batch = np.flatnonzero((ro.task_id[rows] == t.task_id) & (ro.update[rows] == u.update))
+            own = [i for i in batch if np.array_equal(ro.thetas[rows][i], u.theta)]
+            mean_d.append(ro.distances[rows][own[0]] if own else u.best_distance)
+        xu = np.arange(len(ups)) / max(len(ups) - 1, 1)
+        for what, values, y_max in (
+            ("distance", np.asarray(mean_d, dtype=float), d_max),
+            ("return", np.array([u.mean_return for u in ups], dtype=float), 1.0),
+        ):
+            pts = _panel_xy(f"{what}_updates", xu, values, y_max)
+            log.at(
+                f"learning/{what}_updates",
+                times,
+                rr.LineStrips2D([pts], colors=[color], radii=-1.5),
+                rr.Points2D(pts, colors=[color], radii=-3.0),
+            )
+        ends, texts = [], []
+        for panel, x0 in _PANELS.items():
+            per_rollout = panel.endswith("rollouts")
+            last = n - 1 if per_rollout else len(ups) - 1
+            ends += [[x0 + w - 0.2, -0.3]]
+            texts += [f"{'rollout' if per_rollout else 'update'} {last}"]
+        status = "solved" if t.solved else "unsolved"
+        ends.append([0.5 * (LEARNING_BOUNDS[0][0] + LEARNING_BOUNDS[0][1]), h + 1.0])
+        plural = "" if t.updates_used == 1 else "s"
+        texts.append(
+            f"task {t.task_id} at the cursor: {status} after {t.updates_used} update{plural}"
+        )
+        log.at("learning/axes", times, rr.Points2D(ends, labels=texts, radii=0.0, colors=[color]))
 
 
 def _log_policy(log: _Log, run: _Run, params: Sequence[int]) -> None:

@@ -29,7 +29,7 @@ from repro.present.view.data import ViewWarning, _prepare, _Run, select_animated
 from repro.present.view.film import _film, _recorded_throws, _sweep_throws
 from repro.present.view.log import _Log, _log_z_up
 from repro.present.view.manifold import _log_manifold, _log_skill
-from repro.present.view.plots import _log_policy, _log_progress
+from repro.present.view.plots import _log_learning, _log_policy, _log_progress
 from repro.present.view.scene import _log_room, _log_stills, _log_targets
 from repro.present.view.style import ANIMATE_CHOICES, APPLICATION_ID, DEFAULT_PARAMS
 from repro.recording import Recording
@@ -289,6 +289,7 @@ def _write_rrd(tmp: Path, out: Path, parts: _Parts) -> tuple[int, _Log]:
     _log_stills(log, run)
     frames, t_end = _film(log, "world", _recorded_throws(run, parts.animated), 0)
     _log_progress(log, run)
+    _log_learning(log, run)
     _log_policy(log, run, parts.params)
     _log_manifold(log, run, parts.charts, sweep, parts.params)
     if sweep is not None:
