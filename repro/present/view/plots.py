@@ -198,7 +198,9 @@ def _log_learning(log: _Log, run: _Run) -> None:
         texts.append(
             f"task {t.task_id} at the cursor: {status} after {t.updates_used} update{plural}"
         )
-        log.at("learning/axes", times, rr.Points2D(ends, labels=texts, radii=0.0, colors=[color]))
+        log.at(
+            "learning/axes", times, rr.Points2D(ends, labels=texts, radii=0.0, colors=[_ROOM_COLOR])
+        )
 
 
 def _log_policy(log: _Log, run: _Run, params: Sequence[int]) -> None:
