@@ -12,8 +12,8 @@ base config (``paper``). It writes
 
 ``OUT/ablation.json``
     a list of ``{"name", "overrides", "headline": {...}}`` (`HEADLINE_KEYS`, each
-    ``{mean, ci_low, ci_high}`` over seeds with a 95 % percentile-bootstrap interval, ``n_charts_per_seed`` a
-    list), plus the paper's row;
+    ``{mean, ci_low, ci_high}`` over seeds with a 95 % percentile-bootstrap interval,
+    ``n_charts_per_seed`` a list), plus the paper's row;
 ``OUT/ABLATION.md``
     one table, the paper's row on top;
 ``OUT/<step>/metrics.json``

@@ -54,9 +54,10 @@ so stages overlap and a stage's wall time spans its first job's start to its las
     `report`: metrics, figures, REPORT.md, from the files above only.
 
 Statistics: each curve point is the mean over seeds of the per-seed mean over held-out tasks, with
-a 95 % percentile-bootstrap interval over seeds (`repro.study.statistics`). Held-out tasks whose theta* was not found (PoWER did
-not reach the threshold) are left out of the figure 5 average only; improvements that hit the
-cap count as the cap (censored; the count is reported).
+a 95 % percentile-bootstrap interval over seeds (`repro.study.statistics`). Held-out tasks whose
+theta* was not found (PoWER did not reach the threshold) are left out of the figure 5 average
+only; improvements that hit the cap are right-censored there (`repro.study.inference`
+summarises them with Kaplan-Meier).
 
 Files
 -----

@@ -22,8 +22,8 @@ Files (``OUT/``)
     ``{"grid", "seeds", "cells": [{"overrides", "dir", "metrics", "headline"}], ...}``
     (rewritten as each cell finishes);
 ``SWEEP.md``
-    the headline metrics of every cell (95 % bootstrap intervals over seeds), the paper's values, the
-    best cell per metric, and which swept settings move which metric beyond the seed-to-seed
+    the headline metrics of every cell (95 % bootstrap intervals over seeds), the paper's values,
+    the best cell per metric, and which swept settings move which metric beyond the seed-to-seed
     spread;
 ``sweep_<key>.png``
     each headline metric against each swept key's values, one line per combination of the
