@@ -74,9 +74,9 @@ reproduce: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 20 --out reports/paper --force \
 		$(PAPER_SKILL_ONLY) --set 'reproduce.structure_rules=["scratch"]'
 
-## beyond: the same study plus the other skill methods, active task selection and the chart structure under the previous-task rule (repro reproduce --config paper as it stands), into reports/beyond/
+## beyond: the same study plus the other skill methods, active task selection and the chart structure under the previous-task rule (repro reproduce --config paper as it stands, seeds 0-19), into reports/beyond/
 beyond: $(STAMP)
-	$(BIN)/repro reproduce --config paper --seeds 5 --out reports/beyond --force
+	$(BIN)/repro reproduce --config paper --seeds 20 --out reports/beyond --force
 
 ## calibrate: updates from scratch for several sigma_g (the paper's 22 is the target) on seeds 100-119, which no study reports
 calibrate: $(STAMP)

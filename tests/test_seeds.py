@@ -41,12 +41,15 @@ def _reproduce(tmp, name: str, *args: str) -> tuple:
 
 
 @pytest.fixture(scope="module")
-def studies(tmp_path_factory):
-    """The smoke study on seeds 2-3 (``--first-seed 2 --seeds 2``) and on 0-3 (``--seeds 4``)."""
+def studies(tmp_path_factory, smoke_study):
+    """The smoke study on seeds 1-2 (``--first-seed 1 --seeds 2``) and the session's smoke study
+    on seeds 0-1 (`smoke_study` of tests/conftest.py, read only): seed 1 is in both."""
     tmp = tmp_path_factory.mktemp("seeds")
+    rec = smoke_study["rec"]
+    zero = (rec, json.loads((rec / "evaluation.json").read_text()), smoke_study["metrics"])
     return {
-        "shifted": _reproduce(tmp, "shifted", "--first-seed", "2", "--seeds", "2"),
-        "zero": _reproduce(tmp, "zero", "--seeds", "4"),
+        "shifted": _reproduce(tmp, "shifted", "--first-seed", "1", "--seeds", "2"),
+        "zero": zero,
     }
 
 
@@ -62,24 +65,25 @@ def _one_line_error(result, match: str) -> None:
 
 def test_first_seed_names_the_seeds_in_recordings_and_evaluation(studies):
     rec, evaluation, metrics = studies["shifted"]
-    assert evaluation["seeds"] == [2, 3] and metrics["seeds"] == [2, 3]
-    assert sorted({r["seed"] for r in evaluation["results"]}) == [2, 3]
+    assert evaluation["seeds"] == [1, 2] and metrics["seeds"] == [1, 2]
+    assert sorted({r["seed"] for r in evaluation["results"]}) == [1, 2]
     names = set(evaluation["recordings"])
-    for s in (2, 3):
+    for s in (1, 2):
         for name in (rp_jobs.train_name(s), rp_jobs.test_name(s), rp_jobs.scratch_name(s)):
             assert name in names
             assert read_recording(rec / name).run_info.root_seed == s
-    assert not any("-s0" in n or "-s1." in n for n in names)
-    assert evaluation["figure4"]["seed"] == 2 and evaluation["figure4"]["recording"] in names
+    assert not any("-s0" in n for n in names)
+    assert evaluation["figure4"]["seed"] == 1 and evaluation["figure4"]["recording"] in names
 
 
 def test_a_seed_gives_the_same_numbers_whatever_the_first_seed(studies):
     _, shifted, _ = studies["shifted"]
     _, zero, _ = studies["zero"]
-    for s in (2, 3):
-        a = [r for r in shifted["results"] if r["seed"] == s]
-        b = [r for r in zero["results"] if r["seed"] == s]
-        assert a and a == b
+    # seed 1 is the second seed of the session's study (every method and rule) and the first of
+    # the shifted one (the paper's skill only): its rows of the two variants are the same
+    a = [r for r in shifted["results"] if r["seed"] == 1]
+    b = [r for r in zero["results"] if r["seed"] == 1 and r["variant"] in ("plain", "reuse")]
+    assert a and a == b
 
 
 # -- bad seeds: one line, exit code 2 ------------------------------------------------------------

@@ -44,8 +44,7 @@ def run(config_source, overrides, seed, out, resume, force, quiet):
     """Learn N sampled targets with PoWER and record every rollout to MCAP.
 
     Writes OUT (one MCAP file: run metadata, every rollout, every policy update, every task's
-    result). Costs about a second per 2000 rollouts; the paper-size run (60 tasks) takes
-    seconds. See docs/RECORDING.md for what the file holds.
+    result); `repro bench` measures its speed. See docs/RECORDING.md for what the file holds.
     """
     from repro.core import safeio
     from repro.core.config import load_config

@@ -67,7 +67,7 @@ def _import_rerun_quietly() -> None:
     type=click.Choice(["dark", "light"]),
     default=None,
     help="With --screenshot: render it in the web viewer in this theme, in headless Chromium "
-    "(needs Chromium and Playwright; minutes on a CPU). Default: the native viewer (dark).",
+    "(needs Chromium and Playwright; slow on a CPU). Default: the native viewer (dark).",
 )
 @click.option("--force", is_flag=True, help="Overwrite an existing OUT or screenshot file.")
 def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, theme, force):
