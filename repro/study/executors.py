@@ -5,7 +5,10 @@ function, its arguments, the files it reads (outputs of the jobs it needs) and t
 writes, all named relative to one folder (`Job.folder`, a cell's recordings folder on the
 driver). An `Executor` runs such a list respecting the dependencies and hands every finished
 job's `JobResult` to a callback in the driver, as the jobs finish. The study code is the same
-whatever the executor; only where the job's files live differs:
+whatever the executor; only where the job's files live differs. The executors know nothing of
+what the jobs compute: each worker first runs the `Executor.warm_up` its caller hands in
+(`make_executor`; the study's builds the per-process simulator), then the jobs it is given.
+The three executors:
 
 ``inline``
     Every job in this process, in list order (which is a topological order). Files are
@@ -60,7 +63,6 @@ from pathlib import Path
 from typing import Any
 
 from repro.core.safeio import atomic_output, init_worker, stop_workers
-from repro.study.jobs import _job_warm
 
 __all__ = [
     "EXECUTORS",
@@ -73,6 +75,7 @@ __all__ = [
     "ProcessExecutor",
     "RayExecutor",
     "make_executor",
+    "no_warm_up",
     "worker_context",
     "worker_pool",
     "RAY_MISSING",
@@ -191,6 +194,12 @@ class Executor:
     name = ""
     workers = 1
 
+    warm_up: Callable[[], float] | None = None
+    """What each worker runs once when it starts, before any job (`make_executor`'s
+    ``warm_up``: the caller's, e.g. building the per-process state its jobs share), returning
+    the CPU s it spent; a module-level function, so that every kind of worker can run it. None:
+    nothing (`no_warm_up`)."""
+
     startup_cpu = 0.0
     """CPU s that starting the workers cost them (set by `__enter__`)."""
 
@@ -202,7 +211,7 @@ class Executor:
         self.shutdown(interrupted=exc[0] is not None and issubclass(exc[0], KeyboardInterrupt))
 
     def start(self) -> float:
-        """Starts the workers and imports the study's code in each; returns the CPU s spent."""
+        """Starts the workers and runs `warm_up` in each; returns the CPU s spent."""
         return 0.0
 
     def shutdown(self, interrupted: bool = False) -> None:
@@ -235,9 +244,9 @@ class Executor:
         return [_with_fault(j) for j in jobs]
 
 
-def _warm() -> float:
-
-    return float(_job_warm()["cpu_s"])
+def no_warm_up() -> float:
+    """The warm-up of an executor given none: nothing to do, no CPU spent."""
+    return 0.0
 
 
 def worker_context():
@@ -353,7 +362,8 @@ class ProcessExecutor(Executor):
         if self._pool is not None:
             raise RuntimeError("the process pool is already started")
         self._pool = worker_pool(self.workers)
-        return sum(f.result() for f in [self._pool.submit(_warm) for _ in range(self.workers)])
+        warm = self.warm_up or no_warm_up
+        return sum(f.result() for f in [self._pool.submit(warm) for _ in range(self.workers)])
 
     def shutdown(self, interrupted=False):
         if self._pool is None:
@@ -498,7 +508,7 @@ class RayExecutor(Executor):
         self.workers = max(1, int(ray.cluster_resources().get("CPU", self.workers)))
         retries = self.MAX_RETRIES
         self._task = ray.remote(num_cpus=1, max_retries=retries)(_ray_execute)
-        warm = ray.remote(num_cpus=1, max_retries=retries)(_warm)
+        warm = ray.remote(num_cpus=1, max_retries=retries)(self.warm_up or no_warm_up)
         return float(sum(ray.get([warm.remote() for _ in range(self.workers)])))
 
     def _lost(self, exc: BaseException) -> str:
@@ -581,14 +591,25 @@ class RayExecutor(Executor):
                 ready.follow_up(follow)
 
 
-def make_executor(name: str, workers: int | None = None, address: str | None = None) -> Executor:
-    """The executor called `name` (one of `EXECUTORS`); `workers` None: all the cores."""
+def make_executor(
+    name: str,
+    workers: int | None = None,
+    address: str | None = None,
+    *,
+    warm_up: Callable[[], float] | None = None,
+) -> Executor:
+    """The executor called `name` (one of `EXECUTORS`); `workers` None: all the cores;
+    `warm_up` what each of its workers runs when it starts (`Executor.warm_up`)."""
     if name not in EXECUTORS:
         raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {name!r}")
     if address is not None and name != "ray":
         raise ValueError(f"--address is for the ray executor, not {name}")
+    executor: Executor
     if name == "ray":
-        return RayExecutor(workers, address)
-    if name == "process":
-        return ProcessExecutor(workers or os.cpu_count() or 1)
-    return InlineExecutor()
+        executor = RayExecutor(workers, address)
+    elif name == "process":
+        executor = ProcessExecutor(workers or os.cpu_count() or 1)
+    else:
+        executor = InlineExecutor()
+    executor.warm_up = warm_up
+    return executor

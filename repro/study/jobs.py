@@ -48,6 +48,7 @@ __all__ = [
     "theta_star_entry",
     "theta_star_pool",
     "train_name",
+    "warm_up",
 ]
 
 EVALUATION_FILE = "evaluation.json"
@@ -215,11 +216,12 @@ def learn_and_record(
 # Jobs (module-level functions, so that "spawn" workers can run them)
 
 
-def _job_warm() -> dict:
+def warm_up() -> float:
+    """A worker's start-up, before its first job (the executor's ``warm_up``: `repro reproduce`
+    and `repro sweep` hand it in): the process's engine, built once; returns the CPU s spent."""
     t0 = time.process_time()
-
     _engine()
-    return {"cpu_s": time.process_time() - t0}
+    return time.process_time() - t0
 
 
 def _job_train(config: RunConfig, seed: int, path: str, command_line: str) -> dict:

@@ -154,6 +154,7 @@ from repro.study.jobs import (
     scratch_name,
     test_name,
     train_name,
+    warm_up,
 )
 from repro.study.results import compute_metrics, load_evaluation
 
@@ -576,7 +577,7 @@ def _executor_for(executor: str | None, workers: int, address: str | None) -> Ex
     if workers < 1:
         raise ReproduceError(f"workers must be >= 1, got {workers}")
     default = "ray" if address else "inline" if workers == 1 else "process"
-    return make_executor(executor or default, workers, address)
+    return make_executor(executor or default, workers, address, warm_up=warm_up)
 
 
 def _run_study(study: Study, ex: Executor, *, quiet: bool, progress_tty: bool | None) -> dict:

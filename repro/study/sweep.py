@@ -53,6 +53,7 @@ from typing import Any
 from repro.core import safeio
 from repro.core.config import ConfigError, RunConfig, load_config
 from repro.study.executors import Executor, Job, JobFailed, JobResult, make_executor
+from repro.study.jobs import warm_up
 from repro.study.reproduce import (
     Study,
     _stage_entry,
@@ -542,7 +543,8 @@ def run_sweep(
     out = Path(out_dir)
     earlier = _earlier_sweep(out, cells, resume=resume, force=force)
     safeio.check_folder_writable(out)
-    ex = make_executor(executor, workers, address)  # Ray missing: one line, before any work
+    # Ray missing: one line, before any work
+    ex = make_executor(executor, workers, address, warm_up=warm_up)
     if force:
         _remove(earlier)
     doc = _sweep_doc(base, sets, grid, cells, seed_list, ex.name, command_line)
