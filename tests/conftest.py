@@ -132,7 +132,7 @@ def local_ray():
     """A local Ray instance with 2 CPUs, for one module (its users are in one xdist group).
 
     Module-scoped, not session-scoped: while Ray runs, this process holds Ray's threads, and a
-    process pool started then spawns its workers (`repro.study.executors.worker_context`)
+    process pool started then spawns its workers (`repro.jobs.executors.worker_context`)
     instead of forking them; after `ray.shutdown` the next module's pools fork again."""
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)

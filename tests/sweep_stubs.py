@@ -22,7 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-from repro.study.executors import FileRef, Job
+from repro.jobs.executors import FileRef, Job
 
 EVALUATION = "evaluation.json"
 
@@ -145,7 +145,7 @@ def a_failing_job_is_named(ex, folder: Path, reason: str) -> None:
     one line naming j2 and `reason`, and j2 neither ran nor was reported done."""
     import pytest
 
-    from repro.study.executors import JobFailed
+    from repro.jobs.executors import JobFailed
 
     done: list[str] = []
     with ex, pytest.raises(JobFailed, match="job j2 failed") as info:

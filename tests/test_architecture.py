@@ -2,8 +2,8 @@
 
 The stages, in the order the data flows (each may import only those before it):
 
-    dmc_dart -> repro.core -> repro.learning -> repro.recording -> repro.skill -> repro.study
-             -> repro.present -> repro.cli
+    dmc_dart -> repro.core -> repro.jobs -> repro.learning -> repro.recording -> repro.skill
+             -> repro.study -> repro.present -> repro.cli
 
 Read with `ast`, not by importing, so a violation is found even in code no test runs.
 """
@@ -19,6 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS = [
     "dmc_dart",
     "repro.core",
+    "repro.jobs",
     "repro.learning",
     "repro.recording",
     "repro.skill",

@@ -230,9 +230,9 @@ def test_calibrate_and_ablation_refuse_bad_input_in_one_line(runner, args, match
 
 
 def test_the_executor_choices_are_the_study_executors():
-    """repro.cli.options repeats the list (importing repro.study.executors takes seconds)."""
+    """repro.cli.options repeats the list (importing repro.jobs.executors takes seconds)."""
     from repro.cli.options import EXECUTORS
-    from repro.study.executors import EXECUTORS as STUDY_EXECUTORS
+    from repro.jobs.executors import EXECUTORS as STUDY_EXECUTORS
 
     assert EXECUTORS == STUDY_EXECUTORS
 

@@ -1,4 +1,4 @@
-"""The executors' follow-up jobs (repro.study.executors): a job that an `on_done` callback
+"""The executors' follow-up jobs (repro.jobs.executors): a job that an `on_done` callback
 returns runs after the jobs it needs, before the jobs not started yet, with the files it reads
 (the sweep's cell reports run this way; tests/test_sweep.py checks them on Ray)."""
 
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from repro.study.executors import FileRef, InlineExecutor, Job, JobFailed, ProcessExecutor
+from repro.jobs.executors import FileRef, InlineExecutor, Job, JobFailed, ProcessExecutor
 
 
 def write_text(path: str, text: str) -> str:
@@ -86,7 +86,7 @@ def test_pool_workers_give_the_inline_results_and_start_once(tmp_path):
     import threading
 
     from repro.core.config import load_config
-    from repro.study.executors import worker_context
+    from repro.jobs.executors import worker_context
     from repro.study.jobs import scratch_updates_job
 
     cfg = load_config("smoke")
@@ -131,7 +131,7 @@ def test_pool_workers_die_with_a_killed_driver():
 
     code = (
         "import time\n"
-        "from repro.study.executors import ProcessExecutor\n"
+        "from repro.jobs.executors import ProcessExecutor\n"
         "ex = ProcessExecutor(2).__enter__()\n"
         "print(' '.join(str(p) for p in ex._pool._processes), flush=True)\n"
         "time.sleep(120)\n"

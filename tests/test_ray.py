@@ -17,7 +17,7 @@ import pytest
 from click.testing import CliRunner
 
 from repro.cli import main
-from repro.study.executors import Job, JobFailed, RayExecutor
+from repro.jobs.executors import Job, JobFailed, RayExecutor
 from tests import sweep_stubs
 
 ray = pytest.importorskip("ray")

@@ -17,7 +17,7 @@ import pytest
 ray = pytest.importorskip("ray")
 psutil = pytest.importorskip("psutil")
 
-from repro.study.executors import Job, JobFailed, RayExecutor  # noqa: E402
+from repro.jobs.executors import Job, JobFailed, RayExecutor  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""`repro sweep` (repro.study.sweep, repro.study.executors).
+"""`repro sweep` (repro.study.sweep, repro.jobs.executors).
 
 One real sweep (the smoke config, power.sigma_w = 2 and 5, 2 seeds, sizes 2 and 4, the paper's
 skill only) runs once per module on a local Ray instance of 2 CPUs, shut down once it is
@@ -30,11 +30,11 @@ import repro.present.report as rp_report
 import repro.study.results as rp_results
 from repro.cli import main
 from repro.core.config import load_config
-from repro.study import reproduce as rp
-from repro.study.executors import (
+from repro.jobs.executors import (
     InlineExecutor,
     ProcessExecutor,
 )
+from repro.study import reproduce as rp
 from tests import sweep_stubs
 
 ray = pytest.importorskip("ray")

@@ -51,7 +51,7 @@ MAX_SEED = 2**63 - 1
 imported by ``--help``), the upper bound of ``repro run --seed``."""
 
 EXECUTORS = ("ray", "process", "inline")
-"""Where a study's jobs can run: `repro.study.executors.EXECUTORS`, repeated here because that
+"""Where a study's jobs can run: `repro.jobs.executors.EXECUTORS`, repeated here because that
 module takes seconds to import (tests/test_cli.py checks that the two agree)."""
 
 

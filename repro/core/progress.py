@@ -83,7 +83,7 @@ class Bar:
             from tqdm import tqdm
 
             # no monitor thread (it only nudges stalled bars): a process running no thread but
-            # its main one can fork its worker pools (repro.study.executors.worker_context)
+            # its main one can fork its worker pools (repro.jobs.executors.worker_context)
             tqdm.monitor_interval = 0
             self._tqdm = tqdm(
                 total=self.total,

@@ -23,12 +23,12 @@ import numpy as np
 import dmc_dart
 from dmc_dart import geometry
 from repro.core import safeio
+from repro.jobs.executors import worker_context, worker_pool
 from repro.present import comparison_report, figures
 from repro.present.figures import ArmThrow
 from repro.present.report_text import report_markdown
 from repro.skill.dataset import training_set
 from repro.skill.fitting import fit_dataset, recording_config
-from repro.study.executors import worker_context, worker_pool
 from repro.study.jobs import VARIANTS, _log_default, _read, train_name
 from repro.study.paper import PAPER
 from repro.study.results import compute_metrics, load_evaluation, predicted_recordings
@@ -145,7 +145,7 @@ def draw_figures(
     figures 5-7 with the comparisons' figures; figure 4). With ``workers > 1`` the groups are
     drawn by that many processes at once, forked from this one (so they start with matplotlib
     and the recordings already loaded), in the order above; where this process cannot fork
-    (`repro.study.executors.worker_context`) or `workers` is 1 they are drawn here, one after
+    (`repro.jobs.executors.worker_context`) or `workers` is 1 they are drawn here, one after
     the other. The files are the same either way.
     """
     rules = [evaluation["init_rule"], *evaluation["other_rules"]]

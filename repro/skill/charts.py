@@ -67,7 +67,7 @@ from threadpoolctl import threadpool_limits
 # the skill code (the estimator imports this module), before any of it runs. repro parallelises
 # by processes, one job a core, and the kNN graphs are of a few hundred points; and GNU OpenMP
 # is not fork-safe once it has run a team of threads, while the worker pools fork the driver
-# (`repro.study.executors.worker_context` checks this setting). Results do not depend on it:
+# (`repro.jobs.executors.worker_context` checks this setting). Results do not depend on it:
 # each row of a kNN query is computed by one thread either way.
 threadpool_limits(limits=1, user_api="openmp")
 

@@ -41,7 +41,7 @@ import numpy as np
 
 from repro.core import safeio
 from repro.core.config import RunConfig, load_config
-from repro.study.executors import worker_pool
+from repro.jobs.executors import worker_pool
 from repro.study.jobs import scratch_updates_job
 from repro.study.measures import t_interval
 from repro.study.paper import paper_headline

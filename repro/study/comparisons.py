@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from repro.study.executors import FileRef
+from repro.jobs.executors import FileRef
 from repro.study.inference import paired_tests
 from repro.study.jobs import _job_train, _with_experiment, test_name, train_name
 from repro.study.jobs import train_name as tn
@@ -57,7 +57,7 @@ def study_jobs(study, job: Callable[..., Any]) -> list:
     """The comparisons' jobs in the study's graph (`repro.study.reproduce.study_jobs` adds them):
     the actively selected training runs (stage ``train_active``), then every other method and
     the skill of the active runs evaluated on the same held-out tasks (``evaluate_beyond``).
-    ``job(key, label, stage, fn, args, needs, inputs, outputs)`` makes a `repro.study.executors.Job`
+    ``job(key, label, stage, fn, args, needs, inputs, outputs)`` makes a `repro.jobs.executors.Job`
     of the study (its key prefix, label and folder)."""
 
     config, p = study.config, study.prefix

@@ -2,7 +2,7 @@
 
 Learning given tasks from given initial policies (recorded like `repro run`), the held-out
 tasks, the evaluation of one fitted skill. Module-level functions, so that "spawn" workers and
-Ray tasks can run them (`repro.study.executors`).
+Ray tasks can run them (`repro.jobs.executors`).
 """
 
 from __future__ import annotations

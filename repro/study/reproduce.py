@@ -7,14 +7,14 @@ folder; and a **report folder** (figures as PNG and SVG, ``metrics.json``, ``REP
 `report` redraws the whole report folder from the recordings folder alone, without learning
 anything again: `reproduce` itself ends by calling `report`, so the two can never disagree.
 
-Stages (each timed, wall and CPU seconds; jobs run by an executor of `repro.study.executors`)
+Stages (each timed, wall and CPU seconds; jobs run by an executor of `repro.jobs.executors`)
 -------------------------------------------------------------------------------------
 The study is a list of jobs with dependencies (`study_jobs`): a seed's held-out tasks start when
 its training run has ended, its evaluations when both have, whatever the other seeds are doing,
 so stages overlap and a stage's wall time spans its first job's start to its last job's end.
 ``startup``
     Start the workers (a process pool, forked from the driver where that is safe, else
-    spawned: `repro.study.executors.worker_context`; or Ray's) with everything imported once in
+    spawned: `repro.jobs.executors.worker_context`; or Ray's) with everything imported once in
     each.
 ``train``
     For every seed, ``repro run`` on the training tasks (config ``experiment.n_tasks``, the
@@ -132,8 +132,8 @@ from repro.core.commands import command
 from repro.core.config import INIT_RULES, RunConfig
 from repro.core.progress import Bar
 from repro.core.safeio import write_text
+from repro.jobs.executors import Executor, FileRef, Job, make_executor
 from repro.study import comparisons
-from repro.study.executors import Executor, FileRef, Job, make_executor
 from repro.study.jobs import (
     EVALUATION_FILE,
     EVALUATION_FORMAT,
@@ -162,7 +162,7 @@ __all__ = ["reproduce"]
 
 
 # ----------------------------------------------------------------------------------------------
-# The study as jobs (run by an executor of repro.study.executors)
+# The study as jobs (run by an executor of repro.jobs.executors)
 
 
 def _stage_entry(wall: float, cpu: float) -> dict[str, float]:
@@ -274,7 +274,7 @@ def prepare_study(
 
 
 def study_jobs(study: Study) -> list:
-    """The study's jobs (`repro.study.executors.Job`), in an order that runs the longest first:
+    """The study's jobs (`repro.jobs.executors.Job`), in an order that runs the longest first:
     per seed, the training runs; the held-out tasks (which read the training run); the
     evaluation of every (variant, n) (which reads both)."""
 
@@ -572,7 +572,7 @@ def _job_report(
 
 
 def _executor_for(executor: str | None, workers: int, address: str | None) -> Executor:
-    """The executor `reproduce` runs on (`repro.study.executors.make_executor`): `executor` if
+    """The executor `reproduce` runs on (`repro.jobs.executors.make_executor`): `executor` if
     given, else "ray" with an `address`, "inline" for one worker, "process" otherwise."""
     if workers < 1:
         raise ReproduceError(f"workers must be >= 1, got {workers}")
@@ -655,7 +655,7 @@ def reproduce(
         Worker processes, or CPUs of a local Ray instance (1 with no `executor`: everything in
         this process).
     executor : str, optional
-        "process", "inline" or "ray" (`repro.study.executors`); default "ray" with an `address`,
+        "process", "inline" or "ray" (`repro.jobs.executors`); default "ray" with an `address`,
         else "inline" for one worker, else "process".
     address : str, optional
         The Ray cluster to run on (``auto``, ``host:port``); default RAY_ADDRESS, else a local
@@ -680,7 +680,7 @@ def reproduce(
     ------
     ReproduceError, repro.core.config.ConfigError
         Bad seeds, workers or config (`RunConfig.check_study`), or a reproduction in the way.
-    repro.study.executors.JobFailed
+    repro.jobs.executors.JobFailed
         A job raised or its worker died (the message names the seed and the stage).
     """
 

@@ -4,7 +4,7 @@ Every combination of the ``--grid key=v1,v2,...`` values is a **cell**: the stud
 reproduce` (`repro.study.reproduce.study_jobs`, the same code) with the base config, the ``--set``
 overrides and the cell's values. The jobs of all cells (per seed: training runs, held-out
 tasks, one evaluation per variant and training-set size) go to one executor at once
-(`repro.study.executors`: Ray by default), so a cluster works on every cell at the same time. The
+(`repro.jobs.executors`: Ray by default), so a cluster works on every cell at the same time. The
 driver writes every file: each finished job's recordings as it finishes, a cell's
 evaluation.json when its last job has finished. The cell's report (metrics.json, REPORT.md,
 the figures) is then one more job on the executor, ahead of the jobs not started yet, so the
@@ -52,7 +52,7 @@ from typing import Any
 
 from repro.core import safeio
 from repro.core.config import ConfigError, RunConfig, load_config
-from repro.study.executors import Executor, Job, JobFailed, JobResult, make_executor
+from repro.jobs.executors import Executor, Job, JobFailed, JobResult, make_executor
 from repro.study.jobs import warm_up
 from repro.study.reproduce import (
     Study,
