@@ -2,8 +2,8 @@
 
 The stages, in the order the data flows (each may import only those before it):
 
-    dmc_dart -> repro.core -> repro.jobs -> repro.learning -> repro.recording -> repro.skill
-             -> repro.study -> repro.present -> repro.cli
+    dmc_dart -> repro.core -> repro.jobs -> repro.learning -> repro.recording -> repro.runs
+             -> repro.skill -> repro.study -> repro.present -> repro.cli
 
 Read with `ast`, not by importing, so a violation is found even in code no test runs.
 """
@@ -22,6 +22,7 @@ LAYERS = [
     "repro.jobs",
     "repro.learning",
     "repro.recording",
+    "repro.runs",
     "repro.skill",
     "repro.study",
     "repro.present",

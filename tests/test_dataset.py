@@ -7,7 +7,7 @@ import dmc_dart
 from repro import recording as rec
 from repro.core.config import load_config
 from repro.learning.engine import Engine
-from repro.recording.run import run_experiment
+from repro.runs.run import run_experiment
 from repro.skill.dataset import ReuseRules, training_set
 from repro.skill.fitting import fit_dataset, recording_config, sample_charts
 

@@ -20,7 +20,7 @@ from repro.cli import main
 from repro.core.commands import command, program
 from repro.core.config import load_config
 from repro.core.progress import Bar
-from repro.recording.run import run_experiment
+from repro.runs.run import run_experiment
 from repro.study import reproduce as rp
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -162,7 +162,7 @@ def _slow(n_tasks: int) -> list[str]:
 
 
 def test_a_run_whose_output_folder_is_deleted_fails(runner, tmp_path, monkeypatch):
-    from repro.recording import run as run_module
+    from repro.runs import run as run_module
 
     folder = tmp_path / "out"
     folder.mkdir()
@@ -183,7 +183,7 @@ def test_a_run_whose_output_folder_is_deleted_fails(runner, tmp_path, monkeypatc
 
 
 def test_a_run_whose_file_is_replaced_fails(runner, tmp_path, monkeypatch):
-    from repro.recording import run as run_module
+    from repro.runs import run as run_module
 
     out = tmp_path / "r.mcap"
     finish = run_module.TaskRecorder.finish

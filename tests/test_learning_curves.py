@@ -105,7 +105,7 @@ def small_view(tmp_path_factory):
     from repro.core.config import load_config
     from repro.present.view import read_rrd, write_view
     from repro.recording import read_recording
-    from repro.recording.run import run_experiment
+    from repro.runs.run import run_experiment
 
     folder = tmp_path_factory.mktemp("learning")
     config = load_config("smoke", ("experiment.n_tasks=4", "experiment.init=scratch"))

@@ -243,7 +243,7 @@ def test_no_command_writes_over_its_own_input_even_with_force(runner, smoke, tmp
 
 
 def _fail_on_third_task(monkeypatch, exc):
-    from repro.recording import run as experiment
+    from repro.runs import run as experiment
 
     original, calls = experiment.TaskRecorder.finish, []
 

@@ -13,7 +13,7 @@ import pytest
 from repro import recording as rec
 from repro.core.config import load_config
 from repro.learning.engine import Engine
-from repro.recording.run import run_experiment
+from repro.runs.run import run_experiment
 
 SMOKE = ("experiment.n_tasks=4",)
 

@@ -94,7 +94,7 @@ def test_uniform_surface_spreads_tasks_over_the_surface() -> None:
 
 def test_active_run_records_the_order_deterministically(tmp_path) -> None:
     from repro.recording import read_recording
-    from repro.recording.run import run_experiment
+    from repro.runs.run import run_experiment
 
     cfg = load_config(
         "smoke",

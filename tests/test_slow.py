@@ -6,7 +6,7 @@ import pytest
 from repro import recording as rec
 from repro.core.config import load_config
 from repro.learning.engine import Engine, run_dm_control
-from repro.recording.run import run_experiment
+from repro.runs.run import run_experiment
 
 pytestmark = pytest.mark.slow
 

@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 from repro import recording as rec
 from repro.cli import main
-from repro.recording.verify import verify_recording
+from repro.runs.verify import verify_recording
 
 SMALL = ["--config", "smoke", "--set", "experiment.n_tasks=3"]
 

@@ -30,7 +30,7 @@ from repro.present.view import (
     write_view,
 )
 from repro.recording import RecordingError, read_recording
-from repro.recording.run import run_experiment
+from repro.runs.run import run_experiment
 from repro.skill.analysis import analyze_run, solved_charts
 from repro.skill.estimator import ParameterizedSkill, save_skill
 from repro.skill.fitting import chart_scales, recording_config
@@ -456,7 +456,7 @@ def test_every_entity_is_documented(full_view):
 
 def test_active_selection_order_is_shown(tmp_path):
     from repro.core.config import load_config
-    from repro.recording.run import run_experiment
+    from repro.runs.run import run_experiment
 
     cfg = load_config(
         "smoke",

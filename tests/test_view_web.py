@@ -15,7 +15,7 @@ from PIL import Image
 from repro.core.config import load_config
 from repro.present.view import ViewerError, web_screenshot, write_view
 from repro.present.view import web as web_mod
-from repro.recording.run import run_experiment
+from repro.runs.run import run_experiment
 
 
 def _png(rgb: np.ndarray) -> bytes:

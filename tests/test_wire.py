@@ -10,8 +10,8 @@ from hypothesis import given, settings
 
 from repro.learning.engine import Engine
 from repro.recording import RolloutBatch, wire
-from repro.recording.run import _batch
 from repro.recording.schemas import message_class
+from repro.runs.run import _batch
 
 Rollout = message_class("repro.Rollout")
 

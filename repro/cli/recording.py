@@ -48,7 +48,7 @@ def run(config_source, overrides, seed, out, resume, force, quiet):
     """
     from repro.core import safeio
     from repro.core.config import load_config
-    from repro.recording.run import run_experiment
+    from repro.runs.run import run_experiment
 
     if seed < 0:
         raise ValueError("--seed must be >= 0")
@@ -140,7 +140,7 @@ def verify(recording, keep, force, as_json, quiet):
     update, rollout, fields). Also says which package versions differ from the recorded ones.
     Exit code 0 when equal, 1 when they differ, 2 on bad input. Costs as much as the run.
     """
-    from repro.recording.verify import verify_recording
+    from repro.runs.verify import verify_recording
 
     if not os.path.isfile(recording):
         raise FileNotFoundError(f"no such recording: {recording}")

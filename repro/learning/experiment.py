@@ -12,7 +12,7 @@ training tasks under the same root seed), and each task's PoWER gets its own chi
 initial policy, so a resumed run continues exactly where the interrupted one stopped.
 
 The learner never writes files: `learn_tasks` (the loop of `repro run` and of the study) hands
-every batch and every finished task to a recorder; `repro.recording.run` writes them.
+every batch and every finished task to a recorder; `repro.runs.run` writes them.
 """
 
 from __future__ import annotations
@@ -274,7 +274,7 @@ def learn_tasks(
 ) -> list[TaskOutcome]:
     """The learning loop of `repro run` and of the study: each task of `plan` learned with
     PoWER (`learn_task`) from its own seed, handed to `recorder` (``start(task_id,
-    max_updates) -> on_batch`` and ``finish(...)``, e.g. `repro.recording.run.TaskRecorder`)."""
+    max_updates) -> on_batch`` and ``finish(...)``, e.g. `repro.runs.run.TaskRecorder`)."""
     outcomes = []
     for task_id in task_ids:
         p = plan.next(task_id)

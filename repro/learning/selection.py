@@ -232,7 +232,7 @@ def task_targets(root_seed: int, n_tasks: int, split: str = "train"):
 
 
 class TaskOrder:
-    """The run's task order for `repro.recording.run.run_experiment` (uniform or active).
+    """The run's task order for `repro.runs.run.run_experiment` (uniform or active).
 
     ``next(task_id)`` gives (target, rule, acquisition value); after the task is learned,
     ``learned(task_id, target, before)`` with its distance before learning (active only needs

@@ -20,7 +20,7 @@ from pathlib import Path
 from repro.core.config import load_config
 from repro.present.view import write_view
 from repro.recording import read_recording
-from repro.recording.run import run_experiment
+from repro.runs.run import run_experiment
 from repro.skill.analysis import analyze_run
 from repro.skill.dataset import training_set
 from repro.skill.fitting import fit_dataset, recording_config

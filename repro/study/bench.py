@@ -29,7 +29,7 @@ from repro.core.config import load_config
 from repro.learning.dmp import default_policy
 from repro.learning.engine import Engine, run_dm_control
 from repro.learning.experiment import learn_task
-from repro.recording.run import run_experiment
+from repro.runs.run import run_experiment
 
 BENCH_TARGETS_U = (1.0, 2.5, 4.0, 6.0, 7.5, 9.0)
 

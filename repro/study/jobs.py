@@ -28,7 +28,7 @@ from repro.learning.engine import Engine
 from repro.learning.experiment import GivenPlan, initial_policy, learn_task, learn_tasks
 from repro.learning.selection import task_targets
 from repro.recording import read_recording
-from repro.recording.run import TaskRecorder, open_writer, run_experiment
+from repro.runs.run import TaskRecorder, open_writer, run_experiment
 from repro.skill import metrics as m
 from repro.skill.dataset import ReuseRules, training_set
 from repro.skill.fitting import fit_dataset
@@ -173,7 +173,7 @@ def learn_and_record(
     """Learns each task from its own initial policy with PoWER and records it like `repro run`.
 
     The loop of `repro run` (`repro.learning.experiment.learn_tasks`), whose
-    `repro.recording.run.run_experiment`
+    `repro.runs.run.run_experiment`
     chooses each initial policy among the run's own earlier tasks; here they are given (the
     nearest *training* solution, or a skill's prediction), which is the only difference. Each
     task learns with its own seed `seeds[i]`. The recording's provenance holds ``init`` (the

@@ -37,9 +37,9 @@ from repro.core import safeio
 from repro.core.config import ConfigError, RunConfig, from_dict
 from repro.learning.engine import Engine
 from repro.recording.codec import _message_to_dict
-from repro.recording.run import run_experiment
 from repro.recording.scan import _load_bytes, _Scan
 from repro.recording.schemas import TOPIC_SCHEMAS, message_class
+from repro.runs.run import run_experiment
 
 __all__ = ["Difference", "VerifyResult", "recorded_config", "verify_recording"]
 
