@@ -69,6 +69,7 @@ from dmc_dart.geometry import (
     target_angle,
     validate_target,
 )
+from dmc_dart.variants import DEFAULT_VARIANT, get_variant, release_deadline_step
 
 __all__ = [  # the geometry names are re-exported: dart.X keeps working
     "BASE_POSITION",
@@ -107,11 +108,16 @@ SUITE = containers.TaggedTasks()
 
 @SUITE.add("benchmarking")
 def throw(
-    target=None, time_limit=_DEFAULT_TIME_LIMIT, random=None, environment_kwargs=None
+    target=None,
+    time_limit=_DEFAULT_TIME_LIMIT,
+    random=None,
+    environment_kwargs=None,
+    variant=DEFAULT_VARIANT,
 ) -> control.Environment:
-    """Returns the Throw task: hit `target` (x, z), or a uniformly drawn one when None."""
+    """Returns the Throw task: hit `target` (x, z), or a uniformly drawn one when None, in the
+    domain variant `variant` (`dmc_dart.variants`)."""
     physics = Physics.from_xml_string(*get_model_and_assets())
-    task = Throw(target=target, random=random)
+    task = Throw(target=target, random=random, variant=variant)
     environment_kwargs = environment_kwargs or {}
     return control.Environment(
         physics,
@@ -236,9 +242,13 @@ class Throw(base.Task):
         target surface from `random` at every episode.
     random : int, np.random.RandomState or None
         The task's only source of randomness (dm_control convention).
+    variant : str
+        The domain variant (`dmc_dart.variants`): "default", or "reach" (the dart leaves the
+        hand by the variant's release deadline whatever the release command says).
     """
 
-    def __init__(self, target=None, random=None):
+    def __init__(self, target=None, random=None, variant=DEFAULT_VARIANT):
+        self.variant = get_variant(variant)
         self._fixed_target = None if target is None else validate_target(target)
         self._target = self._fixed_target
         super().__init__(random=random)
@@ -279,8 +289,14 @@ class Throw(base.Task):
         q_des, qd_des, release = np.asarray(action, dtype=float)
         kp, kv = physics.pd_gains()
         physics.set_control([q_des + (kv / kp) * qd_des])
-        if release >= 0.5 and physics.dart_held():
+        if (release >= 0.5 or self._past_deadline(physics)) and physics.dart_held():
             physics.release_dart()
+
+    def _past_deadline(self, physics: Physics) -> bool:
+        """Whether this step starts at or after the variant's release deadline."""
+        dt = physics.model.opt.timestep
+        deadline = release_deadline_step(self.variant, dt)
+        return deadline is not None and round(physics.data.time / dt) >= deadline
 
     def after_step(self, physics: Physics) -> None:
         physics.track_dart()

@@ -1,7 +1,7 @@
 """Run configuration: TOML files, built-in configs, ``--set`` overrides, validation.
 
-A configuration has seven sections (experiment, power, policy, skill, recording, reproduce,
-calibration);
+A configuration has eight sections (experiment, power, policy, skill, recording, reproduce,
+calibration, domain);
 every key, its meaning and default is below (the defaults are the paper's protocol,
 `configs/paper.toml` spells them out). Unknown sections or keys, values of the wrong type and
 out-of-range values are refused with a one-line `ConfigError` before anything runs.
@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
+
+from dmc_dart.variants import VARIANTS
 
 INIT_RULES = ("nearest", "previous", "scratch")
 SPLITS = ("train", "test")
@@ -199,6 +201,18 @@ class CalibrationConfig:
 
 
 @dataclass(frozen=True)
+class DomainConfig:
+    """Which variant of the dart domain the run throws in (dmc_dart.variants)."""
+
+    variant: str = "default"
+    """"default" (the paper's domain) or "reach" (a release window: the dart leaves the hand by
+    0.21 s, so a g > 0 swing reaches only the right side and a g < 0 swing only the left;
+    `repro reach-map` measures it). Recorded with the config; the default is left out of a
+    recording's config text, so recordings of the paper's domain are unchanged by the
+    option."""
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """A whole run's configuration."""
 
@@ -209,6 +223,7 @@ class RunConfig:
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     reproduce: ReproduceConfig = field(default_factory=ReproduceConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    domain: DomainConfig = field(default_factory=DomainConfig)
 
     def validate(self) -> RunConfig:
         e, p, r = self.experiment, self.power, self.recording
@@ -305,6 +320,10 @@ class RunConfig:
                 param.count(".") == 1 and all(param.split(".")),
                 f"calibration.param must be section.key, got {param!r}",
             ),
+            (
+                self.domain.variant in VARIANTS,
+                f"domain.variant must be one of {', '.join(VARIANTS)}, got {self.domain.variant!r}",
+            ),
         ]
 
     def _check_bounds(self) -> None:
@@ -368,9 +387,16 @@ class RunConfig:
         return self
 
     def to_toml(self) -> str:
-        """The resolved configuration as TOML text (what recordings carry)."""
+        """The resolved configuration as TOML text (what recordings carry).
+
+        The [domain] section is written only for a variant other than the default: a run of
+        the paper's domain records the same config text, hence the same bytes, as before the
+        section existed (and reading a recording back gives the default variant either way).
+        """
         lines = []
         for section in dataclasses.fields(self):
+            if section.name == "domain" and self.domain == DomainConfig():
+                continue
             lines.append(f"[{section.name}]")
             sub = getattr(self, section.name)
             for f in dataclasses.fields(sub):

@@ -205,7 +205,7 @@ class DMP:
             self._cum_max = np.concatenate([np.zeros((1, nb)), np.maximum.accumulate(phi, axis=0)])
         return self._cum_w, self._cum_max
 
-    def power_weighting(self, thetas, full: bool = False) -> np.ndarray:
+    def power_weighting(self, thetas, full: bool = False, release=None) -> np.ndarray:
         """PoWER's matrices M_j of the paper's feature-weighted update: (B, 37, 37) if `full`,
         else their diagonals (B, 37) (`repro.learning.power` says why the diagonal is the default).
 
@@ -213,11 +213,13 @@ class DMP:
         control steps before the rollout's release (the paper's ``W(s, t)`` with
         ``Sigma = sigma_w^2 I``; the common factor ``1 / sigma_w^2`` cancels in the update and is
         left out). For lambda and g, which are not feature weights: 1 on the diagonal. The
-        matrix is block-diagonal, so the three groups are updated independently.
+        matrix is block-diagonal, so the three groups are updated independently. `release`:
+        the rollouts' release steps when something else than lambda brought them forward (a
+        domain variant's release deadline); default the DMP's own.
         """
         thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
         cum_w, _ = self._basis_sums()
-        r = self.release_steps(thetas)
+        r = self.release_steps(thetas) if release is None else np.asarray(release)
         if not full:
             out = np.ones(thetas.shape)
             out[:, WEIGHTS] = np.einsum("bii->bi", cum_w[r])

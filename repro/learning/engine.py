@@ -31,6 +31,7 @@ import numpy as np
 import dmc_dart
 from dmc_dart import geometry
 from dmc_dart.geometry import JOINTS
+from dmc_dart.variants import DEFAULT_VARIANT, Variant, get_variant, release_deadline_step
 from repro.learning.dmp import DMP, DMPConfig
 
 
@@ -92,9 +93,18 @@ class Engine:
     nthread : int or None
         Worker threads integrating the batch's rollouts (MuJoCo releases the GIL); 0 or 1 runs on
         the calling thread; None: min(2, cpu count).
+    variant : str
+        The domain variant (`dmc_dart.variants`), as the dm_control task's ``variant`` option:
+        "reach" releases every dart by the variant's deadline.
     """
 
-    def __init__(self, dmp_config: DMPConfig | None = None, nthread: int | None = None):
+    def __init__(
+        self,
+        dmp_config: DMPConfig | None = None,
+        nthread: int | None = None,
+        variant: str | Variant = DEFAULT_VARIANT,
+    ):
+        self.variant = get_variant(variant)
         if nthread is None:
             nthread = min(2, os.cpu_count() or 1)
         self.dmp = DMP(dmp_config or DMPConfig())
@@ -225,6 +235,18 @@ class Engine:
         bounds = starts.tolist()
         return [out[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
+    def release_steps(self, thetas) -> np.ndarray:
+        """Release step of each policy: the DMP's (`DMP.release_steps`), brought forward to
+        the variant's deadline when it has one."""
+        r = self.dmp.release_steps(thetas)
+        deadline = release_deadline_step(self.variant, self.dmp.config.dt)
+        return r if deadline is None else np.minimum(r, deadline)
+
+    def power_weighting(self, thetas, full: bool = False) -> np.ndarray:
+        """PoWER's feature weighting (`DMP.power_weighting`) over the steps before each
+        rollout's actual release (this engine's `release_steps`)."""
+        return self.dmp.power_weighting(thetas, full, release=self.release_steps(thetas))
+
     def simulate(
         self, thetas, target, *, trajectories: bool = False, traj_stride: int = 5
     ) -> RolloutResult:
@@ -239,7 +261,7 @@ class Engine:
         if not np.all(np.isfinite(thetas)):
             raise ValueError("policies must be finite")
         target = dmc_dart.validate_target(target)
-        r = self.dmp.release_steps(thetas)
+        r = self.release_steps(thetas)
         n = thetas.shape[0]
         nstep = int(r.max())
         q_d, qd_d = self.dmp.trajectory(thetas, n_steps=nstep)
@@ -280,9 +302,12 @@ class Engine:
         return result
 
 
-def run_dm_control(theta, target, dmp_config: DMPConfig | None = None, env=None):
+def run_dm_control(
+    theta, target, dmp_config: DMPConfig | None = None, env=None, variant: str = DEFAULT_VARIANT
+):
     """Throws one policy by driving the dm_control Environment step by step (the slow path).
 
+    The release command follows the DMP alone; a variant's deadline is the task's to apply.
     Returns (hit (x, z), surface, distance, episode return, number of env steps).
     """
     dmp = DMP(dmp_config or DMPConfig())
@@ -290,7 +315,7 @@ def run_dm_control(theta, target, dmp_config: DMPConfig | None = None, env=None)
     q_d, qd_d = q_d[0], qd_d[0]
     r = int(dmp.release_steps(theta)[0])
     if env is None:
-        env = dmc_dart.load("throw", task_kwargs={"target": tuple(target)})
+        env = dmc_dart.load("throw", task_kwargs={"target": tuple(target), "variant": variant})
     timestep = env.reset()
     i = 0
     total = 0.0

@@ -83,8 +83,8 @@ def learn_task(
     exp = config.experiment
     weighting = {
         "identity": None,
-        "feature": engine.dmp.power_weighting,
-        "feature_full": lambda thetas: engine.dmp.power_weighting(thetas, full=True),
+        "feature": engine.power_weighting,
+        "feature_full": lambda thetas: engine.power_weighting(thetas, full=True),
     }[config.power.update]
     learner = Power(
         theta0, sigma_vector(config), power_settings(config), rng=rng, weighting=weighting

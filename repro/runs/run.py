@@ -61,6 +61,19 @@ def open_writer(
     )
 
 
+def engine_for(config: RunConfig, engine: Engine | None = None) -> Engine:
+    """`engine`, or a new engine of the config's domain variant when None; refuses an engine
+    of another variant (its throws would not be the ones the config describes)."""
+    if engine is None:
+        return Engine(variant=config.domain.variant)
+    if engine.variant.name != config.domain.variant:
+        raise ValueError(
+            f"the engine simulates domain variant {engine.variant.name!r}, the config "
+            f"{config.domain.variant!r}"
+        )
+    return engine
+
+
 class TaskRecorder:
     """Turns `learn_task`'s batches and outcome into recording records (see docs/RECORDING.md).
 
@@ -282,7 +295,7 @@ def run_experiment(
     Returns a summary dict: tasks, solved, updates per task, rollouts, elapsed seconds, path.
     """
     exp = config.experiment
-    engine = engine or Engine()
+    engine = engine_for(config, engine)
     plan = RunPlan(config, root_seed, engine)  # uniform: the drawn targets in order; or active
     record = out is not None and config.recording.trajectories
     outcomes: list[TaskOutcome] = []

@@ -35,11 +35,10 @@ import numpy as np
 from repro import recording as rec
 from repro.core import safeio
 from repro.core.config import ConfigError, RunConfig, from_dict
-from repro.learning.engine import Engine
 from repro.recording.codec import _message_to_dict
 from repro.recording.scan import _load_bytes, _Scan
 from repro.recording.schemas import TOPIC_SCHEMAS, message_class
-from repro.runs.run import run_experiment
+from repro.runs.run import engine_for, run_experiment
 
 __all__ = ["Difference", "VerifyResult", "recorded_config", "verify_recording"]
 
@@ -297,7 +296,7 @@ def _rerun(
     """The messages of `config` run again with `root_seed` (into a temporary file, copied to
     `keep` when given), on `engine` or on a new engine closed afterwards."""
     own_engine = engine is None
-    engine = engine or Engine()
+    engine = engine_for(config, engine)
     try:
         with tempfile.TemporaryDirectory(prefix="repro-verify-") as tmp:
             out = Path(tmp) / "rerun.mcap"

@@ -104,15 +104,15 @@ def _ours(name: str) -> bool:
 # Per-process state of the workers
 
 
-_ENGINE = None
+_ENGINES: dict[str, Engine] = {}
 _CACHE: dict[tuple, Any] = {}
 
 
-def _engine():
-    global _ENGINE
-    if _ENGINE is None:
-        _ENGINE = Engine(nthread=0)
-    return _ENGINE
+def _engine(variant: str = "default") -> Engine:
+    """This process's engine of the domain variant `variant` (one per variant, kept)."""
+    if variant not in _ENGINES:
+        _ENGINES[variant] = Engine(nthread=0, variant=variant)
+    return _ENGINES[variant]
 
 
 def _read(path: str | os.PathLike, trajectories: bool = False, rollouts: bool = True):
@@ -181,7 +181,7 @@ def learn_and_record(
 
     Returns the `repro.learning.experiment.TaskOutcome` of every task.
     """
-    engine = engine or _engine()
+    engine = engine or _engine(config.domain.variant)
     writer = None
     if path is not None:
         writer = open_writer(
@@ -228,7 +228,13 @@ def _job_train(config: RunConfig, seed: int, path: str, command_line: str) -> di
 
     t0 = time.process_time()
     summary = run_experiment(
-        config, seed, path, force=True, quiet=True, command_line=command_line, engine=_engine()
+        config,
+        seed,
+        path,
+        force=True,
+        quiet=True,
+        command_line=command_line,
+        engine=_engine(config.domain.variant),
     )
     return {"summary": summary, "cpu_s": time.process_time() - t0}
 
@@ -250,7 +256,7 @@ def scratch_updates_job(config: RunConfig, seed: int) -> list[tuple[int, bool]]:
     theta0 = default_policy(cfg.policy.lambda0, cfg.policy.g0)
     out = []
     for target, s in zip(targets, seeds, strict=True):
-        o = learn_task(_engine(), target, theta0, cfg, np.random.default_rng(s))
+        o = learn_task(_engine(cfg.domain.variant), target, theta0, cfg, np.random.default_rng(s))
         out.append((int(o.updates_used), bool(o.solved)))
     return out
 
@@ -464,7 +470,7 @@ def _job_evaluate(
     pred = skill.predict(targets)
     row["n_charts"] = int(analysis.n_charts)
     row["predicted_chart"] = [int(c) for c in skill.predict_chart(targets)]
-    engine = _engine()
+    engine = _engine(config.domain.variant)
     _policy_measures(row, pred, test, dataset, engine, config.experiment.threshold)
     result = engine.simulate(pred, targets[0])  # hit points do not depend on the target
     row["distance_m"] = landing_distances(result.hits, targets).tolist()

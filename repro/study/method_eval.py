@@ -72,7 +72,7 @@ def evaluate_job(
     pred = skill.predict(targets)
     row["n_charts"] = int(skill.n_charts_)
     row["predicted_chart"] = [int(c) for c in skill.predict_chart(targets)]
-    engine = _engine()
+    engine = _engine(config.domain.variant)
     _policy_measures(row, pred, test, dataset, engine, config.experiment.threshold)
     result = engine.simulate(pred, targets[0])
     row["distance_m"] = landing_distances(result.hits, targets).tolist()
