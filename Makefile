@@ -11,7 +11,7 @@ VIEW_STAMP := $(VENV)/.installed-view
 DEV_STAMP  := $(VENV)/.installed-dev
 export MUJOCO_GL ?= disable
 
-.PHONY: setup test test-fast test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean results check-docs
+.PHONY: setup test test-fast test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean results check-docs reach
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -73,6 +73,10 @@ demo: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 20 --out reports/paper --force \
 		$(PAPER_SKILL_ONLY) --set 'reproduce.structure_rules=["scratch"]'
+
+## reach: reachability of each throw family per release window, and the paper's protocol in the "reach" variant (configs/reach.toml, seeds 0-4): charts, classifier switch, families, into reports/reach/
+reach: $(STAMP)
+	$(BIN)/repro reach --config reach --seeds 5 --out reports/reach --recordings recordings/reach
 
 ## beyond: the same study plus the other skill methods, active task selection and the chart structure under the previous-task rule (repro reproduce --config paper as it stands, seeds 0-19), into reports/beyond/
 beyond: $(STAMP)

@@ -70,3 +70,34 @@ def test_engine_of_another_variant_is_refused(tmp_path):
     cfg = load_config("smoke", ('domain.variant="reach"',))
     with Engine(nthread=0) as engine, pytest.raises(ValueError, match="variant"):
         run_experiment(cfg, 0, None, quiet=True, engine=engine)
+
+
+def test_families_count_g_signs_per_side():
+    from repro.study.reach import families
+
+    tasks = np.array([[-2.0, 1.0], [-1.0, 3.0], [1.0, 3.0], [2.0, 1.0]])
+    policies = np.zeros((4, 37))
+    policies[:, 1] = [-3.0, 2.0, 4.0, 5.0]
+    assert families(tasks, policies) == {
+        "left_g_pos": 1,
+        "left_g_neg": 1,
+        "right_g_pos": 2,
+        "right_g_neg": 0,
+    }
+
+
+def test_reach_boundary_lies_between_the_two_reaches():
+    from repro.learning.reach import ReachMap
+
+    angles = np.linspace(0.0, 3.0, 7)
+    m = ReachMap(
+        get_variant("reach"),
+        np.zeros((7, 2)),
+        angles,
+        {1: angles >= 1.0, -1: angles <= 2.0},
+        {1: np.zeros(7, int), -1: np.zeros(7, int)},
+    )
+    assert m.extent(1) == (1.0, 3.0) and m.extent(-1) == (0.0, 2.0)
+    assert m.boundary() == pytest.approx(1.5)
+    both = ReachMap(m.variant, m.targets, angles, {1: angles >= 0, -1: angles >= 0}, m.updates)
+    assert both.boundary() is None  # one family everywhere: no boundary

@@ -5,7 +5,7 @@ runs it too). Its commands live by family, each a few lines over the library:
 
 * `repro.cli.recording`: run, inspect, verify, bench;
 * `repro.cli.skill`: fit, predict;
-* `repro.cli.study`: reproduce, report, sweep, ablation, calibrate;
+* `repro.cli.study`: reproduce, report, sweep, ablation, calibrate, reach;
 * `repro.cli.compare`: compare;
 * `repro.cli.viewer`: view;
 
@@ -60,6 +60,7 @@ for _command in (
     study.sweep,
     study.ablation,
     study.calibrate,
+    study.reach,
     compare.compare,
     viewer.view,
 ):

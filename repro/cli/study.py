@@ -34,7 +34,7 @@ from repro.cli.options import (
     workers_option,
 )
 
-__all__ = ["REPORT_FILES", "ablation", "calibrate", "report", "reproduce", "sweep"]
+__all__ = ["REPORT_FILES", "ablation", "calibrate", "reach", "report", "reproduce", "sweep"]
 
 REPORT_FILES = ("REPORT.md", "metrics.json", "fig*.png", "fig*.svg")
 """What `repro reproduce` and `repro report` write into their --out folder."""
@@ -392,3 +392,47 @@ def calibrate(config_source, overrides, param, values, seeds, first_seed, worker
             f"{r['value']:>16g}  {r['mean']:5.1f}{ci:<16}  {r['median']:6.1f}  "
             f"{r['censored']}/{r['n']} ({r['cap']})"
         )
+
+
+@click.command("reach")
+@config_options
+@seeds_option("Number of root seeds (S..S+N-1) of the variant's training runs.")
+@first_seed_option()
+@out_folder_option("Folder for REPORT.md and metrics.json.", default="reports/reach")
+@recordings_folder_option("Folder for the training runs' MCAP files.", default="recordings/reach")
+@click.option(
+    "--grid",
+    type=click.IntRange(4, 200),
+    default=16,
+    show_default=True,
+    help="Targets of the reachability map along the surface.",
+)
+@click.option(
+    "--map-updates",
+    type=click.IntRange(1, 1000),
+    default=40,
+    show_default=True,
+    help="PoWER updates per target and start in the reachability map.",
+)
+@quiet_option()
+def reach(
+    config_source, overrides, seeds, first_seed, out, recordings_dir, grid, map_updates, quiet
+):
+    """Reachability of each throw family, and the chart structure where it forces two charts.
+
+    Measures, for several release windows, which family (g > 0, g < 0 swings) PoWER lands on
+    which target of a grid along the surface, then runs the paper's protocol in the config's
+    domain variant (default config: reach) for every seed and writes, into OUT, REPORT.md and
+    metrics.json: charts per seed, where the classifier switches chart, the families left and
+    right of the arm, intrinsic dimensions and the reachability boundary.
+    """
+    from repro.study.reach import run_reach_study
+
+    config = _load_config(config_source or "reach", overrides)
+    study_seeds = seed_list(first_seed, seeds)
+    config.check_study(study_seeds)
+    log = (lambda _msg: None) if quiet else (lambda msg: click.echo(msg, err=True))
+    run_reach_study(
+        config, study_seeds, out, recordings_dir, n_grid=grid, map_updates=map_updates, log=log
+    )
+    click.echo(f"wrote {os.path.join(out, 'REPORT.md')} and metrics.json")
