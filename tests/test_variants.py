@@ -10,7 +10,7 @@ from repro.core.config import ConfigError, load_config
 from repro.learning.dmp import default_policy
 from repro.learning.engine import Engine, run_dm_control
 from repro.recording import message_digest
-from repro.recording.run import run_experiment
+from repro.runs.run import run_experiment
 
 
 def _late_policies(n=4, seed=0):

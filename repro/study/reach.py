@@ -29,7 +29,7 @@ from repro.core.config import RunConfig
 from repro.learning.dmp import GOAL
 from repro.learning.reach import FAMILIES, reach_map
 from repro.recording import read_recording
-from repro.recording.run import run_experiment
+from repro.runs.run import run_experiment
 from repro.skill.dataset import training_set
 from repro.skill.fitting import fit_dataset
 from repro.study.reach_report import reach_report
