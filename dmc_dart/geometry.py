@@ -343,3 +343,40 @@ def forward_kinematics(q: Any, geometry: ArmGeometry | None = None) -> np.ndarra
     out[..., 0, :] = geo.base
     out[..., 1:, :] = np.asarray(geo.base) + np.cumsum(steps, axis=-2)
     return out
+
+
+def flight_distance(
+    target: Any, release_pos: Any, release_vel: Any, flight_time: Any
+) -> np.ndarray:
+    """Closest approach (m) of drag-free flights to a point `target` (x, z) anywhere in the room.
+
+    The flight ``p(t) = p0 + v t - (0, g t^2 / 2)`` for ``0 <= t <= flight_time`` (release to
+    the hit): the squared distance to the target is a quartic in t, so its minimum lies at an
+    end of the flight or at a real root of the cubic ``d/dt |p(t) - target|^2 / 2 = 0``,
+    ``(g^2/2) t^3 - (3/2) g v_z t^2 + (|v|^2 - g d_z) t + d . v = 0`` with ``d = p0 - target``.
+    Arrays of shape (n, 2), (n, 2), (n,); returns (n,).
+    """
+    q = np.asarray(target, dtype=float)
+    p = np.asarray(release_pos, dtype=float)
+    v = np.asarray(release_vel, dtype=float)
+    t_end = np.asarray(flight_time, dtype=float)
+    g = GRAVITY
+    d = p - q
+    coeffs = np.stack(
+        [
+            np.full(t_end.shape, 0.5 * g * g),
+            -1.5 * g * v[:, 1],
+            np.sum(v * v, axis=1) - g * d[:, 1],
+            np.sum(d * v, axis=1),
+        ],
+        axis=1,
+    )
+    companion = np.zeros((len(t_end), 3, 3))  # roots of the monic cubic: its companion's eigvals
+    companion[:, 0, :] = -coeffs[:, 1:] / coeffs[:, :1]
+    companion[:, 1, 0] = companion[:, 2, 1] = 1.0
+    roots = np.linalg.eigvals(companion)
+    real = np.where(np.abs(roots.imag) <= 1e-9 * (1 + np.abs(roots.real)), roots.real, 0.0)
+    times = np.concatenate([np.clip(real, 0.0, t_end[:, None]), np.stack([0 * t_end, t_end], 1)], 1)
+    x = p[:, :1] + v[:, :1] * times - q[0]
+    z = p[:, 1:] + v[:, 1:] * times - 0.5 * g * times**2 - q[1]
+    return np.sqrt(np.min(x * x + z * z, axis=1))
