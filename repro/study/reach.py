@@ -27,11 +27,15 @@ import dmc_dart
 from dmc_dart.variants import Variant, get_variant
 from repro.core.config import RunConfig
 from repro.learning.dmp import GOAL
+from repro.learning.engine import Engine
+from repro.learning.interior import REGION, InteriorEngine, learn_interior, learn_targets
 from repro.learning.reach import FAMILIES, reach_map
+from repro.learning.selection import task_targets
 from repro.recording import read_recording
 from repro.runs.run import run_experiment
+from repro.skill.charts import DEFAULT_N_NEIGHBORS
 from repro.skill.dataset import training_set
-from repro.skill.fitting import fit_dataset
+from repro.skill.fitting import make_skill, solution_charts
 from repro.study.reach_report import reach_report
 from repro.study.statistics import bootstrap_mean
 
@@ -62,31 +66,58 @@ def families(tasks: np.ndarray, policies: np.ndarray) -> dict[str, int]:
     }
 
 
-def seed_structure(path: str | os.PathLike, config: RunConfig) -> dict:
-    """Charts, classifier switches, families and intrinsic dimensions of one training run."""
-    rec = read_recording(path)
-    dataset = training_set([rec])
-    finals = dataset.source == "final"
-    skill, analysis = fit_dataset(dataset, config=config)
-    switches = classifier_switches(skill) if analysis.n_charts > 1 else []
+def structure(tasks, policies, config: RunConfig, *, surface: bool = True) -> dict:
+    """Charts, classifier switches (along the surface; none for interior tasks), families and
+    per-chart intrinsic dimensions of one run's solutions (tasks (n, 2), policies (n, 37))."""
+    tasks, policies = np.asarray(tasks, dtype=float), np.asarray(policies, dtype=float)
+    analysis = solution_charts(policies, DEFAULT_N_NEIGHBORS, config)
+    switches: list[float] = []
+    if surface and analysis.n_charts > 1:
+        skill = make_skill(analysis.n_neighbors, config)
+        switches = classifier_switches(skill.fit(tasks, policies, charts=analysis.labels))
     charts = []
     for geo in analysis.charts:
-        angles = dmc_dart.target_angle(dataset.tasks[finals][geo.members])
+        members = tasks[geo.members]
+        angles = dmc_dart.target_angle(members)
+        g_pos = policies[geo.members, GOAL] > 0
         charts.append(
             {
                 "size": int(len(geo.members)),
                 "angle_range_rad": [float(np.min(angles)), float(np.max(angles))],
+                "left": int(np.sum(members[:, 0] < 0)),
+                "right": int(np.sum(members[:, 0] >= 0)),
+                "g_pos": int(np.sum(g_pos)),
+                "g_neg": int(np.sum(~g_pos)),
                 "intrinsic_dim": geo.intrinsic_dim,
-                "residual_variance": [float(v) for v in np.asarray(geo.residual_variance)],
+                "residual_variance": [
+                    None if not np.isfinite(v) else float(v) for v in geo.residual_variance
+                ],
             }
         )
     return {
-        "solved": int(finals.sum()),
+        "solved": int(len(tasks)),
         "n_charts": int(analysis.n_charts),
         "switches_rad": switches,
-        "families": families(dataset.tasks[finals], dataset.policies[finals]),
+        "families": families(tasks, policies),
         "charts": charts,
     }
+
+
+def seed_structure(path: str | os.PathLike, config: RunConfig) -> dict:
+    """`structure` of one recorded training run's solved tasks."""
+    dataset = training_set([read_recording(path)])
+    finals = dataset.source == "final"
+    out = structure(dataset.tasks[finals], dataset.policies[finals], config)
+    out["tasks"] = int(config.experiment.n_tasks)
+    return out
+
+
+def _learned_structure(learned: dict, config: RunConfig, surface: bool) -> dict:
+    ok = learned["solved"]
+    out = structure(learned["targets"][ok], learned["policies"][ok], config, surface=surface)
+    out["tasks"] = int(len(ok))
+    out["retried"] = int(np.sum(learned["retried"]))
+    return out
 
 
 def _split(switches: list[float], boundary: float | None) -> float | None:
@@ -106,6 +137,15 @@ def _interval(values) -> dict | None:
     return {"mean": mean, "low": lo, "high": hi, "n": len(v)}
 
 
+PROTOCOLS = {
+    "surface": "targets on the walls and ceiling, the paper's protocol (recorded runs)",
+    "surface_retry": "targets on the walls and ceiling, a failed warm start retried from scratch",
+    "interior": "targets in the room's interior, the paper's protocol",
+    "interior_retry": "targets in the room's interior, a failed warm start retried from scratch",
+}
+"""The runs of every seed: the task space and the protocol."""
+
+
 def run_reach_study(
     config: RunConfig,
     seeds: list[int],
@@ -120,23 +160,41 @@ def run_reach_study(
     out, recordings = Path(out), Path(recordings)
     out.mkdir(parents=True, exist_ok=True)
     recordings.mkdir(parents=True, exist_ok=True)
-    map_config = config.__class__(
-        **{**config.__dict__, "experiment": _with_cap(config, map_updates)}
-    )
+    map_config = dataclasses.replace(config, experiment=_with_cap(config, map_updates))
     maps = {}
     for w in WINDOWS:
         variant = Variant("window", w) if w != get_variant("reach").release_by else "reach"
         m = reach_map(variant, map_config, n_targets=n_grid)
         maps["none" if w is None else f"{w:g}"] = m
         log(f"reach map, release window {w}: g>0 {m.extent(1)}, g<0 {m.extent(-1)}")
-    boundary = maps[f"{get_variant('reach').release_by:g}"].boundary()
-    per_seed = {}
-    for seed in seeds:
-        path = recordings / f"train-s{seed}.mcap"
-        run_experiment(config, seed, path, force=True, quiet=True, command_line="repro reach")
-        per_seed[seed] = seed_structure(path, config)
-        log(f"seed {seed}: {per_seed[seed]['n_charts']} charts, {per_seed[seed]['switches_rad']}")
-    metrics = _metrics(maps, boundary, per_seed, config)
+    window = get_variant(config.domain.variant).release_by
+    key = "none" if window is None else f"{window:g}"
+    boundary = maps[key].boundary() if key in maps else None
+    runs: dict[str, dict[int, dict]] = {name: {} for name in PROTOCOLS}
+    variant = config.domain.variant
+    with (
+        Engine(nthread=0, variant=variant) as engine,
+        InteriorEngine(nthread=0, variant=variant) as interior,
+    ):
+        for seed in seeds:
+            path = recordings / f"train-s{seed}.mcap"
+            run_experiment(
+                config, seed, path, force=True, quiet=True, command_line="repro reach",
+                engine=engine,
+            )  # fmt: skip
+            runs["surface"][seed] = seed_structure(path, config)
+            exp = config.experiment
+            targets, task_seeds = task_targets(seed, exp.n_tasks, exp.split)
+            learned = learn_targets(engine, config, targets, task_seeds, retry_scratch=True)
+            runs["surface_retry"][seed] = _learned_structure(learned, config, True)
+            for name, retry in (("interior", False), ("interior_retry", True)):
+                learned = learn_interior(interior, config, seed, retry_scratch=retry)
+                runs[name][seed] = _learned_structure(learned, config, False)
+            log(
+                f"seed {seed}: charts "
+                + ", ".join(f"{n} {runs[n][seed]['n_charts']}" for n in PROTOCOLS)
+            )
+    metrics = _metrics(maps, boundary, runs, config)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     (out / "REPORT.md").write_text(reach_report(metrics))
     return metrics
@@ -146,8 +204,37 @@ def _with_cap(config: RunConfig, cap: int):
     return dataclasses.replace(config.experiment, max_updates=cap)
 
 
-def _metrics(maps, boundary, per_seed, config: RunConfig) -> dict:
+def _protocol_metrics(per_seed: dict[int, dict], boundary: float | None) -> dict:
+    """One protocol's measures over the seeds, with 95% bootstrap intervals of the means."""
     splits = {s: _split(r["switches_rad"], boundary) for s, r in per_seed.items()}
+    off = {s: (None if v is None or boundary is None else v - boundary) for s, v in splits.items()}
+    dims = {s: [c["intrinsic_dim"] for c in r["charts"]] for s, r in per_seed.items()}
+    seed_dims = [np.mean([d for d in v if d is not None]) for v in dims.values() if any(
+        d is not None for d in v)]  # fmt: skip
+    every = [d for v in dims.values() for d in v if d is not None]
+    return {
+        "n_charts": {
+            "per_seed": {str(s): r["n_charts"] for s, r in per_seed.items()},
+            "seeds_with_2": sum(r["n_charts"] == 2 for r in per_seed.values()),
+            "interval": _interval(r["n_charts"] for r in per_seed.values()),
+        },
+        "solved": {str(s): r["solved"] for s, r in per_seed.items()},
+        "solved_interval": _interval(r["solved"] for r in per_seed.values()),
+        "chart_split_rad": {str(s): v for s, v in splits.items()},
+        "chart_split_interval": _interval(splits.values()),
+        "split_minus_boundary_rad": {str(s): v for s, v in off.items()},
+        "seeds_split_within_0.2_rad": sum(v is not None and abs(v) <= 0.2 for v in off.values()),
+        "families": {str(s): r["families"] for s, r in per_seed.items()},
+        "intrinsic_dim": {str(s): v for s, v in dims.items()},
+        "intrinsic_dim_interval": _interval(seed_dims),
+        "intrinsic_dim_counts": {str(d): every.count(d) for d in sorted(set(every))},
+        "per_seed": {str(s): r for s, r in per_seed.items()},
+    }
+
+
+def _metrics(maps, boundary, runs: dict[str, dict[int, dict]], config: RunConfig) -> dict:
+    protocols = {name: _protocol_metrics(runs[name], boundary) for name in PROTOCOLS}
+    paper = protocols["surface"]
     return {
         "variant": config.domain.variant,
         "release_by_s": get_variant(config.domain.variant).release_by,
@@ -161,20 +248,14 @@ def _metrics(maps, boundary, per_seed, config: RunConfig) -> dict:
             }
             for name, m in maps.items()
         },
-        "n_charts": {
-            "per_seed": {str(s): r["n_charts"] for s, r in per_seed.items()},
-            "seeds_with_2": sum(r["n_charts"] == 2 for r in per_seed.values()),
-        },
-        "chart_split_rad": {str(s): v for s, v in splits.items()},
-        "chart_split_interval": _interval(splits.values()),
-        "split_minus_boundary_rad": {
-            str(s): (None if v is None or boundary is None else v - boundary)
-            for s, v in splits.items()
-        },
-        "families": {str(s): r["families"] for s, r in per_seed.items()},
-        "intrinsic_dim": {
-            str(s): [c["intrinsic_dim"] for c in r["charts"]] for s, r in per_seed.items()
-        },
-        "per_seed": {str(s): r for s, r in per_seed.items()},
+        # the paper's protocol on the surface task, at the top level
+        "n_charts": paper["n_charts"],
+        "chart_split_rad": paper["chart_split_rad"],
+        "families": paper["families"],
+        "intrinsic_dim": paper["intrinsic_dim"],
+        "protocols": {name: {"description": PROTOCOLS[name], **v} for name, v in protocols.items()},
+        "interior_region": REGION,
+        "n_tasks": config.experiment.n_tasks,
+        "seeds": sorted(int(s) for s in runs["surface"]),
         "families_signs": list(FAMILIES),
     }

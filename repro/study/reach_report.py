@@ -38,40 +38,107 @@ def reach_report(m: dict) -> str:
             f"| {name} s | {_extent(r['extent_g_pos_rad'])} | {_extent(r['extent_g_neg_rad'])} "
             f"| {_rad(r['boundary_rad'])} |"
         )
+    b = m["reach_boundary_rad"]
     lines += [
         "",
-        f"Reachability boundary of the variant: {_rad(m['reach_boundary_rad'])} rad.",
+        f"Reachability boundary of the variant: {_rad(b)} rad (the middle of the angles both "
+        "families reach).",
         "",
-        "## The paper's protocol in the variant",
+    ]
+    for name, p in m["protocols"].items():
+        lines += _protocol_section(name, p, m["n_tasks"], surface=name.startswith("surface"))
+    lines += _verdicts(m)
+    return "\n".join(lines)
+
+
+def _interval(iv, fmt: str = ".2f") -> str:
+    if iv is None:
+        return "-"
+    return f"{iv['mean']:{fmt}} [{iv['low']:{fmt}}, {iv['high']:{fmt}}] ({iv['n']} seeds)"
+
+
+def _protocol_section(name: str, p: dict, n_tasks: int, surface: bool) -> list[str]:
+    lines = [
+        f"## `{name}`: {p['description']}",
         "",
         "| seed | solved | charts | classifier switches (rad) | split - boundary (rad) | "
-        "left g>0 / g<0 | right g>0 / g<0 | intrinsic dim per chart |",
+        "left g>0 / g<0 | right g>0 / g<0 | per chart: left/right, g>0/g<0, intrinsic dim |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for seed, r in m["per_seed"].items():
+    for seed, r in p["per_seed"].items():
         f = r["families"]
-        dims = ", ".join("-" if c["intrinsic_dim"] is None else str(c["intrinsic_dim"])
-                         for c in r["charts"])  # fmt: skip
+        charts = "; ".join(
+            f"{c['left']}L/{c['right']}R, {c['g_pos']}+/{c['g_neg']}-, "
+            f"d={'-' if c['intrinsic_dim'] is None else c['intrinsic_dim']}"
+            for c in r["charts"]
+        )
         sw = ", ".join(f"{a:.2f}" for a in r["switches_rad"]) or "-"
         lines.append(
-            f"| {seed} | {r['solved']} | {r['n_charts']} | {sw} | "
-            f"{_rad(m['split_minus_boundary_rad'][seed])} | {f['left_g_pos']} / "
-            f"{f['left_g_neg']} | {f['right_g_pos']} / {f['right_g_neg']} | {dims} |"
+            f"| {seed} | {r['solved']}/{r['tasks']} | {r['n_charts']} | "
+            f"{sw if surface else 'n/a'} | {_rad(p['split_minus_boundary_rad'][seed])} | "
+            f"{f['left_g_pos']} / {f['left_g_neg']} | {f['right_g_pos']} / {f['right_g_neg']} "
+            f"| {charts} |"
         )
-    n = len(m["per_seed"])
-    iv = m["chart_split_interval"]
-    split = (
-        "no seed has a classifier switch"
-        if iv is None
-        else f"the switch nearest the boundary lies at {iv['mean']:.2f} rad "
-        f"(95% bootstrap interval {iv['low']:.2f} to {iv['high']:.2f}, {iv['n']} seeds)"
-    )
+    n = len(p["per_seed"])
+    dims = ", ".join(f"{k}: {v}" for k, v in p["intrinsic_dim_counts"].items()) or "none"
     lines += [
         "",
-        f"Two charts in {m['n_charts']['seeds_with_2']} of {n} seeds; {split}. The paper "
-        "reports two charts split near the targets straight above the arm and intrinsic "
-        "dimension 2 per chart; the targets here lie on the walls and ceiling, a 1-D task "
-        "space.",
+        f"Solved tasks: {_interval(p['solved_interval'], '.1f')} of {n_tasks}. Charts: "
+        f"{_interval(p['n_charts']['interval'])}; two charts in "
+        f"{p['n_charts']['seeds_with_2']} of {n} seeds.",
+    ]
+    if surface:
+        lines[-1] += (
+            f" The classifier's switch nearest the reachability boundary: "
+            f"{_interval(p['chart_split_interval'])} rad; within 0.2 rad of the boundary in "
+            f"{p['seeds_split_within_0.2_rad']} of {n} seeds."
+        )
+    lines[-1] += (
+        f" Intrinsic dimension (mean over a seed's charts): "
+        f"{_interval(p['intrinsic_dim_interval'])}; charts per dimension: {dims}."
+    )
+    return [*lines, ""]
+
+
+def _most_common(counts: dict[str, int]) -> int | None:
+    return int(max(counts, key=lambda k: counts[k])) if counts else None
+
+
+def _sides(p: dict) -> tuple[int, int, int]:
+    """(solutions whose family is its side's: g < 0 left, g > 0 right; g < 0 anywhere; all)."""
+    fams = p["families"].values()
+    own = sum(f["left_g_neg"] + f["right_g_pos"] for f in fams)
+    neg = sum(f["left_g_neg"] + f["right_g_neg"] for f in fams)
+    return own, neg, sum(sum(f.values()) for f in fams)
+
+
+def _verdicts(m: dict) -> list[str]:
+    """What the measures say, each statement computed from the metrics above."""
+    lines = ["## What the measures say", ""]
+    for name in ("surface", "surface_retry"):
+        p = m["protocols"][name]
+        n = len(p["per_seed"])
+        two, near = p["n_charts"]["seeds_with_2"], p["seeds_split_within_0.2_rad"]
+        own, neg, total = _sides(p)
+        holds = two >= 0.8 * n and near >= 0.8 * n
+        lines.append(
+            f"- `{name}`: two charts in {two} of {n} seeds, the classifier's switch within "
+            f"0.2 rad of the reachability boundary in {near} of {n}: the paper's two-chart "
+            f"structure split at the boundary {'appears' if holds else 'does not appear'} "
+            f"(taken as at least 80% of seeds on both). {own} of {total} solutions use their "
+            f"side's family (g < 0 left, g > 0 right); {neg} use g < 0."
+        )
+    surf = m["protocols"]["surface"]
+    inner = m["protocols"]["interior"]
+    ds, di = _most_common(surf["intrinsic_dim_counts"]), _most_common(inner["intrinsic_dim_counts"])
+    follows = ds == 1 and di == 2
+    lines += [
+        f"- Intrinsic dimension, the paper's protocol: surface task (1-D) "
+        f"{_interval(surf['intrinsic_dim_interval'])}, most common per chart {ds}; interior "
+        f"task (2-D) {_interval(inner['intrinsic_dim_interval'])}, most common per chart "
+        f"{di}. The dimension {'follows' if follows else 'does not follow'} the task space's "
+        "(1 on the surface, 2 in the interior). The paper reports 2 per chart for targets on "
+        "the walls and ceiling.",
         "",
     ]
-    return "\n".join(lines)
+    return lines
