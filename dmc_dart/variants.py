@@ -8,7 +8,7 @@ bounded; the hand's velocity turns with the swing (a g > 0 swing throws up and t
 early and to the left late, a g < 0 swing the mirror image), so a release deadline bounds how
 far round each swing can throw. With 0.21 s a g > 0 swing no longer reaches the left wall
 and a g < 0 swing no longer reaches the right one, while both still reach the targets above
-the arm (`repro reach-map` measures it).
+the arm (`repro reach` measures it).
 
 The variant is a task option: ``dmc_dart.load("throw", task_kwargs={"variant": "reach"})``; the
 fast engine (`repro.learning.engine.Engine(variant=...)`) applies the same window, and a run

@@ -207,7 +207,7 @@ class DomainConfig:
     variant: str = "default"
     """"default" (the paper's domain) or "reach" (a release window: the dart leaves the hand by
     0.21 s, so a g > 0 swing reaches only the right side and a g < 0 swing only the left;
-    `repro reach-map` measures it). Recorded with the config; the default is left out of a
+    `repro reach` measures it). Recorded with the config; the default is left out of a
     recording's config text, so recordings of the paper's domain are unchanged by the
     option."""
 

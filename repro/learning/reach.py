@@ -10,7 +10,7 @@ settings, batched over the grid) learns every target twice:
    the best chance the protocol offers.
 
 A target counts as reached by a family when a rollout of that family (its own g's sign) lands
-within the threshold. `reach_map` returns the table; `repro reach-map` prints it for several
+within the threshold. `reach_map` returns the table; `repro reach` prints it for several
 release windows (`dmc_dart.variants`).
 """
 
