@@ -74,9 +74,9 @@ reproduce: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 20 --out reports/paper --force \
 		$(PAPER_SKILL_ONLY) --set 'reproduce.structure_rules=["scratch"]'
 
-## reach: reachability of each throw family per release window, and the paper's protocol in the "reach" variant (configs/reach.toml, seeds 0-4): charts, classifier switch, families, into reports/reach/
+## reach: reachability of each throw family per release window, and the paper's protocol in the "reach" variant (configs/reach.toml, seeds 0-4) on surface and interior targets: charts, classifier switch, families, intrinsic dimension, into reports/reach/
 reach: $(STAMP)
-	$(BIN)/repro reach --config reach --seeds 5 --out reports/reach --recordings recordings/reach
+	$(BIN)/repro reach --config reach --seeds 5 --out reports/reach --recordings recordings/reach --force
 
 ## beyond: the same study plus the other skill methods, active task selection and the chart structure under the previous-task rule (repro reproduce --config paper as it stands, seeds 0-19), into reports/beyond/
 beyond: $(STAMP)

@@ -171,3 +171,23 @@ def test_structure_counts_charts_and_families_of_two_families():
     assert r["families"] == {"left_g_pos": 0, "left_g_neg": 12, "right_g_pos": 12, "right_g_neg": 0}
     assert len(r["switches_rad"]) == 1 and abs(r["switches_rad"][0] - np.pi / 2) < 0.3
     assert sorted((c["left"], c["right"]) for c in r["charts"]) == [(0, 12), (12, 0)]
+
+
+def test_reach_refuses_an_earlier_study_without_force(tmp_path):
+    from click.testing import CliRunner
+
+    from repro.cli import main
+
+    out, rec = tmp_path / "out", tmp_path / "rec"
+    out.mkdir()
+    rec.mkdir()
+    (out / "REPORT.md").write_text("earlier\n")
+    args = ["reach", "--seeds", "1", "--out", str(out), "--recordings", str(rec), "--quiet"]
+    result = CliRunner().invoke(main, args)
+    lines = result.output.strip().splitlines()
+    assert result.exit_code == 2 and len(lines) == 1 and "pass --force" in lines[0]
+    (out / "REPORT.md").unlink()
+    (rec / "train-s0.mcap").write_bytes(b"")
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 2 and "already holds this study's runs" in result.output
+    assert (out / "REPORT.md").exists() is False and (rec / "train-s0.mcap").read_bytes() == b""

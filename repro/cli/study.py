@@ -414,23 +414,43 @@ def calibrate(config_source, overrides, param, values, seeds, first_seed, worker
     show_default=True,
     help="PoWER updates per target and start in the reachability map.",
 )
+@force_option("Replace an earlier reach study in these folders.")
 @quiet_option()
 def reach(
-    config_source, overrides, seeds, first_seed, out, recordings_dir, grid, map_updates, quiet
+    config_source,
+    overrides,
+    seeds,
+    first_seed,
+    out,
+    recordings_dir,
+    grid,
+    map_updates,
+    force,
+    quiet,
 ):
     """Reachability of each throw family, and the chart structure where it forces two charts.
 
     Measures, for several release windows, which family (g > 0, g < 0 swings) PoWER lands on
-    which target of a grid along the surface, then runs the paper's protocol in the config's
-    domain variant (default config: reach) for every seed and writes, into OUT, REPORT.md and
-    metrics.json: charts per seed, where the classifier switches chart, the families left and
-    right of the arm, intrinsic dimensions and the reachability boundary.
+    which target of a grid along the surface, then runs in the config's domain variant (default
+    config: reach), for every seed, the paper's protocol (recorded into RECORDINGS) and the same
+    with a failed warm start retried from scratch, each on surface targets and on targets in
+    the room's interior (a 2-D task space). Writes, into OUT, REPORT.md and metrics.json: charts
+    per seed, where the classifier switches chart against the reachability boundary, the
+    families left and right of the arm and each chart's intrinsic dimension (docs/REACH.md).
     """
+    from repro.core import safeio
     from repro.study.reach import run_reach_study
 
     config = _load_config(config_source or "reach", overrides)
     study_seeds = seed_list(first_seed, seeds)
     config.check_study(study_seeds)
+    _check_report_folder(out, force)
+    runs = [os.path.join(recordings_dir, f"train-s{s}.mcap") for s in study_seeds]
+    if not force and any(os.path.exists(p) for p in runs):
+        raise FileExistsError(
+            f"{recordings_dir} already holds this study's runs; pass --force to replace them"
+        )
+    safeio.check_folder_writable(recordings_dir)
     log = (lambda _msg: None) if quiet else (lambda msg: click.echo(msg, err=True))
     run_reach_study(
         config, study_seeds, out, recordings_dir, n_grid=grid, map_updates=map_updates, log=log

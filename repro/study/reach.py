@@ -1,16 +1,20 @@
-"""`make reach`: the chart structure where reachability forces two families of throws.
+"""`make reach`: the chart structure where reachability forces two families of throws, and the
+intrinsic dimension on a 1-D and a 2-D task space (docs/REACH.md).
 
 The paper's section 6 says the skill's policies lie on two charts split near the targets
-straight above the arm, because the two sides need qualitatively different throws. In the
-default domain one swing reaches both walls, so the claim cannot be tested there. This study:
+straight above the arm, because the two sides need qualitatively different throws, and that
+each chart is 2-D. In the default domain one swing reaches both walls and the targets lie on a
+1-D surface, so neither claim can be tested there. This study:
 
 1. measures reachability (`repro.learning.reach.reach_map`) for several release windows
    (`dmc_dart.variants`): which throw family (the sign of g) PoWER lands on which target;
-2. runs the paper's protocol (60 tasks, warm starts from the nearest solved task) in the
-   "reach" variant for every seed and reports per seed the charts, where the skill's
+2. runs, in the config's domain variant for every seed, the `PROTOCOLS`: the paper's protocol
+   (60 tasks, warm starts from the nearest solved task; recorded) and the same with a failed
+   warm start retried from the default policy, each on surface targets and on interior
+   targets (`repro.learning.interior`), and reports per seed the charts, where the skill's
    classifier switches chart along the surface, the families (g > 0 and g < 0 solutions) left
    and right of the arm and each chart's ISOMAP intrinsic dimension, beside the measured
-   reachability boundary;
+   reachability boundary, with 95% bootstrap intervals over the seeds;
 3. writes metrics.json and REPORT.md into its folder.
 """
 
@@ -25,6 +29,7 @@ import numpy as np
 
 import dmc_dart
 from dmc_dart.variants import Variant, get_variant
+from repro.core import safeio
 from repro.core.config import RunConfig
 from repro.learning.dmp import GOAL
 from repro.learning.engine import Engine
@@ -195,8 +200,8 @@ def run_reach_study(
                 + ", ".join(f"{n} {runs[n][seed]['n_charts']}" for n in PROTOCOLS)
             )
     metrics = _metrics(maps, boundary, runs, config)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    (out / "REPORT.md").write_text(reach_report(metrics))
+    safeio.write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    safeio.write_text(out / "REPORT.md", reach_report(metrics))
     return metrics
 
 
