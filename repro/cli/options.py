@@ -73,7 +73,7 @@ config_option = click.option(
     "config_source",
     default=None,
     metavar="PATH|NAME",
-    help="TOML config file or built-in name (paper, quick, smoke). Default: paper.",
+    help="TOML config file or built-in name (paper, quick, smoke, reach). Default: paper.",
 )
 set_option = click.option(
     "--set",
