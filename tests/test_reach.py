@@ -20,7 +20,7 @@ from repro.learning.interior import (
 from repro.learning.selection import task_targets
 from repro.recording import read_recording
 from repro.runs.run import run_experiment
-from repro.study.reach import _protocol_metrics, structure
+from repro.study.reach import _protocol_metrics, family_split, structure
 from repro.study.reach_report import _verdicts
 
 
@@ -91,7 +91,7 @@ def test_learn_targets_is_the_recorded_runs_protocol(tmp_path):
 
 def test_a_failed_warm_start_is_retried_from_the_default_policy():
     """In the reach variant a g > 0 solution of the left ceiling cannot be carried down the left
-    wall; the retry from the default policy turns g negative and lands there."""
+    wall; the retry from the other family's default policy (g < 0) lands there."""
     cfg = load_config("reach", ("experiment.max_updates=25",))
     targets, seeds = [(1.0, 3.0), (-0.5, 3.0), (-2.0, 1.0)], [1, 2, 3]
     with Engine(nthread=0, variant="reach") as engine:
@@ -120,6 +120,7 @@ def _seed(n_charts, switches, dims, fams=(0, 10, 10, 0)):
         "solved": sum(fams),
         "tasks": 30,
         "n_charts": n_charts,
+        "family_split_rad": switches[0] if switches else None,
         "switches_rad": switches,
         "families": dict(zip(keys, fams, strict=True)),
         "charts": [{"intrinsic_dim": d} for d in dims],
@@ -191,3 +192,15 @@ def test_reach_refuses_an_earlier_study_without_force(tmp_path):
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 2 and "already holds this study's runs" in result.output
     assert (out / "REPORT.md").exists() is False and (rec / "train-s0.mcap").read_bytes() == b""
+
+
+def test_family_split_is_the_cut_with_fewest_solutions_of_the_wrong_family():
+    u = np.array([0.5, 1.5, 2.5, 4.0, 5.0, 6.0, 7.5, 8.5])
+    tasks = dmc_dart.surface_point(u)
+    angles = dmc_dart.target_angle(tasks)
+    policies = np.zeros((8, 37))
+    policies[:, 1] = [-1, -1, 1, -1, -1, 1, 1, 1]  # one g > 0 among the g < 0
+    split, misplaced = family_split(tasks, policies)
+    assert misplaced == 1 and split == pytest.approx(0.5 * (angles[4] + angles[5]))
+    policies[:, 1] = 1.0
+    assert family_split(tasks, policies) == (None, 0)

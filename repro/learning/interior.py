@@ -20,6 +20,7 @@ import numpy as np
 import dmc_dart
 from dmc_dart.geometry import BASE_POSITION, ROOM_HALF_WIDTH, ROOM_HEIGHT, flight_distance
 from repro.core.config import RunConfig
+from repro.learning.dmp import GOAL, default_policy
 from repro.learning.engine import Engine, RolloutResult
 from repro.learning.experiment import initial_policy, learn_task
 
@@ -82,18 +83,21 @@ def learn_targets(
     """The paper's protocol on given targets: each learned with PoWER (task i from
     ``default_rng(seeds[i])``) from the solution of the nearest solved target (the config's
     ``experiment.init``), as `repro run` does. With `retry_scratch`, a warm-started task left
-    unsolved is learned once more from the default policy (a fresh PoWER run, then the task's
-    outcome). Returns targets (n, 2), final policies (n, 37), solved (n,) and retried (n,)."""
+    unsolved is learned once more from a default policy (a fresh PoWER run, then the task's
+    outcome): that of the other throw family than the warm start's (``g = -sign(g_warm)
+    |g0|``), the family that failed being the one that may not reach the target. Returns
+    targets (n, 2), final policies (n, 37), solved (n,) and retried (n,)."""
     solved: list[tuple[int, np.ndarray, np.ndarray]] = []
     policies, ok, retried = [], [], []
-    default = initial_policy("scratch", None, [], config)[0]
+    lambda0, g0 = config.policy.lambda0, abs(config.policy.g0)
     for i, target in enumerate(np.asarray(targets, dtype=float)):
         theta0, source = initial_policy(config.experiment.init, target, solved, config)
         outcome = learn_task(engine, target, theta0, config, np.random.default_rng(seeds[i]))
         again = retry_scratch and not outcome.solved and source >= 0
         if again:
+            other = default_policy(lambda0, -g0 if theta0[GOAL] > 0 else g0)
             rng = np.random.default_rng([seeds[i], 1])
-            outcome = learn_task(engine, target, default, config, rng)
+            outcome = learn_task(engine, target, other, config, rng)
         if outcome.solved:
             solved.append((i, target, outcome.final_policy))
         policies.append(outcome.final_policy)
