@@ -71,6 +71,24 @@ def families(tasks: np.ndarray, policies: np.ndarray) -> dict[str, int]:
     }
 
 
+def family_split(tasks, policies) -> tuple[float | None, int]:
+    """Where the throw families split along the surface, whatever the charts: the angle (rad)
+    between two consecutive solutions (in angle order) that leaves the fewest g > 0 solutions
+    before it and g < 0 solutions after it (g < 0 on the left, as reachability in the variant
+    has it), and that count; (None, 0) unless both families are present."""
+    angles = np.asarray(dmc_dart.target_angle(np.asarray(tasks, dtype=float)))
+    g_pos = np.asarray(policies)[:, GOAL] > 0
+    if g_pos.all() or not g_pos.any():
+        return None, 0
+    order = np.argsort(angles)
+    a, pos = angles[order], g_pos[order]
+    # a cut after the first k solutions: g > 0 among them plus g < 0 among the rest
+    k = np.arange(1, len(a))
+    misplaced = np.cumsum(pos)[:-1] + (np.sum(~pos) - np.cumsum(~pos)[:-1])
+    best = int(np.argmin(misplaced))
+    return float(0.5 * (a[k[best] - 1] + a[k[best]])), int(misplaced[best])
+
+
 def structure(tasks, policies, config: RunConfig, *, surface: bool = True) -> dict:
     """Charts, classifier switches (along the surface; none for interior tasks), families and
     per-chart intrinsic dimensions of one run's solutions (tasks (n, 2), policies (n, 37))."""
@@ -99,8 +117,11 @@ def structure(tasks, policies, config: RunConfig, *, surface: bool = True) -> di
                 ],
             }
         )
+    split, misplaced = family_split(tasks, policies)
     return {
         "solved": int(len(tasks)),
+        "family_split_rad": split,
+        "family_misplaced": misplaced,
         "n_charts": int(analysis.n_charts),
         "switches_rad": switches,
         "families": families(tasks, policies),
@@ -213,6 +234,8 @@ def _protocol_metrics(per_seed: dict[int, dict], boundary: float | None) -> dict
     """One protocol's measures over the seeds, with 95% bootstrap intervals of the means."""
     splits = {s: _split(r["switches_rad"], boundary) for s, r in per_seed.items()}
     off = {s: (None if v is None or boundary is None else v - boundary) for s, v in splits.items()}
+    fam = {s: r["family_split_rad"] for s, r in per_seed.items()}
+    fam_off = {s: (None if v is None or boundary is None else v - boundary) for s, v in fam.items()}
     dims = {s: [c["intrinsic_dim"] for c in r["charts"]] for s, r in per_seed.items()}
     seed_dims = [np.mean([d for d in v if d is not None]) for v in dims.values() if any(
         d is not None for d in v)]  # fmt: skip
@@ -230,6 +253,12 @@ def _protocol_metrics(per_seed: dict[int, dict], boundary: float | None) -> dict
         "split_minus_boundary_rad": {str(s): v for s, v in off.items()},
         "seeds_split_within_0.2_rad": sum(v is not None and abs(v) <= 0.2 for v in off.values()),
         "families": {str(s): r["families"] for s, r in per_seed.items()},
+        "family_split_rad": {str(s): v for s, v in fam.items()},
+        "family_split_interval": _interval(fam.values()),
+        "family_split_minus_boundary_rad": {str(s): v for s, v in fam_off.items()},
+        "seeds_family_split_within_0.2_rad": sum(
+            v is not None and abs(v) <= 0.2 for v in fam_off.values()
+        ),
         "intrinsic_dim": {str(s): v for s, v in dims.items()},
         "intrinsic_dim_interval": _interval(seed_dims),
         "intrinsic_dim_counts": {str(d): every.count(d) for d in sorted(set(every))},

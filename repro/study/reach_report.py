@@ -91,7 +91,10 @@ def _protocol_section(name: str, p: dict, n_tasks: int, surface: bool) -> list[s
         lines[-1] += (
             f" The classifier's switch nearest the reachability boundary: "
             f"{_interval(p['chart_split_interval'])} rad; within 0.2 rad of the boundary in "
-            f"{p['seeds_split_within_0.2_rad']} of {n} seeds."
+            f"{p['seeds_split_within_0.2_rad']} of {n} seeds. Where the families split (g < 0 "
+            f"before, g > 0 after, whatever the charts; seeds with both families): "
+            f"{_interval(p['family_split_interval'])} rad; within 0.2 rad of the boundary in "
+            f"{p['seeds_family_split_within_0.2_rad']} of {n} seeds."
         )
     lines[-1] += (
         f" Intrinsic dimension (mean over a seed's charts): "
@@ -126,7 +129,9 @@ def _verdicts(m: dict) -> list[str]:
             f"0.2 rad of the reachability boundary in {near} of {n}: the paper's two-chart "
             f"structure split at the boundary {'appears' if holds else 'does not appear'} "
             f"(taken as at least 80% of seeds on both). {own} of {total} solutions use their "
-            f"side's family (g < 0 left, g > 0 right); {neg} use g < 0."
+            f"side's family (g < 0 left, g > 0 right); {neg} use g < 0; the families split "
+            f"within 0.2 rad of the boundary in {p['seeds_family_split_within_0.2_rad']} of {n} "
+            "seeds."
         )
     surf = m["protocols"]["surface"]
     inner = m["protocols"]["interior"]
