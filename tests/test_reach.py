@@ -204,3 +204,17 @@ def test_family_split_is_the_cut_with_fewest_solutions_of_the_wrong_family():
     assert misplaced == 1 and split == pytest.approx(0.5 * (angles[4] + angles[5]))
     policies[:, 1] = 1.0
     assert family_split(tasks, policies) == (None, 0)
+
+
+def test_the_reproductions_report_points_to_the_reach_report(smoke_study, tmp_path):
+    from repro.present.report import report
+
+    out = tmp_path / "paper"
+    report(smoke_study["rec"], out)
+    text = (out / "REPORT.md").read_text()
+    assert "`make reach` writes reports/reach/REPORT.md" in text
+    assert "](../reach/REPORT.md)" not in text  # nothing beside it: no link
+    (tmp_path / "reach").mkdir()
+    (tmp_path / "reach" / "REPORT.md").write_text("# reach\n")
+    report(smoke_study["rec"], out)
+    assert "[its report](../reach/REPORT.md)" in (out / "REPORT.md").read_text()

@@ -92,6 +92,7 @@ def _header(ev, metrics, extra, config, rec_dir, out) -> dict[str, Any]:
         "calibration": _calibration(metrics.get("calibration"), seeds),
         "theta_star_source": metrics.get("theta_star"),
         "ablation": (Path(out) / ".." / "ablation" / "ABLATION.md").is_file(),
+        "reach": (Path(out) / ".." / "reach" / "REPORT.md").is_file(),
         "rec_dir": rec_dir,
         "redraw": command("repro", "report", rec_dir, "--out", out, "--force"),
         "paper": _paper(),
