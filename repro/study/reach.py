@@ -165,9 +165,11 @@ def _interval(values) -> dict | None:
 
 PROTOCOLS = {
     "surface": "targets on the walls and ceiling, the paper's protocol (recorded runs)",
-    "surface_retry": "targets on the walls and ceiling, a failed warm start retried from scratch",
+    "surface_retry": "targets on the walls and ceiling, a failed warm start retried from the "
+    "other family's default policy",
     "interior": "targets in the room's interior, the paper's protocol",
-    "interior_retry": "targets in the room's interior, a failed warm start retried from scratch",
+    "interior_retry": "targets in the room's interior, a failed warm start retried from the other "
+    "family's default policy",
 }
 """The runs of every seed: the task space and the protocol."""
 

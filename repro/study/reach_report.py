@@ -30,13 +30,16 @@ def reach_report(m: dict) -> str:
         "the left wall, pi/2 straight above, pi level on the right wall; the left wall ends at "
         "0.64 rad, the right wall starts at 2.50 rad.",
         "",
-        "| release window | g > 0 reaches | g < 0 reaches | boundary (rad) |",
-        "|---|---|---|---|",
+        "| release window | g > 0 reaches | g < 0 reaches | boundary (rad) | grid targets "
+        "reached by neither |",
+        "|---|---|---|---|---|",
     ]
     for name, r in m["reach_map"].items():
+        window = "none (the paper's domain)" if name == "none" else f"{name} s"
+        neither = sum(not (t["g_pos"] or t["g_neg"]) for t in r["targets"])
         lines.append(
-            f"| {name} s | {_extent(r['extent_g_pos_rad'])} | {_extent(r['extent_g_neg_rad'])} "
-            f"| {_rad(r['boundary_rad'])} |"
+            f"| {window} | {_extent(r['extent_g_pos_rad'])} | {_extent(r['extent_g_neg_rad'])} "
+            f"| {_rad(r['boundary_rad'])} | {neither} of {len(r['targets'])} |"
         )
     b = m["reach_boundary_rad"]
     lines += [
