@@ -154,9 +154,19 @@ def test_verdicts_follow_the_measures():
     assert "boundary does not appear" in text.split("`surface_retry`")[0]
     assert "boundary appears" in text.split("`surface_retry`")[1]
     assert "100 of 100 solutions use their side's family" in text  # the retry's 5 x 20
-    assert "The dimension follows the task space's" in text
+    assert "paper's protocol: surface task (1-D) 1.00 [1.00, 1.00]" in text
+    assert "The most common dimension follows the task space's" in text
+    assert "intervals of the mean do not overlap" in text
+    assert "with the retry: not measured" in text
     metrics["protocols"]["interior"] = _protocol_metrics(bad, boundary)
     assert "does not follow" in "\n".join(_verdicts(metrics))
+    # the family split against the stretch both families reach on the map
+    metrics["release_by_s"] = 0.21
+    metrics["reach_map"] = {
+        "0.21": {"extent_g_pos_rad": [1.5, 3.6], "extent_g_neg_rad": [-0.5, 1.6]}
+    }
+    text = "\n".join(_verdicts(metrics))
+    assert "inside the stretch both reach (1.50 to 1.60 rad on the map's grid) in 3 of 5" in text
 
 
 def test_structure_counts_charts_and_families_of_two_families():

@@ -118,9 +118,33 @@ def _sides(p: dict) -> tuple[int, int, int]:
     return own, neg, sum(sum(f.values()) for f in fams)
 
 
+def overlap(m: dict) -> tuple[float, float] | None:
+    """The angles (rad) both families reach in the study's variant (the reach map's grid), the
+    stretch within which reachability leaves the split between them free; None without one."""
+    w = m.get("release_by_s")
+    r = m.get("reach_map", {}).get("none" if w is None else f"{w:g}")
+    if r is None or r["extent_g_pos_rad"] is None or r["extent_g_neg_rad"] is None:
+        return None
+    lo, hi = r["extent_g_pos_rad"][0], r["extent_g_neg_rad"][1]
+    return (lo, hi) if lo <= hi else None
+
+
+def _in_overlap(p: dict, both: tuple[float, float] | None) -> str:
+    splits = [v for v in p["family_split_rad"].values() if v is not None]
+    if both is None or not splits:
+        return ""
+    inside = sum(both[0] <= v <= both[1] for v in splits)
+    values = ", ".join(f"{v:.2f}" for v in splits)
+    return (
+        f" The families split at {values} rad: inside the stretch both reach "
+        f"({both[0]:.2f} to {both[1]:.2f} rad on the map's grid) in {inside} of {len(splits)}."
+    )
+
+
 def _verdicts(m: dict) -> list[str]:
     """What the measures say, each statement computed from the metrics above."""
     lines = ["## What the measures say", ""]
+    both = overlap(m)
     for name in ("surface", "surface_retry"):
         p = m["protocols"][name]
         n = len(p["per_seed"])
@@ -134,19 +158,31 @@ def _verdicts(m: dict) -> list[str]:
             f"(taken as at least 80% of seeds on both). {own} of {total} solutions use their "
             f"side's family (g < 0 left, g > 0 right); {neg} use g < 0; the families split "
             f"within 0.2 rad of the boundary in {p['seeds_family_split_within_0.2_rad']} of {n} "
-            "seeds."
+            "seeds." + _in_overlap(p, both)
         )
-    surf = m["protocols"]["surface"]
-    inner = m["protocols"]["interior"]
-    ds, di = _most_common(surf["intrinsic_dim_counts"]), _most_common(inner["intrinsic_dim_counts"])
-    follows = ds == 1 and di == 2
-    lines += [
-        f"- Intrinsic dimension, the paper's protocol: surface task (1-D) "
-        f"{_interval(surf['intrinsic_dim_interval'])}, most common per chart {ds}; interior "
-        f"task (2-D) {_interval(inner['intrinsic_dim_interval'])}, most common per chart "
-        f"{di}. The dimension {'follows' if follows else 'does not follow'} the task space's "
-        "(1 on the surface, 2 in the interior). The paper reports 2 per chart for targets on "
-        "the walls and ceiling.",
-        "",
-    ]
+    for surface, interior, label in (
+        ("surface", "interior", "the paper's protocol"),
+        ("surface_retry", "interior_retry", "with the retry"),
+    ):
+        lines.append(_dimension_line(m["protocols"], surface, interior, label))
+    lines.append("")
     return lines
+
+
+def _dimension_line(protocols: dict, surface: str, interior: str, label: str) -> str:
+    surf, inner = protocols.get(surface), protocols.get(interior)
+    if surf is None or inner is None:
+        return f"- Intrinsic dimension, {label}: not measured."
+    ds = _most_common(surf["intrinsic_dim_counts"])
+    di = _most_common(inner["intrinsic_dim_counts"])
+    follows = ds == 1 and di == 2
+    a, b = surf["intrinsic_dim_interval"], inner["intrinsic_dim_interval"]
+    apart = a is not None and b is not None and (a["high"] < b["low"] or b["high"] < a["low"])
+    spread = "do not overlap" if apart else "overlap: the means alone do not separate them"
+    return (
+        f"- Intrinsic dimension, {label}: surface task (1-D) {_interval(a)}, most common per "
+        f"chart {ds}; interior task (2-D) {_interval(b)}, most common per chart {di}. The most "
+        f"common dimension {'follows' if follows else 'does not follow'} the task space's (1 on "
+        f"the surface, 2 in the interior); the two intervals of the mean {spread}. The paper "
+        "reports 2 per chart for targets on the walls and ceiling."
+    )
