@@ -73,11 +73,19 @@ class _Run:
     target_u: np.ndarray
     solved: np.ndarray  # (n_tasks,) bool
     task_colors: np.ndarray  # (n_tasks, 3) uint8
-    final_rollout: np.ndarray  # (n_tasks,) global index of the final-policy rollout
+    final_rollout: np.ndarray  # (n_tasks,) row (in rec.rollouts) of the final-policy rollout
     threshold: float
     flight_time: np.ndarray  # (n_rollouts,)
     traj_len: np.ndarray  # (n_rollouts,) joint samples per rollout
     warnings: list[str]
+    task_row: np.ndarray  # (n_rollouts,) position in rec.tasks of each rollout's task
+    update0: int = 0
+    """The run-wide index of ``rec.updates[0]`` (0 unless a part of a run: `LiveView`)."""
+
+    @property
+    def rollout0(self) -> int:
+        """The run-wide index of the first rollout (row 0 of ``rec.rollouts``)."""
+        return _first_rollout(self.rec)
 
 
 def _config_threshold(config_toml: str) -> float:
@@ -92,7 +100,7 @@ def _config_threshold(config_toml: str) -> float:
 def _completed(rec: Recording) -> tuple[Recording, list[str]]:
     """The recording restricted to its completed tasks, and a warning if anything was cut."""
     notes = []
-    n_roll = rec.tasks[-1].last_rollout + 1 if rec.tasks else 0
+    n_roll = rec.tasks[-1].last_rollout + 1 - _first_rollout(rec) if rec.tasks else 0
     done = {t.task_id for t in rec.tasks}
     updates = [u for u in rec.updates if u.task_id in done]
     dropped_rollouts = len(rec.rollouts) - n_roll
@@ -122,8 +130,19 @@ def _completed(rec: Recording) -> tuple[Recording, list[str]]:
     )
 
 
-def _prepare(rec: Recording) -> _Run:
-    """The arrays of ``rec``'s completed tasks the drawing needs (`_Run`); raises without any."""
+def _first_rollout(rec: Recording) -> int:
+    """The run-wide index of ``rec``'s first rollout: 0 for a whole run, more for a part of
+    one (the tasks of a run as `LiveView` receives them)."""
+    return int(rec.rollouts.rollout[0]) if len(rec.rollouts) else 0
+
+
+def _prepare(rec: Recording, update0: int = 0) -> _Run:
+    """The arrays of ``rec``'s completed tasks the drawing needs (`_Run`); raises without any.
+
+    ``rec`` is a whole run, or consecutive tasks of one (`LiveView`): their rollouts then start
+    at a later run-wide index and their updates at the run-wide index ``update0``. Rows of
+    ``rec.rollouts`` are indexed from 0 either way; timelines get the run-wide indices.
+    """
     rec, notes = _completed(rec)
     if not rec.tasks:
         raise RecordingError(f"{rec.path or 'recording'}: no completed task to view ({rec.status})")
@@ -135,14 +154,15 @@ def _prepare(rec: Recording) -> _Run:
     n_tasks = len(rec.tasks)
     targets = np.array([[t.target_x, t.target_z] for t in rec.tasks])
     target_u = np.array([t.target_u for t in rec.tasks])
+    r0 = _first_rollout(rec)
     final = np.empty(n_tasks, dtype=np.int64)
     for k, t in enumerate(rec.tasks):
-        rows = slice(t.first_rollout, t.last_rollout + 1)
+        rows = slice(t.first_rollout - r0, t.last_rollout + 1 - r0)
         match = np.flatnonzero(np.all(ro.thetas[rows] == t.final_policy, axis=1))
         if match.size:
-            final[k] = t.first_rollout + int(match[0])
+            final[k] = rows.start + int(match[0])
         else:  # not an executed policy (should not happen): the task's closest rollout
-            final[k] = t.first_rollout + int(np.argmin(ro.distances[rows]))
+            final[k] = rows.start + int(np.argmin(ro.distances[rows]))
     threshold = _config_threshold(rec.run_info.config_toml)
     _, _, flight = dmc_dart.ballistic_hit(ro.release_pos, ro.release_vel, GRAVITY)
     assert ro.joint_offsets is not None
@@ -159,4 +179,6 @@ def _prepare(rec: Recording) -> _Run:
         flight_time=np.asarray(flight, dtype=np.float64),
         traj_len=np.diff(ro.joint_offsets),
         warnings=notes,
+        task_row=ro.task_id - rec.tasks[0].task_id,
+        update0=update0,
     )

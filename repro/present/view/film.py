@@ -215,7 +215,7 @@ def _recorded_throws(run: _Run, rows: np.ndarray) -> list[_Throw]:
     finals = set(run.final_rollout.tolist())
     out = []
     for i in rows.tolist():
-        k = int(ro.task_id[i])
+        k = int(run.task_row[i])
         kind = "final policy" if i in finals else "mean policy" if ro.index[i] == 0 else "explored"
         out.append(
             _Throw(
@@ -227,7 +227,7 @@ def _recorded_throws(run: _Run, rows: np.ndarray) -> list[_Throw]:
                 hit=ro.hits[i],
                 target=run.targets[k],
                 color=tuple(int(c) for c in run.task_colors[k]),  # type: ignore[arg-type]
-                label=f"task {k} · update {ro.update[i]} · #{i} ({kind}) · "
+                label=f"task {ro.task_id[i]} · update {ro.update[i]} · #{ro.rollout[i]} ({kind}) · "
                 f"{100 * ro.distances[i]:.1f} cm",
             )
         )

@@ -51,7 +51,8 @@ def _log_manifold(
         if lab is not None
         else np.tile(np.array(_CHART_COLORS[0], dtype=np.uint8), (len(tasks), 1))
     )
-    task_labels = [f"task {k}, angle {angle[k]:.2f} rad" for k in tasks]
+    ids = [run.rec.tasks[int(k)].task_id for k in tasks]
+    task_labels = [f"task {i}, angle {angle[k]:.2f} rad" for i, k in zip(ids, tasks, strict=True)]
     _log_isomap(log, charts, angle, task_labels)
     _log_task_space(log, run, charts, sweep, chart_col, task_labels)
     _log_params(log, run, charts, sweep, params, angle, chart_col)
@@ -118,7 +119,7 @@ def _log_task_space(
                 run.targets[unsolved],
                 colors=[_UNSOLVED_COLOR],
                 radii=0.05,
-                labels=[f"task {k} (unsolved)" for k in unsolved],
+                labels=[f"task {run.rec.tasks[k].task_id} (unsolved)" for k in unsolved],
                 show_labels=False,
             ),
         )
@@ -158,7 +159,7 @@ def _log_params(
         lo, hi = _range(np.concatenate([finals, fine]))
         base = f"manifold/params/{_param_name(p)}"
         if len(charts.tasks):
-            _log_param_points(log, base, p, charts.tasks, angle, finals, chart_col, (lo, hi))
+            _log_param_points(log, base, p, run, charts.tasks, angle, finals, chart_col, (lo, hi))
         if fine_angle is not None and sweep is not None:
             log.static(
                 f"{base}/skill",
@@ -181,13 +182,15 @@ def _log_param_points(
     log: _Log,
     base: str,
     p: int,
+    run: _Run,
     tasks: np.ndarray,
     angle: np.ndarray,
     finals: np.ndarray,
     chart_col: np.ndarray,
     lohi: tuple[float, float],
 ) -> None:
-    """The solved tasks' final values of parameter ``p`` against their target angle."""
+    """The solved tasks' final values of parameter ``p`` against their target angle (``tasks``:
+    positions in ``run.rec.tasks``)."""
     import rerun as rr
 
     name = _param_name(p)
@@ -198,7 +201,7 @@ def _log_param_points(
             colors=chart_col,
             radii=-4.0,
             labels=[
-                f"task {k}: {name} = {v:.4g} at angle {angle[k]:.2f} rad"
+                f"task {run.rec.tasks[k].task_id}: {name} = {v:.4g} at angle {angle[k]:.2f} rad"
                 for k, v in zip(tasks, finals, strict=True)
             ],
             show_labels=False,

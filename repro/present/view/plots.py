@@ -34,19 +34,26 @@ from repro.present.view.style import (
 
 def _log_progress(log: _Log, run: _Run) -> None:
     """Per rollout, per update and per task plots."""
+    _log_progress_rows(log, run)
+    _log_task_bars(log, run)
+
+
+def _log_progress_rows(log: _Log, run: _Run) -> None:
+    """The plots' rows of ``run``'s rollouts, updates and tasks (a part of a run adds its own:
+    `LiveView`), and the threshold line over them."""
     import rerun as rr
 
-    rec, ro = run.rec, run.rec.rollouts
-    upd_global = {(u.task_id, u.update): g for g, u in enumerate(rec.updates)}
+    rec, ro, r0 = run.rec, run.rec.rollouts, run.rollout0
+    upd_global = {(u.task_id, u.update): run.update0 + g for g, u in enumerate(rec.updates)}
     for k, t in enumerate(rec.tasks):
-        color, name = run.task_colors[k], f"task {k}"
-        rows = slice(t.first_rollout, t.last_rollout + 1)
+        color, name = run.task_colors[k], f"task {t.task_id}"
+        rows = slice(t.first_rollout - r0, t.last_rollout + 1 - r0)
         idx = {
             TIMELINE_ROLLOUT: ro.rollout[rows],
             TIMELINE_TASK: np.full(t.last_rollout + 1 - t.first_rollout, t.task_id),
         }
         for what, values in (("distance", ro.distances[rows]), ("return", ro.returns[rows])):
-            path = f"progress/{what}/{_task_name(k)}"
+            path = f"progress/{what}/{_task_name(t.task_id)}"
             log.columns(path, idx, rr.Scalars.columns(scalars=values))
             _series_style(log, path, color, name, "points")
         ups = [u for u in rec.updates if u.task_id == t.task_id]
@@ -61,17 +68,17 @@ def _log_progress(log: _Log, run: _Run) -> None:
             ("best_distance", [u.best_distance_so_far for u in ups]),
             ("mean_return", [u.mean_return for u in ups]),
         ):
-            path = f"progress/{what}/{_task_name(k)}"
+            path = f"progress/{what}/{_task_name(t.task_id)}"
             log.columns(path, uidx, rr.Scalars.columns(scalars=np.asarray(per_update)))
             _series_style(log, path, color, name, "lines")
-    # The success threshold as a reference line over the whole run.
-    ends = [0, max(run.n_rollouts - 1, 0)]
+    # The success threshold as a reference line over the whole run (or the part).
+    t0, u0 = rec.tasks[0].task_id, run.update0
     log.columns(
         "progress/threshold",
         {
-            TIMELINE_ROLLOUT: ends,
-            TIMELINE_UPDATE: [0, max(len(rec.updates) - 1, 0)],
-            TIMELINE_TASK: [0, max(run.n_tasks - 1, 0)],
+            TIMELINE_ROLLOUT: [r0, r0 + max(run.n_rollouts - 1, 0)],
+            TIMELINE_UPDATE: [u0, u0 + max(len(rec.updates) - 1, 0)],
+            TIMELINE_TASK: [t0, t0 + max(run.n_tasks - 1, 0)],
         },
         rr.Scalars.columns(scalars=np.full(2, run.threshold)),
     )
@@ -91,7 +98,13 @@ def _log_progress(log: _Log, run: _Run) -> None:
             rr.SeriesLines(colors=[color], names=[what.replace("_", " ")]),
             rr.SeriesPoints(colors=[color], names=[what.replace("_", " ")], marker_sizes=[3.0]),
         )
-    # the same counts as bars against the task (a bar chart's x is the task id)
+
+
+def _log_task_bars(log: _Log, run: _Run) -> None:
+    """The updates each task used, as bars against the task (a bar chart's x is the task id)."""
+    import rerun as rr
+
+    rec = run.rec
     log.static(
         "tasks/updates_used_bars",
         rr.BarChart(
@@ -130,13 +143,24 @@ def _log_learning(log: _Log, run: _Run) -> None:
     """The task at the cursor learning: ``learning/<panel>/...`` at each task's id (task
     timeline) and first rollout (rollout timeline); the frames, titles and the threshold are
     static. Distances are drawn on one scale for every task (up to the 99th percentile of all
-    rollouts, larger ones at the top edge), the x axis fits each task (its end is labelled).
-    The mean policy of an update is its own throw in the batch (row 0 when
+    rollouts, larger ones at the top edge: `_learning_scale`), the x axis fits each task (its
+    end is labelled). The mean policy of an update is its own throw in the batch (row 0 when
     ``power.include_mean``), else the batch's best."""
+    d_max = _learning_scale(run)
+    _log_learning_frame(log, run, d_max)
+    _log_learning_tasks(log, run, d_max)
+
+
+def _learning_scale(run: _Run) -> float:
+    """The distance (m) at the top of the learning panels: the 99th percentile of ``run``'s."""
+    ro = run.rec.rollouts
+    return _range(ro.distances, floor=0.0, quantile=0.99)[1] if len(ro) else 1.0
+
+
+def _log_learning_frame(log: _Log, run: _Run, d_max: float) -> None:
+    """The static part of ``learning/``: the panels' frames, titles, scale and threshold."""
     import rerun as rr
 
-    rec, ro = run.rec, run.rec.rollouts
-    d_max = _range(ro.distances, floor=0.0, quantile=0.99)[1] if len(ro) else 1.0
     w, h = _PANEL
     frames, labels, label_pos = [], [], []
     for panel, x0 in _PANELS.items():
@@ -156,10 +180,18 @@ def _log_learning(log: _Log, run: _Run) -> None:
         for p in ("distance_rollouts", "distance_updates")
     ]
     log.static("learning/threshold", rr.LineStrips2D(thr, colors=[_UNSOLVED_COLOR], radii=-1.0))
+
+
+def _log_learning_tasks(log: _Log, run: _Run, d_max: float) -> None:
+    """Each of ``run``'s tasks learning, at its id and first rollout, distances up to ``d_max``."""
+    import rerun as rr
+
+    rec, ro, r0 = run.rec, run.rec.rollouts, run.rollout0
+    w, h = _PANEL
     for k, t in enumerate(rec.tasks):
         times = {TIMELINE_TASK: t.task_id, TIMELINE_ROLLOUT: t.first_rollout}
         color = tuple(int(c) for c in run.task_colors[k])
-        rows = slice(t.first_rollout, t.last_rollout + 1)
+        rows = slice(t.first_rollout - r0, t.last_rollout + 1 - r0)
         n = t.last_rollout + 1 - t.first_rollout
         x = np.arange(n) / max(n - 1, 1)
         for what, values, y_max in (
@@ -204,16 +236,30 @@ def _log_learning(log: _Log, run: _Run) -> None:
 
 
 def _log_policy(log: _Log, run: _Run, params: Sequence[int]) -> None:
-    """theta_k of every update, per parameter and task."""
+    """theta_k of every update, per parameter and task; each task's path in the policy PCA."""
+    _log_policy_series(log, run, params)
+    _log_policy_pca(log, run)
+
+
+def _update_arrays(run: _Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per update of ``run``: its task, theta_k (n, D) and last rollout."""
+    ups = run.rec.updates
+    task_of = np.array([u.task_id for u in ups], dtype=np.int64)
+    theta = np.array([u.theta for u in ups]).reshape(len(ups), -1)
+    roll = np.array([u.rollout for u in ups], dtype=np.int64)
+    return task_of, theta, roll
+
+
+def _log_policy_series(log: _Log, run: _Run, params: Sequence[int]) -> None:
+    """``policy/<param>/task_NNN``: theta_k of each of ``run``'s updates, per parameter."""
     import rerun as rr
 
     rec = run.rec
-    upd_global = np.arange(len(rec.updates))
-    task_of = np.array([u.task_id for u in rec.updates], dtype=np.int64)
-    theta = np.array([u.theta for u in rec.updates]).reshape(len(rec.updates), -1)
-    roll = np.array([u.rollout for u in rec.updates], dtype=np.int64)
+    upd_global = run.update0 + np.arange(len(rec.updates))
+    task_of, theta, roll = _update_arrays(run)
     for k in range(run.n_tasks):
-        rows = task_of == rec.tasks[k].task_id
+        tid = rec.tasks[k].task_id
+        rows = task_of == tid
         if not rows.any():
             continue
         idx = {
@@ -222,9 +268,18 @@ def _log_policy(log: _Log, run: _Run, params: Sequence[int]) -> None:
             TIMELINE_TASK: task_of[rows],
         }
         for p in params:
-            path = f"policy/{_param_name(p)}/{_task_name(k)}"
+            path = f"policy/{_param_name(p)}/{_task_name(tid)}"
             log.columns(path, idx, rr.Scalars.columns(scalars=theta[rows, p]))
-            _series_style(log, path, run.task_colors[k], f"task {k}", "lines")
+            _series_style(log, path, run.task_colors[k], f"task {tid}", "lines")
+
+
+def _log_policy_pca(log: _Log, run: _Run) -> None:
+    """``policy/pca/...`` (static): each task's path in the first two principal components of
+    all of ``run``'s theta_k, and what the components explain."""
+    import rerun as rr
+
+    rec = run.rec
+    task_of, theta, _ = _update_arrays(run)
     if len(theta) < 2:
         return
     xy, explained = policy_pca(theta)
@@ -234,15 +289,15 @@ def _log_policy(log: _Log, run: _Run, params: Sequence[int]) -> None:
         if not len(rows):
             continue
         color = tuple(int(c) for c in run.task_colors[k])
-        path = f"policy/pca/{_task_name(k)}"
+        path = f"policy/pca/{_task_name(tid)}"
         log.static(
             path,
-            rr.LineStrips2D([xy[rows]], colors=[color], radii=-1.5, labels=[f"task {k}"]),
+            rr.LineStrips2D([xy[rows]], colors=[color], radii=-1.5, labels=[f"task {tid}"]),
             rr.Points2D(
                 xy[rows],
                 colors=[color],
                 radii=np.where(np.arange(len(rows)) == len(rows) - 1, -5.0, -2.5),
-                labels=[f"task {k} update {u}" for u in range(len(rows))],
+                labels=[f"task {tid} update {u}" for u in range(len(rows))],
                 show_labels=False,
             ),
         )

@@ -159,7 +159,7 @@ def _log_still_throws(
 
     ro = run.rec.rollouts
     idx = {TIMELINE_ROLLOUT: ro.rollout}
-    colors = run.task_colors[ro.task_id]
+    colors = run.task_colors[run.task_row]
     has = run.traj_len > 0
     arm_rows = has.astype(int)
     log.columns(
@@ -194,8 +194,8 @@ def _log_still_marks(log: _Log, run: _Run) -> None:
     ro = run.rec.rollouts
     n = run.n_rollouts
     idx = {TIMELINE_ROLLOUT: ro.rollout}
-    task_of = ro.task_id
-    colors = run.task_colors[task_of]
+    task_of, row = ro.task_id, run.task_row
+    colors = run.task_colors[row]
     labels = [
         f"task {a} · update {b} · #{c} · {100 * d:.1f} cm"
         for a, b, c, d in zip(task_of, ro.update, ro.rollout, ro.distances, strict=True)
@@ -211,9 +211,7 @@ def _log_still_marks(log: _Log, run: _Run) -> None:
     log.columns(
         "world/throw/target",
         idx,
-        rr.Points2D.columns(positions=run.targets[task_of], colors=colors).partition(
-            np.ones(n, int)
-        ),
+        rr.Points2D.columns(positions=run.targets[row], colors=colors).partition(np.ones(n, int)),
     )
     log.static("world/throw/target", rr.Points2D.from_fields(radii=0.09))
     log.columns(
@@ -228,7 +226,7 @@ def _log_still_marks(log: _Log, run: _Run) -> None:
         "world/throw/miss",
         idx,
         rr.LineStrips2D.columns(
-            strips=_strips(np.stack([run.targets[task_of], ro.hits], axis=1))
+            strips=_strips(np.stack([run.targets[row], ro.hits], axis=1))
         ).partition(np.ones(n, int)),
     )
     log.static("world/throw/miss", rr.LineStrips2D.from_fields(colors=[_MISS_COLOR], radii=0.01))
@@ -290,7 +288,7 @@ def _log_finals(
     )
     log.static("world/final/hit_mark", rr.LineStrips2D.from_fields(radii=0.014))
     labels = [
-        f"task {t}: final throw, #{r}, {100 * ro.distances[r]:.1f} cm"
+        f"task {t}: final throw, #{ro.rollout[r]}, {100 * ro.distances[r]:.1f} cm"
         for t, r in zip(tid, rows, strict=True)
     ]
     log.columns(
