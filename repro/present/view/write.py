@@ -275,8 +275,13 @@ def _write_rrd(tmp: Path, out: Path, parts: _Parts) -> tuple[int, _Log]:
     import rerun as rr
 
     run, sweep = parts.run, parts.sweep
+    # One chunk per logged row: the batcher's default also cuts chunks by elapsed time, which
+    # would make the chunks (hence `rrd_digest`) of two writes of one view differ.
     stream = rr.RecordingStream(
-        APPLICATION_ID, recording_id=_recording_id(run), send_properties=False
+        APPLICATION_ID,
+        recording_id=_recording_id(run),
+        send_properties=False,
+        batcher_config=rr.ChunkBatcherConfig(flush_num_rows=1),
     )
     stream.set_log_time_enabled(False)
     stream.set_log_tick_enabled(False)
