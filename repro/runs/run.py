@@ -14,6 +14,7 @@ import contextlib
 import hashlib
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,20 @@ from repro.core.config import RunConfig
 from repro.learning.engine import Engine, RolloutResult
 from repro.learning.experiment import BatchCallback, Progress, RunPlan, TaskOutcome, learn_tasks
 
-__all__ = ["RunFailed", "RunInterrupted", "TaskRecorder", "open_writer", "run_experiment"]
+__all__ = [
+    "RunFailed",
+    "RunInterrupted",
+    "TaskListener",
+    "TaskRecorder",
+    "open_writer",
+    "run_experiment",
+]
+
+TaskListener = Callable[
+    [rec.RunInfo, rec.TaskRecord, list[rec.UpdateRecord], list[rec.RolloutBatch]], None
+]
+"""Called with each task's records once they are written and flushed (a side channel: the live
+view of `repro run --spawn`); what it does cannot change the recording."""
 
 
 def mjcf_bytes() -> bytes:
@@ -75,8 +89,15 @@ class TaskRecorder:
     writing each batch at once (the digest and resume tests check the content).
     """
 
-    def __init__(self, writer=None, next_rollout: int = 0, progress: Progress | None = None):
+    def __init__(
+        self,
+        writer=None,
+        next_rollout: int = 0,
+        progress: Progress | None = None,
+        on_task: TaskListener | None = None,
+    ):
         self.writer = writer
+        self.on_task = on_task
         self.next_rollout = next_rollout
         self.progress = progress
         self._task_id = -1
@@ -99,11 +120,13 @@ class TaskRecorder:
         if self.progress is not None:
             self.progress.batch(self._task_id, update, self._max_updates, best)
 
-    def _write_pending(self) -> None:
-        """Writes the queued batches' /rollout and /update messages, in order."""
+    def _write_pending(self) -> tuple[list, list]:
+        """Writes the queued batches' /rollout and /update messages, in order; returns them."""
+        batches, updates = [], []
         for update, theta_k, first, policies, result, best in self._pending:
-            self.writer.write_rollouts(_batch(self._task_id, update, first, policies, result))
-            self.writer.write_update(
+            batches.append(_batch(self._task_id, update, first, policies, result))
+            self.writer.write_rollouts(batches[-1])
+            updates.append(
                 rec.UpdateRecord(
                     task_id=self._task_id,
                     update=update,
@@ -116,7 +139,9 @@ class TaskRecorder:
                     rollout=first + policies.shape[0] - 1,
                 )
             )
+            self.writer.write_update(updates[-1])
         self._pending = []
+        return batches, updates
 
     def finish(
         self,
@@ -131,29 +156,30 @@ class TaskRecorder:
         """Writes the task's /task message (and flushes: the task is now safe on disk)."""
         if self.writer is None:
             return
-        self._write_pending()
-        self.writer.write_task(
-            rec.TaskRecord(
-                task_id=self._task_id,
-                target_x=float(target[0]),
-                target_z=float(target[1]),
-                target_u=float(dmc_dart.surface_coordinate(target)),
-                seed=int(seed),
-                init_rule=init_rule,
-                init_source_task=int(source),
-                initial_policy=np.asarray(theta0, dtype=float),
-                final_policy=outcome.final_policy,
-                solved=outcome.solved,
-                updates_used=outcome.updates_used,
-                rollouts_used=outcome.rollouts_used,
-                best_distance=outcome.best_distance,
-                first_rollout=self._first,
-                last_rollout=self.next_rollout - 1,
-                selection_rule=selection[0],
-                acquisition=selection[1],
-            )
+        batches, updates = self._write_pending()
+        task = rec.TaskRecord(
+            task_id=self._task_id,
+            target_x=float(target[0]),
+            target_z=float(target[1]),
+            target_u=float(dmc_dart.surface_coordinate(target)),
+            seed=int(seed),
+            init_rule=init_rule,
+            init_source_task=int(source),
+            initial_policy=np.asarray(theta0, dtype=float),
+            final_policy=outcome.final_policy,
+            solved=outcome.solved,
+            updates_used=outcome.updates_used,
+            rollouts_used=outcome.rollouts_used,
+            best_distance=outcome.best_distance,
+            first_rollout=self._first,
+            last_rollout=self.next_rollout - 1,
+            selection_rule=selection[0],
+            acquisition=selection[1],
         )
+        self.writer.write_task(task)
         self.tasks_written += 1
+        if self.on_task is not None:
+            self.on_task(self.writer.run_info, task, updates, batches)
 
 
 @dataclass
@@ -276,8 +302,10 @@ def run_experiment(
     quiet: bool = True,
     command_line: str = "",
     engine: Engine | None = None,
+    on_task: TaskListener | None = None,
 ) -> dict:
-    """Runs the experiment and records it to `out` (None: no recording, for benchmarks).
+    """Runs the experiment and records it to `out` (None: no recording, for benchmarks);
+    ``on_task`` sees each task once it is recorded (`TaskListener`).
 
     Returns a summary dict: tasks, solved, updates per task, rollouts, elapsed seconds, path.
     """
@@ -299,7 +327,7 @@ def run_experiment(
         start_task, next_rollout = opened.start_task, opened.next_rollout
         progress = Progress(exp.n_tasks, quiet=quiet)
         progress.done = start_task
-        recorder = TaskRecorder(writer, next_rollout, progress)
+        recorder = TaskRecorder(writer, next_rollout, progress, on_task)
         try:
             outcomes = learn_tasks(
                 engine,
