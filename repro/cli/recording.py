@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import sys
 
 import click
@@ -40,11 +41,27 @@ __all__ = ["bench", "inspect", "run", "verify"]
 @click.option("--resume", is_flag=True, help="Continue an interrupted run of the same file.")
 @force_option("Overwrite an existing output file.")
 @quiet_option()
-def run(config_source, overrides, seed, out, resume, force, quiet):
+@click.option(
+    "--spawn",
+    is_flag=True,
+    help="Also stream the run, as it learns, to a new native Rerun viewer (needs a display).",
+)
+@click.option(
+    "--connect",
+    "connect_url",
+    metavar="URL",
+    default=None,
+    help="Also stream the run, as it learns, to the Rerun viewer or gRPC server at URL "
+    "(rerun+http://HOST:PORT/proxy; `rerun` listens at rerun+http://127.0.0.1:9876/proxy).",
+)
+def run(config_source, overrides, seed, out, resume, force, quiet, spawn, connect_url):
     """Learn N sampled targets with PoWER and record every rollout to MCAP.
 
     Writes OUT (one MCAP file: run metadata, every rollout, every policy update, every task's
     result); `repro bench` measures its speed. See docs/RECORDING.md for what the file holds.
+    With --spawn or --connect, each task is also drawn in Rerun once it is recorded (the
+    layout of `repro view`); the MCAP file is the same either way (and its recorded command
+    line leaves these two options out).
     """
     from repro.core import safeio
     from repro.core.config import load_config
@@ -57,15 +74,21 @@ def run(config_source, overrides, seed, out, resume, force, quiet):
     config = load_config(config_source, overrides)
     if resume and force:
         raise ValueError("--resume and --force exclude each other")
-    summary = run_experiment(
-        config,
-        seed,
-        out,
-        resume=resume,
-        force=force,
-        quiet=quiet,
-        command_line=command_line(),
-    )
+    live = _live_view(spawn, connect_url)  # before the run: a failure records nothing
+    try:
+        summary = run_experiment(
+            config,
+            seed,
+            out,
+            resume=resume,
+            force=force,
+            quiet=quiet,
+            command_line=_without_live_options(command_line()),
+            on_task=None if live is None else live.task,
+        )
+    finally:
+        if live is not None:
+            live.close()
     if not quiet:
         click.echo(
             f"{summary['solved']}/{summary['tasks']} tasks solved, {summary['rollouts']} rollouts, "
@@ -73,6 +96,55 @@ def run(config_source, overrides, seed, out, resume, force, quiet):
             f"{summary['updates_median']:.1f} max {summary['updates_max']}, "
             f"{summary['elapsed_s']:.1f} s -> {summary['path']}"
         )
+
+
+def _live_view(spawn: bool, connect_url: str | None):
+    """The `repro.present.view.live.LiveView` that --spawn or --connect asks for (None: neither);
+    one line (exit 2) when Rerun is missing, there is no display or no viewer at the URL."""
+    if not spawn and connect_url is None:
+        return None
+    if spawn and connect_url is not None:
+        raise ValueError("--spawn and --connect exclude each other")
+    import importlib.util
+
+    if importlib.util.find_spec("rerun") is None:
+        raise ValueError(
+            "the live view needs the Rerun SDK, which the runtime install (make demo) leaves "
+            "out: pip install 'repro[view]', or make view / make setup in a clone"
+        )
+    from repro.cli.viewer import _import_rerun_quietly
+    from repro.present.view import display_available
+    from repro.present.view.live import LiveView, check_grpc_url
+    from repro.present.view.viewer import ViewerError
+
+    if spawn and not display_available():
+        raise ValueError(
+            "--spawn: no display for the native viewer (DISPLAY and WAYLAND_DISPLAY are not "
+            "set); stream to a viewer elsewhere with --connect URL, or `repro view` the "
+            "recording after the run"
+        )
+    _import_rerun_quietly()
+    try:
+        if spawn:
+            return LiveView.spawn()
+        assert connect_url is not None
+        return LiveView.connect(check_grpc_url(connect_url))
+    except ViewerError as exc:
+        raise ValueError(str(exc)) from None
+
+
+def _without_live_options(line: str) -> str:
+    """``line`` (a `repro run` command line) without --spawn and --connect URL: they change
+    nothing in the recording, so the command it records is the same with or without them."""
+    words, out, skip = shlex.split(line), [], False
+    for word in words:
+        if skip:
+            skip = False
+        elif word == "--connect":
+            skip = True
+        elif word != "--spawn" and not word.startswith("--connect="):
+            out.append(word)
+    return shlex.join(out)
 
 
 @click.command()

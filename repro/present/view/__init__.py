@@ -25,8 +25,11 @@ Modules, one concern each
 * `~repro.present.view.manifold`: the charts (ISOMAP, task space, parameter plots), the skill.
 * `~repro.present.view.blueprint`: the default layout.
 * `~repro.present.view.write`: `write_view`, the description, `ViewSummary`.
+* `~repro.present.view.live`: `LiveView`, a run drawn task by task on a stream to a viewer as
+  it learns (`repro run --spawn` / ``--connect URL``), with the same parts as `write_view`.
 * `~repro.present.view.rrd`: `read_rrd`, `rrd_digest`.
-* `~repro.present.view.viewer`: `spawn_viewer`, `serve_web`, `screenshot`, `rerun_executable`.
+* `~repro.present.view.viewer`: `spawn_viewer`, `spawn_live_viewer`, `serve_web`, `screenshot`,
+  `rerun_executable`.
 
 What is shown
 -------------
@@ -116,6 +119,7 @@ from __future__ import annotations
 from dmc_dart.geometry import ArmGeometry, arm_geometry, flight_path, forward_kinematics
 from repro.learning.dmp import param_index
 from repro.present.view.data import ViewWarning, select_animated
+from repro.present.view.live import LiveView, check_grpc_url
 from repro.present.view.plots import policy_pca
 from repro.present.view.rrd import RrdEntity, read_rrd, rrd_digest
 from repro.present.view.style import (
@@ -134,6 +138,7 @@ from repro.present.view.viewer import (
     rerun_executable,
     screenshot,
     serve_web,
+    spawn_live_viewer,
     spawn_viewer,
 )
 from repro.present.view.web import web_screenshot
@@ -148,12 +153,14 @@ __all__ = [
     "TIMELINE_TASK",
     "TIMELINE_UPDATE",
     "ArmGeometry",
+    "LiveView",
     "RrdEntity",
     "ViewSummary",
     "ViewWarning",
     "ViewerError",
     "WebViewer",
     "arm_geometry",
+    "check_grpc_url",
     "display_available",
     "flight_path",
     "forward_kinematics",
@@ -165,6 +172,7 @@ __all__ = [
     "screenshot",
     "select_animated",
     "serve_web",
+    "spawn_live_viewer",
     "spawn_viewer",
     "web_screenshot",
     "write_view",

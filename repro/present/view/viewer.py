@@ -118,6 +118,44 @@ def spawn_viewer(rrd: str | os.PathLike[str], *, startup: float = 3.0) -> subpro
     return proc
 
 
+def spawn_live_viewer(*, timeout: float = 20.0) -> tuple[subprocess.Popen[bytes], str]:
+    """Open an empty native viewer for a live stream: (its process, the gRPC URL to connect to).
+
+    The viewer's gRPC server listens on 127.0.0.1 on a free port; this returns once it accepts
+    connections. The viewer is left running (the user closes it).
+
+    Raises
+    ------
+    ViewerError
+        No display is available, or the viewer exited or did not listen within ``timeout`` s.
+    """
+    if not display_available():
+        raise ViewerError(NO_DISPLAY)
+    port = _free_port()
+    proc, log = _start([rerun_executable(), "--bind", "127.0.0.1", "--port", str(port)])
+    deadline = time.monotonic() + timeout
+    try:
+        while True:
+            if proc.poll() is not None:
+                raise _exited(proc, log)
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=1):
+                    break
+            except OSError:
+                pass
+            if time.monotonic() > deadline:
+                raise ViewerError(f"the rerun viewer did not listen on {port} in {timeout:g} s")
+            time.sleep(0.1)
+    except BaseException:
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait()
+        raise
+    finally:
+        log.close()
+    return proc, f"rerun+http://127.0.0.1:{port}/proxy"
+
+
 @dataclass
 class WebViewer:
     """A running ``rerun --serve-web`` process and the address it serves."""

@@ -93,8 +93,10 @@ def _log_description(
     animated: np.ndarray,
     task: int | None,
     animate: str,
+    live: str | None = None,
 ) -> None:
-    """``description``: a Markdown summary of the run and how to navigate the file."""
+    """``description``: a Markdown summary of the run and how to navigate the file (``live``:
+    the run's progress, first, when it is streamed as it learns: `LiveView`)."""
     import rerun as rr
 
     rec = run.rec
@@ -108,6 +110,7 @@ def _log_description(
         "PoWER learning dart throws, one target (task) after another "
         "(da Silva, Konidaris & Barto, *Learning Parameterized Skills*, ICML 2012).",
         "",
+        *([f"**{live}**", ""] if live else []),
         f"* **{run.n_tasks}** tasks ({int(run.solved.sum())} solved within "
         f"{100 * run.threshold:.0f} cm), **{n_upd}** policy updates "
         f"(per task: median {np.median(per_task):.0f}, max {per_task.max()}), "
