@@ -73,6 +73,19 @@ def _stop(server) -> Path:
     return server["saved"]
 
 
+def _last_text(rrd: Path, entity: str) -> str:
+    """The text of the last row of a TextDocument entity in an .rrd."""
+    from rerun.chunk import RrdReader
+
+    texts = []
+    for chunk in RrdReader(rrd).stream().to_chunks():
+        if chunk.entity_path == entity:
+            batch = chunk.to_record_batch()
+            column = next(n for n in batch.schema.names if n.endswith(":text"))
+            texts += [row[0] for row in batch.column(column).to_pylist()]
+    return texts[-1]
+
+
 @pytest.fixture
 def fixed_clock(monkeypatch):
     """The provenance's start time fixed (the one field two runs a second apart differ in)."""
@@ -96,14 +109,19 @@ def test_connect_streams_the_run_and_the_recording_is_the_same(grpc_server, fixe
     assert result.exit_code == 0, result.output
     assert live.read_bytes() == plain.read_bytes()
 
-    got = read_rrd(_stop(grpc_server))
+    received = _stop(grpc_server)
+    got = read_rrd(received)
     recording = rec.read_recording(plain)
     n_tasks, n_roll = len(recording.tasks), len(recording.rollouts)
     assert got["/world/hits"].rows == n_roll  # every throw's hit
     assert sorted(got["/world/throw/hit"].times["rollout"]) == list(range(n_roll))
     assert got["/learning/distance_rollouts"].rows == n_tasks  # each task's learning
     assert sorted(got["/tasks/updates_used"].times["task"]) == [t.task_id for t in recording.tasks]
-    assert got["/description"].static_rows == n_tasks  # the run's progress, redrawn per task
+    # the run's progress: redrawn with the first task, at most every second, after the last
+    assert 2 <= got["/description"].static_rows <= n_tasks
+    assert f"Live: {n_tasks} of {n_tasks} tasks learned, the run has finished" in _last_text(
+        received, "/description"
+    )
     # the same entities as the view written after the run (no charts: a live run has none)
     view = read_rrd(write_view(recording, tmp_path / "after.rrd").path)
     assert set(got) == set(view)

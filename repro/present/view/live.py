@@ -7,7 +7,9 @@ learns.
 a file. Per task it logs the task's own rows (stills, hits, finals, the film, the progress and
 learning plots, theta_k), which the viewer appends to the earlier ones, and redraws what is
 drawn once per run from all the tasks so far (target boards, updates per task, the policy
-PCA, the manifold's task space, the description with the run's progress). The blueprint is
+PCA, the manifold's task space, the description with the run's progress: at most once every
+``redraw_every`` seconds, and after the last task, as redrawing them costs more the longer the
+run). The blueprint is
 sent with the first task (its plot ranges are the first task's); the learning panels keep the
 first task's distance scale. No charts are drawn (they are found on a finished run: `repro
 view`).
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import socket
 import sys
+import time
 import urllib.parse
 import uuid
 from collections.abc import Iterable, Sequence
@@ -148,6 +151,9 @@ class LiveView:
         The rollouts of each task the replay film animates (`select_animated`).
     warn : callable
         Told the one line when the live view stops on an error (default: stderr).
+    redraw_every : float
+        Seconds between two redraws of what is drawn from all the tasks so far (each task's
+        own rows are drawn as it arrives).
     """
 
     def __init__(
@@ -157,8 +163,10 @@ class LiveView:
         params: Iterable[str] = DEFAULT_PARAMS,
         animate: str = "default",
         warn: Any = None,
+        redraw_every: float = 1.0,
     ) -> None:
         self.stream = stream
+        self.redraw_every = redraw_every
         self.log = _Log(stream)
         self.params = [param_index(p) for p in params]
         self.animate = animate
@@ -170,6 +178,9 @@ class LiveView:
         self._d_max = 1.0
         self._film_end = 0
         self._animated = 0
+        self._info: RunInfo | None = None
+        self._drawn_whole = -float("inf")  # time.monotonic() of the last redraw
+        self._stale = False  # tasks arrived since the last redraw
 
     @classmethod
     def connect(cls, url: str, **kwargs: Any) -> LiveView:
@@ -215,8 +226,9 @@ class LiveView:
         self.tasks.append(task)
         self.updates += updates
         self._tables.append(_table(batches, trajectories=False))
-        whole = _prepare(_part(info, list(self.tasks), list(self.updates), _joined(self._tables)))
+        self._info, self._stale = info, True
         if first:
+            whole = self._whole()
             charts = _no_charts(whole)
             self.stream.send_blueprint(
                 _blueprint(whole, charts, self.params, False), make_active=True, make_default=True
@@ -232,10 +244,21 @@ class LiveView:
         _log_progress_rows(log, part)
         _log_learning_tasks(log, part, self._d_max)
         _log_policy_series(log, part, self.params)
-        self._draw_whole(whole)
+        last = len(self.tasks) >= info.n_tasks
+        if first or last or time.monotonic() - self._drawn_whole >= self.redraw_every:
+            self._draw_whole()
 
-    def _draw_whole(self, whole: _Run) -> None:
+    def _whole(self) -> _Run:
+        """Every task so far, prepared for drawing (without trajectories)."""
+        assert self._info is not None
+        return _prepare(
+            _part(self._info, list(self.tasks), list(self.updates), _joined(self._tables))
+        )
+
+    def _draw_whole(self) -> None:
         """What is drawn once per run, redrawn from every task so far."""
+        whole = self._whole()
+        self._drawn_whole, self._stale = time.monotonic(), False
         log, charts = self.log, _no_charts(whole)
         _log_targets(log, whole)
         _log_task_bars(log, whole)
@@ -257,7 +280,13 @@ class LiveView:
         )
 
     def close(self, timeout: float = 10.0) -> None:
-        """Send what is buffered (waiting at most ``timeout`` s) and disconnect."""
+        """Draw what is left to redraw (an interrupted run), send what is buffered (waiting at
+        most ``timeout`` s) and disconnect."""
+        if self._stale and self.failed is None:
+            try:
+                self._draw_whole()
+            except Exception:  # the run is over: nothing left to warn about
+                pass
         try:
             self.stream.flush(timeout_sec=timeout)
         except Exception:  # a viewer gone: nothing left to show it
