@@ -190,3 +190,18 @@ def test_the_recorded_command_line_leaves_the_live_options_out():
         == "repro run --out 'a b.mcap'"
     )
     assert _without_live_options("repro run --connect=rerun://h:1/proxy -q") == "repro run -q"
+
+
+@pytest.mark.integration
+def test_spawn_whose_viewer_cannot_open_is_one_line_and_records_nothing(tmp_path, monkeypatch):
+    try:
+        rerun_executable()
+    except FileNotFoundError:
+        pytest.skip("the rerun viewer executable is not installed")
+    monkeypatch.setenv("DISPLAY", ":9797")  # no X server there: the viewer exits at once
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    out = tmp_path / "run.mcap"
+    result = CliRunner().invoke(main, [*SMOKE, "--out", str(out), "--spawn"])
+    _one_line_error(result, "the rerun viewer exited with code")
+    assert list(tmp_path.iterdir()) == []
