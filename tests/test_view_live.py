@@ -86,6 +86,21 @@ def _last_text(rrd: Path, entity: str) -> str:
     return texts[-1]
 
 
+def _blueprint_names(rrd: Path) -> set[str]:
+    """The names of the containers and views of an .rrd's blueprint."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(rrd)
+    (store,) = reader.blueprints()
+    names = set()
+    for chunk in reader.stream(store=store).to_chunks():
+        batch = chunk.to_record_batch()
+        for column in batch.schema.names:
+            if column.endswith(":display_name"):
+                names |= {str(v) for v in batch.column(column).to_pylist() if v}
+    return names
+
+
 @pytest.fixture
 def fixed_clock(monkeypatch):
     """The provenance's start time fixed (the one field two runs a second apart differ in)."""
@@ -127,6 +142,10 @@ def test_connect_streams_the_run_and_the_recording_is_the_same(grpc_server, fixe
     assert set(got) == set(view)
     for path in ("/world/throw/arm", "/progress/distance/task_000", "/policy/g/task_001"):
         assert got[path].rows == view[path].rows, path
+    # and the same layout: its tabs and views by name
+    names = _blueprint_names(received)
+    assert {"['Overview']", "['PoWER']", "['Policy']", "['Manifold']"} <= names
+    assert names == _blueprint_names(tmp_path / "after.rrd")
 
 
 def test_the_live_view_failing_leaves_the_run_going(fixed_clock, tmp_path, monkeypatch):

@@ -28,8 +28,8 @@ def _room_bounds() -> Any:
     return rrb.VisualBounds2D(x_range=[-w - 0.15, w + 0.15], y_range=[-h - 0.15, 0.15])
 
 
-def _plot(run: _Run, name: str, contents: Any, y: tuple[float, float]) -> Any:
-    """A time series view over the whole timeline with a fixed y range."""
+def _plot(run: _Run, name: str, contents: Any, y: tuple[float, float] | None) -> Any:
+    """A time series view over the whole timeline with a fixed y range (None: the viewer's)."""
     import rerun.blueprint as rrb
 
     return rrb.TimeSeriesView(
@@ -42,7 +42,7 @@ def _plot(run: _Run, name: str, contents: Any, y: tuple[float, float]) -> Any:
                 start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
             )
         ),
-        axis_y=rrb.ScalarAxis(range=y),
+        axis_y=rrb.ScalarAxis(range=y) if y is not None else None,
     )
 
 
@@ -174,8 +174,9 @@ def _power_tab(run: _Run) -> Any:
     )
 
 
-def _policy_tab(run: _Run, params: Sequence[int]) -> Any:
-    """Policy: the PCA of every theta_k beside one time series per parameter."""
+def _policy_tab(run: _Run, params: Sequence[int], fit: bool = True) -> Any:
+    """Policy: the PCA of every theta_k beside one time series per parameter (``fit``: the PCA
+    view and the plots' y ranges fitted to ``run``'s theta_k; else the viewer fits them)."""
     import rerun.blueprint as rrb
 
     rec = run.rec
@@ -185,7 +186,9 @@ def _policy_tab(run: _Run, params: Sequence[int]) -> Any:
         origin="/policy/pca",
         contents=["+ $origin/**", "- $origin/axes"],
         # room for the task labels beside the outermost points
-        visual_bounds=_points_bounds(policy_pca(thetas)[0], 0.12) if len(thetas) > 1 else None,
+        visual_bounds=_points_bounds(policy_pca(thetas)[0], 0.12)
+        if fit and len(thetas) > 1
+        else None,
     )
     return rrb.Horizontal(
         rrb.Vertical(
@@ -199,7 +202,7 @@ def _policy_tab(run: _Run, params: Sequence[int]) -> Any:
                     run,
                     f"theta_k: {_param_name(p)}",
                     [f"+ policy/{_param_name(p)}/**"],
-                    _range(thetas[:, p]),
+                    _range(thetas[:, p]) if fit else None,
                 )
                 for p in params
             ],
@@ -271,15 +274,22 @@ def _skill_tab(params: Sequence[int]) -> Any:
 
 
 def _blueprint(
-    run: _Run, charts: SolvedCharts, params: Sequence[int], with_skill: bool, active_tab: int = 0
+    run: _Run,
+    charts: SolvedCharts,
+    params: Sequence[int],
+    with_skill: bool,
+    active_tab: int = 0,
+    live: bool = False,
 ) -> Any:
-    """The default layout: tabs Overview, PoWER, Policy, Manifold (and Skill)."""
+    """The default layout: tabs Overview, PoWER, Policy, Manifold (and Skill). ``live``: for a
+    run still learning (`LiveView`): the Policy tab is not fitted to ``run``'s theta_k (its PCA
+    is recomputed, its parameters move, as tasks arrive)."""
     import rerun.blueprint as rrb
 
     tabs: list[Any] = [
         _overview_tab(run),
         _power_tab(run),
-        _policy_tab(run, params),
+        _policy_tab(run, params, fit=not live),
         _manifold_tab(charts, params, with_skill),
     ]
     if with_skill:

@@ -231,7 +231,9 @@ class LiveView:
             whole = self._whole()
             charts = _no_charts(whole)
             self.stream.send_blueprint(
-                _blueprint(whole, charts, self.params, False), make_active=True, make_default=True
+                _blueprint(whole, charts, self.params, False, live=True),
+                make_active=True,
+                make_default=True,
             )
             _log_room(log)
             self._d_max = _learning_scale(part)
