@@ -224,3 +224,26 @@ def test_spawn_whose_viewer_cannot_open_is_one_line_and_records_nothing(tmp_path
     result = CliRunner().invoke(main, [*SMOKE, "--out", str(out), "--spawn"])
     _one_line_error(result, "the rerun viewer exited with code")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_run_stopped_early_says_so_in_the_live_view(tmp_path):
+    from repro.core.config import load_config
+    from repro.runs.run import RunInterrupted, run_experiment
+
+    stream = live_mod._stream()
+    stream.save(tmp_path / "live.rrd")  # the stream to a file instead of a viewer
+    view = live_mod.LiveView(stream, redraw_every=1e9)  # redrawn only first, last and at close
+
+    def two_tasks_then_ctrl_c(*records):
+        view.task(*records)
+        if len(view.tasks) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(RunInterrupted):
+        run_experiment(load_config("smoke"), 0, tmp_path / "a.mcap", on_task=two_tasks_then_ctrl_c)
+    view.close()
+    got = read_rrd(tmp_path / "live.rrd")
+    assert got["/tasks/updates_used"].times["task"] == [0, 1]
+    assert got["/description"].static_rows == 2  # the first task, and at close
+    text = _last_text(tmp_path / "live.rrd", "/description")
+    assert "Live: 2 of 5 tasks learned, the run has stopped; task 1 solved" in text

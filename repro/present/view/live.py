@@ -181,6 +181,7 @@ class LiveView:
         self._info: RunInfo | None = None
         self._drawn_whole = -float("inf")  # time.monotonic() of the last redraw
         self._stale = False  # tasks arrived since the last redraw
+        self._closed = False
 
     @classmethod
     def connect(cls, url: str, **kwargs: Any) -> LiveView:
@@ -246,9 +247,13 @@ class LiveView:
         _log_progress_rows(log, part)
         _log_learning_tasks(log, part, self._d_max)
         _log_policy_series(log, part, self.params)
-        last = len(self.tasks) >= info.n_tasks
-        if first or last or time.monotonic() - self._drawn_whole >= self.redraw_every:
+        if first or self._finished() or time.monotonic() - self._drawn_whole >= self.redraw_every:
             self._draw_whole()
+
+    def _finished(self) -> bool:
+        """Whether the run's last planned task has arrived."""
+        info = self._info
+        return bool(self.tasks) and info is not None and self.tasks[-1].task_id >= info.n_tasks - 1
 
     def _whole(self) -> _Run:
         """Every task so far, prepared for drawing (without trajectories)."""
@@ -266,8 +271,15 @@ class LiveView:
         _log_task_bars(log, whole)
         _log_policy_pca(log, whole)
         _log_manifold(log, whole, charts, None, self.params)
-        n, planned = len(self.tasks), whole.rec.run_info.n_tasks
-        done = "the run is learning" if n < planned else "the run has finished"
+        last = self.tasks[-1]
+        n, planned = last.task_id + 1, whole.rec.run_info.n_tasks  # (a resumed run: all so far)
+        done = (
+            "the run has finished"
+            if self._finished()
+            else "the run has stopped"
+            if self._closed
+            else "the run is learning"
+        )
         _log_description(
             log,
             whole,
@@ -276,15 +288,15 @@ class LiveView:
             np.arange(self._animated),
             None,
             self.animate,
-            live=f"Live: {n} of {planned} tasks learned, {done}; task {self.tasks[-1].task_id} "
-            f"{'solved' if self.tasks[-1].solved else 'unsolved'} after "
-            f"{self.tasks[-1].updates_used} updates",
+            live=f"Live: {n} of {planned} tasks learned, {done}; task {last.task_id} "
+            f"{'solved' if last.solved else 'unsolved'} after {last.updates_used} updates",
         )
 
     def close(self, timeout: float = 10.0) -> None:
-        """Draw what is left to redraw (an interrupted run), send what is buffered (waiting at
-        most ``timeout`` s) and disconnect."""
-        if self._stale and self.failed is None:
+        """Draw what is left to redraw (and, for a run stopped early, that it stopped), send
+        what is buffered (waiting at most ``timeout`` s) and disconnect."""
+        self._closed = True
+        if self.tasks and (self._stale or not self._finished()) and self.failed is None:
             try:
                 self._draw_whole()
             except Exception:  # the run is over: nothing left to warn about
