@@ -93,8 +93,10 @@ def _log_description(
     animated: np.ndarray,
     task: int | None,
     animate: str,
+    live: str | None = None,
 ) -> None:
-    """``description``: a Markdown summary of the run and how to navigate the file."""
+    """``description``: a Markdown summary of the run and how to navigate the file (``live``:
+    the run's progress, first, when it is streamed as it learns: `LiveView`)."""
     import rerun as rr
 
     rec = run.rec
@@ -108,6 +110,7 @@ def _log_description(
         "PoWER learning dart throws, one target (task) after another "
         "(da Silva, Konidaris & Barto, *Learning Parameterized Skills*, ICML 2012).",
         "",
+        *([f"**{live}**", ""] if live else []),
         f"* **{run.n_tasks}** tasks ({int(run.solved.sum())} solved within "
         f"{100 * run.threshold:.0f} cm), **{n_upd}** policy updates "
         f"(per task: median {np.median(per_task):.0f}, max {per_task.max()}), "
@@ -275,8 +278,13 @@ def _write_rrd(tmp: Path, out: Path, parts: _Parts) -> tuple[int, _Log]:
     import rerun as rr
 
     run, sweep = parts.run, parts.sweep
+    # One chunk per logged row: the batcher's default also cuts chunks by elapsed time, which
+    # would make the chunks (hence `rrd_digest`) of two writes of one view differ.
     stream = rr.RecordingStream(
-        APPLICATION_ID, recording_id=_recording_id(run), send_properties=False
+        APPLICATION_ID,
+        recording_id=_recording_id(run),
+        send_properties=False,
+        batcher_config=rr.ChunkBatcherConfig(flush_num_rows=1),
     )
     stream.set_log_time_enabled(False)
     stream.set_log_tick_enabled(False)
