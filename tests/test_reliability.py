@@ -811,7 +811,7 @@ def test_reproduce_force_puts_the_earlier_reproduction_back_unless_it_succeeds(
 
     def fake(config, seeds, out_dir, rec_dir, **kwargs):
         assert kwargs["force"]
-        assert not (Path(rec_dir) / "train-s0.mcap").exists()  # moved aside meanwhile
+        assert not (Path(rec_dir) / "train-s0.mcap").exists()  # written beside the old set
         (Path(rec_dir) / "train-s0.mcap").write_text("new, half written")
         (Path(rec_dir) / "predicted-s0-n4.mcap").write_text("new")
         (Path(out_dir) / "REPORT.md").write_text("new")

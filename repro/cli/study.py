@@ -5,17 +5,18 @@ values of a setting).
 
 Each is a thin shell over `repro.study` (and `repro.present.report` for the report), imported
 inside the command so that ``repro --help`` stays instant. The folders a study writes are
-checked before minutes of learning start; with --force an earlier reproduction or report comes
-back if the new one fails.
+checked before minutes of learning start. With --force the new reproduction or report is
+written beside the earlier one and swapped in only when complete (`repro.core.safeio.
+replacing_files`): a failure, Ctrl-C or a kill leaves the earlier one in place.
 """
 
 from __future__ import annotations
 
-import contextlib
 import errno
 import fnmatch
 import json
 import os
+from pathlib import Path
 
 import click
 
@@ -48,6 +49,21 @@ def _reproduction_file(name: str) -> bool:
     from repro.study.jobs import _ours
 
     return _ours(name)
+
+
+def _report_set(out):
+    """The report in `out`, as `repro.core.safeio.replacing_files` replaces it."""
+    from repro.core import safeio
+
+    return safeio.FileSet(out, _report_file, "report", ("metrics.json", "REPORT.md"))
+
+
+def _reproduction_set(rec_dir):
+    """A reproduction's recordings and evaluation.json in `rec_dir`."""
+    from repro.core import safeio
+    from repro.study.jobs import EVALUATION_FILE
+
+    return safeio.FileSet(rec_dir, _reproduction_file, "recordings", (EVALUATION_FILE,))
 
 
 def _check_report_folder(out: str, force: bool) -> None:
@@ -138,19 +154,19 @@ def reproduce(
     study_seeds = seed_list(first_seed, seeds)
     config = load_config(config_source, overrides).check_study(study_seeds)
     rec_dir = recordings_dir or default_recordings_dir(out)
+    sets = (_reproduction_set(rec_dir), _report_set(out))
+    safeio.recover_replacements(*sets)  # what a killed --force run left, first
     # both folders must be writable before minutes of learning start
     _check_report_folder(out, force)
     safeio.check_folder_writable(rec_dir)
     try:
-        with contextlib.ExitStack() as stack:
-            if force:  # the earlier reproduction comes back if this one fails
-                stack.enter_context(safeio.replacing_files(rec_dir, _reproduction_file))
-                stack.enter_context(safeio.replacing_files(out, _report_file))
+        # with --force the study writes beside the earlier one, swapped in when complete
+        with safeio.replacing_files(*sets, stage=force) as (rec_to, out_to):
             metrics = run_reproduction(
                 config,
                 study_seeds,
-                out,
-                rec_dir,
+                out_to,
+                rec_to,
                 workers=workers,
                 executor=executor,
                 address=address,
@@ -158,6 +174,7 @@ def reproduce(
                 quiet=quiet,
                 command_line=command_line(),
                 report=write_report,
+                names=(rec_dir, out),
             )
     except KeyboardInterrupt as exc:
         raise Interrupted.after(
@@ -270,9 +287,12 @@ def report(recordings_dir, out, force):
 
     if not os.path.isdir(recordings_dir):
         raise FileNotFoundError(f"no such folder: {recordings_dir}")
+    safeio.recover_replacements(_report_set(out))  # what a killed --force run left, first
     _check_report_folder(out, force)
-    with safeio.replacing_files(out, _report_file) if force else contextlib.nullcontext():
-        redraw(recordings_dir, out, log=lambda _m: None)  # one line, below
+    # with --force the report is drawn beside the earlier one, swapped in when complete
+    with safeio.replacing_files(_report_set(out), stage=force) as (out_to,):
+        names = (Path(recordings_dir), Path(out))
+        redraw(recordings_dir, out_to, log=lambda _m: None, names=names)  # one line, below
     click.echo(f"report written to {os.path.join(out, 'REPORT.md')}")
 
 

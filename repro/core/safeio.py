@@ -18,23 +18,60 @@ Every command that writes a file goes through this module:
 Temporary files are named ``.NAME.XXXXXXXX.tmp`` + the target's suffix (so that writers which
 pick a format from the extension still work). A process killed with SIGKILL can leave one
 behind; `remove_stale_temporaries` deletes those of one target while its lock is held.
+
+A set of files replaced as a whole
+----------------------------------
+`replacing_files` replaces a `FileSet` (a report: REPORT.md, metrics.json, the figures; a
+reproduction's recordings and evaluation.json) so that after a kill at any point (SIGKILL, the
+OOM killer, a power cut) the folder holds the complete old set or the complete new one:
+
+1. The command writes the new set into a hidden staging folder inside the output folder
+   (``.repro-replacing.XXXXXXXX``: same file system, so every move is a rename). The old set
+   stays in place and readable all along; a failure or Ctrl-C removes the staging folder.
+2. Once the new set is complete, every staged file is synced, then the journal
+   (``.replace.json`` in the staging folder, written atomically, folder synced) lists the files
+   to move in and the old files to delete. With two folders (recordings and report) both
+   journals are written before either swap.
+3. The swap: one ``os.replace`` per new file (over its old version), the old files without a
+   new counterpart deleted, the folder synced, the staging folder removed (journal first).
+
+Each folder is locked (`folder_lock`, an ``flock`` on the folder) for the whole command, so a
+staging folder found while holding the lock was left by a dead process. The next command on
+the folder (`recover_replacements`, run first by `repro report` and `repro reproduce`, and by
+`replacing_files`) repairs what a kill left, one ``note:`` line on stderr each: a staging folder
+without a journal is removed (killed before step 2: the old set is whole), one with a journal
+has its swap finished (killed in step 2 or 3: the new set is whole, and each step of the swap
+can be done again), and an old set that earlier versions moved aside (``.repro-replaced.*``) is
+put back unless the folder holds a complete set (`FileSet.last`). Renaming the folder itself
+would be atomic even for readers, but the folder is the user's (it can hold other files or be
+the current directory): the only window in which a reader sees a mixture is the few renames of
+step 3, and a kill there is finished by the next command.
+
+Test-only: the environment variable ``REPRO_TEST_KILL_AT`` (read by `_kill_point`, used by
+tests/test_replace.py) names a point of a replacement where the process SIGKILLs itself:
+``staged``, ``journaled:WHAT``, ``swap:WHAT`` (after a rename or deletion), ``swapped:WHAT``,
+``#k`` for its k-th time. Unset, nothing happens.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import errno
 import fcntl
+import json
 import os
 import resource
+import shutil
 import signal
 import stat
 import sys
 import tempfile
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 
 __all__ = [
+    "FileSet",
     "OutputInUseError",
     "atomic_output",
     "check_folder_writable",
@@ -44,7 +81,9 @@ __all__ = [
     "describe_error",
     "exclusive_lock",
     "failed_write",
+    "folder_lock",
     "init_worker",
+    "recover_replacements",
     "remove_stale_temporaries",
     "replacing_files",
     "same_file",
@@ -311,45 +350,305 @@ def atomic_output(
             commit(tmp, p, force=force, fsync=fsync)
 
 
+# ----------------------------------------------------------------------------------------------
+# Replacing a set of files of a folder (a report, a reproduction's recordings)
+
+STAGING_PREFIX = ".repro-replacing."
+"""Prefix of the hidden folder, inside the output folder, that receives a replacement's new set."""
+LEGACY_PREFIX = ".repro-replaced."
+"""Prefix of the hidden folder where repro 0.x moved the old set aside during a replacement."""
+KILL_AT_ENV = "REPRO_TEST_KILL_AT"
+"""Test-only: the environment variable naming the point `_kill_point` dies at."""
+_JOURNAL = ".replace.json"
+_kill_counts: dict[str, int] = {}
+
+
+@dataclasses.dataclass(frozen=True)
+class FileSet:
+    """The files of one folder that a command replaces as a whole (see `replacing_files`)."""
+
+    folder: Path
+    belongs: Callable[[str], bool]
+    """Whether a file name of `folder` is one of the set's (the old set the new one replaces)."""
+    what: str = "files"
+    """How messages name the set: "report", "recordings"."""
+    last: tuple[str, ...] = ()
+    """The names the command writes last: a set holding them is complete. The swap moves them
+    last."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "folder", Path(self.folder))
+
+
+def _kill_point(name: str) -> None:
+    """Test-only (tests/test_replace.py): SIGKILLs this process at the named point of a
+    replacement when the environment variable `KILL_AT_ENV` says ``name``, or ``name#k`` for its
+    k-th time in this process. Unset, as everywhere else, it does nothing."""
+    wanted = os.environ.get(KILL_AT_ENV)
+    if not wanted:
+        return
+    count = _kill_counts[name] = _kill_counts.get(name, 0) + 1
+    point, _, k = wanted.partition("#")
+    if point == name and count == int(k or 1):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _note(message: str) -> None:
+    print(f"note: {message}", file=sys.stderr, flush=True)
+
+
+def _fsync(path: Path, directory: bool = False) -> None:
+    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | (os.O_DIRECTORY if directory else 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def folder_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
+    """Holds an exclusive lock on the existing folder ``folder`` for the block (an
+    ``fcntl.flock`` on the folder itself: nothing is created). Raises `OutputInUseError` at once
+    when another process holds it."""
+    p = Path(folder)
+    fd = os.open(p, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+    try:
+        _lock_fd(fd, p)
+        yield
+    finally:
+        os.close(fd)
+
+
+def _write_journal(staging: Path, doc: dict) -> None:
+    """Writes a replacement's journal into its staging folder, durably (file, then folder)."""
+    with atomic_output(staging / _JOURNAL, force=True) as tmp:
+        tmp.write_text(json.dumps(doc))
+    _fsync(staging, directory=True)
+
+
+def _read_journal(staging: Path) -> dict:
+    try:
+        doc = json.loads((staging / _JOURNAL).read_text())
+    except (OSError, ValueError):
+        return {}
+    return doc if isinstance(doc, dict) else {}
+
+
+def _remove_staging(staging: Path) -> None:
+    """Deletes a staging folder, its journal first: a journal left beside some of the staged
+    files would tell the next run to swap an incomplete set in."""
+    with contextlib.suppress(FileNotFoundError):
+        (staging / _JOURNAL).unlink()
+        _fsync(staging, directory=True)
+    shutil.rmtree(staging, ignore_errors=True)
+
+
+def _finish_swap(folder: Path, staging: Path, doc: dict) -> None:
+    """The swap a journal ``doc`` decided: each staged file renamed into ``folder`` (replacing
+    its old version), the old files the new set has no counterpart of deleted, the folder
+    synced, the staging folder removed. Safe to run again after a kill at any point of it: a
+    file already moved is no longer in ``staging``, one already deleted is skipped."""
+    what = str(doc.get("what", "files"))
+    for name in doc.get("move", []):
+        src = staging / name
+        if Path(name).name == name and os.path.lexists(src):
+            os.replace(src, folder / name)
+            _kill_point(f"swap:{what}")
+    for name in doc.get("remove", []):
+        if Path(name).name == name:
+            with contextlib.suppress(FileNotFoundError):
+                (folder / name).unlink()
+                _kill_point(f"swap:{what}")
+    _fsync(folder, directory=True)
+    _kill_point(f"swapped:{what}")
+    _remove_staging(staging)
+
+
+class _Staging:
+    """One folder's replacement under way: the hidden folder the command writes the new set
+    into, and the journal that decides the swap."""
+
+    def __init__(self, fs: FileSet) -> None:
+        self.set = fs
+        self.path = Path(tempfile.mkdtemp(dir=fs.folder, prefix=STAGING_PREFIX))
+        self.doc: dict = {"format": "repro-replace", "what": fs.what, "state": "staging"}
+        _write_journal(self.path, self.doc)
+
+    def prepare(self) -> None:
+        """Syncs every staged file to disk, then writes the journal that decides the swap: the
+        staged files to move (`FileSet.last` last), the old files to delete."""
+        folder, last = self.set.folder, self.set.last
+        staged = [n for n in os.listdir(self.path) if n[0] != "." and (self.path / n).is_file()]
+        for name in staged:
+            _fsync(self.path / name)
+            if (folder / name).is_dir():
+                raise _oserror(errno.EISDIR, folder / name, "is a folder, expected a file")
+        move = sorted(staged, key=lambda n: (last.index(n) if n in last else -1, n))
+        remove = sorted(
+            n
+            for n in os.listdir(folder)
+            if n not in move and self.set.belongs(n) and (folder / n).is_file()
+        )
+        self.doc = {**self.doc, "state": "swap", "move": move, "remove": remove}
+        _write_journal(self.path, self.doc)
+
+    def swap(self) -> None:
+        if self.path.exists():
+            _finish_swap(self.set.folder, self.path, self.doc)
+
+    def undo(self) -> None:
+        _remove_staging(self.path)
+
+
+def _commit(stagings: Sequence[_Staging]) -> None:
+    """Swaps every staged set in: first every journal (a failure there removes them all, before
+    anything was renamed), then every swap (a failure there finishes the others and leaves its
+    journal for the next run)."""
+    _kill_point("staged")
+    try:
+        for s in stagings:
+            s.prepare()
+            _kill_point(f"journaled:{s.set.what}")
+    except BaseException:
+        for s in stagings:
+            s.undo()
+        raise
+    try:
+        for s in stagings:
+            s.swap()
+    except BaseException:
+        for s in stagings:
+            with contextlib.suppress(Exception):
+                s.swap()
+        raise
+
+
+def _merged(sets: Sequence[FileSet]) -> list[FileSet]:
+    """The sets of existing folders, merged by folder (two sets of one folder are one
+    replacement, one lock)."""
+    merged: dict[tuple[int, int], FileSet] = {}
+    for fs in sets:
+        try:
+            st = os.stat(fs.folder)
+        except FileNotFoundError:
+            continue
+        key = (st.st_dev, st.st_ino)
+        if key in merged:
+            first = merged[key]
+            fs = FileSet(
+                first.folder,
+                _either(first.belongs, fs.belongs),
+                f"{first.what} and {fs.what}",
+                first.last + fs.last,
+            )
+        merged[key] = fs
+    return list(merged.values())
+
+
+def _either(a: Callable[[str], bool], b: Callable[[str], bool]) -> Callable[[str], bool]:
+    return lambda name: a(name) or b(name)
+
+
+def _recover(fs: FileSet, note: Callable[[str], None]) -> None:
+    """Finishes or undoes what killed replacements left in ``fs.folder`` (call with its lock
+    held): a staging folder with a journal is swapped in, one without is removed; an old set
+    that an older version moved aside is put back unless the folder holds a complete set."""
+    folder = fs.folder
+    for entry in sorted(folder.iterdir()):
+        if not entry.name.startswith(STAGING_PREFIX) or not entry.is_dir() or entry.is_symlink():
+            continue
+        doc = _read_journal(entry)
+        what = doc.get("what") or fs.what
+        if doc.get("state") == "swap":
+            _finish_swap(folder, entry, doc)
+            note(f"finished replacing the {what} in {folder}, left half done by an interrupted run")
+        else:
+            _remove_staging(entry)
+            note(
+                f"removed an unfinished replacement of the {what} in {folder}, left by an "
+                "interrupted run (nothing else was changed)"
+            )
+    stashes = [e for e in folder.iterdir() if e.name.startswith(LEGACY_PREFIX) and e.is_dir()]
+    if stashes:
+        _recover_stashes(fs, stashes, note)
+
+
+def _recover_stashes(fs: FileSet, stashes: list[Path], note: Callable[[str], None]) -> None:
+    """The old sets (``LEGACY_PREFIX`` folders) that replacements of older versions, killed,
+    left moved aside. A folder holding a complete set (`FileSet.last`) keeps it; otherwise its
+    files of the set (a killed run's) make way for the newest complete stash, or the oldest
+    (what the folder held before the first killed run)."""
+
+    def complete(d: Path) -> bool:
+        return bool(fs.last) and all((d / n).is_file() for n in fs.last)
+
+    stashes.sort(key=lambda d: d.stat().st_mtime_ns)
+    if complete(fs.folder):
+        note(f"removed the previous {fs.what} that an interrupted --force run left in {stashes[0]}")
+    else:
+        keep = ([d for d in stashes if complete(d)] or stashes[:1])[-1]
+        for f in fs.folder.iterdir():
+            if f.is_file() and fs.belongs(f.name):
+                f.unlink()
+        for f in keep.iterdir():
+            os.replace(f, fs.folder / f.name)
+        _fsync(fs.folder, directory=True)
+        note(f"restored the previous {fs.what} in {fs.folder} from an interrupted --force run")
+    for d in stashes:
+        shutil.rmtree(d)
+
+
+def recover_replacements(*sets: FileSet, note: Callable[[str], None] | None = None) -> None:
+    """Finishes or undoes, each under its folder's lock, what a killed replacement of one of
+    ``sets`` left (`replacing_files` does it too); one line to ``note`` (default: stderr) for
+    each. Folders that do not exist are skipped. Raises `OutputInUseError` when a live command
+    holds a folder."""
+    for fs in _merged(sets):
+        with folder_lock(fs.folder):
+            _recover(fs, note or _note)
+
+
 @contextlib.contextmanager
 def replacing_files(
-    folder: str | os.PathLike[str], belongs: Callable[[str], bool]
-) -> Iterator[list[str]]:
-    """For a command that replaces a set of files of ``folder`` (the names ``belongs`` accepts).
+    *sets: FileSet, stage: bool = True, note: Callable[[str], None] | None = None
+) -> Iterator[list[Path]]:
+    """For a command that replaces whole sets of files (see the module docstring).
 
-    The existing ones are moved into a hidden folder ``.repro-replaced.XXXXXXXX`` inside
-    ``folder`` (a rename: instant, nothing copied) for the duration of the block. When the block
-    succeeds they are deleted; when it fails or is interrupted, the files it made that
-    ``belongs`` accepts are removed and the old ones put back, exactly as they were. Yields the
-    names moved aside. (A process killed with SIGKILL leaves the old files in the hidden folder.)
+    Locks each folder (created if missing) for the block, after `recover_replacements`, and
+    yields, for each set, the folder the block writes the new set into: a new hidden staging
+    folder inside it. When the block succeeds the new sets are swapped in (all journals
+    first); when it fails or is interrupted the staging folders are removed and every folder
+    is as it was. ``stage=False`` (a command without --force, which found nothing to replace):
+    the block writes into the folders themselves, locked.
     """
-    p = Path(folder)
-    old = (
-        sorted(f.name for f in p.iterdir() if f.is_file() and belongs(f.name)) if p.is_dir() else []
-    )
-    if not old:
-        yield old
-        return
-    stash = Path(tempfile.mkdtemp(dir=p, prefix=".repro-replaced."))
-    moved: list[str] = []
-    try:
-        for name in old:
-            os.rename(p / name, stash / name)
-            moved.append(name)
-        yield old
-    except BaseException:
-        for f in p.iterdir():
-            if f.is_file() and belongs(f.name) and f.name not in moved:
-                f.unlink()
-        for name in moved:
-            with contextlib.suppress(FileNotFoundError):
-                (p / name).unlink()
-            os.rename(stash / name, p / name)
-        stash.rmdir()
-        raise
-    for name in moved:
-        (stash / name).unlink()
-    stash.rmdir()
+    note = note or _note
+    with contextlib.ExitStack() as stack:
+        for fs in sets:
+            if not fs.folder.exists():
+                fs.folder.mkdir(parents=True)
+                stack.callback(_rmdir_if_empty, fs.folder)
+        merged = _merged(sets)
+        for fs in merged:
+            stack.enter_context(folder_lock(fs.folder))
+            _recover(fs, note)
+        folders = [fs.folder for fs in sets]
+        if not stage:
+            yield folders
+            return
+        stagings: list[_Staging] = []
+        try:
+            stagings.extend(_Staging(fs) for fs in merged)
+            yield [next(s.path for s in stagings if same_file(s.set.folder, f)) for f in folders]
+        except BaseException:
+            for s in stagings:
+                s.undo()
+            raise
+        _commit(stagings)
+
+
+def _rmdir_if_empty(folder: Path) -> None:
+    with contextlib.suppress(OSError):
+        folder.rmdir()
 
 
 def write_text(

@@ -193,6 +193,13 @@ class Study:
     """Prefix of its job labels in messages (a sweep's cell)."""
     comparisons: bool = True
     """Also run `repro.study.comparisons` (other skill methods, active selection)."""
+    names: tuple[Path, Path] | None = None
+    """How messages and REPORT.md name the recordings and report folders, when the study
+    writes elsewhere (`repro reproduce --force`: into staging folders, swapped in at the end)."""
+
+    def shown(self) -> tuple[Path, Path]:
+        """The recordings and report folders as messages name them."""
+        return self.names or (self.rec_dir, self.out_dir)
 
 
 def prepare_study(
@@ -450,10 +457,11 @@ def finish_study(
         load_at_start=load_at_start,
     )
     t0 = time.perf_counter()
-    out_dir, log = study.out_dir, study.log
-    metrics = _write_report(study.report, study.rec_dir, out_dir)
+    log = study.log
+    metrics = _write_report(study.report, study.rec_dir, study.out_dir, names=study.names)
     log(f"  report    {time.perf_counter() - t0:6.1f} s wall (figures, metrics.json, REPORT.md)")
-    log(f"  total     {total_wall + time.perf_counter() - t0:6.1f} s wall; report in {out_dir}")
+    shown_out = study.shown()[1]
+    log(f"  total     {total_wall + time.perf_counter() - t0:6.1f} s wall; report in {shown_out}")
     return metrics
 
 
@@ -511,7 +519,7 @@ def _write_report(
     report: Callable[..., dict] | None,
     rec_dir: Path,
     out_dir: str | os.PathLike,
-    names: tuple[str, str] | None = None,
+    names: tuple[str | os.PathLike, str | os.PathLike] | None = None,
     workers: int | None = None,
 ) -> dict:
     """A study's report into `out_dir` (`report`, the CLI's `repro.present.report.report`;
@@ -588,7 +596,8 @@ def _run_study(study: Study, ex: Executor, *, quiet: bool, progress_tty: bool | 
     log(
         f"reproduce: {len(study.seeds)} seed(s), {config.experiment.n_tasks} training tasks "
         f"({config.experiment.init}), {config.reproduce.n_test_tasks} held-out tasks, sizes "
-        f"{list(config.reproduce.train_sizes)}, executor {ex.name}; recordings in {study.rec_dir}"
+        f"{list(config.reproduce.train_sizes)}, executor {ex.name}; "
+        f"recordings in {study.shown()[0]}"
     )
     load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     jobs = study_jobs(study)
@@ -638,6 +647,7 @@ def reproduce(
     report: Callable[..., dict] | None = None,
     progress_tty: bool | None = None,
     comparisons: bool = True,
+    names: tuple[str | os.PathLike, str | os.PathLike] | None = None,
 ) -> dict:
     """Reruns the paper's experiments and writes the report (see the module docstring).
 
@@ -670,6 +680,9 @@ def reproduce(
     force, command_line, variants, other_rules, report, comparisons
         As `prepare_study`: replace an earlier reproduction; provenance; the skill variants; the
         other initialisation rules; the figures and REPORT.md; the comparisons beyond the paper.
+    names : (path, path), optional
+        How messages and REPORT.md name the recordings and report folders when they are not
+        the folders written (the CLI's --force writes into staging folders).
 
     Returns
     -------
@@ -699,4 +712,6 @@ def reproduce(
         report=report,
         comparisons=comparisons,
     )
+    if names is not None:
+        study.names = (Path(names[0]), Path(names[1]))
     return _run_study(study, ex, quiet=quiet, progress_tty=progress_tty)
