@@ -12,7 +12,7 @@ from pathlib import Path
 
 from repro.core.safeio import atomic_output
 from repro.present.conclusions import interval_separation, reaches_sooner
-from repro.present.figures import figure_files
+from repro.present.figures import STYLE, figure_files
 from repro.present.method_report import _cell, methods_context, methods_figures
 from repro.study.comparisons import TASKS_TO_DISTANCE
 from repro.study.method_eval import (
@@ -137,8 +137,9 @@ def draw(metrics: dict, out: Path) -> list[str]:
             ax.legend(fontsize=8, loc="best")
         fig.suptitle("Uniform vs active task selection (paper's skill, 95% bands over seeds)")
         fig.tight_layout()
+        svg = {k: v for k, v in STYLE.items() if k.startswith("svg.")}  # the same bytes each time
         for file in figure_files(out / "selection_figure.png"):  # PNG and SVG, as every figure
-            with atomic_output(file, force=True) as tmp:
+            with atomic_output(file, force=True) as tmp, plt.rc_context(svg):
                 meta = {"Date": None} if file.suffix == ".svg" else {}
                 fig.savefig(tmp, format=file.suffix[1:], dpi=110, metadata=meta)
         plt.close(fig)
