@@ -37,7 +37,16 @@ from repro.cli.options import (
 
 __all__ = ["REPORT_FILES", "ablation", "calibrate", "report", "reproduce", "sweep"]
 
-REPORT_FILES = ("REPORT.md", "metrics.json", "fig*.png", "fig*.svg")
+REPORT_FILES = (
+    "REPORT.md",
+    "metrics.json",
+    "fig*.png",
+    "fig*.svg",
+    "methods_figure*.png",
+    "methods_figure*.svg",
+    "selection_figure*.png",
+    "selection_figure*.svg",
+)
 """What `repro reproduce` and `repro report` write into their --out folder."""
 
 
