@@ -296,7 +296,8 @@ def report(recordings_dir, out, force):
 
     if not os.path.isdir(recordings_dir):
         raise FileNotFoundError(f"no such folder: {recordings_dir}")
-    safeio.recover_replacements(_report_set(out))  # what a killed --force run left, first
+    # what a killed --force run left, first: in OUT, and in the recordings it reads
+    safeio.recover_replacements(_reproduction_set(recordings_dir), _report_set(out))
     _check_report_folder(out, force)
     # with --force the report is drawn beside the earlier one, swapped in when complete
     with safeio.replacing_files(_report_set(out), stage=force) as (out_to,):

@@ -28,29 +28,28 @@ OOM killer, a power cut) the folder holds the complete old set or the complete n
 1. The command writes the new set into a hidden staging folder inside the output folder
    (``.repro-replacing.XXXXXXXX``: same file system, so every move is a rename). The old set
    stays in place and readable all along; a failure or Ctrl-C removes the staging folder.
-2. Once the new set is complete, every staged file is synced, then the journal
-   (``.replace.json`` in the staging folder, written atomically, folder synced) lists the files
-   to move in and the old files to delete. With two folders (recordings and report) both
-   journals are written before either swap.
-3. The swap: one ``os.replace`` per new file (over its old version), the old files without a
-   new counterpart deleted, the folder synced, the staging folder removed (journal first).
+   Each staging folder holds a journal (``.replace.json``, written atomically, folder synced);
+   with two folders (recordings and report) the first one's journal decides for both and the
+   other's points to it.
+2. The commit, once the new sets are complete: every staged file is synced, then that one
+   journal is rewritten with every folder's files to move in and old files to delete. Before
+   this write nothing was renamed; after it the new sets are what the folders will hold.
+3. The swap, folder by folder (the journal's own folder last): one ``os.replace`` per new file
+   (over its old version; `FileSet.last`, e.g. metrics.json and REPORT.md, last), the old files
+   without a new counterpart deleted, the folder synced, the staging folder removed (journal
+   first).
 
 Each folder is locked (`folder_lock`, an ``flock`` on the folder) for the whole command, so a
 staging folder found while holding the lock was left by a dead process. The next command on
 the folder (`recover_replacements`, run first by `repro report` and `repro reproduce`, and by
-`replacing_files`) repairs what a kill left, one ``note:`` line on stderr each: a staging folder
-without a journal is removed (killed before step 2: the old set is whole), one with a journal
-has its swap finished (killed in step 2 or 3: the new set is whole, and each step of the swap
-can be done again), and an old set that earlier versions moved aside (``.repro-replaced.*``) is
-put back unless the folder holds a complete set (`FileSet.last`). Renaming the folder itself
-would be atomic even for readers, but the folder is the user's (it can hold other files or be
-the current directory): the only window in which a reader sees a mixture is the few renames of
-step 3, and a kill there is finished by the next command.
-
-Test-only: the environment variable ``REPRO_TEST_KILL_AT`` (read by `_kill_point`, used by
-tests/test_replace.py) names a point of a replacement where the process SIGKILLs itself:
-``staged``, ``journaled:WHAT``, ``swap:WHAT`` (after a rename or deletion), ``swapped:WHAT``,
-``#k`` for its k-th time. Unset, nothing happens.
+`replacing_files`) repairs what a kill left, one ``note:`` line on stderr each: a replacement
+killed before its commit has its staging folders removed (the old sets are whole), one killed
+after it has its swap finished in every folder (each step can be done again), and an old set
+that earlier versions moved aside (``.repro-replaced.*``) is put back unless the folder holds a
+complete set (`FileSet.last`). Renaming the folder itself would be atomic even for readers, but
+the folder is the user's (it can hold other files, the recordings folder, or be the current
+directory): the only window in which a reader sees a mixture is the few renames of step 3
+(milliseconds), and a kill there is finished by the next command.
 """
 
 from __future__ import annotations
@@ -357,10 +356,8 @@ STAGING_PREFIX = ".repro-replacing."
 """Prefix of the hidden folder, inside the output folder, that receives a replacement's new set."""
 LEGACY_PREFIX = ".repro-replaced."
 """Prefix of the hidden folder where repro 0.x moved the old set aside during a replacement."""
-KILL_AT_ENV = "REPRO_TEST_KILL_AT"
-"""Test-only: the environment variable naming the point `_kill_point` dies at."""
 _JOURNAL = ".replace.json"
-_kill_counts: dict[str, int] = {}
+_FORMAT = "repro-replace"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -380,19 +377,6 @@ class FileSet:
         object.__setattr__(self, "folder", Path(self.folder))
 
 
-def _kill_point(name: str) -> None:
-    """Test-only (tests/test_replace.py): SIGKILLs this process at the named point of a
-    replacement when the environment variable `KILL_AT_ENV` says ``name``, or ``name#k`` for its
-    k-th time in this process. Unset, as everywhere else, it does nothing."""
-    wanted = os.environ.get(KILL_AT_ENV)
-    if not wanted:
-        return
-    count = _kill_counts[name] = _kill_counts.get(name, 0) + 1
-    point, _, k = wanted.partition("#")
-    if point == name and count == int(k or 1):
-        os.kill(os.getpid(), signal.SIGKILL)
-
-
 def _note(message: str) -> None:
     print(f"note: {message}", file=sys.stderr, flush=True)
 
@@ -405,18 +389,31 @@ def _fsync(path: Path, directory: bool = False) -> None:
         os.close(fd)
 
 
+_held_locks: dict[tuple[int, int], int] = {}
+"""The folders this process holds a `folder_lock` on, and how many blocks hold each."""
+
+
 @contextlib.contextmanager
 def folder_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
     """Holds an exclusive lock on the existing folder ``folder`` for the block (an
     ``fcntl.flock`` on the folder itself: nothing is created). Raises `OutputInUseError` at once
-    when another process holds it."""
+    when another process holds it; a folder this process holds already is not locked again."""
     p = Path(folder)
     fd = os.open(p, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
     try:
-        _lock_fd(fd, p)
-        yield
+        st = os.fstat(fd)
+        key = (st.st_dev, st.st_ino)
+        if key not in _held_locks:
+            _lock_fd(fd, p)
+        _held_locks[key] = _held_locks.get(key, 0) + 1
+        try:
+            yield
+        finally:
+            _held_locks[key] -= 1
+            if not _held_locks[key]:
+                del _held_locks[key]
     finally:
-        os.close(fd)
+        os.close(fd)  # releases the lock when this descriptor took it
 
 
 def _write_journal(staging: Path, doc: dict) -> None:
@@ -443,39 +440,97 @@ def _remove_staging(staging: Path) -> None:
     shutil.rmtree(staging, ignore_errors=True)
 
 
-def _finish_swap(folder: Path, staging: Path, doc: dict) -> None:
-    """The swap a journal ``doc`` decided: each staged file renamed into ``folder`` (replacing
-    its old version), the old files the new set has no counterpart of deleted, the folder
-    synced, the staging folder removed. Safe to run again after a kill at any point of it: a
-    file already moved is no longer in ``staging``, one already deleted is skipped."""
-    what = str(doc.get("what", "files"))
-    for name in doc.get("move", []):
-        src = staging / name
-        if Path(name).name == name and os.path.lexists(src):
-            os.replace(src, folder / name)
-            _kill_point(f"swap:{what}")
-    for name in doc.get("remove", []):
-        if Path(name).name == name:
-            with contextlib.suppress(FileNotFoundError):
-                (folder / name).unlink()
-                _kill_point(f"swap:{what}")
+def _is_staging(path: Path) -> bool:
+    return path.name.startswith(STAGING_PREFIX) and path.is_dir() and not path.is_symlink()
+
+
+def _plain_names(names: object) -> bool:
+    return isinstance(names, list) and all(
+        isinstance(n, str) and n and n[0] != "." and Path(n).name == n for n in names
+    )
+
+
+def _parts(doc: dict, holder: Path) -> list[dict] | None:
+    """The parts of a holder's journal ``doc`` (found in ``holder``), each a staging folder
+    directly inside its output folder with plain file names to move and remove; None when the
+    journal is not one (a damaged or foreign file is never obeyed)."""
+    parts = doc.get("parts")
+    if not isinstance(parts, list) or not parts:
+        return None
+    for part in parts:
+        if not isinstance(part, dict):
+            return None
+        folder, staging = part.get("folder"), part.get("staging")
+        if not (isinstance(folder, str) and isinstance(staging, str)):
+            return None
+        s = Path(staging)
+        if s.parent != Path(folder) or not s.name.startswith(STAGING_PREFIX):
+            return None
+        if not (_plain_names(part.get("move", [])) and _plain_names(part.get("remove", []))):
+            return None
+    return parts if same_file(parts[0]["staging"], holder) else None
+
+
+def _swap_part(part: dict) -> None:
+    """One folder's swap, as the committed journal says: each staged file renamed into the
+    folder (replacing its old version), the old files the new set has no counterpart of
+    deleted, the folder synced, the staging folder removed. Safe to run again after a kill at
+    any point of it: a file already moved is no longer staged, one already deleted is skipped,
+    a staging folder already removed was swapped in whole."""
+    folder, staging = Path(part["folder"]), Path(part["staging"])
+    if not staging.is_dir():
+        return
+    for name in part.get("move", []):
+        if os.path.lexists(staging / name):
+            os.replace(staging / name, folder / name)
+    for name in part.get("remove", []):
+        with contextlib.suppress(FileNotFoundError):
+            (folder / name).unlink()
     _fsync(folder, directory=True)
-    _kill_point(f"swapped:{what}")
     _remove_staging(staging)
+
+
+def _finish(parts: list[dict]) -> None:
+    """Swaps every part of a committed replacement in, under every folder's lock: the holder's
+    (the first, whose staging folder holds the journal) last, so that the journal outlives
+    every other part's swap."""
+    with contextlib.ExitStack() as stack:
+        for part in parts:
+            if os.path.isdir(part["folder"]):
+                stack.enter_context(folder_lock(part["folder"]))
+        for part in [*parts[1:], parts[0]]:
+            _swap_part(part)
+
+
+def _abandon(parts: list[dict]) -> None:
+    """Removes every staging folder of a replacement that was never committed (the holder's
+    last); a folder that another live command holds is left to that command's recovery."""
+    for part in [*parts[1:], parts[0]]:
+        staging = Path(part["staging"])
+        with contextlib.suppress(OutputInUseError, FileNotFoundError, NotADirectoryError):
+            with folder_lock(part["folder"]):
+                if _is_staging(staging):
+                    _remove_staging(staging)
 
 
 class _Staging:
     """One folder's replacement under way: the hidden folder the command writes the new set
-    into, and the journal that decides the swap."""
+    into, and its journal. The first staging folder of a replacement (the holder) holds the
+    journal that decides for all of them; the others' journals point to it."""
 
-    def __init__(self, fs: FileSet) -> None:
+    def __init__(self, fs: FileSet, holder: _Staging | None) -> None:
         self.set = fs
-        self.path = Path(tempfile.mkdtemp(dir=fs.folder, prefix=STAGING_PREFIX))
-        self.doc: dict = {"format": "repro-replace", "what": fs.what, "state": "staging"}
-        _write_journal(self.path, self.doc)
+        self.path = Path(os.path.abspath(tempfile.mkdtemp(dir=fs.folder, prefix=STAGING_PREFIX)))
+        self.part = {"folder": str(self.path.parent), "staging": str(self.path), "what": fs.what}
+        doc: dict = {"format": _FORMAT, "what": fs.what}
+        if holder is None:
+            doc.update(state="staging", parts=[self.part])
+        else:
+            doc["holder"] = str(holder.path)
+        _write_journal(self.path, doc)
 
-    def prepare(self) -> None:
-        """Syncs every staged file to disk, then writes the journal that decides the swap: the
+    def plan(self) -> dict:
+        """Syncs every staged file to disk and returns this folder's part of the journal: the
         staged files to move (`FileSet.last` last), the old files to delete."""
         folder, last = self.set.folder, self.set.last
         staged = [n for n in os.listdir(self.path) if n[0] != "." and (self.path / n).is_file()]
@@ -487,50 +542,61 @@ class _Staging:
         remove = sorted(
             n
             for n in os.listdir(folder)
-            if n not in move and self.set.belongs(n) and (folder / n).is_file()
+            if n not in move and n[0] != "." and self.set.belongs(n) and (folder / n).is_file()
         )
-        self.doc = {**self.doc, "state": "swap", "move": move, "remove": remove}
-        _write_journal(self.path, self.doc)
-
-    def swap(self) -> None:
-        if self.path.exists():
-            _finish_swap(self.set.folder, self.path, self.doc)
+        return {**self.part, "move": move, "remove": remove}
 
     def undo(self) -> None:
         _remove_staging(self.path)
 
 
-def _commit(stagings: Sequence[_Staging]) -> None:
-    """Swaps every staged set in: first every journal (a failure there removes them all, before
-    anything was renamed), then every swap (a failure there finishes the others and leaves its
-    journal for the next run)."""
-    _kill_point("staged")
+def _start(sets: Sequence[FileSet]) -> list[_Staging]:
+    """A staging folder for each set, the holder's journal listing them all (so that a
+    recovery removes them all)."""
+    stagings: list[_Staging] = []
     try:
-        for s in stagings:
-            s.prepare()
-            _kill_point(f"journaled:{s.set.what}")
+        for fs in sets:
+            stagings.append(_Staging(fs, stagings[0] if stagings else None))
+        if len(stagings) > 1:
+            doc = {"format": _FORMAT, "state": "staging", "parts": [s.part for s in stagings]}
+            _write_journal(stagings[0].path, doc)
     except BaseException:
-        for s in stagings:
+        for s in reversed(stagings):
+            s.undo()
+        raise
+    return stagings
+
+
+def _commit(stagings: Sequence[_Staging]) -> None:
+    """Swaps every staged set in. The one commit point is the holder's journal, rewritten with
+    every folder's files to move and delete (a failure before it removes every staging folder:
+    nothing was renamed); then each folder's swap (a failure there tries once more and leaves
+    the journal for the next command)."""
+    try:
+        parts = [s.plan() for s in stagings]
+        _write_journal(stagings[0].path, {"format": _FORMAT, "state": "swap", "parts": parts})
+    except BaseException:
+        for s in reversed(stagings):
             s.undo()
         raise
     try:
-        for s in stagings:
-            s.swap()
+        _finish(parts)
     except BaseException:
-        for s in stagings:
-            with contextlib.suppress(Exception):
-                s.swap()
+        with contextlib.suppress(Exception):
+            _finish(parts)
         raise
 
 
 def _merged(sets: Sequence[FileSet]) -> list[FileSet]:
     """The sets of existing folders, merged by folder (two sets of one folder are one
-    replacement, one lock)."""
+    replacement, one lock). A path that is not a folder is left to the command's checks."""
     merged: dict[tuple[int, int], FileSet] = {}
     for fs in sets:
         try:
             st = os.stat(fs.folder)
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):
+            continue
+        if not stat.S_ISDIR(st.st_mode):
             continue
         key = (st.st_dev, st.st_ino)
         if key in merged:
@@ -551,23 +617,34 @@ def _either(a: Callable[[str], bool], b: Callable[[str], bool]) -> Callable[[str
 
 def _recover(fs: FileSet, note: Callable[[str], None]) -> None:
     """Finishes or undoes what killed replacements left in ``fs.folder`` (call with its lock
-    held): a staging folder with a journal is swapped in, one without is removed; an old set
-    that an older version moved aside is put back unless the folder holds a complete set."""
+    held), one line to ``note`` each: a staging folder whose replacement was committed (its
+    holder's journal says so) has every folder of that replacement swapped in; any other is
+    removed, with the other staging folders of its replacement. Then an old set that an older
+    version moved aside is put back unless the folder holds a complete set."""
     folder = fs.folder
     for entry in sorted(folder.iterdir()):
-        if not entry.name.startswith(STAGING_PREFIX) or not entry.is_dir() or entry.is_symlink():
+        if not _is_staging(entry):  # not one, or removed meanwhile with its replacement
             continue
         doc = _read_journal(entry)
-        what = doc.get("what") or fs.what
-        if doc.get("state") == "swap":
-            _finish_swap(folder, entry, doc)
-            note(f"finished replacing the {what} in {folder}, left half done by an interrupted run")
+        holder = Path(str(doc["holder"])) if isinstance(doc.get("holder"), str) else entry
+        hdoc = doc if holder == entry else (_read_journal(holder) if _is_staging(holder) else {})
+        parts = _parts(hdoc, holder)
+        if parts is not None:
+            whats = " and ".join(str(p.get("what")) for p in parts)
+            where = " and ".join(p["folder"] for p in parts)
         else:
-            _remove_staging(entry)
-            note(
-                f"removed an unfinished replacement of the {what} in {folder}, left by an "
-                "interrupted run (nothing else was changed)"
-            )
+            whats, where = str(doc.get("what") or fs.what), str(folder)
+        if parts is not None and hdoc.get("state") == "swap":
+            _finish(parts)
+            note(f"finished replacing the {whats} in {where}, left half done by an interrupted run")
+            continue
+        if parts is not None:
+            _abandon(parts)
+        _remove_staging(entry)
+        note(
+            f"removed an unfinished replacement of the {whats} in {where}, left by an "
+            "interrupted run (nothing else was changed)"
+        )
     stashes = [e for e in folder.iterdir() if e.name.startswith(LEGACY_PREFIX) and e.is_dir()]
     if stashes:
         _recover_stashes(fs, stashes, note)
@@ -616,8 +693,8 @@ def replacing_files(
 
     Locks each folder (created if missing) for the block, after `recover_replacements`, and
     yields, for each set, the folder the block writes the new set into: a new hidden staging
-    folder inside it. When the block succeeds the new sets are swapped in (all journals
-    first); when it fails or is interrupted the staging folders are removed and every folder
+    folder inside it. When the block succeeds the new sets are swapped in (one commit for
+    all of them); when it fails or is interrupted the staging folders are removed and every folder
     is as it was. ``stage=False`` (a command without --force, which found nothing to replace):
     the block writes into the folders themselves, locked.
     """
@@ -635,12 +712,11 @@ def replacing_files(
         if not stage:
             yield folders
             return
-        stagings: list[_Staging] = []
+        stagings = _start(merged)
         try:
-            stagings.extend(_Staging(fs) for fs in merged)
             yield [next(s.path for s in stagings if same_file(s.set.folder, f)) for f in folders]
         except BaseException:
-            for s in stagings:
+            for s in reversed(stagings):
                 s.undo()
             raise
         _commit(stagings)
