@@ -137,7 +137,7 @@ def draw(metrics: dict, out: Path) -> list[str]:
             ax.legend(fontsize=8, loc="best")
         fig.suptitle("Uniform vs active task selection (paper's skill, 95% bands over seeds)")
         fig.tight_layout()
-        svg = {k: v for k, v in STYLE.items() if k.startswith("svg.")}  # the same bytes each time
+        svg: dict = {k: v for k, v in STYLE.items() if k.startswith("svg.")}  # the same bytes
         for file in figure_files(out / "selection_figure.png"):  # PNG and SVG, as every figure
             with atomic_output(file, force=True) as tmp, plt.rc_context(svg):
                 meta = {"Date": None} if file.suffix == ".svg" else {}
