@@ -12,7 +12,7 @@ POINT is one of
 ``swapped:K``
     right after the K-th output folder's swap, before its staging folder is removed.
 
-The points are found by wrapping functions of `repro.core.safeio` in this process only:
+The points are found by wrapping functions of `repro.core.replacing` in this process only:
 the code under test carries no hook for them.
 """
 
@@ -44,15 +44,15 @@ def _before(module: object, name: str, k: int = 1) -> None:
 
 
 def install(point: str) -> None:
-    from repro.core import safeio
+    from repro.core import replacing
 
     what, _, k = point.partition(":")
     if what == "staged":
-        _before(safeio, "_commit")
+        _before(replacing, "_commit")
     elif what == "committed":
-        _before(safeio, "_finish")
+        _before(replacing, "_finish")
     elif what == "swapped":
-        _before(safeio, "_remove_staging", int(k))
+        _before(replacing, "_remove_staging", int(k))
     elif what == "rename":
         original = os.replace
         renames = [0]
@@ -60,7 +60,7 @@ def install(point: str) -> None:
         def replace(src, dst, **kwargs):
             original(src, dst, **kwargs)
             s = Path(src)
-            if s.parent.name.startswith(safeio.STAGING_PREFIX) and not s.name.startswith("."):
+            if s.parent.name.startswith(replacing.STAGING_PREFIX) and not s.name.startswith("."):
                 renames[0] += 1
                 if renames[0] == int(k):
                     _die()

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from repro.core import safeio
+from repro.core import replacing, safeio
 from repro.study.reproduce import _sha256
 
 KILL_POINTS = Path(__file__).with_name("kill_points.py")
@@ -257,7 +257,7 @@ def test_a_killed_reproduce_force_is_cleaned_up_by_the_next_one(reproduced, old_
 # What the recovery does with what it finds (no process killed: the leftovers are made by hand)
 
 
-def report_set(folder: Path) -> safeio.FileSet:
+def report_set(folder: Path) -> replacing.FileSet:
     from repro.cli.study import _report_set
 
     return _report_set(folder)
@@ -273,7 +273,7 @@ def test_an_old_report_moved_aside_by_an_older_version_comes_back(tmp_path):
     (out / "fig6_distance_before_learning.png").write_text("new, drawn before the kill")
     (out / USER_FILE).write_text("mine")
     notes: list[str] = []
-    safeio.recover_replacements(report_set(out), note=notes.append)
+    replacing.recover_replacements(report_set(out), note=notes.append)
     assert len(notes) == 1 and "restored the previous report" in notes[0]
     assert visible(out) == {
         n: f"old {n}".encode() for n in ("REPORT.md", "metrics.json", "fig5_param_error.png")
@@ -290,7 +290,7 @@ def test_an_old_report_moved_aside_is_dropped_when_a_complete_one_replaced_it(tm
     for name, data in new.items():
         (out / name).write_bytes(data)
     notes: list[str] = []
-    safeio.recover_replacements(report_set(out), note=notes.append)
+    replacing.recover_replacements(report_set(out), note=notes.append)
     assert len(notes) == 1 and "removed the previous report" in notes[0]
     assert visible(out) == new and hidden(out) == []
 
@@ -314,7 +314,7 @@ def test_a_journal_naming_files_elsewhere_is_not_obeyed(tmp_path):
     doc = {"format": "repro-replace", "state": "swap", "parts": parts}
     (staging / ".replace.json").write_text(json.dumps(doc))
     notes: list[str] = []
-    safeio.recover_replacements(report_set(out), note=notes.append)
+    replacing.recover_replacements(report_set(out), note=notes.append)
     assert len(notes) == 1 and "removed an unfinished replacement" in notes[0]
     assert (out / "REPORT.md").read_text() == "old" and hidden(out) == []
     assert (elsewhere / "REPORT.md").read_text() == "keep"
@@ -337,7 +337,7 @@ def test_a_folder_that_a_live_command_holds_is_left_alone(tmp_path):
     try:
         holder.stdout.readline()  # the lock is held
         with pytest.raises(safeio.OutputInUseError, match="in use by another repro process"):
-            safeio.recover_replacements(report_set(out), note=lambda _m: None)
+            replacing.recover_replacements(report_set(out), note=lambda _m: None)
         assert staging.is_dir()
     finally:
         holder.kill()

@@ -6,7 +6,7 @@ values of a setting).
 Each is a thin shell over `repro.study` (and `repro.present.report` for the report), imported
 inside the command so that ``repro --help`` stays instant. The folders a study writes are
 checked before minutes of learning start. With --force the new reproduction or report is
-written beside the earlier one and swapped in only when complete (`repro.core.safeio.
+written beside the earlier one and swapped in only when complete (`repro.core.replacing.
 replacing_files`): a failure, Ctrl-C or a kill leaves the earlier one in place.
 """
 
@@ -61,18 +61,18 @@ def _reproduction_file(name: str) -> bool:
 
 
 def _report_set(out):
-    """The report in `out`, as `repro.core.safeio.replacing_files` replaces it."""
-    from repro.core import safeio
+    """The report in `out`, as `repro.core.replacing.replacing_files` replaces it."""
+    from repro.core.replacing import FileSet
 
-    return safeio.FileSet(out, _report_file, "report", ("metrics.json", "REPORT.md"))
+    return FileSet(out, _report_file, "report", ("metrics.json", "REPORT.md"))
 
 
 def _reproduction_set(rec_dir):
     """A reproduction's recordings and evaluation.json in `rec_dir`."""
-    from repro.core import safeio
+    from repro.core.replacing import FileSet
     from repro.study.jobs import EVALUATION_FILE
 
-    return safeio.FileSet(rec_dir, _reproduction_file, "recordings", (EVALUATION_FILE,))
+    return FileSet(rec_dir, _reproduction_file, "recordings", (EVALUATION_FILE,))
 
 
 def _check_report_folder(out: str, force: bool) -> None:
@@ -152,7 +152,7 @@ def reproduce(
     (`experiment.selection = "active"`). Turn them off with --set reproduce.methods='["paper",
     "paper_reuse"]' --set reproduce.compare_selection=false.
     """
-    from repro.core import safeio
+    from repro.core import replacing, safeio
     from repro.core.config import load_config
     from repro.present.report import report as write_report
     from repro.study.jobs import default_recordings_dir
@@ -164,13 +164,13 @@ def reproduce(
     config = load_config(config_source, overrides).check_study(study_seeds)
     rec_dir = recordings_dir or default_recordings_dir(out)
     sets = (_reproduction_set(rec_dir), _report_set(out))
-    safeio.recover_replacements(*sets)  # what a killed --force run left, first
+    replacing.recover_replacements(*sets)  # what a killed --force run left, first
     # both folders must be writable before minutes of learning start
     _check_report_folder(out, force)
     safeio.check_folder_writable(rec_dir)
     try:
         # with --force the study writes beside the earlier one, swapped in when complete
-        with safeio.replacing_files(*sets, stage=force) as (rec_to, out_to):
+        with replacing.replacing_files(*sets, stage=force) as (rec_to, out_to):
             metrics = run_reproduction(
                 config,
                 study_seeds,
@@ -291,16 +291,16 @@ def report(recordings_dir, out, force):
     Reads only RECORDINGS_DIR (the MCAP files and evaluation.json that `repro reproduce`
     kept); learns nothing. Seconds.
     """
-    from repro.core import safeio
+    from repro.core import replacing
     from repro.present.report import report as redraw
 
     if not os.path.isdir(recordings_dir):
         raise FileNotFoundError(f"no such folder: {recordings_dir}")
     # what a killed --force run left, first: in OUT, and in the recordings it reads
-    safeio.recover_replacements(_reproduction_set(recordings_dir), _report_set(out))
+    replacing.recover_replacements(_reproduction_set(recordings_dir), _report_set(out))
     _check_report_folder(out, force)
     # with --force the report is drawn beside the earlier one, swapped in when complete
-    with safeio.replacing_files(_report_set(out), stage=force) as (out_to,):
+    with replacing.replacing_files(_report_set(out), stage=force) as (out_to,):
         names = (Path(recordings_dir), Path(out))
         redraw(recordings_dir, out_to, log=lambda _m: None, names=names)  # one line, below
     click.echo(f"report written to {os.path.join(out, 'REPORT.md')}")

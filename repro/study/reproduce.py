@@ -668,21 +668,16 @@ def reproduce(
         "process", "inline" or "ray" (`repro.jobs.executors`); default "ray" with an `address`,
         else "inline" for one worker, else "process".
     address : str, optional
-        The Ray cluster to run on (``auto``, ``host:port``); default RAY_ADDRESS, else a local
-        instance.
-    quiet : bool
-        No progress lines on stderr.
-    log : callable, optional
-        Receives the progress lines instead of stderr.
+        The Ray cluster (``auto``, ``host:port``); default RAY_ADDRESS, else a local instance.
+    quiet, log : bool, callable
+        No progress lines on stderr; or a callable that receives them instead of stderr.
     progress_tty : bool, optional
-        Live progress bars (True) or plain lines (False) on stderr for the train, test and
-        evaluate stages; default: bars when stderr is a terminal. Nothing when `quiet`.
+        Live progress bars (True) or plain lines (False) on stderr; default: bars on a terminal.
     force, command_line, variants, other_rules, report, comparisons
         As `prepare_study`: replace an earlier reproduction; provenance; the skill variants; the
         other initialisation rules; the figures and REPORT.md; the comparisons beyond the paper.
     names : (path, path), optional
-        How messages and REPORT.md name the recordings and report folders when they are not
-        the folders written (the CLI's --force writes into staging folders).
+        How messages and REPORT.md name the two folders, if not as given (`Study.names`).
 
     Returns
     -------
@@ -712,6 +707,5 @@ def reproduce(
         report=report,
         comparisons=comparisons,
     )
-    if names is not None:
-        study.names = (Path(names[0]), Path(names[1]))
+    study.names = None if names is None else (Path(names[0]), Path(names[1]))
     return _run_study(study, ex, quiet=quiet, progress_tty=progress_tty)
