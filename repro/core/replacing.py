@@ -27,8 +27,8 @@ after it has its swap finished in every folder (each step can be done again), an
 that earlier versions moved aside (``.repro-replaced.*``) is put back unless the folder holds a
 complete set (`FileSet.last`). Renaming the folder itself would be atomic even for readers, but
 the folder is the user's (it can hold other files, the recordings folder, or be the current
-directory): the only window in which a reader sees a mixture is the few renames of step 3
-(milliseconds), and a kill there is finished by the next command.
+directory): the only window in which a reader sees a mixture is the renames of step 3, and a
+kill there is finished by the next command.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ __all__ = ["FileSet", "folder_lock", "recover_replacements", "replacing_files"]
 STAGING_PREFIX = ".repro-replacing."
 """Prefix of the hidden folder, inside the output folder, that receives a replacement's new set."""
 LEGACY_PREFIX = ".repro-replaced."
-"""Prefix of the hidden folder where repro 0.x moved the old set aside during a replacement."""
+"""Prefix of the hidden folder where earlier versions moved the old set aside while replacing."""
 _JOURNAL = ".replace.json"
 _FORMAT = "repro-replace"
 
