@@ -18,6 +18,9 @@ Every command that writes a file goes through this module:
 Temporary files are named ``.NAME.XXXXXXXX.tmp`` + the target's suffix (so that writers which
 pick a format from the extension still work). A process killed with SIGKILL can leave one
 behind; `remove_stale_temporaries` deletes those of one target while its lock is held.
+
+A set of files replaced as a whole (a report, a reproduction) has a module of its own,
+`repro.core.replacing`.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import signal
 import stat
 import sys
 import tempfile
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 __all__ = [
@@ -46,7 +49,6 @@ __all__ = [
     "failed_write",
     "init_worker",
     "remove_stale_temporaries",
-    "replacing_files",
     "same_file",
     "stop_workers",
     "temporary_beside",
@@ -309,47 +311,6 @@ def atomic_output(
         with temporary_beside(p) as tmp:
             yield tmp
             commit(tmp, p, force=force, fsync=fsync)
-
-
-@contextlib.contextmanager
-def replacing_files(
-    folder: str | os.PathLike[str], belongs: Callable[[str], bool]
-) -> Iterator[list[str]]:
-    """For a command that replaces a set of files of ``folder`` (the names ``belongs`` accepts).
-
-    The existing ones are moved into a hidden folder ``.repro-replaced.XXXXXXXX`` inside
-    ``folder`` (a rename: instant, nothing copied) for the duration of the block. When the block
-    succeeds they are deleted; when it fails or is interrupted, the files it made that
-    ``belongs`` accepts are removed and the old ones put back, exactly as they were. Yields the
-    names moved aside. (A process killed with SIGKILL leaves the old files in the hidden folder.)
-    """
-    p = Path(folder)
-    old = (
-        sorted(f.name for f in p.iterdir() if f.is_file() and belongs(f.name)) if p.is_dir() else []
-    )
-    if not old:
-        yield old
-        return
-    stash = Path(tempfile.mkdtemp(dir=p, prefix=".repro-replaced."))
-    moved: list[str] = []
-    try:
-        for name in old:
-            os.rename(p / name, stash / name)
-            moved.append(name)
-        yield old
-    except BaseException:
-        for f in p.iterdir():
-            if f.is_file() and belongs(f.name) and f.name not in moved:
-                f.unlink()
-        for name in moved:
-            with contextlib.suppress(FileNotFoundError):
-                (p / name).unlink()
-            os.rename(stash / name, p / name)
-        stash.rmdir()
-        raise
-    for name in moved:
-        (stash / name).unlink()
-    stash.rmdir()
 
 
 def write_text(
