@@ -140,6 +140,17 @@ def echo_jobs(folder: Path) -> list[Job]:
     ]
 
 
+def write_text(path: str, text: str) -> str:
+    """A job: writes `text` into `path` and returns it."""
+    Path(path).write_text(text)
+    return text
+
+
+def join_files(*paths: str) -> str:
+    """A job: the contents of `paths`, joined by "+"."""
+    return "+".join(Path(p).read_text() for p in paths)
+
+
 def a_failing_job_is_named(ex, folder: Path, reason: str) -> None:
     """Runs `echo_jobs` on `ex` with REPRO_FAULT set on j2 (by the caller): the run stops with
     one line naming j2 and `reason`, and j2 neither ran nor was reported done."""

@@ -1,6 +1,7 @@
 """The executors on a local Ray instance (`local_ray` of tests/conftest.py, 2 CPUs): a failing
-job is named, a failure submits nothing more and cancels nothing, and `repro reproduce` on Ray
-fails with one line naming the seed. (The real sweep on Ray is tests/test_sweep.py's.)
+job is named, no job starts after a failure and nothing is cancelled, a follow-up reads its
+files, and `repro reproduce` on Ray fails with one line naming the seed. (The real sweep on
+Ray is tests/test_sweep.py's.)
 
 Its own module, in the xdist group "local_ray": the instance is shut down once the module's
 tests are done, before the worker runs any other module's (a pool started while Ray runs spawns
@@ -17,44 +18,78 @@ import pytest
 from click.testing import CliRunner
 
 from repro.cli import main
-from repro.jobs.executors import Job, JobFailed, RayExecutor
+from repro.jobs.executors import FileRef, Job, JobFailed, RayExecutor
 from tests import sweep_stubs
 
 ray = pytest.importorskip("ray")
 
 
 @pytest.mark.integration
-def test_ray_submits_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path, monkeypatch):
-    """The driver keeps two tasks per CPU submitted: when a job fails, the jobs behind them were
-    never submitted, so nothing is cancelled (a cancel crossing a task's reply aborts Ray's
-    driver) and the tasks submitted end on their own."""
+def test_ray_starts_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path, monkeypatch):
+    """Every job is submitted at once; the job that raises closes the run's gate before its
+    worker takes another task, so none of the jobs still queued starts (those waiting for a
+    CPU, and those Ray holds until the slow job's result exists), and nothing is cancelled (a
+    cancel crossing a task's reply aborts Ray's driver). The instance runs them afterwards."""
     log = tmp_path / "started.txt"
     cancelled: list[object] = []
     monkeypatch.setattr(ray, "cancel", lambda ref, **kw: cancelled.append(ref))
 
-    def job(key, fn, *args):
-        return Job(key, f"job {key}", "test", fn, args, str(tmp_path))
+    def job(key, fn, *args, needs=()):
+        return Job(key, f"job {key}", "test", fn, args, str(tmp_path), needs)
 
     jobs = [
-        job("slow", os.system, f"echo slow >> {log}; sleep 2"),
         job("bad", operator.truediv, 1, 0),
+        job("slow", os.system, f"echo slow >> {log}; sleep 3"),
     ]
-    jobs += [job(f"j{i}", os.system, f"echo j{i} >> {log}") for i in range(8)]
-    with RayExecutor() as ex:  # the module's instance: 2 CPUs, so 4 tasks submitted
-        assert ex.workers == 2 and ex.SUBMITTED_PER_CPU == 2
+    jobs += [job(f"j{i}", os.system, f"echo j{i} >> {log}") for i in range(4)]
+    jobs += [job(f"k{i}", os.system, f"echo k{i} >> {log}", needs=("slow",)) for i in range(4)]
+    with RayExecutor() as ex:  # the module's instance: 2 CPUs
+        assert ex.workers == 2
         with pytest.raises(JobFailed, match="job bad failed: ZeroDivisionError"):
             ex.run(jobs, lambda job, result: None)
-    time.sleep(4)  # the slow job's 2 s, and time for any job submitted after the failure
-    started = log.read_text().split()
-    assert "slow" in started and set(started) <= {"slow", "j0", "j1"} and not cancelled
+    time.sleep(5)  # the slow job's 3 s, and time for any job started after the failure
+    started = log.read_text().split() if log.exists() else []
+    assert set(started) <= {"slow"} and not cancelled, started
     ran = RayExecutor().__enter__()  # the instance is still usable: the same jobs, no fault
     try:
         ran.run([j for j in jobs if j.key != "bad"], lambda job, result: None)
     finally:
         ran.shutdown()
     assert sorted(log.read_text().split()) == sorted(
-        [*started, "slow", *(f"j{i}" for i in range(8))]
+        [*started, "slow", *(f"j{i}" for i in range(4)), *(f"k{i}" for i in range(4))]
     )
+
+
+@pytest.mark.integration
+def test_a_follow_up_on_ray_reads_its_files_from_the_drivers_disk(local_ray, tmp_path):
+    """A job an `on_done` callback returns runs as a task of its own, with the files it reads
+    (written by the driver as the jobs it follows finished), and its result reaches `on_done`;
+    a job needing another gets that job's files through Ray's object store."""
+
+    def job(key, fn, args, needs=(), inputs=(), outputs=()):
+        return Job(key, f"job {key}", "test", fn, args, str(tmp_path), needs, inputs, outputs)
+
+    jobs = [
+        job("a", sweep_stubs.write_text, (FileRef("a.txt"), "A"), outputs=("a.txt",)),
+        job("b", sweep_stubs.join_files, (FileRef("a.txt"),), needs=("a",), inputs=("a.txt",)),
+        job("c", sweep_stubs.write_text, (FileRef("c.txt"), "C"), outputs=("c.txt",)),
+    ]
+    report = job("report", sweep_stubs.join_files, (FileRef("a.txt"), FileRef("c.txt")))
+    report = Job(**{**vars(report), "inputs": ("a.txt", "c.txt")})
+    values: dict[str, object] = {}
+    returned: list[Job] = []
+
+    def on_done(done, result):
+        values[done.key] = result.value
+        if returned or not {"a", "c"} <= values.keys():
+            return None
+        returned.append(report)
+        return returned
+
+    with RayExecutor() as ex:
+        ex.run(jobs, on_done)
+    assert values == {"a": "A", "b": "A", "c": "C", "report": "A+C"}
+    assert (tmp_path / "a.txt").read_text() == "A" and (tmp_path / "c.txt").read_text() == "C"
 
 
 @pytest.mark.parametrize(("fault", "reason"), sweep_stubs.FAULTS)

@@ -87,4 +87,4 @@ def test_a_job_whose_worker_dies_is_retried_then_fails_in_one_line(stale_ray, tm
     message = str(failed.value)
     tries = RayExecutor.MAX_RETRIES + 1
     assert message.startswith("cell 000, seed 0, test failed: its worker process died")
-    assert f"on each of its {tries} tries" in message and "\n" not in message
+    assert f"on the last of its {tries} tries" in message and "\n" not in message

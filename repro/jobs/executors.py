@@ -21,26 +21,33 @@ The three executors:
     the driver (`worker_pool`): they start with the study's code already imported, where a
     "spawn" worker would import scikit-learn, SciPy and MuJoCo anew.
 ``ray``
-    Every job is a Ray task (`ray.remote`, one CPU each), on any node of the
-    cluster. The driver keeps two tasks per CPU of the cluster submitted (one running, one
-    waiting: `RayExecutor.SUBMITTED_PER_CPU`), fed in the process pool's order (a follow-up
-    first, then the list's order), so Ray holds no long queue of its own. A worker never touches
-    the driver's disk: it writes its input files into a temporary folder of its own node, runs
-    the job there, and returns the files it wrote as bytes in its result; the driver writes them
-    into `Job.folder`, atomically, as each task finishes. The input files come from the results
-    of the tasks it needs (passed as arguments: Ray moves them through its object store) or, for
-    a job finished in an earlier run, from the driver's disk. Nothing assumes a file system
-    shared by the nodes. The cost is moving each recording twice (worker to object store, object
-    store to the driver and to the tasks that read it), a few MB a job.
+    Every job is a Ray task (`ray.remote`, one CPU each), on any node of the cluster. The
+    driver submits them all at once, in list order, each task given the ObjectRefs of the
+    results of the jobs it needs: Ray starts a task once its inputs exist, on a node with a free
+    CPU (near its inputs where it can). A follow-up is submitted when the callback returns it,
+    as a task of its own function, which Ray queues apart from the study's tasks rather than
+    behind them. A worker never touches the driver's disk: it writes its input files into a
+    temporary folder of its own node, runs the job there, and returns the files it wrote as
+    bytes in its result; the driver writes them into `Job.folder`, atomically, as each task
+    finishes. The input files come from the results of the tasks it needs (Ray moves them
+    through its object store) or, for a job finished in an earlier run and for a follow-up, from
+    the driver's disk. Nothing assumes a file system shared by the nodes. The cost is moving
+    each recording twice (worker to object store, object store to the driver and to the tasks
+    that read it), a few MB a job.
 
-On Ray, a job whose worker process or node dies is run again, up to
-`RayExecutor.MAX_RETRIES` times, before it counts as failed. A job that raises, or whose
-worker dies (on Ray: on every try), stops the run: `run` submits nothing more and raises
-`JobFailed` naming the job (its label names the cell and the seed). It never waits for a job
-that cannot finish. The process pool cancels the jobs it has not started; the jobs still
-running end with the pool's shutdown. On Ray nothing is cancelled (see `RayExecutor.run`):
-the at most two tasks per CPU already submitted end on their own, their results unread, or
-when the local Ray instance is shut down; a driver's exit ends its tasks on a cluster.
+A job that raises, or whose worker process dies (on Ray: on every try), stops the run: `run`
+raises `JobFailed` naming the job (its label names the cell and the seed), and no job starts
+after that. It never waits for a job that cannot finish. On Ray, a job whose worker process or
+node dies is run again, up to `RayExecutor.MAX_RETRIES` times (Ray's retries of system
+failures; a lost result that a task still needs is made again the same way, by running its job
+again), and the line of one that dies on its last try says whether its worker or its node was
+lost; a task that no live node can take (every node with CPUs lost) waits for a node to join,
+as Ray does. The process pool cancels the jobs it has not started; the jobs still running end
+with the pool's shutdown. On Ray nothing is cancelled (see `RayExecutor.run`): every task asks
+the run's gate before its job starts, and a failure closes the gate (a job that raises closes
+it itself, before its worker takes another task), so the tasks still queued end without
+starting their jobs, and the jobs running end on their own, their results unread, or when the
+local Ray instance is shut down; a driver's exit ends its tasks on a cluster.
 
 For tests, ``REPRO_FAULT=<glob>[:raise|:exit]`` in the driver's environment makes every job
 whose key matches the glob raise (or its worker process exit at once) instead of running.
@@ -53,11 +60,11 @@ import dataclasses
 import fnmatch
 import heapq
 import os
+import queue
 import shutil
 import socket
 import tempfile
 import time
-from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -332,10 +339,10 @@ class InlineExecutor(Executor):
     name = "inline"
 
     def run(self, jobs, on_done, done=()):
-        queue = list(reversed(self._check(jobs, done)))  # a stack: follow-ups go on top
-        seen = {j.key for j in done} | {j.key for j in queue}
-        while queue:
-            job = queue.pop()
+        stack = list(reversed(self._check(jobs, done)))  # follow-ups go on top
+        seen = {j.key for j in done} | {j.key for j in stack}
+        while stack:
+            job = stack.pop()
             if job.fault == "exit":
                 raise JobFailed(job, "its worker process died (REPRO_FAULT)")
             try:
@@ -343,7 +350,7 @@ class InlineExecutor(Executor):
             except Exception as exc:
                 raise JobFailed(job, _reason(exc)) from exc
             more = _follow_ups(on_done(job, result), seen)
-            queue.extend(reversed(more))
+            stack.extend(reversed(more))
 
 
 class ProcessExecutor(Executor):
@@ -411,23 +418,60 @@ class ProcessExecutor(Executor):
                 future.cancel()
 
 
-def _ray_execute(job: Job, *needed: JobResult) -> JobResult:
-    """The Ray task: a job in a temporary folder of the worker's node (see the module doc)."""
+class _Gate:
+    """What every Ray task asks before its job starts (an actor on the driver's node, see
+    `RayExecutor.run`): whether the run it belongs to is still on, i.e. no job of it failed."""
+
+    def __init__(self) -> None:
+        self._closed: set[int] = set()
+
+    def is_open(self, run: int) -> bool:
+        return run not in self._closed
+
+    def close(self, run: int) -> None:
+        self._closed.add(run)
+
+
+def _ray_execute(job: Job, gate: Any, run: int, *needed: JobResult) -> JobResult | None:
+    """The Ray task: a job in a temporary folder of the worker's node (see the module doc), or
+    None, its job not started, once the run it belongs to has failed (`gate`). A job that
+    raises closes the gate itself, before its worker is free to take another task."""
+    import ray
+
+    if not ray.get(gate.is_open.remote(run)):
+        return None
     files_in: dict[str, bytes] = {}
     for r in needed:
         files_in.update(r.files)
     workdir = tempfile.mkdtemp(prefix="repro-job-")
     try:
         return _execute(job, workdir, files_in, ship=True)
+    except Exception:
+        with contextlib.suppress(Exception):  # the driver closes it too, once it has the error
+            ray.get(gate.close.remote(run), timeout=30)
+        raise
     finally:
         shutil.rmtree(workdir, ignore_errors=True)
 
 
+def _ray_follow_up(job: Job, gate: Any, run: int, *needed: JobResult) -> JobResult | None:
+    """`_ray_execute` under another name: a follow-up is a task of its own function, so Ray
+    queues it apart from the study's tasks (its own scheduling class) instead of behind them."""
+    return _ray_execute(job, gate, run, *needed)
+
+
+def _shipped(job: Job, names: Sequence[str]) -> JobResult:
+    """Files of `job`'s folder on the driver's disk, as a result a Ray task can read."""
+    return JobResult(None, 0.0, 0.0, "", {n: Path(job.folder, n).read_bytes() for n in names})
+
+
 @contextlib.contextmanager
 def _loopback_only(ray: Any, local: bool) -> Iterator[None]:
-    """While a ``local`` Ray instance starts: its node IP is the loopback address, so that every
-    port of its processes listens on 127.0.0.1 only. Ray turns a node IP of 127.0.0.1 into the
-    machine's network address unless clusters are disabled, as Ray does on macOS and Windows
+    """While a ``local`` Ray instance starts, or this driver connects to a cluster at a loopback
+    address (one machine's nodes, as in tests/test_ray_cluster.py): the node IP is the loopback
+    address, so that every port of a local instance listens on 127.0.0.1 only and the driver
+    looks for its nodes there. Ray turns a node IP or an address of 127.0.0.1 into the machine's
+    network address unless clusters are disabled, as Ray does on macOS and Windows
     (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``, read by this process's Ray at import and by the
     instance's processes, which inherit it)."""
     if not local:
@@ -450,19 +494,27 @@ def _loopback_only(ray: Any, local: bool) -> Iterator[None]:
 _RAY_CLUSTERS = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 
 
+def _on_loopback(address: str) -> bool:
+    """Whether a cluster address ("host:port") names this machine's loopback interface."""
+    import ipaddress
+
+    host = address.rpartition(":")[0].strip("[]") or address
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 class RayExecutor(Executor):
     """Every job a Ray task. `address` None: the RAY_ADDRESS environment variable if set, else a
     new local Ray instance with `workers` CPUs (None: all of them), listening on 127.0.0.1 only
     and started whatever an earlier, dead session left in Ray's temp folder (Ray's
     address="local"), shut down afterwards; "auto" or "host:port": a running cluster, left
-    running."""
+    running (`workers` is then the cluster's CPUs)."""
 
     name = "ray"
-
-    SUBMITTED_PER_CPU = 2
-    """Tasks kept submitted per CPU of the cluster: one running and one waiting, so that a
-    worker that finishes starts the next task at once (Ray keeps its lease) instead of waiting
-    for the driver to read the result and submit another."""
 
     MAX_RETRIES = 3
     """Times Ray runs a job again when its worker process or its node dies (a system failure;
@@ -476,10 +528,12 @@ class RayExecutor(Executor):
             raise ValueError(RAY_MISSING) from None
         self._ray = ray
         self.address = address or os.environ.get("RAY_ADDRESS") or None
-        self._cpus = workers
         self.workers = workers or os.cpu_count() or 1
         self._started = False
         self._task: Any = None
+        self._follow_up: Any = None
+        self._gate: Any = None
+        self._runs = 0
 
     def start(self) -> float:
         ray = self._ray
@@ -500,7 +554,7 @@ class RayExecutor(Executor):
                 env = {k: v for k, v in os.environ.items() if k in ("MUJOCO_GL", "REPRO_FAULT")}
                 kwargs["runtime_env"] = {"env_vars": env} if env else None
             try:
-                with _loopback_only(ray, self.address is None):
+                with _loopback_only(ray, self.address is None or _on_loopback(self.address)):
                     ray.init(address=address, **kwargs)
             except ConnectionError as exc:
                 raise ValueError(f"cannot reach the Ray cluster at {self.address}: {exc}") from None
@@ -508,87 +562,105 @@ class RayExecutor(Executor):
         self.workers = max(1, int(ray.cluster_resources().get("CPU", self.workers)))
         retries = self.MAX_RETRIES
         self._task = ray.remote(num_cpus=1, max_retries=retries)(_ray_execute)
+        self._follow_up = ray.remote(num_cpus=1, max_retries=retries)(_ray_follow_up)
+        # the gate lives on the driver's node: it goes when the driver goes, not before
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+        here = ray.get_runtime_context().get_node_id()
+        strategy = NodeAffinitySchedulingStrategy(here, soft=False)
+        self._gate = ray.remote(num_cpus=0, scheduling_strategy=strategy)(_Gate).remote()
         warm = ray.remote(num_cpus=1, max_retries=retries)(self.warm_up or no_warm_up)
-        return float(sum(ray.get([warm.remote() for _ in range(self.workers)])))
+        cpu = float(sum(ray.get([warm.remote() for _ in range(self.workers)])))
+        ray.get(self._gate.is_open.remote(0))
+        return cpu
 
     def _lost(self, exc: BaseException) -> str:
-        """Why a task that did not raise has no result: its worker or its node died on every
+        """Why a task that did not raise has no result: its worker or its node died on its last
         try, or another failure of Ray's (its first line)."""
         errors = self._ray.exceptions
-        tries = f"on each of its {self.MAX_RETRIES + 1} tries"
+        tries = f"on the last of its {self.MAX_RETRIES + 1} tries"
         if isinstance(exc, errors.NodeDiedError | errors.LocalRayletDiedError):
             return f"its node was lost {tries}"
         if isinstance(exc, errors.WorkerCrashedError):
             return f"its worker process died {tries} (or its node was lost)"
+        if isinstance(exc, errors.ObjectLostError):
+            return f"an input it reads was lost with its node and could not be made again ({exc})"
         return _reason(exc).splitlines()[0][:300]
 
     def shutdown(self, interrupted=False):
+        self._gate = self._task = self._follow_up = None  # the gate ends with its last holder
         if self._started:
             self._ray.shutdown()
             self._started = False
 
     def run(self, jobs, on_done, done=()):
-        import ray
+        """Submits every job at once, each task given the ObjectRefs of the results it needs
+        (Ray starts it when they exist, and runs it again, or the jobs whose lost results it
+        needs, when a worker or node dies), then handles the results as they arrive.
 
+        A failure cancels nothing: `ray.cancel` of a task whose worker's reply is in flight trips
+        a check in Ray's core worker ("Tried to complete task that was not pending",
+        task_manager.cc) that aborts the driver with exit code 1 and no message (seen in this
+        project's CI, Ray 2.61). The run's gate is closed instead: by a job that raises, before
+        its worker is free again, and by the driver before it raises `JobFailed` (a worker or
+        node lost on the last try). A task asks the gate before its job starts, so the tasks
+        still queued end at once, their jobs not started, and those running end on their own,
+        their results unread, or with the local instance `shutdown` stops."""
+        ray = self._ray
         order = self._check(jobs, done)
         seen = {j.key for j in done} | {j.key for j in order}
-        ready = _Ready(order, done)
-        # the results of finished jobs that a job not yet submitted reads, and how many such
-        # jobs are left: a task gets them as arguments (Ray moves them from the object store)
-        left = Counter(k for job in order for k in job.needs)
-        results: dict[str, Any] = {}
-        for job in done:  # finished earlier: their files travel from the driver's disk
-            if job.key in left:
-                files = {n: Path(job.folder, n).read_bytes() for n in job.outputs}
-                results[job.key] = ray.put(JobResult(None, 0.0, 0.0, "", files))
+        self._runs += 1
+        run = self._runs
         writes = {j.key: j.outputs for j in (*done, *order)}
-        running: dict[Any, Job] = {}
+        finished: queue.SimpleQueue = queue.SimpleQueue()  # (job, future), as they finish
+        pending: dict[str, Any] = {}  # the refs of the jobs submitted and not yet handled
 
-        def submit(job: Job) -> None:
-            needs = [k for k in job.needs if k in results]
-            args = [results[k] for k in needs]
+        def submit(job: Job, task: Any, refs: dict[str, Any]) -> Any:
+            needs = [k for k in job.needs if k in refs]
+            args = [refs[k] for k in needs]
             given = {n for k in needs for n in writes[k]}
             on_disk = [n for n in job.inputs if n not in given]
-            if on_disk:  # inputs whose result is not held: files on the driver's disk already
-                files = {n: Path(job.folder, n).read_bytes() for n in on_disk}
-                args.append(ray.put(JobResult(None, 0.0, 0.0, "", files)))
-            running[self._task.remote(job, *args)] = job
-            for k in job.needs:
-                if k in left:
-                    left[k] -= 1
-                    if not left[k]:
-                        del left[k]
-                        results.pop(k, None)
+            if on_disk:  # inputs no result given here holds: files on the driver's disk
+                args.append(ray.put(_shipped(job, on_disk)))
+            ref = pending[job.key] = task.remote(job, self._gate, run, *args)
+            ref.future().add_done_callback(lambda f: finished.put((job, f)))
+            return ref
 
-        # No ray.cancel, ever: cancelling a task while its worker's reply is in flight trips a
-        # check in Ray's core worker (task_manager.cc, "Tried to complete task that was not
-        # pending") that aborts the driver with exit code 1 and no message (seen in this
-        # project's CI, Ray 2.61). When a job fails, at most SUBMITTED_PER_CPU * `workers`
-        # tasks are submitted: they end on their own, their results unread, or with the local
-        # instance `shutdown` stops.
-        while True:
-            while ready and len(running) < self.SUBMITTED_PER_CPU * self.workers:
-                submit(ready.pop())
-            if not running:
-                break
-            (ref,), _ = ray.wait(list(running), num_returns=1)
-            job = running.pop(ref)
-            try:
-                result = ray.get(ref)
-            except ray.exceptions.RayTaskError as exc:
-                cause = exc.cause if exc.cause is not None else exc
-                raise JobFailed(job, _reason(cause)) from None
-            except ray.exceptions.RayError as exc:
-                raise JobFailed(job, self._lost(exc)) from None
-            for name, data in result.files.items():
-                with atomic_output(Path(job.folder, name), force=True) as tmp:
-                    tmp.write_bytes(data)
-            result.files = {}
-            if job.key in left:
-                results[job.key] = ref
-            ready.finished(job.key)
-            for follow in _follow_ups(on_done(job, result), seen):
-                ready.follow_up(follow)
+        # finished earlier: their files travel from the driver's disk
+        needed = {k for job in order for k in job.needs}
+        refs = {j.key: ray.put(_shipped(j, j.outputs)) for j in done if j.key in needed}
+        try:
+            for job in order:
+                refs[job.key] = submit(job, self._task, refs)
+            refs.clear()  # the tasks that read a result hold its ref while Ray needs it
+            while pending:
+                job, future = finished.get()
+                del pending[job.key]
+                result = self._result(job, future)
+                if result is None:  # not started: a failed job closed the gate, its error follows
+                    continue
+                for name, data in result.files.items():
+                    with atomic_output(Path(job.folder, name), force=True) as tmp:
+                        tmp.write_bytes(data)
+                result.files = {}
+                for follow in _follow_ups(on_done(job, result), seen):
+                    submit(follow, self._follow_up, {})  # its inputs are on the driver's disk
+        except BaseException:
+            with contextlib.suppress(Exception):
+                ray.get(self._gate.close.remote(run), timeout=30)
+            raise
+
+    def _result(self, job: Job, future: Any) -> JobResult | None:
+        """The result of `job`'s task (None: the gate was closed before it started), or
+        `JobFailed` with its one line."""
+        ray = self._ray
+        try:
+            return future.result()
+        except ray.exceptions.RayTaskError as exc:
+            cause = exc.cause if exc.cause is not None else exc
+            raise JobFailed(job, _reason(cause)) from None
+        except ray.exceptions.RayError as exc:
+            raise JobFailed(job, self._lost(exc)) from None
 
 
 def make_executor(
