@@ -1,11 +1,12 @@
-"""Issue 26, Ray: a local instance ignores a dead session's address file, listens on the
-loopback interface only, and a job whose worker dies is retried before it fails the run.
+"""Ray: a local instance ignores a dead session's address file, listens on the loopback
+interface only, and a job whose worker dies is retried before it fails the run.
 
 One local instance for the module, in a Ray temp folder of its own (``RAY_TMPDIR``): the
-stale ``ray_current_cluster`` file it holds does not disturb other users of /tmp/ray.
+stale ``ray_current_cluster`` file it holds does not disturb other users of /tmp/ray. In the
+xdist group of tests/test_ray.py's instance, so that one local instance runs at a time.
+(Losing a node of a cluster: tests/test_ray_cluster.py.)
 """
 
-import ipaddress
 import operator
 import os
 import shutil
@@ -18,6 +19,9 @@ ray = pytest.importorskip("ray")
 psutil = pytest.importorskip("psutil")
 
 from repro.jobs.executors import Job, JobFailed, RayExecutor  # noqa: E402
+from tests import ray_sockets  # noqa: E402
+
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("local_ray")]
 
 
 @pytest.fixture(scope="module")
@@ -43,24 +47,6 @@ def stale_ray():
             os.environ["RAY_TMPDIR"] = saved
 
 
-def _listening(processes):
-    found = set()
-    for proc in processes:
-        try:
-            for conn in proc.net_connections(kind="inet"):
-                if conn.status == psutil.CONN_LISTEN:
-                    found.add((proc.name(), conn.laddr.ip, conn.laddr.port))
-        except psutil.Error:
-            pass
-    return found
-
-
-def _loopback(ip: str) -> bool:
-    address = ipaddress.ip_address(ip)
-    mapped = getattr(address, "ipv4_mapped", None)
-    return (mapped or address).is_loopback
-
-
 def test_a_local_instance_starts_despite_a_dead_sessions_address(stale_ray):
     # start() ran its warm-up task on the new instance, whose one node is this machine's loopback
     assert stale_ray.workers == 1 and ray.is_initialized()
@@ -68,11 +54,10 @@ def test_a_local_instance_starts_despite_a_dead_sessions_address(stale_ray):
 
 
 def test_a_local_instance_listens_on_loopback_only(stale_ray):
-    me = psutil.Process()
-    sockets = _listening([me, *me.children(recursive=True)])
+    sockets = ray_sockets.of_this_process()
     names = {name for name, _, _ in sockets}
     assert {"gcs_server", "raylet"} <= names, sockets  # the instance's processes were found
-    exposed = sorted(s for s in sockets if not _loopback(s[1]))
+    exposed = sorted(s for s in sockets if not ray_sockets.is_loopback(s[1]))
     assert exposed == [], exposed
 
 

@@ -297,8 +297,8 @@ def _openmp_single_threaded() -> bool:
 
 class _Ready:
     """The jobs of one `run` whose needs have all finished, in the order they start:
-    follow-ups first, in the order they came, then the list's order (the order of the process
-    pool and of Ray)."""
+    follow-ups first, in the order they came, then the list's order (the process pool's
+    order; Ray orders its tasks itself)."""
 
     def __init__(self, order: Sequence[Job], done: Sequence[Job]) -> None:
         self._order = list(order)
