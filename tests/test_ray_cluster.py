@@ -64,17 +64,19 @@ def cluster(monkeypatch):
     def too_long(signum, frame):
         raise TimeoutError(f"a cluster test ran for over {LIMIT_S} s")
 
+    assert not ray.is_initialized()
     previous = signal.signal(signal.SIGALRM, too_long)
     signal.alarm(LIMIT_S)
-    assert not ray.is_initialized()
-    # no token: the nodes and their ports are on the loopback interface only
-    nodes = cluster_utils.Cluster(enable_token_auth=False)
+    nodes = None
     try:
+        # no token: the nodes and their ports are on the loopback interface only
+        nodes = cluster_utils.Cluster(enable_token_auth=False)
         yield nodes
     finally:
         try:
             ray.shutdown()
-            nodes.shutdown()
+            if nodes is not None:
+                nodes.shutdown()
         finally:
             signal.alarm(0)
             signal.signal(signal.SIGALRM, previous)
