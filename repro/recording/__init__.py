@@ -65,11 +65,15 @@ Choices
 from __future__ import annotations
 
 from repro.recording.inspect import (
+    RawMessage,
     config_file_text,
+    decode_message,
+    digest_of,
     format_summary,
     format_task_table,
     iter_messages,
     message_digest,
+    raw_messages,
     recover,
     summarize,
 )
@@ -108,6 +112,7 @@ __all__ = [
     "NS_PER_ROLLOUT",
     "PROVENANCE_METADATA",
     "RECOVER_HINT",
+    "RawMessage",
     "Recording",
     "RecordingError",
     "RecordingExistsError",
@@ -124,6 +129,8 @@ __all__ = [
     "UpdateRecord",
     "bench_writer",
     "completed_prefix",
+    "decode_message",
+    "digest_of",
     "format_summary",
     "git_commit",
     "config_file_text",
@@ -132,6 +139,7 @@ __all__ = [
     "library_versions",
     "make_provenance",
     "message_digest",
+    "raw_messages",
     "read_recording",
     "recover",
     "summarize",

@@ -6,7 +6,7 @@ import hashlib
 import os
 import struct
 from collections import Counter
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,14 +29,57 @@ from repro.recording.schemas import TOPIC_SCHEMAS, message_class
 from repro.recording.writer import RecordingWriter
 
 __all__ = [
+    "RawMessage",
     "config_file_text",
+    "decode_message",
+    "digest_of",
     "format_summary",
     "format_task_table",
     "iter_messages",
     "message_digest",
+    "raw_messages",
     "recover",
     "summarize",
 ]
+
+
+RawMessage = tuple[str, int, int, bytes]
+"""A message as the file holds it: ``(topic, log_time, publish_time, payload)``."""
+
+_CLASSES: dict[str, Callable[[bytes], Any]] = {}
+
+
+def decode_message(topic: str, payload: bytes) -> dict[str, Any] | None:
+    """The fields of a message of `topic` as a dict (None for a topic repro does not write)."""
+    if topic not in TOPIC_SCHEMAS:
+        return None
+    if topic not in _CLASSES:
+        _CLASSES[topic] = message_class(TOPIC_SCHEMAS[topic]).FromString
+    return _message_to_dict(_CLASSES[topic](payload))
+
+
+def raw_messages(path: str | os.PathLike[str]) -> tuple[list[RawMessage], str]:
+    """Every message of a file as it holds it (`RawMessage`), and the file's state
+    ("complete" or "truncated"). RecordingError on a damaged file."""
+    scan = _Scan(_load_bytes(path))
+    messages = [(t, lt, pt, bytes(p)) for t, lt, pt, p in scan.messages()]
+    if scan.state == "damaged":
+        raise RecordingError(f"{Path(path)}: damaged: {scan.problem}")
+    return messages, scan.state
+
+
+def digest_of(messages: Iterable[RawMessage]) -> str:
+    """SHA-256 (hex) over `messages` in order: for each, the topic, log time, publish time and
+    payload, each length-prefixed (``<I`` topic length, topic, ``<QQ`` times, ``<Q`` payload
+    length, payload). The same messages, byte for byte, give the same digest."""
+    h = hashlib.sha256()
+    for topic, log_time, publish_time, payload in messages:
+        t = topic.encode()
+        h.update(_U32.pack(len(t)))
+        h.update(t)
+        h.update(struct.pack("<QQQ", log_time, publish_time, len(payload)))
+        h.update(payload)
+    return h.hexdigest()
 
 
 def iter_messages(path: str | os.PathLike[str]) -> Iterator[tuple[str, int, dict[str, Any]]]:
@@ -44,38 +87,25 @@ def iter_messages(path: str | os.PathLike[str]) -> Iterator[tuple[str, int, dict
 
     For tests and inspection. CRCs are checked; RecordingError is raised when damage is met.
     """
-    data = _load_bytes(path)
-    scan = _Scan(data)
-    classes = {topic: message_class(name) for topic, name in TOPIC_SCHEMAS.items()}
+    scan = _Scan(_load_bytes(path))
     for topic, log_time, _, payload in scan.messages():
-        cls = classes.get(topic)
-        if cls is None:
-            continue
-        yield topic, log_time, _message_to_dict(cls.FromString(payload))
+        fields = decode_message(topic, payload)
+        if fields is not None:
+            yield topic, log_time, fields
     if scan.state == "damaged":
         raise RecordingError(f"{Path(path)}: damaged: {scan.problem}")
 
 
 def message_digest(path: str | os.PathLike[str]) -> str:
-    """SHA-256 (hex) over the messages of a file, ignoring metadata, attachments and chunking.
-
-    For each message in file order it hashes the topic, log time, publish time and payload,
-    each length-prefixed (``<I`` topic length, topic, ``<QQ`` times, ``<Q`` payload length,
-    payload). Two files with the same digest hold the same messages, byte for byte.
+    """SHA-256 (hex) over the messages of a file (`digest_of`), ignoring metadata, attachments
+    and chunking: two files with the same digest hold the same messages, byte for byte.
     Raises RecordingError on a damaged file.
     """
-    data = _load_bytes(path)
-    scan = _Scan(data)
-    h = hashlib.sha256()
-    for topic, log_time, publish_time, payload in scan.messages():
-        t = topic.encode()
-        h.update(_U32.pack(len(t)))
-        h.update(t)
-        h.update(struct.pack("<QQQ", log_time, publish_time, len(payload)))
-        h.update(payload)
+    scan = _Scan(_load_bytes(path))
+    digest = digest_of(scan.messages())
     if scan.state == "damaged":
         raise RecordingError(f"{Path(path)}: damaged: {scan.problem}")
-    return h.hexdigest()
+    return digest
 
 
 def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:

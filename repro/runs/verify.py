@@ -18,14 +18,11 @@ recording are compared with the current ones and reported either way.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
-import struct
 import tempfile
 import time
 import tomllib
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,14 +33,9 @@ from repro import recording as rec
 from repro.core import safeio
 from repro.core.config import ConfigError, RunConfig, from_dict
 from repro.learning.engine import Engine
-from repro.recording.codec import _message_to_dict
-from repro.recording.scan import _load_bytes, _Scan
-from repro.recording.schemas import TOPIC_SCHEMAS, message_class
 from repro.runs.run import run_experiment
 
 __all__ = ["Difference", "VerifyResult", "recorded_config", "verify_recording"]
-
-_Message = tuple[str, int, int, bytes]
 
 
 @dataclass
@@ -205,28 +197,6 @@ def recorded_config(recording: rec.Recording | str | os.PathLike[str]) -> RunCon
     return from_dict(data)
 
 
-def raw_messages(path: str | os.PathLike[str]) -> tuple[list[_Message], str]:
-    """Every message ``(topic, log_time, publish_time, payload)`` of a file, and its state
-    ("complete" or "truncated"). RecordingError on a damaged file."""
-    scan = _Scan(_load_bytes(path))
-    messages = [(t, lt, pt, bytes(p)) for t, lt, pt, p in scan.messages()]
-    if scan.state == "damaged":
-        raise rec.RecordingError(f"{Path(path)}: damaged: {scan.problem}")
-    return messages, scan.state
-
-
-def _digest(messages: list[_Message]) -> str:
-    """The same hash as `repro.recording.message_digest`, over a list of messages."""
-    h = hashlib.sha256()
-    for topic, log_time, publish_time, payload in messages:
-        t = topic.encode()
-        h.update(struct.pack("<I", len(t)))
-        h.update(t)
-        h.update(struct.pack("<QQQ", log_time, publish_time, len(payload)))
-        h.update(payload)
-    return h.hexdigest()
-
-
 def verify_recording(
     path: str | os.PathLike[str],
     *,
@@ -257,7 +227,7 @@ def verify_recording(
     recorded = rec.read_recording(path, load_trajectories=False)
     config = recorded_config(recorded)
     info = recorded.run_info
-    old, state = raw_messages(path)
+    old, state = rec.raw_messages(path)
     new = _rerun(path, config, info.root_seed, quiet=quiet, keep=keep, force=force, engine=engine)
     truncated = state != "complete"
     compared_new = new[: len(old)] if truncated else new
@@ -269,8 +239,8 @@ def verify_recording(
     return VerifyResult(
         path=str(path),
         verdict=verdict,
-        recorded_digest=_digest(old),
-        rerun_digest=_digest(compared_new),
+        recorded_digest=rec.digest_of(old),
+        rerun_digest=rec.digest_of(compared_new),
         messages=len(old),
         rerun_messages=len(new),
         truncated=truncated,
@@ -293,7 +263,7 @@ def _rerun(
     keep: str | os.PathLike[str] | None,
     force: bool,
     engine,
-) -> list[_Message]:
+) -> list[rec.RawMessage]:
     """The messages of `config` run again with `root_seed` (into a temporary file, copied to
     `keep` when given), on `engine` or on a new engine closed afterwards."""
     own_engine = engine is None
@@ -310,7 +280,7 @@ def _rerun(
                 command_line=f"repro verify {path}",
                 engine=engine,
             )
-            new, _ = raw_messages(out)
+            new, _ = rec.raw_messages(out)
             if keep is not None:
                 with safeio.atomic_output(keep, force=force, inputs=[path]) as tmp_keep:
                     shutil.copyfile(out, tmp_keep)
@@ -331,25 +301,16 @@ def _versions_differ(recorded: dict[str, str]) -> dict[str, tuple[str, str]]:
     }
 
 
-_CLASSES: dict[str, Callable[[bytes], Any]] = {}
-
-
-def _decode(topic: str, payload: bytes) -> dict[str, Any] | None:
-    if topic not in TOPIC_SCHEMAS:
-        return None
-    if topic not in _CLASSES:
-        _CLASSES[topic] = message_class(TOPIC_SCHEMAS[topic]).FromString
-    return _message_to_dict(_CLASSES[topic](payload))
-
-
-def _first_difference(old: list[_Message], new: list[_Message]) -> tuple[Difference | None, bool]:
+def _first_difference(
+    old: list[rec.RawMessage], new: list[rec.RawMessage]
+) -> tuple[Difference | None, bool]:
     """The first differing message (None if none) and whether /run/info differed only in its
     versions."""
     only_versions = False
     for i in range(max(len(old), len(new))):
         if i >= len(old) or i >= len(new):
             have = old[i] if i < len(old) else new[i]
-            d = _locate(i, have[0], _decode(have[0], have[3]) or {})
+            d = _locate(i, have[0], rec.decode_message(have[0], have[3]) or {})
             d.reason = (
                 "the re-run has more messages than the recording from here on"
                 if i >= len(old)
@@ -359,12 +320,12 @@ def _first_difference(old: list[_Message], new: list[_Message]) -> tuple[Differe
         if old[i] == new[i]:
             continue
         (t_old, lt_old, pt_old, p_old), (t_new, lt_new, pt_new, p_new) = old[i], new[i]
-        a = _decode(t_old, p_old) or {}
+        a = rec.decode_message(t_old, p_old) or {}
         if t_old != t_new:
             d = _locate(i, t_old, a)
             d.reason = f"the recording has a {t_old} message, the re-run a {t_new} message"
             return d, only_versions
-        b = _decode(t_new, p_new) or {}
+        b = rec.decode_message(t_new, p_new) or {}
         diff = {
             k: (a.get(k), b.get(k))
             for k in sorted(set(a) | set(b))
