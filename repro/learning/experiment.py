@@ -17,7 +17,6 @@ every batch and every finished task to a recorder; `repro.runs.run` writes them.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,7 +24,6 @@ from typing import Any
 import numpy as np
 
 from repro.core.config import RunConfig
-from repro.core.progress import Bar
 from repro.learning.dmp import N_PARAMS, default_policy
 from repro.learning.engine import Engine, RolloutResult
 from repro.learning.power import Power, PowerSettings
@@ -133,72 +131,6 @@ def initial_policy(rule: str, target, solved: list[tuple[int, np.ndarray, np.nda
     return policy.copy(), task_id
 
 
-class Progress:
-    """Live progress of a run over its tasks on stderr (`repro.core.progress.Bar`).
-
-    On a terminal: a tqdm bar over tasks (count, elapsed, ETA) whose postfix shows the task being
-    learned, its update and the best distance so far, with one line per finished task printed
-    above it. Not on a terminal (CI logs, pipes): one plain line per finished task with the
-    counts, elapsed time and ETA. With ``quiet``: nothing.
-    """
-
-    def __init__(self, n_tasks: int, quiet: bool = False, stream=None, tty: bool | None = None):
-
-        self.n, self.quiet = n_tasks, quiet
-        self.stream = stream or sys.stderr
-        self.solved = 0
-        self._bar: Bar | None = None
-        self._tty = tty
-        self.done = 0
-
-    def _open(self):
-
-        if self._bar is None:
-            self._bar = Bar(
-                "run",
-                self.n,
-                "tasks",
-                quiet=self.quiet,
-                stream=self.stream,
-                tty=self._tty,
-                every=0.0,  # line mode: a line per task
-                initial=self.done,
-            )
-        return self._bar
-
-    def _postfix(self, extra: str = "") -> str:
-        return ", ".join(p for p in (extra, f"{self.solved} solved") if p)
-
-    def batch(self, task_id: int, update: int, max_updates: int, best: float) -> None:
-        """After each batch of rollouts: `best` is the task's best distance so far (m)."""
-        bar = self._open()
-        if bar.tty and not self.quiet:
-            bar.set_postfix(
-                self._postfix(
-                    f"task {task_id} update {update}/{max_updates}, best so far {best * 100:.1f} cm"
-                )
-            )
-
-    def task_done(self, task_id: int, target, outcome: TaskOutcome) -> None:
-        self.done += 1
-        self.solved += int(outcome.solved)
-        bar = self._open()
-        status = "solved" if outcome.solved else "NOT solved"
-        text = (
-            f"task {task_id} ({target[0]:+.2f}, {target[1]:.2f}) m {status} after "
-            f"{outcome.updates_used} updates, best {outcome.best_distance * 100:.1f} cm"
-        )
-        if bar.tty:
-            bar.write(text)
-            bar.update(1, postfix=self._postfix())
-        else:
-            bar.update(1, postfix=self._postfix(text))
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-
-
 @dataclass
 class TaskPlan:
     """What the loop learns next: the target, its PoWER seed, the initial policy and where it
@@ -270,11 +202,11 @@ def learn_tasks(
     recorder: Any,
     *,
     trajectories: bool,
-    progress: Progress | None = None,
 ) -> list[TaskOutcome]:
     """The learning loop of `repro run` and of the study: each task of `plan` learned with
     PoWER (`learn_task`) from its own seed, handed to `recorder` (``start(task_id,
-    max_updates) -> on_batch`` and ``finish(...)``, e.g. `repro.runs.run.TaskRecorder`)."""
+    max_updates) -> on_batch`` and ``finish(...)``, e.g. `repro.runs.run.TaskRecorder`, which
+    also reports the run's progress)."""
     outcomes = []
     for task_id in task_ids:
         p = plan.next(task_id)
@@ -290,6 +222,4 @@ def learn_tasks(
         outcomes.append(outcome)
         plan.learned(task_id, p, outcome)
         recorder.finish(p.target, p.seed, p.init_rule, p.source, p.theta0, outcome, p.selection)
-        if progress is not None:
-            progress.task_done(task_id, p.target, outcome)
     return outcomes

@@ -25,7 +25,8 @@ from repro import recording as rec
 from repro.core import safeio
 from repro.core.config import RunConfig
 from repro.learning.engine import Engine, RolloutResult
-from repro.learning.experiment import BatchCallback, Progress, RunPlan, TaskOutcome, learn_tasks
+from repro.learning.experiment import BatchCallback, RunPlan, TaskOutcome, learn_tasks
+from repro.runs.progress import Progress
 
 __all__ = ["RunFailed", "RunInterrupted", "TaskRecorder", "open_writer", "run_experiment"]
 
@@ -62,7 +63,8 @@ def open_writer(
 
 
 class TaskRecorder:
-    """Turns `learn_task`'s batches and outcome into recording records (see docs/RECORDING.md).
+    """Turns `learn_task`'s batches and outcome into recording records (see docs/RECORDING.md),
+    and reports them to the run's `Progress` when it has one.
 
     Keeps the run's global rollout counter. Without a writer it only counts, so the same loop
     serves recorded and unrecorded runs.
@@ -128,32 +130,34 @@ class TaskRecorder:
         outcome,
         selection: tuple[str, float] = ("uniform", float("nan")),
     ) -> None:
-        """Writes the task's /task message (and flushes: the task is now safe on disk)."""
-        if self.writer is None:
-            return
-        self._write_pending()
-        self.writer.write_task(
-            rec.TaskRecord(
-                task_id=self._task_id,
-                target_x=float(target[0]),
-                target_z=float(target[1]),
-                target_u=float(dmc_dart.surface_coordinate(target)),
-                seed=int(seed),
-                init_rule=init_rule,
-                init_source_task=int(source),
-                initial_policy=np.asarray(theta0, dtype=float),
-                final_policy=outcome.final_policy,
-                solved=outcome.solved,
-                updates_used=outcome.updates_used,
-                rollouts_used=outcome.rollouts_used,
-                best_distance=outcome.best_distance,
-                first_rollout=self._first,
-                last_rollout=self.next_rollout - 1,
-                selection_rule=selection[0],
-                acquisition=selection[1],
+        """Writes the task's /task message (and flushes: the task is now safe on disk), then
+        reports the finished task to the progress."""
+        if self.writer is not None:
+            self._write_pending()
+            self.writer.write_task(
+                rec.TaskRecord(
+                    task_id=self._task_id,
+                    target_x=float(target[0]),
+                    target_z=float(target[1]),
+                    target_u=float(dmc_dart.surface_coordinate(target)),
+                    seed=int(seed),
+                    init_rule=init_rule,
+                    init_source_task=int(source),
+                    initial_policy=np.asarray(theta0, dtype=float),
+                    final_policy=outcome.final_policy,
+                    solved=outcome.solved,
+                    updates_used=outcome.updates_used,
+                    rollouts_used=outcome.rollouts_used,
+                    best_distance=outcome.best_distance,
+                    first_rollout=self._first,
+                    last_rollout=self.next_rollout - 1,
+                    selection_rule=selection[0],
+                    acquisition=selection[1],
+                )
             )
-        )
-        self.tasks_written += 1
+            self.tasks_written += 1
+        if self.progress is not None:
+            self.progress.task_done(self._task_id, target, outcome)
 
 
 @dataclass
@@ -308,7 +312,6 @@ def run_experiment(
                 range(start_task, exp.n_tasks),
                 recorder,
                 trajectories=record,
-                progress=progress,
             )
             progress.close()
             if writer is not None:
