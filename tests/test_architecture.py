@@ -2,8 +2,10 @@
 
 The stages, in the order the data flows (each may import only those before it):
 
-    dmc_dart -> repro.core -> repro.jobs -> repro.learning -> repro.recording -> repro.runs
+    dmc_dart -> repro.core -> repro.recording -> repro.jobs -> repro.learning -> repro.runs
              -> repro.skill -> repro.study -> repro.present -> repro.cli
+
+and, narrower than that order, the packages each one may import (`ALLOWED`).
 
 Read with `ast`, not by importing, so a violation is found even in code no test runs.
 """
@@ -19,15 +21,46 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS = [
     "dmc_dart",
     "repro.core",
+    "repro.recording",
     "repro.jobs",
     "repro.learning",
-    "repro.recording",
     "repro.runs",
     "repro.skill",
     "repro.study",
     "repro.present",
     "repro.cli",
 ]
+ALLOWED: dict[str, set[str]] = {
+    "dmc_dart": set(),
+    "repro.core": set(),
+    "repro.recording": {"repro.core"},  # the MCAP format only
+    "repro.jobs": {"repro.core"},  # runs jobs, knows nothing of what they compute
+    "repro.learning": {"dmc_dart", "repro.core"},
+    "repro.runs": {"dmc_dart", "repro.core", "repro.learning", "repro.recording"},
+    "repro.skill": {"dmc_dart", "repro.core", "repro.learning", "repro.recording"},
+    "repro.study": {
+        "dmc_dart",
+        "repro.core",
+        "repro.jobs",
+        "repro.learning",
+        "repro.recording",
+        "repro.runs",
+        "repro.skill",
+    },
+    "repro.present": {
+        "dmc_dart",
+        "repro.core",
+        "repro.jobs",
+        "repro.learning",
+        "repro.recording",
+        "repro.runs",
+        "repro.skill",
+        "repro.study",
+    },
+    "repro.cli": set(LAYERS) - {"repro.cli"},
+}
+"""The packages each package may import (besides itself and the package root ``repro``, which
+holds only ``__version__``)."""
 STAGES = [p for p in LAYERS if p.startswith("repro.") and p != "repro.cli"]
 MAX_MODULE_LINES = 800
 MAX_FUNCTION_LINES = 80
@@ -103,6 +136,29 @@ def test_imports_point_down_the_pipeline_only():
             if _layer(target) > _layer(module):
                 up.append(f"{path.relative_to(ROOT)}:{line} imports {target} (a later stage)")
     assert not up, "\n".join(up)
+
+
+def _package(module: str) -> str:
+    return next(p for p in reversed(LAYERS) if module == p or module.startswith(p + "."))
+
+
+def test_allowed_dependencies_name_every_package():
+    assert set(ALLOWED) == set(LAYERS)
+
+
+def test_each_package_imports_only_what_it_may():
+    bad = []
+    for module, path in MODULES.items():
+        if module == "repro":
+            continue
+        me = _package(module)
+        for target, line, _ in _imports(path):
+            if target == "repro":
+                continue
+            other = _package(target)
+            if other != me and other not in ALLOWED[me]:
+                bad.append(f"{path.relative_to(ROOT)}:{line} imports {target} ({me} may not)")
+    assert not bad, "\n".join(bad)
 
 
 def test_no_import_cycles():
@@ -202,3 +258,12 @@ def test_the_learners_are_pure(module):
         elif isinstance(node, ast.ImportFrom) and node.module:
             found.add(node.module.split(".")[0])
     assert found <= PURE_IMPORTS, f"{module} imports {sorted(found - PURE_IMPORTS)}"
+
+
+def test_the_readme_maps_every_package_in_one_line():
+    text = (ROOT / "README.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| `")]
+    for package in LAYERS:
+        folder = package.replace(".", "/") + "/"
+        named = [row for row in rows if row.startswith(f"| `{folder}`")]
+        assert len(named) == 1, f"README.md's map of the code has {len(named)} rows for {folder}"

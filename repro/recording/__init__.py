@@ -1,7 +1,7 @@
 """MCAP recordings of a run: writer, validating reader, inspection, recovery and resume support.
 
 The format of a recording, and nothing else: it imports repro.core alone (what writes a run
-into it, `repro.runs.run`, is the next stage); the public API is re-exported here.
+into it is `repro.runs.run`, a later stage); the public API is re-exported here.
 
 One run (N tasks learned one after another with PoWER) is recorded in one MCAP file. The file
 is the archive of the run: every later stage (charts, skill, plots, Rerun views) reads only the
