@@ -206,7 +206,7 @@ def test_predicted_recording_matches_the_evaluation(smoke):
         for r in ev["results"]
         if r["seed"] == fig4["seed"] and r["variant"] == "plain" and r["n"] == fig4["n"]
     )
-    rec = rp_jobs._read(smoke["rec"] / fig4["recording"], trajectories=True)
+    rec = rp_jobs.read_cached(smoke["rec"] / fig4["recording"], trajectories=True)
     cfg = smoke["config"]
     counts = [
         rp_measures.updates_to_threshold(
@@ -307,7 +307,7 @@ def test_arm_points_forward_kinematics():
 
 
 def test_arm_points_end_at_the_recorded_release_position(smoke):
-    rec = rp_jobs._read(smoke["rec"] / rp_jobs.train_name(0), trajectories=True)
+    rec = rp_jobs.read_cached(smoke["rec"] / rp_jobs.train_name(0), trajectories=True)
     xml = rec.attachments["dart.xml"].decode()
     for i in (0, len(rec.rollouts) // 2, len(rec.rollouts) - 1):
         hand = rp_report.arm_points(xml, rec.rollouts.joint_traj(i))[-1, 3]
@@ -315,7 +315,7 @@ def test_arm_points_end_at_the_recorded_release_position(smoke):
 
 
 def test_chart_structure_reports_the_split(smoke):
-    rec = rp_jobs._read(smoke["rec"] / rp_jobs.train_name(0, "scratch"))
+    rec = rp_jobs.read_cached(smoke["rec"] / rp_jobs.train_name(0, "scratch"))
     s = rp_results.chart_structure(rec)
     n_tasks = smoke["config"].experiment.n_tasks
     assert s["tasks"] == n_tasks and s["solved"] <= n_tasks

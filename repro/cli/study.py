@@ -45,9 +45,9 @@ def _report_file(name: str) -> bool:
 
 
 def _reproduction_file(name: str) -> bool:
-    from repro.study.jobs import _ours
+    from repro.study.jobs import is_study_output
 
-    return _ours(name)
+    return is_study_output(name)
 
 
 def _check_report_folder(out: str, force: bool) -> None:

@@ -374,7 +374,7 @@ class RunConfig:
             lines.append(f"[{section.name}]")
             sub = getattr(self, section.name)
             for f in dataclasses.fields(sub):
-                lines.append(f"{f.name} = {_toml_value(getattr(sub, f.name))}")
+                lines.append(f"{f.name} = {toml_value(getattr(sub, f.name))}")
             lines.append("")
         return "\n".join(lines)
 
@@ -389,7 +389,7 @@ def _span(seeds: Sequence[int]) -> str:
     return ", ".join(str(x) for x in s[:5]) + (", ..." if len(s) > 5 else "")
 
 
-def _toml_value(v: Any) -> str:
+def toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -399,7 +399,7 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 

@@ -13,11 +13,11 @@ from pathlib import Path
 from repro.core.safeio import atomic_output
 from repro.present.conclusions import interval_separation, reaches_sooner
 from repro.present.figures import figure_files
-from repro.present.method_report import _cell, methods_context, methods_figures
+from repro.present.method_report import cell, methods_context, methods_figures
 from repro.study.comparisons import TASKS_TO_DISTANCE
 from repro.study.method_eval import (
-    _point,
     headline_sizes,
+    point_at,
 )
 
 __all__ = ["context", "draw", "selection_context"]
@@ -58,8 +58,8 @@ def selection_context(
     rows = []
     for name in ("uniform", "active"):
         s = sel[name]
-        cells = [_cell(_point(s["distance_before_learning_m"], n), 100.0, 0) for n in cols]
-        cells += [_cell(_point(s["updates_to_threshold"], n), 1.0, 1) for n in cols]
+        cells = [cell(point_at(s["distance_before_learning_m"], n), 100.0, 0) for n in cols]
+        cells += [cell(point_at(s["updates_to_threshold"], n), 1.0, 1) for n in cols]
         rows.append({"name": name, "cells": cells, "tasks": s["tasks_to_30cm"]})
     u, a = sel["uniform"], sel["active"]
     lower, higher = interval_separation(

@@ -19,7 +19,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from repro.core import config as config_module
-from repro.core.config import ConfigError, RunConfig, _toml_value, from_dict
+from repro.core.config import ConfigError, RunConfig, from_dict, toml_value
 from repro.study.sweep_summary import HEADLINE, sweep_headline
 
 __all__ = ["config_markdown", "field_docs", "key_range", "results_markdown"]
@@ -124,7 +124,7 @@ def config_markdown() -> str:
             lines.append(
                 f"| `{section.name}.{f.name}` | {_type_name(value)} "
                 f"| {_cell(key_range(section.name, f.name, value))} "
-                f"| `{_cell(_toml_value(value))}` | {_cell(cls_docs.get(f.name, ''))} |"
+                f"| `{_cell(toml_value(value))}` | {_cell(cls_docs.get(f.name, ''))} |"
             )
     return "\n".join(lines) + "\n"
 

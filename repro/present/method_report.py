@@ -14,7 +14,7 @@ from repro.present import figures
 from repro.present.conclusions import no_difference_at_any_n
 from repro.present.render import render
 from repro.skill.methods import LABELS
-from repro.study.method_eval import _point, headline_sizes, methods_best
+from repro.study.method_eval import headline_sizes, methods_best, point_at
 
 __all__ = ["methods_context", "methods_figures", "methods_markdown"]
 
@@ -28,7 +28,7 @@ _TABLE = (
 )
 
 
-def _cell(p: dict | None, scale: float, digits: int) -> str:
+def cell(p: dict | None, scale: float, digits: int) -> str:
     if p is None or p["mean"] is None:
         return "-"
     text = f"{p['mean'] * scale:.{digits}f}"
@@ -48,9 +48,9 @@ def methods_context(
     for m in methods:
         cells = [LABELS.get(m, m)]
         for key, scale, digits in _TABLE[:2]:
-            cells += [_cell(_point(methods[m][key], n), scale, digits) for n in cols]
+            cells += [cell(point_at(methods[m][key], n), scale, digits) for n in cols]
         for key, scale, digits in _TABLE[2:]:
-            cells.append(_cell(_point(methods[m][key], cols[-1]), scale, digits))
+            cells.append(cell(point_at(methods[m][key], cols[-1]), scale, digits))
         rows.append(cells)
     best = methods_best(methods)
     best_lines = []

@@ -29,7 +29,7 @@ from repro.present.figures import ArmThrow
 from repro.present.report_text import report_markdown
 from repro.skill.dataset import training_set
 from repro.skill.fitting import fit_dataset, recording_config
-from repro.study.jobs import VARIANTS, _log_default, _read, train_name
+from repro.study.jobs import VARIANTS, default_log, read_cached, train_name
 from repro.study.paper import PAPER
 from repro.study.results import compute_metrics, load_evaluation, predicted_recordings
 
@@ -117,7 +117,7 @@ def report(
         The metrics written to ``metrics.json``.
     """
 
-    log = log or _log_default(False)
+    log = log or default_log(False)
     rec_dir = Path(recording_dir)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -257,7 +257,7 @@ def _draw_charts(
     the protocol's rule, figure 3's chart (size, dimension, note)."""
     seed0 = evaluation["seeds"][0]
     ours = rule == evaluation["init_rule"]
-    rec = _read(rec_dir / train_name(seed0, None if ours else rule), rollouts=False)
+    rec = read_cached(rec_dir / train_name(seed0, None if ours else rule), rollouts=False)
     dataset = training_set([rec])  # its solved tasks only
     if len(dataset) < 2:
         return None, None
@@ -298,9 +298,9 @@ def _draw_charts(
 def _draw_arm_motion(evaluation: dict, rec_dir: Path, out: Path) -> dict:
     """Figure 4: two training throws and one predicted throw, from recorded joint trajectories;
     returns its tasks (``a``, ``b``, ``c``) and the predicted and final throws of ``c``."""
-    train0 = _read(rec_dir / train_name(evaluation["seeds"][0]), trajectories=True)
+    train0 = read_cached(rec_dir / train_name(evaluation["seeds"][0]), trajectories=True)
     fig4 = evaluation["figure4"]
-    pred_rec = _read(rec_dir / fig4["recording"], trajectories=True)
+    pred_rec = read_cached(rec_dir / fig4["recording"], trajectories=True)
     solved_train = [t for t in train0.tasks if t.solved] or train0.tasks
     a = _nearest_task(solved_train, (0.0, dmc_dart.ROOM_HEIGHT))
     b = _nearest_task(solved_train, (dmc_dart.ROOM_HALF_WIDTH, 0.0))

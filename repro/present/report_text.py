@@ -29,7 +29,7 @@ from repro.skill.methods import LABELS
 from repro.skill.metrics import GROUPS, R2_GROUPS
 from repro.study.inference import ALPHA
 from repro.study.jobs import VARIANTS
-from repro.study.measures import _point
+from repro.study.measures import nearest_point
 from repro.study.paper import PAPER
 
 __all__ = ["FigureFacts", "report_context", "report_markdown"]
@@ -182,7 +182,7 @@ _SCALE_FREE_N = (6, 15)
 
 def _pair(curves: Mapping, n: int, scale: float, digits: int, unit: str = "") -> dict:
     """The plain and reuse cells of one table row at n (nearest measured size)."""
-    return {v: cell(_point(curves[v], n)[0], scale, digits, unit) for v in VARIANTS}
+    return {v: cell(nearest_point(curves[v], n)[0], scale, digits, unit) for v in VARIANTS}
 
 
 def _tables(metrics: dict, speed: dict | None) -> dict[str, Any]:
@@ -228,8 +228,8 @@ def _speedups(metrics: dict, n: int = 20) -> dict | None:
     caps = [(sp["cap"], sp)] + [(int(c), v) for c, v in sp.get("recensored", {}).items()]
     out: dict[str, Any] = {"caps": []}
     for cap, points in caps:
-        p, n_used = _point(points["plain"], n)
-        r = _point(points["reuse"], n)[0] if points.get("reuse") else None
+        p, n_used = nearest_point(points["plain"], n)
+        r = nearest_point(points["reuse"], n)[0] if points.get("reuse") else None
         out["n"] = n_used
         out["caps"].append({"cap": cap, "plain": p, "reuse": r})
     return out
@@ -316,7 +316,7 @@ def _figure5(metrics, extra, config) -> dict[str, Any]:
     """Figure 5's numbers (the paper's 6% at n = 6, 3% at n = 15) under each measure."""
 
     def at(curve, n):
-        return _point(curve["plain"], n)[0]
+        return nearest_point(curve["plain"], n)[0]
 
     out: dict[str, Any] = {}
     for end, (n, bound) in zip(("first", "last"), PAPER["param_error"], strict=True):
@@ -350,8 +350,8 @@ def _figure6(metrics) -> dict[str, Any]:
     curves = metrics["distance_before_learning_m"]
     at = []
     for n, v in PAPER["distance_before_learning_m"]:
-        p, n_used = _point(curves["plain"], n)
-        r, _ = _point(curves["reuse"], n)
+        p, n_used = nearest_point(curves["plain"], n)
+        r, _ = nearest_point(curves["reuse"], n)
         at.append({"n": n, "n_used": n_used, "plain": p, "reuse": r, "paper": v})
     return {
         "ends": cc.trend_ends(curves["plain"]),
@@ -366,8 +366,8 @@ def _reuse_goal(metrics, extra) -> dict[str, Any] | None:
     training task (None when reuse was not measured there)."""
     n = int(cc.REUSE_GOAL["n"])
     key = "distance_before_learning_m"
-    p, n_used = _point(metrics[key]["plain"], n)
-    r, _ = _point(metrics[key].get("reuse", []), n)
+    p, n_used = nearest_point(metrics[key]["plain"], n)
+    r, _ = nearest_point(metrics[key].get("reuse", []), n)
     if p is None or r is None or r.get("mean") is None:
         return None
     out: dict[str, Any] = {"plain": p, "reuse": r, "goal": cc.REUSE_GOAL[key], "n": n_used}
@@ -381,8 +381,8 @@ def _figure7(metrics, config, speed) -> dict[str, Any]:
     at = []
     km = metrics.get("updates_km", {}).get("plain", [])
     for n, v in PAPER["updates_to_threshold"]:
-        p, n_used = _point(metrics["updates_to_threshold"]["plain"], n)
-        e, _ = _point(km, n)
+        p, n_used = nearest_point(metrics["updates_to_threshold"]["plain"], n)
+        e, _ = nearest_point(km, n)
         at.append({"n": n, "n_used": n_used, "plain": p, "km": e, "paper": v})
     return {
         "scratch": metrics["updates_from_scratch"],
@@ -413,8 +413,8 @@ def _protocol(metrics, extra, config) -> dict[str, Any]:
         "config": config,
         "counts": metrics["counts"],
         "rel_n": n_last,
-        "rel_first": _point(metrics["param_error_vs_first_rollout"]["plain"], n_last)[0],
-        "rel_star": _point(metrics["param_error"]["plain"], n_last)[0],
+        "rel_first": nearest_point(metrics["param_error_vs_first_rollout"]["plain"], n_last)[0],
+        "rel_star": nearest_point(metrics["param_error"]["plain"], n_last)[0],
         "samples": [
             (n, extra["samples"]["plain"][n], extra["samples"]["reuse"][n]) for n in extra["sizes"]
         ],

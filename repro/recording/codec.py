@@ -36,15 +36,15 @@ def _record_message(record: Any, **extra: Any) -> bytes:
     return cls(**values, **extra).SerializeToString(deterministic=True)
 
 
-def _encode_run_info(info: RunInfo) -> bytes:
+def encode_run_info(info: RunInfo) -> bytes:
     return _record_message(info, format_version=FORMAT_VERSION)
 
 
-def _encode_update(rec: UpdateRecord) -> bytes:
+def encode_update(rec: UpdateRecord) -> bytes:
     return _record_message(rec)
 
 
-def _encode_task(rec: TaskRecord) -> bytes:
+def encode_task(rec: TaskRecord) -> bytes:
     return _record_message(rec)
 
 
@@ -66,7 +66,7 @@ def decode_record(record_type: type[R], msg: Any) -> R:
     return record_type(**values)
 
 
-def _encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
+def encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
     """One serialized /rollout message per row; ``first_index`` is row 0's batch position.
 
     `repro.recording.wire.encode_rollouts` lays the bytes out with numpy; it is byte-identical to
@@ -77,11 +77,11 @@ def _encode_rollouts(batch: RolloutBatch, first_index: int) -> list[bytes]:
     return wire.encode_rollouts_reference(batch, first_index)
 
 
-def _decode_run_info(msg: Any) -> RunInfo:
+def decode_run_info(msg: Any) -> RunInfo:
     return decode_record(RunInfo, msg)
 
 
-def _message_to_dict(msg: Any) -> dict[str, Any]:
+def message_to_dict(msg: Any) -> dict[str, Any]:
     """A decoded protobuf message as a plain dict (repeated -> list, map -> dict, enum -> int)."""
     out: dict[str, Any] = {}
     for f in msg.DESCRIPTOR.fields:

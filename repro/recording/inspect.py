@@ -14,8 +14,8 @@ import numpy as np
 
 from repro.core import safeio
 from repro.core.commands import command, program
-from repro.recording.codec import _message_to_dict
-from repro.recording.reader import _completed, _load
+from repro.recording.codec import message_to_dict
+from repro.recording.reader import completed_recording, load_recording
 from repro.recording.records import (
     FORMAT_VERSION,
     MJCF_ATTACHMENT,
@@ -24,7 +24,7 @@ from repro.recording.records import (
     RecordingExistsError,
     TaskRecord,
 )
-from repro.recording.scan import _U32, _load_bytes, _Scan
+from repro.recording.scan import U32, Scan, load_bytes
 from repro.recording.schemas import TOPIC_SCHEMAS, message_class
 from repro.recording.writer import RecordingWriter
 
@@ -55,13 +55,13 @@ def decode_message(topic: str, payload: bytes) -> dict[str, Any] | None:
         return None
     if topic not in _CLASSES:
         _CLASSES[topic] = message_class(TOPIC_SCHEMAS[topic]).FromString
-    return _message_to_dict(_CLASSES[topic](payload))
+    return message_to_dict(_CLASSES[topic](payload))
 
 
 def raw_messages(path: str | os.PathLike[str]) -> tuple[list[RawMessage], str]:
     """Every message of a file as it holds it (`RawMessage`), and the file's state
     ("complete" or "truncated"). RecordingError on a damaged file."""
-    scan = _Scan(_load_bytes(path))
+    scan = Scan(load_bytes(path))
     messages = [(t, lt, pt, bytes(p)) for t, lt, pt, p in scan.messages()]
     if scan.state == "damaged":
         raise RecordingError(f"{Path(path)}: damaged: {scan.problem}")
@@ -75,7 +75,7 @@ def digest_of(messages: Iterable[RawMessage]) -> str:
     h = hashlib.sha256()
     for topic, log_time, publish_time, payload in messages:
         t = topic.encode()
-        h.update(_U32.pack(len(t)))
+        h.update(U32.pack(len(t)))
         h.update(t)
         h.update(struct.pack("<QQQ", log_time, publish_time, len(payload)))
         h.update(payload)
@@ -87,7 +87,7 @@ def iter_messages(path: str | os.PathLike[str]) -> Iterator[tuple[str, int, dict
 
     For tests and inspection. CRCs are checked; RecordingError is raised when damage is met.
     """
-    scan = _Scan(_load_bytes(path))
+    scan = Scan(load_bytes(path))
     for topic, log_time, _, payload in scan.messages():
         fields = decode_message(topic, payload)
         if fields is not None:
@@ -101,7 +101,7 @@ def message_digest(path: str | os.PathLike[str]) -> str:
     and chunking: two files with the same digest hold the same messages, byte for byte.
     Raises RecordingError on a damaged file.
     """
-    scan = _Scan(_load_bytes(path))
+    scan = Scan(load_bytes(path))
     digest = digest_of(scan.messages())
     if scan.state == "damaged":
         raise RecordingError(f"{Path(path)}: damaged: {scan.problem}")
@@ -129,7 +129,7 @@ def summarize(path: str | os.PathLike[str]) -> dict[str, Any]:
     RecordingError
         Only when the file is not an MCAP file at all or has an unknown format_version.
     """
-    loaded = _load(path, load_trajectories=False, strict=False)
+    loaded = load_recording(path, load_trajectories=False, strict=False)
     scan, dec = loaded.scan, loaded.decoder
     p = Path(path)
     status = "damaged" if loaded.damaged else scan.state
@@ -265,14 +265,14 @@ def recover(
             f"{dst_p} already exists (refusing to overwrite it; pass --force to replace it)"
         )
     safeio.check_output(dst_p, force=overwrite, inputs=[src_p])
-    loaded = _load(src_p, load_trajectories=True, strict=False)
+    loaded = load_recording(src_p, load_trajectories=True, strict=False)
     if loaded.decoder.run_info is None:
         raise RecordingError(
             f"{src_p}: nothing to recover, /run/info is unreadable "
             f"({loaded.problem or loaded.scan.problem})"
         )
     rec = loaded.recording()
-    prefix = _completed(rec)
+    prefix = completed_recording(rec)
     attachments = dict(prefix.attachments)
     dropped_attachments = []
     mjcf = attachments.get(MJCF_ATTACHMENT)

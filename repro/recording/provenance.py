@@ -97,7 +97,7 @@ def git_commit() -> str:
     return commit
 
 
-def _media_type(name: str) -> str:
+def media_type(name: str) -> str:
     suffix = Path(name).suffix.lower()
     return {
         ".xml": "application/xml",

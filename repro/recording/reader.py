@@ -11,8 +11,8 @@ import numpy as np
 from google.protobuf.message import DecodeError
 
 from repro.recording import wire
-from repro.recording.codec import _decode_run_info, decode_record
-from repro.recording.order import _OrderError, _Sequence
+from repro.recording.codec import decode_record, decode_run_info
+from repro.recording.order import MessageOrder, OrderError
 from repro.recording.records import (
     FORMAT_VERSION,
     NS_PER_ROLLOUT,
@@ -22,16 +22,16 @@ from repro.recording.records import (
     TOPIC_UPDATE,
     Recording,
     RecordingError,
+    RolloutMsg,
     RolloutTable,
     RunInfo,
+    RunInfoMsg,
+    TaskMsg,
     TaskRecord,
+    UpdateMsg,
     UpdateRecord,
-    _RolloutMsg,
-    _RunInfoMsg,
-    _TaskMsg,
-    _UpdateMsg,
 )
-from repro.recording.scan import _load_bytes, _Scan
+from repro.recording.scan import Scan, load_bytes
 
 __all__ = ["completed_prefix", "read_recording"]
 
@@ -46,7 +46,7 @@ class _Decoder:
         self.load_trajectories = load_trajectories and load_rollouts
         self.load_rollouts = load_rollouts
         self.run_info: RunInfo | None = None
-        self.seq: _Sequence | None = None
+        self.seq: MessageOrder | None = None
         self.tasks: list[TaskRecord] = []
         self.updates: list[UpdateRecord] = []
         self.other_topics: Counter[str] = Counter()
@@ -57,12 +57,12 @@ class _Decoder:
         self._trajs: list[np.ndarray] = []
 
     def feed(self, topic: str, log_time: int, payload: bytes) -> None:
-        """Decode one message; raises _OrderError if it breaks a rule of the format."""
+        """Decode one message; raises OrderError if it breaks a rule of the format."""
         self.n_messages += 1
         try:
             if self.run_info is None or self.seq is None:
                 if topic != TOPIC_RUN_INFO:
-                    raise _OrderError(f"missing /run/info (the first message is on {topic})")
+                    raise OrderError(f"missing /run/info (the first message is on {topic})")
                 self._run_info(log_time, payload)
             elif topic == TOPIC_ROLLOUT:
                 if self.load_rollouts:
@@ -74,33 +74,33 @@ class _Decoder:
             elif topic == TOPIC_TASK:
                 self._task(log_time, payload)
             elif topic == TOPIC_RUN_INFO:
-                raise _OrderError("a second /run/info message")
+                raise OrderError("a second /run/info message")
             else:
                 self.other_topics[topic] += 1
         except DecodeError as err:
-            raise _OrderError(f"undecodable {topic} message ({err})") from None
+            raise OrderError(f"undecodable {topic} message ({err})") from None
 
     def _run_info(self, log_time: int, payload: bytes) -> None:
-        msg = _RunInfoMsg.FromString(payload)
+        msg = RunInfoMsg.FromString(payload)
         if msg.format_version != FORMAT_VERSION:
             raise RecordingError(
                 f"unknown format_version {msg.format_version} (this repro reads {FORMAT_VERSION})"
             )
         if log_time != 0:
-            raise _OrderError(f"/run/info at log time {log_time}, not 0")
+            raise OrderError(f"/run/info at log time {log_time}, not 0")
         try:
-            self.run_info = _decode_run_info(msg)
+            self.run_info = decode_run_info(msg)
         except ValueError as err:
-            raise _OrderError(f"invalid /run/info ({err})") from None
-        self.seq = _Sequence(self.run_info.n_tasks)
+            raise OrderError(f"invalid /run/info ({err})") from None
+        self.seq = MessageOrder(self.run_info.n_tasks)
 
     def _rollout(self, log_time: int, payload: bytes) -> None:
         assert self.seq is not None
-        m = _RolloutMsg.FromString(payload)
+        m = RolloutMsg.FromString(payload)
         if log_time != m.rollout * NS_PER_ROLLOUT:
-            raise _OrderError(f"/rollout {m.rollout} at log time {log_time}")
+            raise OrderError(f"/rollout {m.rollout} at log time {log_time}")
         if self.load_trajectories and not len(m.q1) == len(m.q2) == len(m.q3):
-            raise _OrderError(f"/rollout {m.rollout} has q1, q2, q3 of different lengths")
+            raise OrderError(f"/rollout {m.rollout} has q1, q2, q3 of different lengths")
         self.seq.check_dim(len(m.theta), f"/rollout {m.rollout} theta")
         self.seq.rollouts(m.task_id, m.update, m.index, m.rollout, 1)
         for k in _ROLLOUT_INTS:
@@ -117,23 +117,23 @@ class _Decoder:
         assert self.seq is not None
         rollout, rest = divmod(log_time, NS_PER_ROLLOUT)
         if rest:
-            raise _OrderError(f"a /rollout at log time {log_time}, not a multiple of a rollout")
+            raise OrderError(f"a /rollout at log time {log_time}, not a multiple of a rollout")
         self.seq.rollout_unread(rollout)
 
     def _update(self, log_time: int, payload: bytes) -> None:
         assert self.seq is not None
-        m = _UpdateMsg.FromString(payload)
+        m = UpdateMsg.FromString(payload)
         if log_time != m.rollout * NS_PER_ROLLOUT:
-            raise _OrderError(f"/update {m.task_id}.{m.update} at log time {log_time}")
+            raise OrderError(f"/update {m.task_id}.{m.update} at log time {log_time}")
         self.seq.check_dim(len(m.theta), f"/update {m.task_id}.{m.update} theta")
         self.seq.update_msg(m.task_id, m.update, m.rollout)
         self.updates.append(decode_record(UpdateRecord, m))
 
     def _task(self, log_time: int, payload: bytes) -> None:
         assert self.seq is not None
-        m = _TaskMsg.FromString(payload)
+        m = TaskMsg.FromString(payload)
         if log_time != m.last_rollout * NS_PER_ROLLOUT:
-            raise _OrderError(f"/task {m.task_id} at log time {log_time}")
+            raise OrderError(f"/task {m.task_id} at log time {log_time}")
         self.seq.check_dim(len(m.initial_policy), f"/task {m.task_id} initial_policy")
         self.seq.check_dim(len(m.final_policy), f"/task {m.task_id} final_policy")
         self.seq.task_msg(m.task_id, m.first_rollout, m.last_rollout, m.rollouts_used)
@@ -175,10 +175,10 @@ class _Decoder:
 
 @dataclass
 class _Loaded:
-    """Result of `_load`: the scan, the decoder and the first problem (if any)."""
+    """Result of `load_recording`: the scan, the decoder and the first problem (if any)."""
 
     path: Path
-    scan: _Scan
+    scan: Scan
     decoder: _Decoder
     problem: str = ""  # damage or inconsistency; "" when none
     damaged: bool = False
@@ -201,7 +201,7 @@ class _Loaded:
         )
 
 
-def _load(
+def load_recording(
     path: str | os.PathLike[str],
     *,
     load_trajectories: bool,
@@ -210,13 +210,13 @@ def _load(
 ) -> _Loaded:
     """Scan and decode a file. ``strict``: raise RecordingError on damage or inconsistency;
     otherwise stop at the first problem and keep what came before it."""
-    data = _load_bytes(path)
-    scan = _Scan(data)
+    data = load_bytes(path)
+    scan = Scan(data)
     loaded = _Loaded(Path(path), scan, _Decoder(load_trajectories, load_rollouts))
     for topic, log_time, _, payload in scan.messages():
         try:
             loaded.decoder.feed(topic, log_time, payload)
-        except _OrderError as err:
+        except OrderError as err:
             loaded.problem = f"inconsistent recording: {err}"
             loaded.damaged = True
             break
@@ -273,7 +273,7 @@ def read_recording(
         Not an MCAP file, a damaged file (CRC mismatch, broken record), an inconsistent one,
         an unknown format_version or no /run/info. The one-line message says which and where.
     """
-    loaded = _load(
+    loaded = load_recording(
         path, load_trajectories=load_trajectories, strict=True, load_rollouts=load_rollouts
     )
     return loaded.recording()
@@ -282,10 +282,10 @@ def read_recording(
 def completed_prefix(path: str | os.PathLike[str]) -> Recording:
     """The recording restricted to its completed tasks: every message up to and including the
     last /task (resume support). Raises RecordingError like `read_recording`."""
-    return _completed(read_recording(path, load_trajectories=True))
+    return completed_recording(read_recording(path, load_trajectories=True))
 
 
-def _completed(rec: Recording) -> Recording:
+def completed_recording(rec: Recording) -> Recording:
     n_rollouts = rec.tasks[-1].last_rollout + 1 if rec.tasks else 0
     n_updates = sum(1 for u in rec.updates if u.task_id < len(rec.tasks))
     return Recording(

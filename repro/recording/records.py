@@ -49,13 +49,13 @@ MAX_RECORDING_BYTES = 2 << 30
 """Larger files are refused by every reader (they are read into memory; a paper-size run is
 2 MB, the largest run the config bounds allow in reasonable time some hundred MB)."""
 
-_MAX_CHUNK_BYTES = 1 << 30  # an uncompressed chunk claiming more than this is damage, not data
-_MAGIC = b"\x89MCAP0\r\n"
+MAX_CHUNK_BYTES = 1 << 30  # an uncompressed chunk claiming more than this is damage, not data
+MAGIC = b"\x89MCAP0\r\n"
 
-_RunInfoMsg = message_class(TOPIC_SCHEMAS[TOPIC_RUN_INFO])
-_TaskMsg = message_class(TOPIC_SCHEMAS[TOPIC_TASK])
-_UpdateMsg = message_class(TOPIC_SCHEMAS[TOPIC_UPDATE])
-_RolloutMsg = message_class(TOPIC_SCHEMAS[TOPIC_ROLLOUT])
+RunInfoMsg = message_class(TOPIC_SCHEMAS[TOPIC_RUN_INFO])
+TaskMsg = message_class(TOPIC_SCHEMAS[TOPIC_TASK])
+UpdateMsg = message_class(TOPIC_SCHEMAS[TOPIC_UPDATE])
+RolloutMsg = message_class(TOPIC_SCHEMAS[TOPIC_ROLLOUT])
 
 
 class RecordingError(ValueError):
@@ -71,7 +71,7 @@ class RecordingExistsError(FileExistsError, ValueError):
 # ----------------------------------------------------------------------------------------------
 
 
-def _values_equal(a: Any, b: Any) -> bool:
+def values_equal(a: Any, b: Any) -> bool:
     """Equality for dataclass fields: arrays by shape and value (NaN equals NaN)."""
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         a, b = np.asarray(a), np.asarray(b)
@@ -81,20 +81,20 @@ def _values_equal(a: Any, b: Any) -> bool:
             return bool(np.array_equal(a, b, equal_nan=True))
         return bool(np.array_equal(a, b))
     if isinstance(a, list | tuple) and isinstance(b, list | tuple):
-        return len(a) == len(b) and all(_values_equal(x, y) for x, y in zip(a, b, strict=True))
+        return len(a) == len(b) and all(values_equal(x, y) for x, y in zip(a, b, strict=True))
     if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
         return True
     return bool(a == b)
 
 
 class _FieldsEqual:
-    """Mixin: ``==`` compares every dataclass field with `_values_equal`."""
+    """Mixin: ``==`` compares every dataclass field with `values_equal`."""
 
     def __eq__(self, other: object) -> bool:
         if type(other) is not type(self):
             return NotImplemented
         return all(
-            _values_equal(getattr(self, f.name), getattr(other, f.name))
+            values_equal(getattr(self, f.name), getattr(other, f.name))
             for f in fields(self)  # type: ignore[arg-type]
         )
 
@@ -136,7 +136,7 @@ def _column(value: Any, name: str, n: int, dtype: type, width: int | None = None
     return arr
 
 
-def _str_map(value: Mapping[str, str], name: str) -> dict[str, str]:
+def str_map(value: Mapping[str, str], name: str) -> dict[str, str]:
     out = dict(value)
     for k, v in out.items():
         if not isinstance(k, str) or not isinstance(v, str):
@@ -153,7 +153,7 @@ _COERCE: dict[str, Callable[[Any, str], Any]] = {
     "bool": lambda v, name: bool(v),
     "repeated double": _vector,
     "repeated uint64": lambda v, name: [_uint(x, name + "[]") for x in v],
-    "map<string,string>": _str_map,
+    "map<string,string>": str_map,
 }
 """How a record field of each schema type is checked and converted (`coerce_fields`)."""
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import zstandard
 
 from repro.recording.records import (
-    _MAGIC,
-    _MAX_CHUNK_BYTES,
+    MAGIC,
+    MAX_CHUNK_BYTES,
     MAX_RECORDING_BYTES,
     PROVENANCE_METADATA,
     RecordingError,
@@ -38,7 +38,7 @@ _OP_NAMES = {
 }
 _SUMMARY_OPS = {0x03, 0x04, 0x08, 0x0A, 0x0B, 0x0D, 0x0E}
 _U16 = struct.Struct("<H")
-_U32 = struct.Struct("<I")
+U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")
@@ -67,7 +67,7 @@ class _Cursor:
         return self._fmt(_U16)
 
     def u32(self) -> int:
-        return self._fmt(_U32)
+        return self._fmt(U32)
 
     def u64(self) -> int:
         return self._fmt(_U64)
@@ -103,7 +103,7 @@ class _Cursor:
             raise _Malformed(f"{self.end - self.pos} unexpected bytes at the end of the record")
 
 
-class _Scan:
+class Scan:
     """One pass over the bytes of a recording; `messages` yields decoded-channel messages.
 
     After `messages` is exhausted, ``state`` is "complete", "truncated" (no valid footer: an
@@ -128,14 +128,14 @@ class _Scan:
         self._decompressor = zstandard.ZstdDecompressor()
         # Only a finished file ends with the magic bytes: a record running past the end of such
         # a file is damage (a flipped length field), in any other file it is truncation.
-        self.ends_with_magic = self.size >= 2 * len(_MAGIC) and data.endswith(_MAGIC)
+        self.ends_with_magic = self.size >= 2 * len(MAGIC) and data.endswith(MAGIC)
 
     def _stop(self, state: str, problem: str) -> None:
         self.state, self.problem = state, problem
 
     def messages(self) -> Iterator[tuple[str, int, int, bytes]]:
         """Yield ``(topic, log_time, publish_time, payload)`` in file order."""
-        off = len(_MAGIC)
+        off = len(MAGIC)
         self.intact_bytes = off
         phase = "header"  # header -> data -> summary -> end (or "stopped")
         while phase != "end":
@@ -244,8 +244,8 @@ class _Scan:
         if stored != computed:
             raise _Malformed(f"summary CRC mismatch (stored {stored:08x}, computed {computed:08x})")
         trailer = self.data[end:]
-        if trailer != _MAGIC:
-            if len(trailer) < len(_MAGIC) and _MAGIC.startswith(trailer):
+        if trailer != MAGIC:
+            if len(trailer) < len(MAGIC) and MAGIC.startswith(trailer):
                 self._stop("truncated", f"file ends inside the final magic at byte {self.size}")
                 return "stopped"
             raise _Malformed("no MCAP magic after the footer")
@@ -274,7 +274,7 @@ class _Scan:
         compression = cur.string()
         compressed = cur.take(cur.u64())
         cur.done()
-        if size > _MAX_CHUNK_BYTES:
+        if size > MAX_CHUNK_BYTES:
             raise _Malformed(f"implausible uncompressed size {size}")
         if compression == "zstd":
             try:
@@ -341,7 +341,7 @@ class _Scan:
         return out
 
 
-def _load_bytes(path: str | os.PathLike[str]) -> bytes:
+def load_bytes(path: str | os.PathLike[str]) -> bytes:
     """The file's bytes; RecordingError if it is missing or is not an MCAP file."""
     p = Path(path)
     try:
@@ -361,8 +361,8 @@ def _load_bytes(path: str | os.PathLike[str]) -> bytes:
         raise RecordingError(f"{p}: is a directory, not an MCAP file") from None
     if len(data) == 0:
         raise RecordingError(f"{p}: empty file, not an MCAP recording")
-    if not data.startswith(_MAGIC):
-        if _MAGIC.startswith(data):
+    if not data.startswith(MAGIC):
+        if MAGIC.startswith(data):
             raise RecordingError(f"{p}: truncated inside the MCAP magic ({len(data)} bytes)")
         raise RecordingError(f"{p}: not an MCAP file (bad magic bytes)")
     return data

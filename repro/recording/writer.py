@@ -14,9 +14,9 @@ import numpy as np
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from repro import __version__ as _REPRO_VERSION
-from repro.recording.codec import _encode_rollouts, _encode_run_info, _encode_task, _encode_update
-from repro.recording.order import _Sequence
-from repro.recording.provenance import _media_type
+from repro.recording.codec import encode_rollouts, encode_run_info, encode_task, encode_update
+from repro.recording.order import MessageOrder
+from repro.recording.provenance import media_type
 from repro.recording.records import (
     DEFAULT_CHUNK_SIZE,
     MJCF_ATTACHMENT,
@@ -32,8 +32,8 @@ from repro.recording.records import (
     RunInfo,
     TaskRecord,
     UpdateRecord,
-    _str_map,
-    _values_equal,
+    str_map,
+    values_equal,
 )
 from repro.recording.schemas import TOPIC_SCHEMAS, descriptor_set_bytes
 
@@ -85,7 +85,7 @@ class RecordingWriter:
     ) -> None:
         if not isinstance(run_info, RunInfo):
             raise ValueError(f"run_info must be a RunInfo, got {type(run_info).__name__}")
-        provenance = _str_map(provenance, "provenance")
+        provenance = str_map(provenance, "provenance")
         attachments = dict(attachments)
         for name, blob in attachments.items():
             if not isinstance(name, str) or not isinstance(blob, bytes | bytearray):
@@ -99,7 +99,7 @@ class RecordingWriter:
         self.run_info = run_info
         self._fsync = fsync
         self._closed = False
-        self._seq = _Sequence(run_info.n_tasks)
+        self._seq = MessageOrder(run_info.n_tasks)
         self._n_sequence: Counter[int] = Counter()
         try:
             self._file = open(self.path, "wb" if overwrite else "xb")
@@ -124,7 +124,7 @@ class RecordingWriter:
                     create_time=0,
                     log_time=0,
                     name=name,
-                    media_type=_media_type(name),
+                    media_type=media_type(name),
                     data=bytes(blob),
                 )
             schema_data = descriptor_set_bytes()
@@ -132,7 +132,7 @@ class RecordingWriter:
             for topic, schema_name in TOPIC_SCHEMAS.items():
                 schema_id = self._mcap.register_schema(schema_name, "protobuf", schema_data)
                 self._channels[topic] = self._mcap.register_channel(topic, "protobuf", schema_id)
-            self._add(TOPIC_RUN_INFO, 0, _encode_run_info(run_info))
+            self._add(TOPIC_RUN_INFO, 0, encode_run_info(run_info))
             self._mcap.flush()
             self._file.flush()
             self._safe_size = self._file.tell()
@@ -190,7 +190,7 @@ class RecordingWriter:
         seq.check_dim(batch.thetas.shape[1], "RolloutBatch.thetas")
         seq.rollouts(batch.task_id, batch.update, index, batch.first_rollout, n)
 
-        payloads = _encode_rollouts(batch, index)
+        payloads = encode_rollouts(batch, index)
         times = [(batch.first_rollout + i) * NS_PER_ROLLOUT for i in range(len(payloads))]
         self._add_many(TOPIC_ROLLOUT, times, payloads)
 
@@ -201,7 +201,7 @@ class RecordingWriter:
             raise ValueError(f"write_update needs an UpdateRecord, got {type(rec).__name__}")
         self._seq.check_dim(rec.theta.shape[0], "UpdateRecord.theta")
         self._seq.update_msg(rec.task_id, rec.update, rec.rollout)
-        self._add_many(TOPIC_UPDATE, [rec.rollout * NS_PER_ROLLOUT], [_encode_update(rec)])
+        self._add_many(TOPIC_UPDATE, [rec.rollout * NS_PER_ROLLOUT], [encode_update(rec)])
 
     def write_task(self, rec: TaskRecord) -> None:
         """Write the /task message of a finished task, then flush the file (crash-safe point)."""
@@ -211,7 +211,7 @@ class RecordingWriter:
         self._seq.check_dim(rec.initial_policy.shape[0], "TaskRecord.initial_policy")
         self._seq.check_dim(rec.final_policy.shape[0], "TaskRecord.final_policy")
         self._seq.task_msg(rec.task_id, rec.first_rollout, rec.last_rollout, rec.rollouts_used)
-        self._add_many(TOPIC_TASK, [rec.last_rollout * NS_PER_ROLLOUT], [_encode_task(rec)])
+        self._add_many(TOPIC_TASK, [rec.last_rollout * NS_PER_ROLLOUT], [encode_task(rec)])
         self.flush()
 
     def flush(self) -> None:
@@ -244,7 +244,7 @@ class RecordingWriter:
             diff = [
                 f.name
                 for f in fields(RunInfo)
-                if not _values_equal(
+                if not values_equal(
                     getattr(recording.run_info, f.name), getattr(self.run_info, f.name)
                 )
             ]

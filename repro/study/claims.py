@@ -17,7 +17,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from repro.study.measures import _point
+from repro.study.measures import nearest_point
 from repro.study.paper import PAPER
 from repro.study.statistics import clopper_pearson
 
@@ -152,7 +152,7 @@ def _margin(claim_id: str) -> float | None:
 
 
 def _curve_claim(claim_id: str, points: list[dict], n: int, paper: float) -> dict:
-    p, n_used = _point(points, n)
+    p, n_used = nearest_point(points, n)
     p = p or {"mean": None, "ci_low": None, "ci_high": None}
     margin = _margin(claim_id)
     v = claim_verdict(paper, p["ci_low"], p["ci_high"], margin)
@@ -226,7 +226,7 @@ def paper_claims(metrics: Mapping, structure: Mapping, init_rule: str) -> list[d
         out.append(_curve_claim(f"fig6_distance_n{n}", points, n, v))
     km = metrics.get("updates_km", {}).get("plain", [])
     for n, v in PAPER["updates_to_threshold"]:
-        e, n_used = _point(km, n)
+        e, n_used = nearest_point(km, n)
         claim_id = f"fig7_updates_n{n}"
         out.append(_value_claim(claim_id, (e or {}).get("rmst"), v, n=n, n_used=n_used))
     sc = metrics["updates_from_scratch"]
@@ -234,7 +234,7 @@ def paper_claims(metrics: Mapping, structure: Mapping, init_rule: str) -> list[d
         _value_claim("fig7_updates_from_scratch", sc.get("rmst"), PAPER["updates_from_scratch"])
     )
     n_late, paper_late = PAPER["updates_to_threshold"][-1]
-    sp, n_used = _point(metrics.get("speed_up", {}).get("plain", []), n_late)
+    sp, n_used = nearest_point(metrics.get("speed_up", {}).get("plain", []), n_late)
     paper_speed = PAPER["updates_from_scratch"] / paper_late
     out.append(
         _value_claim(
@@ -265,7 +265,7 @@ def own_claims(metrics: Mapping) -> list[dict]:
         t = _nearest_test(tests, "plain", "reuse", key, n)
         out.append(_test_claim(f"reuse_{short}_n{n}", t, "b lower", n, measure=key))
     reuse_curve = metrics["distance_before_learning_m"].get("reuse", [])
-    p, n_used = _point(reuse_curve, n)
+    p, n_used = nearest_point(reuse_curve, n)
     if p is not None:
         goal = REUSE_GOAL["distance_before_learning_m"]
         v = bound_verdict(p["ci_low"], p["ci_high"], goal)

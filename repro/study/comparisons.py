@@ -30,15 +30,15 @@ import numpy as np
 
 from repro.jobs.executors import FileRef
 from repro.study.inference import paired_tests
-from repro.study.jobs import _job_train, _with_experiment, test_name, train_name
+from repro.study.jobs import job_train, test_name, train_name, with_experiment
 from repro.study.jobs import train_name as tn
-from repro.study.measures import _num
+from repro.study.measures import json_number
 from repro.study.method_eval import (
-    _seed_mean,
     evaluate_job,
     method_curves,
     methods_best,
     methods_metrics,
+    seed_mean,
 )
 from repro.study.statistics import bootstrap_mean
 
@@ -67,7 +67,7 @@ def study_jobs(study, job: Callable[..., Any]) -> list:
     args: tuple
     if rp.compare_selection:
         cfg_a = dataclasses.replace(
-            _with_experiment(config, selection="active"),
+            with_experiment(config, selection="active"),
             recording=dataclasses.replace(config.recording, trajectories=False),
         )
         for s in study.seeds:
@@ -78,7 +78,7 @@ def study_jobs(study, job: Callable[..., Any]) -> list:
                     name[:-5],
                     f"seed {s}, train (active)",
                     "train_active",
-                    _job_train,
+                    job_train,
                     args,
                     (),
                     (),
@@ -146,7 +146,7 @@ def _tasks_to(rows: Sequence[dict], seeds: Sequence[int], sizes: Sequence[int]) 
     per_seed: list[int | None] = []
     mean_curve: dict[int, list[float]] = {int(n): [] for n in sizes}
     for s in seeds:
-        by_n = {int(r["n"]): _seed_mean(r, "distance_m") for r in rows if r["seed"] == s}
+        by_n = {int(r["n"]): seed_mean(r, "distance_m") for r in rows if r["seed"] == s}
         reached = [n for n in sorted(by_n) if np.isfinite(by_n[n]) and by_n[n] <= TASKS_TO_DISTANCE]
         per_seed.append(reached[0] if reached else None)
         for n, v in by_n.items():
@@ -167,7 +167,7 @@ def _tasks_to(rows: Sequence[dict], seeds: Sequence[int], sizes: Sequence[int]) 
     }
     if per_seed and all(v is not None for v in per_seed):
         m, lo, hi = bootstrap_mean([float(v) for v in per_seed if v is not None])
-        out.update(mean=_num(m), ci_low=_num(lo), ci_high=_num(hi))
+        out.update(mean=json_number(m), ci_low=json_number(lo), ci_high=json_number(hi))
     return out
 
 
@@ -245,8 +245,8 @@ def _paired(uniform: Sequence[int | None], active: Sequence[int | None]) -> dict
     m, lo, hi = bootstrap_mean(diffs) if diffs else (float("nan"),) * 3
     return {
         "per_seed": per_seed,
-        "mean": _num(m),
-        "ci_low": _num(lo),
-        "ci_high": _num(hi),
+        "mean": json_number(m),
+        "ci_low": json_number(lo),
+        "ci_high": json_number(hi),
         "seeds": len(diffs),
     }

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from repro.study.measures import _num
+from repro.study.measures import json_number
 from repro.study.statistics import (
     bootstrap,
     holm,
@@ -69,7 +69,11 @@ PerSeed = list[tuple[list[int], list[bool]]]
 def _value(est: float, lo: float, hi: float) -> dict[str, Any]:
     """``{value, ci_low, ci_high}`` for JSON (None where undefined or unbounded), with
     ``unbounded: True`` when the estimate itself is infinite (a ratio over a median of 0)."""
-    out: dict[str, Any] = {"value": _num(est), "ci_low": _num(lo), "ci_high": _num(hi)}
+    out: dict[str, Any] = {
+        "value": json_number(est),
+        "ci_low": json_number(lo),
+        "ci_high": json_number(hi),
+    }
     if est == math.inf:
         out["unbounded"] = True
     return out
@@ -251,9 +255,9 @@ def paired_tests(
                     "measure": key,
                     "n": int(n),
                     "pairs": len(flat),
-                    "median_diff": _num(med),
-                    "ci_low": _num(lo),
-                    "ci_high": _num(hi),
+                    "median_diff": json_number(med),
+                    "ci_low": json_number(lo),
+                    "ci_high": json_number(hi),
                     "p": wilcoxon_p(flat),
                     "_direction": _direction(med, flat),
                 }

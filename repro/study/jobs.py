@@ -94,7 +94,7 @@ def predicted_name(seed: int, n: int) -> str:
     return f"predicted-s{seed}-n{n}.mcap"
 
 
-def _ours(name: str) -> bool:
+def is_study_output(name: str) -> bool:
     return name == EVALUATION_FILE or (
         name.endswith(".mcap") and name.startswith(("train-", "test-", "predicted-"))
     )
@@ -108,14 +108,14 @@ _ENGINE = None
 _CACHE: dict[tuple, Any] = {}
 
 
-def _engine():
+def shared_engine():
     global _ENGINE
     if _ENGINE is None:
         _ENGINE = Engine(nthread=0)
     return _ENGINE
 
 
-def _read(path: str | os.PathLike, trajectories: bool = False, rollouts: bool = True):
+def read_cached(path: str | os.PathLike, trajectories: bool = False, rollouts: bool = True):
     """Reads a recording once per process (recordings are never modified after they are read).
     ``rollouts=False``: its run, updates and tasks only (`read_recording`'s ``load_rollouts``),
     for what reads the solved tasks alone (chart structure, figure 2)."""
@@ -129,17 +129,17 @@ def _read(path: str | os.PathLike, trajectories: bool = False, rollouts: bool = 
     return _CACHE[key]
 
 
-def _with_experiment(config: RunConfig, **changes) -> RunConfig:
+def with_experiment(config: RunConfig, **changes) -> RunConfig:
     return dataclasses.replace(
         config, experiment=dataclasses.replace(config.experiment, **changes)
     ).validate()
 
 
 def _test_config(config: RunConfig, **changes) -> RunConfig:
-    return _with_experiment(config, split="test", n_tasks=config.reproduce.n_test_tasks, **changes)
+    return with_experiment(config, split="test", n_tasks=config.reproduce.n_test_tasks, **changes)
 
 
-def _improve_config(config: RunConfig, **changes) -> RunConfig:
+def improve_config(config: RunConfig, **changes) -> RunConfig:
     """Figure 7's learning of a held-out task (from a prediction or from scratch): the same cap
     for both, solved by the paper's criterion (the first rollout within the threshold)."""
     return _test_config(
@@ -181,7 +181,7 @@ def learn_and_record(
 
     Returns the `repro.learning.experiment.TaskOutcome` of every task.
     """
-    engine = engine or _engine()
+    engine = engine or shared_engine()
     writer = None
     if path is not None:
         writer = open_writer(
@@ -220,15 +220,21 @@ def warm_up() -> float:
     """A worker's start-up, before its first job (the executor's ``warm_up``: `repro reproduce`
     and `repro sweep` hand it in): the process's engine, built once; returns the CPU s spent."""
     t0 = time.process_time()
-    _engine()
+    shared_engine()
     return time.process_time() - t0
 
 
-def _job_train(config: RunConfig, seed: int, path: str, command_line: str) -> dict:
+def job_train(config: RunConfig, seed: int, path: str, command_line: str) -> dict:
 
     t0 = time.process_time()
     summary = run_experiment(
-        config, seed, path, force=True, quiet=True, command_line=command_line, engine=_engine()
+        config,
+        seed,
+        path,
+        force=True,
+        quiet=True,
+        command_line=command_line,
+        engine=shared_engine(),
     )
     return {"summary": summary, "cpu_s": time.process_time() - t0}
 
@@ -245,12 +251,12 @@ def scratch_updates_job(config: RunConfig, seed: int) -> list[tuple[int, bool]]:
     default policy and cap): (updates to the threshold, solved) per task.
     """
 
-    cfg = _improve_config(config, init="scratch")
+    cfg = improve_config(config, init="scratch")
     targets, seeds = _test_tasks(cfg, seed)
     theta0 = default_policy(cfg.policy.lambda0, cfg.policy.g0)
     out = []
     for target, s in zip(targets, seeds, strict=True):
-        o = learn_task(_engine(), target, theta0, cfg, np.random.default_rng(s))
+        o = learn_task(shared_engine(), target, theta0, cfg, np.random.default_rng(s))
         out.append((int(o.updates_used), bool(o.solved)))
     return out
 
@@ -317,12 +323,12 @@ def calibration_entry(config: RunConfig) -> dict[str, Any]:
     }
 
 
-def _job_test(config: RunConfig, seed: int, train_path: str, path: str, command_line: str) -> dict:
+def job_test(config: RunConfig, seed: int, train_path: str, path: str, command_line: str) -> dict:
     """Held-out tasks of one seed, each from the nearest solved solution of the training tasks
     in theta*'s pool (`theta_star_pool`)."""
 
     t0 = time.process_time()
-    train = _read(train_path)
+    train = read_cached(train_path)
     pool = theta_star_pool(config)
     solved = [
         (t.task_id, np.array([t.target_x, t.target_z]), t.final_policy)
@@ -413,7 +419,7 @@ def _improve_predictions(
     """Figure 7: PoWER from each held-out task's predicted policy (its own seed) until the
     threshold or the cap; recorded to `record_path` (as `label`) when given. Returns the
     `repro.learning.experiment.TaskOutcome` of every task."""
-    improve = _improve_config(config)
+    improve = improve_config(config)
     if record_path is not None:
         return learn_and_record(
             improve,
@@ -433,7 +439,7 @@ def _improve_predictions(
     ]
 
 
-def _job_evaluate(
+def job_evaluate(
     config: RunConfig,
     seed: int,
     variant: str,
@@ -444,13 +450,13 @@ def _job_evaluate(
     command_line: str,
 ) -> dict:
     """Fits the skill on the first n training tasks and measures it on the held-out tasks:
-    the policy error and the measures beside it (`_policy_measures`), where each predicted
+    the policy error and the measures beside it (`policy_measures`), where each predicted
     throw lands, and the updates from the prediction to the threshold
     (`_improve_predictions`)."""
 
     t0 = time.process_time()
-    train = _read(train_path)
-    test = _read(test_path)
+    train = read_cached(train_path)
+    test = read_cached(test_path)
     targets = np.array([[t.target_x, t.target_z] for t in test.tasks])
     seeds = [int(t.seed) for t in test.tasks]
     dataset = training_set([train], max_tasks=n, reuse=reuse_rules(config, variant != "plain"))
@@ -464,8 +470,8 @@ def _job_evaluate(
     pred = skill.predict(targets)
     row["n_charts"] = int(analysis.n_charts)
     row["predicted_chart"] = [int(c) for c in skill.predict_chart(targets)]
-    engine = _engine()
-    _policy_measures(row, pred, test, dataset, engine, config.experiment.threshold)
+    engine = shared_engine()
+    policy_measures(row, pred, test, dataset, engine, config.experiment.threshold)
     result = engine.simulate(pred, targets[0])  # hit points do not depend on the target
     row["distance_m"] = landing_distances(result.hits, targets).tolist()
     row["hit"] = result.hits.tolist()
@@ -487,7 +493,7 @@ def _first_hit_policy(recording, task, threshold: float) -> np.ndarray | None:
     return table.thetas[ok[0]].copy() if ok.size else None
 
 
-def _policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -> None:
+def policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -> None:
     """Figure 5's error and the measures beside it (`repro.skill.metrics`), into `row` per task."""
 
     known = [i for i, t in enumerate(test.tasks) if t.solved]
@@ -523,7 +529,7 @@ def _policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -
             row["param_error_rollout"][i] = float(m.relative_error(p[j], first)[0])
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -531,11 +537,11 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _log_default(quiet: bool) -> Callable[[str], None]:
+def default_log(quiet: bool) -> Callable[[str], None]:
     if quiet:
         return lambda _msg: None
     return lambda msg: print(msg, file=sys.stderr, flush=True)
 
 
-def _figure4_n(sizes: Sequence[int]) -> int:
+def figure4_n(sizes: Sequence[int]) -> int:
     return min(sizes, key=lambda n: (abs(n - FIGURE4_N), n))

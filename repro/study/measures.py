@@ -93,11 +93,18 @@ def curve(per_seed: Mapping[int, Sequence[float]]) -> list[dict[str, float | Non
     out = []
     for n in sorted(per_seed):
         m, lo, hi = bootstrap_mean(per_seed[n])
-        out.append({"n": int(n), "mean": _num(m), "ci_low": _num(lo), "ci_high": _num(hi)})
+        out.append(
+            {
+                "n": int(n),
+                "mean": json_number(m),
+                "ci_low": json_number(lo),
+                "ci_high": json_number(hi),
+            }
+        )
     return out
 
 
-def _num(x) -> float | None:
+def json_number(x) -> float | None:
     """A float for JSON, None for NaN/inf/None."""
     if x is None:
         return None
@@ -105,17 +112,17 @@ def _num(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def _field_mean(field: str, row: dict) -> float:
+def field_mean(field: str, row: dict) -> float:
     """Mean over the held-out tasks of one evaluation row's per-task `field` (None left out)."""
     return _nanmean(row[field])
 
 
-def _group_part_mean(group: str, row: dict) -> float:
+def group_part_mean(group: str, row: dict) -> float:
     """Mean over the held-out tasks of one group's part of the relative error."""
     return _nanmean([None if d is None else d[group] for d in row["param_error_by_group"]])
 
 
-def _r2_of_row(group: str, row: dict) -> float:
+def r2_of_row(group: str, row: dict) -> float:
     """R^2 of one parameter group over the held-out tasks of one evaluation row."""
 
     pairs = [d[group] for d in row["sq_error_by_group"] if d is not None]
@@ -130,7 +137,7 @@ def _nanmean(values) -> float:
     return float(v.mean()) if v.size else math.nan
 
 
-def _point(curve_points: list[dict], n: int) -> tuple[dict | None, int | None]:
+def nearest_point(curve_points: list[dict], n: int) -> tuple[dict | None, int | None]:
     """The curve point at n, or the nearest measured size (and which)."""
     if not curve_points:
         return None, None

@@ -16,11 +16,11 @@ from repro.skill.dataset import training_set
 from repro.skill.methods import MEASURES, fit_method
 from repro.study.jobs import (
     PER_TASK_FIELDS,
-    _engine,
-    _improve_config,
-    _policy_measures,
-    _read,
+    improve_config,
+    policy_measures,
+    read_cached,
     reuse_rules,
+    shared_engine,
 )
 from repro.study.measures import curve, landing_distances
 
@@ -48,8 +48,8 @@ def evaluate_job(
     """
 
     t0 = time.process_time()
-    train = _read(train_path)
-    test = _read(test_path)
+    train = read_cached(train_path)
+    test = read_cached(test_path)
     targets = np.array([[t.target_x, t.target_z] for t in test.tasks])
     seeds = [int(t.seed) for t in test.tasks]
     dataset = training_set([train], max_tasks=n, reuse=reuse_rules(config, method == "paper_reuse"))
@@ -72,12 +72,12 @@ def evaluate_job(
     pred = skill.predict(targets)
     row["n_charts"] = int(skill.n_charts_)
     row["predicted_chart"] = [int(c) for c in skill.predict_chart(targets)]
-    engine = _engine()
-    _policy_measures(row, pred, test, dataset, engine, config.experiment.threshold)
+    engine = shared_engine()
+    policy_measures(row, pred, test, dataset, engine, config.experiment.threshold)
     result = engine.simulate(pred, targets[0])
     row["distance_m"] = landing_distances(result.hits, targets).tolist()
     row["hit"] = result.hits.tolist()
-    improve = _improve_config(config)
+    improve = improve_config(config)
     outcomes = [
         learn_task(engine, targets[i], pred[i], improve, np.random.default_rng(seeds[i]))
         for i in range(k)
@@ -92,7 +92,7 @@ def evaluate_job(
 # Metrics and the report
 
 
-def _seed_mean(row: dict, field: str) -> float:
+def seed_mean(row: dict, field: str) -> float:
     vals = [v for v in row[field] if v is not None]
     return float(np.mean(vals)) if vals else float("nan")
 
@@ -106,7 +106,7 @@ def method_curves(rows: Sequence[dict], sizes: Sequence[int], seeds: Sequence[in
         by_n: dict[int, list[float]] = {int(n): [] for n in sizes}
         for r in rows:
             if r["seed"] in seeds and int(r["n"]) in by_n:
-                by_n[int(r["n"])].append(_seed_mean(r, field))
+                by_n[int(r["n"])].append(seed_mean(r, field))
         out[key] = curve(by_n)
     out["improvements_censored_at_cap"] = sum(
         1 for r in rows for ok in r["improved"] if ok is False
@@ -169,7 +169,7 @@ def methods_metrics(
     return out
 
 
-def _point(points: list[dict], n: int) -> dict | None:
+def point_at(points: list[dict], n: int) -> dict | None:
     for p in points:
         if p["n"] == n:
             return p

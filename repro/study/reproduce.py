@@ -140,21 +140,21 @@ from repro.study.jobs import (
     EVALUATION_VERSION,
     VARIANTS,
     ReproduceError,
-    _figure4_n,
-    _improve_config,
-    _job_evaluate,
-    _job_test,
-    _job_train,
-    _log_default,
-    _ours,
-    _sha256,
-    _with_experiment,
+    default_log,
     default_recordings_dir,
+    figure4_n,
+    file_sha256,
+    improve_config,
+    is_study_output,
+    job_evaluate,
+    job_test,
+    job_train,
     predicted_name,
     scratch_name,
     test_name,
     train_name,
     warm_up,
+    with_experiment,
 )
 from repro.study.results import compute_metrics, load_evaluation
 
@@ -165,7 +165,7 @@ __all__ = ["reproduce"]
 # The study as jobs (run by an executor of repro.jobs.executors)
 
 
-def _stage_entry(wall: float, cpu: float) -> dict[str, float]:
+def stage_entry(wall: float, cpu: float) -> dict[str, float]:
     wall = max(wall, 1e-6)
     return {"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "cpu_per_wall": round(cpu / wall, 2)}
 
@@ -245,7 +245,9 @@ def prepare_study(
     )
     rec_dir.mkdir(parents=True, exist_ok=True)
     kept = set(keep)
-    existing = sorted(p.name for p in rec_dir.iterdir() if _ours(p.name) and p.name not in kept)
+    existing = sorted(
+        p.name for p in rec_dir.iterdir() if is_study_output(p.name) and p.name not in kept
+    )
     if existing and not force:
         raise ReproduceError(
             f"{rec_dir} already holds a reproduction ({existing[0]}, ...); pass --force to "
@@ -281,7 +283,7 @@ def study_jobs(study: Study) -> list:
     config, cl, folder, p = study.config, study.command_line, str(study.rec_dir), study.prefix
     rule = config.experiment.init
     sizes = list(config.reproduce.train_sizes)
-    n_fig4 = _figure4_n(sizes)
+    n_fig4 = figure4_n(sizes)
 
     def job(key, what, stage, fn, args, needs=(), inputs=(), outputs=()):
         return Job(p + key, study.label + what, stage, fn, args, folder, needs, inputs, outputs)
@@ -291,32 +293,32 @@ def study_jobs(study: Study) -> list:
     for r in study.rules_other:  # the slower rules first
         # Only their tasks are read (chart structure, figure 2): no joint trajectories.
         cfg_r = dataclasses.replace(
-            _with_experiment(config, init=r),
+            with_experiment(config, init=r),
             recording=dataclasses.replace(config.recording, trajectories=False),
         )
         for s in study.seeds:
             name = train_name(s, r)
             args = (cfg_r, s, FileRef(name), cl)
             jobs.append(
-                job(name[:-5], f"seed {s}, train ({r})", "train", _job_train, args, (), (), (name,))
+                job(name[:-5], f"seed {s}, train ({r})", "train", job_train, args, (), (), (name,))
             )
     for s in study.seeds:
         name = train_name(s)
         args = (config, s, FileRef(name), cl)
         jobs.append(
-            job(name[:-5], f"seed {s}, train ({rule})", "train", _job_train, args, (), (), (name,))
+            job(name[:-5], f"seed {s}, train ({rule})", "train", job_train, args, (), (), (name,))
         )
-    scratch_cfg = _improve_config(config, init="scratch")
+    scratch_cfg = improve_config(config, init="scratch")
     for s in study.seeds:
         name = scratch_name(s)
         args = (scratch_cfg, s, FileRef(name), cl)
         jobs.append(
-            job(name[:-5], f"seed {s}, test (scratch)", "test", _job_train, args, (), (), (name,))
+            job(name[:-5], f"seed {s}, test (scratch)", "test", job_train, args, (), (), (name,))
         )
         tr, te = train_name(s), test_name(s)
         args = (config, s, FileRef(tr), FileRef(te), cl)
         jobs.append(
-            job(te[:-5], f"seed {s}, test", "test", _job_test, args, (p + tr[:-5],), (tr,), (te,))
+            job(te[:-5], f"seed {s}, test", "test", job_test, args, (p + tr[:-5],), (tr,), (te,))
         )
     for s in study.seeds:
         tr, te = train_name(s), test_name(s)
@@ -342,7 +344,7 @@ def study_jobs(study: Study) -> list:
                         f"evaluate-s{s}-{variant}-n{n}",
                         f"seed {s}, evaluate ({variant}, n = {n})",
                         "evaluate",
-                        _job_evaluate,
+                        job_evaluate,
                         args,
                         (p + tr[:-5], p + te[:-5]),
                         (tr, te),
@@ -362,7 +364,7 @@ def stage_times(jobs: Sequence, results: Mapping[str, Any]) -> dict[str, dict[st
         rs = [results[j.key] for j in jobs if j.stage == stage]
         if rs:
             wall = max(r.end for r in rs) - min(r.start for r in rs)
-            out[stage] = _stage_entry(wall, sum(float(r.value.get("cpu_s", 0.0)) for r in rs))
+            out[stage] = stage_entry(wall, sum(float(r.value.get("cpu_s", 0.0)) for r in rs))
     return out
 
 
@@ -474,11 +476,13 @@ def write_evaluation(
     config, seed_list, rec_dir = study.config, study.seeds, study.rec_dir
     stages: dict[str, dict[str, float]] = {"startup": startup, **stage_times(jobs, results)}
     rows = [dict(results[j.key].value) for j in jobs if j.stage == "evaluate"]
-    stages["total"] = _stage_entry(total_wall, sum(v["cpu_s"] for v in stages.values()))
+    stages["total"] = stage_entry(total_wall, sum(v["cpu_s"] for v in stages.values()))
     sizes = list(config.reproduce.train_sizes)
-    n_fig4 = _figure4_n(sizes)
+    n_fig4 = figure4_n(sizes)
     rows.sort(key=lambda r: (seed_list.index(r["seed"]), VARIANTS.index(r["variant"]), r["n"]))
-    files = sorted(p.name for p in rec_dir.iterdir() if p.suffix == ".mcap" and _ours(p.name))
+    files = sorted(
+        p.name for p in rec_dir.iterdir() if p.suffix == ".mcap" and is_study_output(p.name)
+    )
     evaluation = {
         "format": EVALUATION_FORMAT,
         "format_version": EVALUATION_VERSION,
@@ -497,7 +501,7 @@ def write_evaluation(
             "n": n_fig4,
             "recording": predicted_name(seed_list[0], n_fig4),
         },
-        "recordings": {name: _sha256(rec_dir / name) for name in files},
+        "recordings": {name: file_sha256(rec_dir / name) for name in files},
         "elapsed_s": stages,
         "results": [{k: v for k, v in r.items() if k != "cpu_s"} for r in rows],
     }
@@ -598,7 +602,7 @@ def _run_study(study: Study, ex: Executor, *, quiet: bool, progress_tty: bool | 
     with ex:  # starts the workers
         cpu = ex.startup_cpu + time.process_time() - c0
         wall = time.perf_counter() - t_start
-        startup = _stage_entry(wall, cpu)
+        startup = stage_entry(wall, cpu)
         log(f"  startup   {wall:6.1f} s wall, {cpu:6.1f} s CPU ({ex.workers} worker(s))")
         with _stage_bars(jobs, quiet=quiet, tty=progress_tty) as advance:
             logged = _stage_logger(jobs, results, log)
@@ -684,7 +688,7 @@ def reproduce(
         A job raised or its worker died (the message names the seed and the stage).
     """
 
-    log = log or _log_default(quiet)
+    log = log or default_log(quiet)
     ex = _executor_for(executor, workers, address)
     study = prepare_study(
         config,

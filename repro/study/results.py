@@ -32,20 +32,20 @@ from repro.study.jobs import (
     EVALUATION_VERSION,
     VARIANTS,
     ReproduceError,
-    _read,
-    _sha256,
     calibration_entry,
+    file_sha256,
+    read_cached,
     scratch_name,
     test_name,
     theta_star_entry,
     train_name,
 )
 from repro.study.measures import (
-    _field_mean,
-    _group_part_mean,
-    _num,
-    _r2_of_row,
     curve,
+    field_mean,
+    group_part_mean,
+    json_number,
+    r2_of_row,
     updates_to_threshold,
 )
 from repro.study.statistics import INTERVAL_METHOD, bootstrap_mean
@@ -86,7 +86,7 @@ def load_evaluation(recording_dir: str | os.PathLike, *, check_hashes: bool = Tr
             p = rec_dir / name
             if not p.is_file():
                 raise ReproduceError(f"{p} is missing (named by {EVALUATION_FILE})")
-            if _sha256(p) != digest:
+            if file_sha256(p) != digest:
                 raise ReproduceError(f"{p} changed since {EVALUATION_FILE} was written")
     return ev
 
@@ -199,16 +199,16 @@ def _policy_curves(table: _Rows) -> tuple[dict, dict]:
     if table.rows and all("motion_error_clipped" in r for r in table.rows):
         curves["motion_error_clipped"] = "motion_error_clipped"
     for key, row_field in curves.items():
-        metrics[key], per_seed_values[key] = table.curves(partial(_field_mean, row_field))
+        metrics[key], per_seed_values[key] = table.curves(partial(field_mean, row_field))
     metrics["release_state"] = {
-        "position_m": table.curves(partial(_field_mean, "release_pos_error_m"))[0],
-        "velocity_rel": table.curves(partial(_field_mean, "release_vel_error"))[0],
+        "position_m": table.curves(partial(field_mean, "release_pos_error_m"))[0],
+        "velocity_rel": table.curves(partial(field_mean, "release_vel_error"))[0],
     }
     metrics["param_error_by_group"] = {
-        g: table.curves(partial(_group_part_mean, g))[0] for g in GROUPS
+        g: table.curves(partial(group_part_mean, g))[0] for g in GROUPS
     }
     metrics["updates_to_threshold_median"] = _median_updates(table)
-    metrics["param_r2_by_group"] = {g: table.curves(partial(_r2_of_row, g))[0] for g in R2_GROUPS}
+    metrics["param_r2_by_group"] = {g: table.curves(partial(r2_of_row, g))[0] for g in R2_GROUPS}
     return metrics, per_seed_values
 
 
@@ -218,7 +218,7 @@ def _median_updates(table: _Rows) -> dict[str, list[dict]]:
         v: [
             {
                 "n": n,
-                "median": _num(
+                "median": json_number(
                     np.median(
                         [u for r in table.of_variant(v, n) for u in r["updates"] if u is not None]
                         or [np.nan]
@@ -260,7 +260,7 @@ def _updates_from_scratch(
     censored = 0
     for s in seeds:
         counts = _scratch_updates(
-            _read(rec_dir / scratch_name(s)), config.experiment.threshold, cap
+            read_cached(rec_dir / scratch_name(s)), config.experiment.threshold, cap
         )
         counts_all.extend(c for c, _ in counts)
         censored += sum(1 for _, ok in counts if not ok)
@@ -269,11 +269,11 @@ def _updates_from_scratch(
     m, lo, hi = bootstrap_mean(seed_means)
     km = km_entry(per_seed, cap)
     summary = {
-        "mean": _num(m),
-        "ci_low": _num(lo),
-        "ci_high": _num(hi),
+        "mean": json_number(m),
+        "ci_low": json_number(lo),
+        "ci_high": json_number(hi),
         "mean_is": "lower bound (censored runs counted as the cap)",
-        "median": _num(np.median(counts_all)) if counts_all else None,
+        "median": json_number(np.median(counts_all)) if counts_all else None,
         "km_median": km["km_median"],
         "rmst": km["rmst"],
         "censored": int(censored),
@@ -336,9 +336,9 @@ def learning_curve(
         out.append(
             {
                 "update": k,
-                "mean": _num(m),
-                "ci_low": _num(lo),
-                "ci_high": _num(hi),
+                "mean": json_number(m),
+                "ci_low": json_number(lo),
+                "ci_high": json_number(hi),
                 "still_learning": float(np.mean(solved > k)),
             }
         )
@@ -362,9 +362,9 @@ def _learning_curves(evaluation: dict, config: RunConfig, rec_dir: Path) -> dict
     have one)."""
     threshold, mean_in_batch = config.experiment.threshold, config.power.include_mean
     read = partial(learning_curve, threshold=threshold, mean_in_batch=mean_in_batch)
-    out = {"scratch": read([_read(rec_dir / scratch_name(s)) for s in evaluation["seeds"]])}
+    out = {"scratch": read([read_cached(rec_dir / scratch_name(s)) for s in evaluation["seeds"]])}
     for n, names in predicted_recordings(evaluation).items():
-        out[f"prediction n={n}"] = read([_read(rec_dir / name) for name, _ in names])
+        out[f"prediction n={n}"] = read([read_cached(rec_dir / name) for name, _ in names])
     return out
 
 
@@ -388,7 +388,7 @@ def _chart_structures(evaluation: dict, rec_dir: Path) -> dict[str, list[dict]]:
         structure[rule] = []
         for s in evaluation["seeds"]:
             name = train_name(s, None if rule == init_rule else rule)
-            tasks_only = _read(rec_dir / name, rollouts=False)
+            tasks_only = read_cached(rec_dir / name, rollouts=False)
             structure[rule].append({"seed": s, **chart_structure(tasks_only)})
     return structure
 
@@ -427,8 +427,8 @@ def _held_out(seeds: Sequence[int], rec_dir: Path) -> _HeldOut:
     """Reads every seed's ``test`` and ``test-scratch`` recordings into a `_HeldOut`."""
     out = _HeldOut()
     for s in seeds:
-        test = _read(rec_dir / test_name(s))
-        scratch = _read(rec_dir / scratch_name(s))
+        test = read_cached(rec_dir / test_name(s))
+        scratch = read_cached(rec_dir / scratch_name(s))
         out.solved_per_seed.append(sum(t.solved for t in test.tasks))
         for t in test.tasks:
             if t.solved:
@@ -478,11 +478,11 @@ def _training_solutions(seeds: Sequence[int], rec_dir: Path) -> dict[str, Any]:
     """The report's extras from the training recordings: the elbow's range (from the first
     seed's MJCF) and the g parameter of every solved training task."""
     return {
-        "elbow_range": _joint_range(_read(rec_dir / train_name(seeds[0])), "elbow"),
+        "elbow_range": _joint_range(read_cached(rec_dir / train_name(seeds[0])), "elbow"),
         "train_g": [
             float(t.final_policy[1])
             for s in seeds
-            for t in _read(rec_dir / train_name(s)).tasks
+            for t in read_cached(rec_dir / train_name(s)).tasks
             if t.solved
         ],
     }

@@ -56,9 +56,9 @@ from repro.jobs.executors import Executor, Job, JobFailed, JobResult, make_execu
 from repro.study.jobs import warm_up
 from repro.study.reproduce import (
     Study,
-    _stage_entry,
     prepare_study,
     report_job,
+    stage_entry,
     study_jobs,
     write_evaluation,
 )
@@ -432,7 +432,7 @@ class _SweepDriver:
             with ex:  # starts the workers
                 cpu = ex.startup_cpu + time.process_time() - c0
                 wall = time.perf_counter() - self.t_start
-                self.startup.update(_stage_entry(wall, cpu))
+                self.startup.update(stage_entry(wall, cpu))
                 self.log(f"sweep: {ex.name} started in {wall:.1f} s, {ex.workers} CPU(s)")
                 for run in self.todo:  # cells all of whose jobs were kept: their reports
                     if run.remaining == 0:

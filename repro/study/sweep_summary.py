@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from repro.core import safeio
-from repro.study.measures import _point
+from repro.study.measures import nearest_point
 from repro.study.statistics import bootstrap_mean
 
 __all__ = [
@@ -93,16 +93,16 @@ def sweep_headline(metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
 
     out: dict[str, dict[str, Any]] = {}
     for key, (curve, n) in _CURVES.items():
-        p, n_used = _point(metrics[curve]["plain"], n)
+        p, n_used = nearest_point(metrics[curve]["plain"], n)
         out[key] = (
             _entry(None) if p is None else _entry(p["mean"], p["ci_low"], p["ci_high"], n_used)
         )
     sc = metrics["updates_from_scratch"]
     out["updates_from_scratch"] = _entry(sc["mean"], sc["ci_low"], sc["ci_high"])
     speed = metrics.get("speed_up", {}).get("plain")
-    p, n_used = _point(metrics["updates_to_threshold"]["plain"], 20)
+    p, n_used = nearest_point(metrics["updates_to_threshold"]["plain"], 20)
     if speed:
-        point, n_used = _point(speed, 20)
+        point, n_used = nearest_point(speed, 20)
         r = (point or {}).get("median_ratio") or {}
         out["speedup_20"] = _entry(r.get("value"), r.get("ci_low"), r.get("ci_high"), n_used)
     elif p is None or p["mean"] is None or sc["mean"] is None:
