@@ -108,16 +108,16 @@ def smoke_study(tmp_path_factory) -> dict:
     base = tmp_path_factory.mktemp("smoke-study")
     rec, out = base / "recordings", base / "report"
     lines: list[str] = []
-    metrics = rp.reproduce(
-        load_config("smoke"),
-        2,
-        out,
-        rec,
+    options = rp.StudyOptions(
+        out_dir=out,
+        recordings_dir=rec,
+        seeds=2,
         workers=2,
         log=lines.append,
         command_line="test",
         report=write_report,
     )
+    metrics = rp.reproduce(load_config("smoke"), options)
     return {
         "rec": rec,
         "out": out,

@@ -140,11 +140,14 @@ def test_the_shipped_configs_are_within_the_bounds():
 def test_structure_rules_choose_the_other_rules_training_runs(tmp_path):
     """reproduce.structure_rules names the rules learned besides experiment.init's (default:
     all of them); [] leaves only the protocol's own training run per seed."""
-    from repro.study.reproduce import prepare_study, study_jobs
+    from repro.study.reproduce import StudyOptions, prepare_study, study_jobs
 
     def train_jobs(*overrides):
         config = load_config("smoke", overrides)
-        study = prepare_study(config, 2, tmp_path / "o", tmp_path / "r", force=True)
+        options = StudyOptions(
+            out_dir=tmp_path / "o", recordings_dir=tmp_path / "r", seeds=2, force=True
+        )
+        study = prepare_study(config, options)
         return sorted(j.key for j in study_jobs(study) if j.stage == "train")
 
     assert train_jobs() == sorted(

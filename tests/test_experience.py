@@ -105,17 +105,17 @@ def test_run_draws_a_live_bar_with_the_best_distance_so_far_on_a_terminal(tmp_pa
 @pytest.mark.integration
 def test_reproduce_shows_each_stage_across_worker_processes_on_a_terminal(tmp_path, capsys):
     cfg = load_config("smoke", ("reproduce.train_sizes=[2, 4]", "reproduce.n_test_tasks=2"))
-    rp.reproduce(
-        cfg,
-        1,
-        tmp_path / "out",
-        tmp_path / "rec",
+    options = rp.StudyOptions(
+        out_dir=tmp_path / "out",
+        recordings_dir=tmp_path / "rec",
+        seeds=1,
         workers=2,
         other_rules=False,
         progress_tty=True,
         log=lambda _m: None,
         report=None,  # the bars are the jobs': the report is drawn by the driver, after them
     )
+    rp.reproduce(cfg, options)
     err = capsys.readouterr().err
     assert "\r" in err
     assert "train:" in err and "1/1 runs" in err

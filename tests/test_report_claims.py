@@ -20,17 +20,17 @@ VERDICT_WORDS = {"consistent": "Consistent:", "differs": "Differs:", "undecided"
 def study(tmp_path_factory):
     base = tmp_path_factory.mktemp("claims")
     cfg = load_config("smoke", ("reproduce.train_sizes=[2, 3, 4]", "reproduce.n_test_tasks=3"))
-    rp.reproduce(
-        cfg,
-        [0, 1],
-        base / "report",
-        base / "recordings",
+    options = rp.StudyOptions(
+        out_dir=base / "report",
+        recordings_dir=base / "recordings",
+        seeds=[0, 1],
         workers=2,
         quiet=True,
         other_rules=False,
         comparisons=False,
         report=write_report,
     )
+    rp.reproduce(cfg, options)
     out = base / "report"
     return json.loads((out / "metrics.json").read_text()), (out / "REPORT.md").read_text()
 

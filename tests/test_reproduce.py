@@ -152,24 +152,16 @@ def test_report_refuses_changed_or_missing_recordings(smoke, tmp_path):
 
 
 def test_reproduce_refuses_to_overwrite_without_force(smoke, tmp_path):
+    def options(**changes):
+        kw = {"out_dir": tmp_path, "recordings_dir": tmp_path / "r", "quiet": True}
+        return rp.StudyOptions(**(kw | changes), report=write_report)
+
     with pytest.raises(rp_jobs.ReproduceError, match="--force"):
-        rp.reproduce(
-            load_config("smoke"), 1, tmp_path, smoke["rec"], quiet=True, report=write_report
-        )
+        rp.reproduce(load_config("smoke"), options(seeds=1, recordings_dir=smoke["rec"]))
     with pytest.raises(rp_jobs.ReproduceError, match="seeds"):
-        rp.reproduce(
-            load_config("smoke"), 0, tmp_path, tmp_path / "r", quiet=True, report=write_report
-        )
+        rp.reproduce(load_config("smoke"), options(seeds=0))
     with pytest.raises(rp_jobs.ReproduceError, match="workers"):
-        rp.reproduce(
-            load_config("smoke"),
-            1,
-            tmp_path,
-            tmp_path / "r",
-            workers=0,
-            quiet=True,
-            report=write_report,
-        )
+        rp.reproduce(load_config("smoke"), options(seeds=1, workers=0))
 
 
 @pytest.mark.integration
@@ -180,14 +172,16 @@ def test_one_seed_in_process(tmp_path):
     cfg = load_config("smoke", ("reproduce.train_sizes=[2]", "reproduce.n_test_tasks=2"))
     m = rp.reproduce(
         cfg,
-        [3],
-        tmp_path / "out",
-        tmp_path / "rec",
-        workers=1,
-        quiet=True,
-        other_rules=False,
-        comparisons=False,
-        report=write_report,
+        rp.StudyOptions(
+            out_dir=tmp_path / "out",
+            recordings_dir=tmp_path / "rec",
+            seeds=[3],
+            workers=1,
+            quiet=True,
+            other_rules=False,
+            comparisons=False,
+            report=write_report,
+        ),
     )
     point = m["param_error"]["plain"][0]
     assert point["n"] == 2 and point["mean"] is not None
@@ -470,11 +464,16 @@ def test_uniform_vs_active_selection(smoke):
 @pytest.mark.integration
 def test_comparisons_leave_the_papers_numbers_unchanged(tmp_path):
     cfg = load_config("smoke", ("reproduce.train_sizes=[2, 3]", "reproduce.n_test_tasks=2"))
-    kw = {"workers": 1, "quiet": True, "other_rules": False}
+    kw = {"seeds": [1], "workers": 1, "quiet": True, "other_rules": False, "report": None}
     off = rp.reproduce(
-        cfg, [1], tmp_path / "o1", tmp_path / "r1", comparisons=False, **kw, report=None
+        cfg,
+        rp.StudyOptions(
+            out_dir=tmp_path / "o1", recordings_dir=tmp_path / "r1", comparisons=False, **kw
+        ),
     )
-    on = rp.reproduce(cfg, [1], tmp_path / "o2", tmp_path / "r2", **kw, report=None)
+    on = rp.reproduce(
+        cfg, rp.StudyOptions(out_dir=tmp_path / "o2", recordings_dir=tmp_path / "r2", **kw)
+    )
     assert off["methods"] == {} and on["methods"]
     for key in ("param_error", "distance_before_learning_m", "updates_to_threshold"):
         assert on[key] == off[key]

@@ -111,16 +111,16 @@ def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
 @pytest.mark.xdist_group("sweep")
 def test_a_cell_equals_repro_reproduce_of_the_same_config(swept, tmp_path):
     config = load_config("smoke", (*SETS[1::2], "power.sigma_w=5"))
-    metrics = rp.reproduce(
-        config,
-        2,
-        tmp_path / "out",
-        tmp_path / "rec",
+    options = rp.StudyOptions(
+        out_dir=tmp_path / "out",
+        recordings_dir=tmp_path / "rec",
+        seeds=2,
         workers=2,
         executor="process",
         quiet=True,
         report=None,  # metrics.json only: the same metrics as the cell's report job's
     )
+    metrics = rp.reproduce(config, options)
     cell = json.loads((swept / CELLS[1] / "metrics.json").read_text())
     assert _metrics_without_times(cell) == _metrics_without_times(metrics)
     assert metrics["elapsed_s"].keys() == cell["elapsed_s"].keys()

@@ -131,6 +131,7 @@ def reproduce(
     from repro.core.config import load_config
     from repro.present.report import report as write_report
     from repro.study.jobs import default_recordings_dir
+    from repro.study.options import StudyOptions
     from repro.study.reproduce import reproduce as run_reproduction
 
     if seeds < 1:
@@ -138,6 +139,18 @@ def reproduce(
     study_seeds = seed_list(first_seed, seeds)
     config = load_config(config_source, overrides).check_study(study_seeds)
     rec_dir = recordings_dir or default_recordings_dir(out)
+    options = StudyOptions(
+        out_dir=out,
+        recordings_dir=rec_dir,
+        seeds=study_seeds,
+        workers=workers,
+        executor=executor,
+        address=address,
+        force=force,
+        quiet=quiet,
+        command_line=command_line(),
+        report=write_report,
+    )
     # both folders must be writable before minutes of learning start
     _check_report_folder(out, force)
     safeio.check_folder_writable(rec_dir)
@@ -146,19 +159,7 @@ def reproduce(
             if force:  # the earlier reproduction comes back if this one fails
                 stack.enter_context(safeio.replacing_files(rec_dir, _reproduction_file))
                 stack.enter_context(safeio.replacing_files(out, _report_file))
-            metrics = run_reproduction(
-                config,
-                study_seeds,
-                out,
-                rec_dir,
-                workers=workers,
-                executor=executor,
-                address=address,
-                force=force,
-                quiet=quiet,
-                command_line=command_line(),
-                report=write_report,
-            )
+            metrics = run_reproduction(config, options)
     except KeyboardInterrupt as exc:
         raise Interrupted.after(
             exc,
@@ -228,26 +229,25 @@ def sweep(
     metric, what the results are sensitive to) and OUT/sweep_<key>.png.
     """
     from repro.present.report import report as write_report
+    from repro.study.options import StudyOptions
     from repro.study.sweep import parse_grid, run_sweep
 
     parsed = parse_grid(grid)
-    log = _progress_log(quiet)
+    options = StudyOptions(
+        out_dir=out,
+        seeds=seed_list(first_seed, seeds),
+        workers=workers,
+        executor=executor,
+        address=address,
+        force=force,
+        resume=resume,
+        quiet=quiet,
+        command_line=command_line(),
+        log=_progress_log(quiet),
+        report=write_report,
+    )
     try:
-        run_sweep(
-            out,
-            base=config_source,
-            grid=parsed,
-            sets=overrides,
-            seeds=seed_list(first_seed, seeds),
-            executor=executor,
-            address=address,
-            workers=workers,
-            resume=resume,
-            force=force,
-            command_line=command_line(),
-            log=log,
-            report=write_report,
-        )
+        run_sweep(options, base=config_source, grid=parsed, sets=overrides)
     except KeyboardInterrupt as exc:
         raise Interrupted.after(
             exc, f"the finished cells and jobs are kept in {out}; --resume runs the rest"
@@ -303,6 +303,7 @@ def ablation(
     """
     from repro.core import safeio
     from repro.study.ablation import run_ablation
+    from repro.study.options import StudyOptions
 
     study_seeds = seed_list(first_seed, seeds)
     _load_config(config_source, overrides)  # a bad --set fails here, before anything runs
@@ -313,17 +314,16 @@ def ablation(
         )
     safeio.check_folder_writable(out)
     safeio.check_folder_writable(recordings_dir)
-    log = _progress_log(quiet)
-    run_ablation(
-        out,
-        recordings_dir,
-        base=config_source or "paper",
+    options = StudyOptions(
+        out_dir=out,
+        recordings_dir=recordings_dir,
         seeds=study_seeds,
         workers=workers,
-        extra_overrides=overrides,
+        quiet=quiet,
         command_line=command_line(),
-        log=log,
+        log=_progress_log(quiet),
     )
+    run_ablation(options, base=config_source or "paper", extra_overrides=overrides)
     click.echo(f"ablation written to {os.path.join(out, 'ABLATION.md')}")
 
 

@@ -31,9 +31,9 @@ the reported updates from scratch are measured out of sample.
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,8 +42,10 @@ import numpy as np
 from repro.core import safeio
 from repro.core.config import RunConfig, load_config
 from repro.jobs.executors import worker_pool
-from repro.study.jobs import scratch_updates_job
+from repro.study.jobs import default_recordings_dir, scratch_updates_job
 from repro.study.measures import t_interval
+from repro.study.options import StudyOptions
+from repro.study.options import seed_list as options_seed_list
 from repro.study.paper import paper_headline
 from repro.study.reproduce import reproduce
 
@@ -174,26 +176,26 @@ def _slug(name: str) -> str:
 
 
 def run_ablation(
-    out_dir: str | os.PathLike = "reports/ablation",
-    recordings_dir: str | os.PathLike = "recordings/ablation",
+    options: StudyOptions,
     *,
     base: str = "paper",
-    seeds: int | Sequence[int] = 5,
     steps: Sequence[tuple[str, Sequence[str]]] = STEPS,
     sizes: Sequence[int] = ABLATION_SIZES,
-    workers: int = 2,
     extra_overrides: Sequence[str] = (),
-    command_line: str = "",
-    log: Callable[[str], None] = lambda _m: None,
 ) -> list[dict]:
     """Runs every step of the ablation and writes ablation.json and ABLATION.md (see above).
 
-    `seeds`: root seeds, or a count k for seeds 0..k-1. Every step's config is checked for the
-    study (`RunConfig.check_study`: theta*'s pool, calibration seeds) before the first runs.
+    `options` (`repro.study.options.StudyOptions`): ``out_dir`` and ``recordings_dir``
+    (default `repro.study.jobs.default_recordings_dir` of ``out_dir``) get one sub-folder a
+    step; ``seeds``: root seeds, or a count k for seeds 0..k-1; ``workers``, ``command_line``,
+    ``log`` (default nowhere). Every step's config is checked for the study
+    (`RunConfig.check_study`: theta*'s pool, calibration seeds) before the first runs.
     """
 
-    out = Path(out_dir)
-    seed_list = _seed_list(seeds)
+    out = Path(options.out_dir)
+    recordings_dir = options.recordings_dir or default_recordings_dir(out)
+    log = options.log or (lambda _m: None)
+    seed_list = options.seed_list
     base_config = load_config(base, tuple(extra_overrides))
     size_override = "reproduce.train_sizes=[" + ", ".join(str(n) for n in sizes) + "]"
     planned = []
@@ -206,19 +208,20 @@ def run_ablation(
     for name, resolved, config in planned:
         slug = _slug(name)
         log(f"ablation: {name} ({', '.join(resolved) or 'no overrides'})")
-        metrics = reproduce(
-            config,
-            seed_list,
-            out / slug,
-            Path(recordings_dir) / slug,
-            workers=workers,
+        step = dataclasses.replace(
+            options,
+            seeds=seed_list,
+            out_dir=out / slug,
+            recordings_dir=Path(recordings_dir) / slug,
             force=True,
             quiet=True,
-            command_line=command_line,
+            log=None,
+            report=None,
             variants=("plain",),
             other_rules=False,
             comparisons=False,
         )
+        metrics = reproduce(config, step)
         entries.append(
             {
                 "name": name,
@@ -230,11 +233,6 @@ def run_ablation(
         )
         _write(out, base, seed_list, entries)
     return entries
-
-
-def _seed_list(seeds: int | Sequence[int]) -> list[int]:
-    """Root seeds from a count k (0..k-1) or a sequence."""
-    return list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
 
 
 def _write(out: Path, base: str, seeds: list[int], entries: list[dict]) -> None:
@@ -330,7 +328,7 @@ def calibrate(
     counted at the cap).
     """
     configs = [load_config(base, (*extra_overrides, f"{key}={v!r}")) for v in values]
-    seed_list = _seed_list(seeds)
+    seed_list = options_seed_list(seeds)
     jobs = [(c, s) for c in configs for s in seed_list]
     if workers > 1:
         with worker_pool(workers) as pool:

@@ -24,6 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from repro.study.options import StudyOptions
 from repro.study.sweep import run_sweep
 
 GRID = {"power.sigma_w": ["2.5", "5.0"], "power.n_best": ["5", "10"]}
@@ -121,14 +122,13 @@ def main(argv=None) -> int:
         for name in args.executors.split(","):
             out = Path(tmp, name)
             t0 = time.perf_counter()
-            run_sweep(
-                out,
-                base="quick",
-                grid=GRID,
+            options = StudyOptions(
+                out_dir=out,
                 seeds=2,
                 executor=name,
                 workers=None if name == "inline" else args.workers,
             )
+            run_sweep(options, base="quick", grid=GRID)
             walls[name] = time.perf_counter() - t0
             cpus[name] = jobs_cpu(out)
             print(f"{name:<8} {walls[name]:7.1f} s wall, jobs {cpus[name]:.1f} CPU s", flush=True)

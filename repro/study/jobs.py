@@ -33,6 +33,7 @@ from repro.skill import metrics as m
 from repro.skill.dataset import ReuseRules, training_set
 from repro.skill.fitting import fit_dataset
 from repro.study.measures import landing_distances
+from repro.study.options import VARIANTS
 
 __all__ = [
     "EVALUATION_FILE",
@@ -56,8 +57,6 @@ EVALUATION_FORMAT = "repro-evaluation"
 EVALUATION_VERSION = 3
 """3: ``motion_error`` is the unclipped trajectory's (``motion_error_clipped`` beside it) and
 theta* comes from ``reproduce.theta_star_pool``; an older file's numbers mean other things."""
-VARIANTS = ("plain", "reuse")
-"""Skill variants: "plain" (solved tasks' final policies) and "reuse" (plus PoWER's trajectory)."""
 METRICS = ("param_error", "distance_before_learning_m", "updates_to_threshold")
 """metrics.json keys of the three curves (figures 5, 6 and 7)."""
 FIGURE4_N = 5

@@ -156,9 +156,10 @@ from repro.study.jobs import (
     warm_up,
     with_experiment,
 )
+from repro.study.options import StudyOptions
 from repro.study.results import compute_metrics, load_evaluation
 
-__all__ = ["reproduce"]
+__all__ = ["StudyOptions", "reproduce"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -195,51 +196,18 @@ class Study:
     """Also run `repro.study.comparisons` (other skill methods, active selection)."""
 
 
-def prepare_study(
-    config: RunConfig,
-    seeds: int | Sequence[int],
-    out_dir: str | os.PathLike,
-    recordings_dir: str | os.PathLike | None = None,
-    *,
-    force: bool = False,
-    command_line: str = "",
-    log: Callable[[str], None] = print,
-    variants: Sequence[str] = VARIANTS,
-    other_rules: bool = True,
-    report: Callable[..., dict] | None = None,
-    keep: Iterable[str] = (),
-    comparisons: bool = True,
-) -> Study:
-    """Checks the arguments and clears the recordings folder (except the names in `keep`).
-
-    `config`, `seeds`, `out_dir`, `recordings_dir` and `log` are `reproduce`'s; the others:
-
-    force : bool
-        Replace the recordings of an earlier reproduction in the recordings folder.
-    command_line : str
-        Recorded as provenance.
-    variants : sequence of str
-        Skill variants to evaluate (default both; the ablation uses "plain" only).
-    other_rules : bool
-        Also learn the training tasks under the other initialisation rules that
-        ``reproduce.structure_rules`` names (for the chart structure each rule produces; the
-        ablation leaves them out).
-    report : callable, optional
-        ``report(recordings_dir, out_dir, log=...) -> metrics``: draws the figures and REPORT.md
-        (`repro report`'s `repro.present.report.report`, which the CLI hands in); None: only
-        ``metrics.json`` (the ablation).
-    keep : iterable of str
-        Names in the recordings folder to leave in place (a resumed sweep cell's finished jobs).
-    comparisons : bool
-        Also run `repro.study.comparisons` (other skill methods, active selection; config
-        ``reproduce.methods`` and ``reproduce.compare_selection``); the ablation leaves them out.
-    """
-    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+def prepare_study(config: RunConfig, options: StudyOptions, keep: Iterable[str] = ()) -> Study:
+    """Checks the config and `options` (`StudyOptions`: the seeds, folders, variants, ...) and
+    clears the recordings folder, except the names in `keep` (a resumed sweep cell's finished
+    jobs); an earlier reproduction there is replaced only with ``options.force``."""
+    seeds, variants = options.seeds, options.variants
+    seed_list = options.seed_list
     if not seed_list or any(s < 0 for s in seed_list) or len(set(seed_list)) != len(seed_list):
         raise ReproduceError(f"seeds must be a positive count or distinct seeds >= 0, got {seeds}")
     if not variants or any(v not in VARIANTS for v in variants):
         raise ReproduceError(f"variants must be among {', '.join(VARIANTS)}, got {variants}")
     config = config.validate().check_study(seed_list)
+    out_dir, recordings_dir = options.out_dir, options.recordings_dir
     rec_dir = (
         Path(recordings_dir) if recordings_dir is not None else default_recordings_dir(out_dir)
     )
@@ -248,7 +216,7 @@ def prepare_study(
     existing = sorted(
         p.name for p in rec_dir.iterdir() if is_study_output(p.name) and p.name not in kept
     )
-    if existing and not force:
+    if existing and not options.force:
         raise ReproduceError(
             f"{rec_dir} already holds a reproduction ({existing[0]}, ...); pass --force to "
             f"replace it, or `{command('repro', 'report', rec_dir, '--out', out_dir, '--force')}` "
@@ -265,13 +233,13 @@ def prepare_study(
         variants=tuple(variants),
         rules_other=(
             [r for r in INIT_RULES if r != rule and r in config.reproduce.structure_rules]
-            if other_rules
+            if options.other_rules
             else []
         ),
-        command_line=command_line,
-        report=report,
-        log=log,
-        comparisons=comparisons,
+        command_line=options.command_line,
+        report=options.report,
+        log=options.log or print,
+        comparisons=options.comparisons,
     )
 
 
@@ -624,56 +592,16 @@ def _run_study(study: Study, ex: Executor, *, quiet: bool, progress_tty: bool | 
     )
 
 
-def reproduce(
-    config: RunConfig,
-    seeds: int | Sequence[int] = 5,
-    out_dir: str | os.PathLike = "reports/paper",
-    recordings_dir: str | os.PathLike | None = None,
-    *,
-    workers: int = 2,
-    executor: str | None = None,
-    address: str | None = None,
-    force: bool = False,
-    quiet: bool = False,
-    command_line: str = "",
-    log: Callable[[str], None] | None = None,
-    variants: Sequence[str] = VARIANTS,
-    other_rules: bool = True,
-    report: Callable[..., dict] | None = None,
-    progress_tty: bool | None = None,
-    comparisons: bool = True,
-) -> dict:
+def reproduce(config: RunConfig, options: StudyOptions | None = None) -> dict:
     """Reruns the paper's experiments and writes the report (see the module docstring).
 
     Parameters
     ----------
     config : RunConfig
         E.g. ``load_config("paper")``.
-    seeds : int or sequence of int
-        Root seeds (an int k: 0..k-1); a seed's numbers do not depend on the others.
-    out_dir : path
-        Report folder: figures, ``metrics.json``, ``REPORT.md`` (created if missing).
-    recordings_dir : path, optional
-        Where recordings and ``evaluation.json`` go; default `default_recordings_dir(out_dir)`.
-    workers : int
-        Worker processes, or CPUs of a local Ray instance (1 with no `executor`: everything in
-        this process).
-    executor : str, optional
-        "process", "inline" or "ray" (`repro.jobs.executors`); default "ray" with an `address`,
-        else "inline" for one worker, else "process".
-    address : str, optional
-        The Ray cluster to run on (``auto``, ``host:port``); default RAY_ADDRESS, else a local
-        instance.
-    quiet : bool
-        No progress lines on stderr.
-    log : callable, optional
-        Receives the progress lines instead of stderr.
-    progress_tty : bool, optional
-        Live progress bars (True) or plain lines (False) on stderr for the train, test and
-        evaluate stages; default: bars when stderr is a terminal. Nothing when `quiet`.
-    force, command_line, variants, other_rules, report, comparisons
-        As `prepare_study`: replace an earlier reproduction; provenance; the skill variants; the
-        other initialisation rules; the figures and REPORT.md; the comparisons beyond the paper.
+    options : StudyOptions, optional
+        The seeds, folders, executor, log and report (`repro.study.options.StudyOptions`; the
+        CLI builds it from its options); default: its defaults.
 
     Returns
     -------
@@ -688,19 +616,9 @@ def reproduce(
         A job raised or its worker died (the message names the seed and the stage).
     """
 
-    log = log or default_log(quiet)
-    ex = _executor_for(executor, workers, address)
-    study = prepare_study(
-        config,
-        seeds,
-        out_dir,
-        recordings_dir,
-        force=force,
-        command_line=command_line,
-        log=log,
-        variants=variants,
-        other_rules=other_rules,
-        report=report,
-        comparisons=comparisons,
-    )
-    return _run_study(study, ex, quiet=quiet, progress_tty=progress_tty)
+    options = options or StudyOptions()
+    options = dataclasses.replace(options, log=options.log or default_log(options.quiet))
+    workers = 2 if options.workers is None else options.workers
+    ex = _executor_for(options.executor, workers, options.address)
+    study = prepare_study(config, options)
+    return _run_study(study, ex, quiet=options.quiet, progress_tty=options.progress_tty)

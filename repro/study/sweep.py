@@ -39,6 +39,7 @@ in ``.jobs.jsonl`` are written): an interrupted sweep loses at most the jobs tha
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -54,6 +55,7 @@ from repro.core import safeio
 from repro.core.config import ConfigError, RunConfig, load_config
 from repro.jobs.executors import Executor, Job, JobFailed, JobResult, make_executor
 from repro.study.jobs import warm_up
+from repro.study.options import StudyOptions
 from repro.study.reproduce import (
     Study,
     prepare_study,
@@ -340,8 +342,7 @@ def _plan_cell_run(
     seed_list: list[int],
     *,
     resume: bool,
-    command_line: str,
-    report: Callable[..., dict] | None,
+    options: StudyOptions,
 ) -> _CellRun:
     """A cell's study and jobs. With `resume`, the jobs its journal lists whose files are all
     there are kept as finished; everything else in the cell's folder (a job cut short, another
@@ -351,16 +352,13 @@ def _plan_cell_run(
     header = _journal_header(cell, seed_list)
     journal = _read_journal(folder / JOURNAL, header) if resume else {}
     rec = folder / "recordings"
+    cell_options = dataclasses.replace(
+        options, seeds=seed_list, out_dir=folder, recordings_dir=rec, force=True
+    )
     study = prepare_study(  # clears nothing yet: the journal decides what is kept
         cell.config,
-        seed_list,
-        folder,
-        rec,
-        force=True,
-        command_line=command_line,
-        log=lambda _m: None,
+        dataclasses.replace(cell_options, log=lambda _m: None),
         keep=[p.name for p in rec.iterdir()] if rec.is_dir() else (),
-        report=report,
     )
     study.prefix = f"{cell.dir}/"
     study.label = f"{cell.label}, "
@@ -372,7 +370,7 @@ def _plan_cell_run(
             done[job.key] = JobResult(e["value"], e["start"], e["end"], e.get("host", ""))
     keep = {n for j in jobs if j.key in done for n in j.outputs}
     # clear what the kept jobs did not write (a job cut short, another config's files)
-    prepare_study(cell.config, seed_list, folder, rec, force=True, keep=keep)
+    prepare_study(cell.config, cell_options, keep=keep)
     for p in (folder / "metrics.json", folder / "REPORT.md"):
         p.unlink(missing_ok=True)
     lines = [json.dumps(header)] + [json.dumps(journal[k], default=_json_default) for k in done]
@@ -503,28 +501,21 @@ class _SweepDriver:
 
 
 def run_sweep(
-    out_dir: str | os.PathLike,
+    options: StudyOptions,
     *,
     base: str | None = None,
     grid: Mapping[str, Sequence[str]] | None = None,
     sets: Sequence[str] = (),
-    seeds: int | Sequence[int] = 5,
-    executor: str = "ray",
-    address: str | None = None,
-    workers: int | None = None,
-    resume: bool = False,
-    force: bool = False,
-    command_line: str = "",
-    log: Callable[[str], None] = lambda _m: None,
-    report: Callable[..., dict] | None = None,
 ) -> dict:
-    """Runs the sweep (see the module docstring) and returns the content of sweep.json.
+    """Runs the sweep (see the module docstring) into ``options.out_dir`` and returns the content
+    of sweep.json: the cells of `base` with `sets`, one per combination of `grid` values.
 
-    ``report`` draws each cell's figures and REPORT.md (`repro.present.report.report`, which the CLI
-    hands in, as `repro.study.reproduce.reproduce` takes it); None: each cell's metrics.json only.
-
-    ``seeds``: the root seeds of every cell, or a count k for seeds 0..k-1 (sweep.json and each
-    cell's evaluation.json name them; ``--resume`` keeps only cells of the same seeds).
+    `options` (`repro.study.options.StudyOptions`): ``report`` draws each cell's figures and
+    REPORT.md (`repro.present.report.report`, which the CLI hands in, as
+    `repro.study.reproduce.reproduce` takes it); None: each cell's metrics.json only. ``seeds``:
+    the root seeds of every cell, or a count k for seeds 0..k-1 (sweep.json and each cell's
+    evaluation.json name them; ``resume`` keeps only cells of the same seeds). ``executor``:
+    default "ray"; ``workers``: default all the cores; ``log``: default nowhere.
 
     Raises `SweepError` (one line) for a sweep that cannot start, or for a failed job (naming
     its cell and seed), after every finished cell has been written; `ConfigError` for a cell
@@ -532,7 +523,14 @@ def run_sweep(
     """
 
     grid = dict(grid or {})
-    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    seeds, resume, force, command_line = (
+        options.seeds,
+        options.resume,
+        options.force,
+        options.command_line,
+    )
+    log = options.log or (lambda _m: None)
+    seed_list = options.seed_list
     if not seed_list or len(set(seed_list)) != len(seed_list) or min(seed_list) < 0:
         raise SweepError(f"--seeds must be >= 1 distinct seeds >= 0, got {seeds}")
     if resume and force:
@@ -540,11 +538,11 @@ def run_sweep(
     cells = plan_cells(base, grid, sets)  # every config is checked before anything starts
     for cell in cells:
         cell.config.check_study(seed_list)
-    out = Path(out_dir)
+    out = Path(options.out_dir)
     earlier = _earlier_sweep(out, cells, resume=resume, force=force)
     safeio.check_folder_writable(out)
     # Ray missing: one line, before any work
-    ex = make_executor(executor, workers, address, warm_up=warm_up)
+    ex = make_executor(options.executor or "ray", options.workers, options.address, warm_up=warm_up)
     if force:
         _remove(earlier)
     doc = _sweep_doc(base, sets, grid, cells, seed_list, ex.name, command_line)
@@ -557,9 +555,7 @@ def run_sweep(
             summary.add(cell, metrics)
             log(f"sweep: {cell.label} finished earlier, kept")
             continue
-        run = _plan_cell_run(
-            cell, out, seed_list, resume=resume, command_line=command_line, report=report
-        )
+        run = _plan_cell_run(cell, out, seed_list, resume=resume, options=options)
         todo.append(run)
         if run.done:
             kept = f"{len(run.done)} of {len(run.jobs)} jobs finished earlier, kept"
