@@ -20,12 +20,8 @@ def _fig2(tmp_path, curve_labels):
     cp = np.c_[np.sin(ca)[:, None] * np.ones((1, 37))]
     return figures.policy_vs_angle_figure(
         tmp_path / "fig2.png",
-        angles=angles,
-        policies=policies,
-        labels=labels,
-        curve_angles=ca,
-        curve_policies=cp,
-        curve_labels=curve_labels(ca),
+        solved=figures.PolicyPoints(angles, policies, labels),
+        skill=figures.PolicyPoints(ca, cp, curve_labels(ca)),
         boundaries=[2.2],
         title="test",
     ), ca
@@ -60,11 +56,10 @@ def test_every_figure_is_written_as_png_and_svg(tmp_path):
         curves,
         ylabel="updates",
         title="t",
-        paper=[(9, 4.0), (20, 2.0)],
-        paper_unit=" updates",
-        baseline={"mean": 15.0, "ci_low": -3.0, "ci_high": 30.0},
-        baseline_label="from scratch (ours)",
-        paper_baseline=22.0,
+        paper=figures.PaperMarks([(9, 4.0), (20, 2.0)], " updates", baseline=22.0),
+        baseline=figures.Baseline(
+            {"mean": 15.0, "ci_low": -3.0, "ci_high": 30.0}, "from scratch (ours)"
+        ),
     )
     for ext in ("png", "svg"):
         assert (tmp_path / f"fig7.{ext}").stat().st_size > 5000
@@ -108,10 +103,10 @@ def test_a_wide_baseline_interval_and_long_labels_stay_legible(tmp_path):
         curves,
         ylabel="updates",
         title="t",
-        paper=[(6, 6.0), (15, 3.0)],
-        paper_label=long_label,
-        baseline={"mean": 25.0, "ci_low": -17.0, "ci_high": 67.0},
-        baseline_label="from scratch (ours)",
+        paper=figures.PaperMarks([(6, 6.0), (15, 3.0)], label=long_label),
+        baseline=figures.Baseline(
+            {"mean": 25.0, "ci_low": -17.0, "ci_high": 67.0}, "from scratch (ours)"
+        ),
     )
     ax = fig.axes[0]
     top = ax.get_ylim()[1]

@@ -43,6 +43,9 @@ from repro.learning.dmp import PARAM_NAMES
 
 __all__ = [
     "ArmThrow",
+    "Baseline",
+    "PaperMarks",
+    "PolicyPoints",
     "curve_figure",
     "learning_curves_figure",
     "policy_vs_angle_figure",
@@ -118,6 +121,41 @@ def paper_label(points: Sequence[tuple[float, float]], unit: str = "", digits: i
     return f"paper, reported in text: {values}" if values else "paper, reported in text"
 
 
+@dataclass(frozen=True)
+class PaperMarks:
+    """The paper's reported values on a curve figure (`curve_figure`), already scaled."""
+
+    points: Sequence[tuple[float, float]] = ()
+    """(n, value) reference marks, drawn as black crosses."""
+    unit: str = ""
+    """Unit of the values in the marks' legend text (e.g. "%", " cm")."""
+    label: str | None = None
+    """Legend text of the marks; default `paper_label(points, unit)`."""
+    baseline: float | None = None
+    """The paper's value for the baseline (a dotted line)."""
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """A level the curves of a `curve_figure` are compared with (e.g. learning from scratch)."""
+
+    point: dict
+    """``{mean, ci_low, ci_high}``, unscaled."""
+    label: str = "baseline"
+
+
+@dataclass(frozen=True)
+class PolicyPoints:
+    """Policies against the target angle, each with its chart (`policy_vs_angle_figure`)."""
+
+    angles: np.ndarray
+    """(n,) target angles (rad)."""
+    policies: np.ndarray
+    """(n, D) policies."""
+    labels: np.ndarray
+    """(n,) the chart of each."""
+
+
 def _series(points: Sequence[dict], scale: float):
     n = np.array([p["n"] for p in points], dtype=float)
 
@@ -151,12 +189,8 @@ def curve_figure(
     ylabel: str,
     title: str,
     scale: float = 1.0,
-    paper: Sequence[tuple[float, float]] = (),
-    baseline: dict | None = None,
-    baseline_label: str = "",
-    paper_baseline: float | None = None,
-    paper_label: str | None = None,
-    paper_unit: str = "",
+    paper: PaperMarks = PaperMarks(),
+    baseline: Baseline | None = None,
     dashed: Sequence[str] = (),
     band_alpha: float = 0.2,
 ) -> Figure:
@@ -168,12 +202,11 @@ def curve_figure(
     curves : label -> curve points {n, mean, ci_low, ci_high}.
     ylabel, title : axis label and title.
     scale : factor applied to every value (e.g. 100 for % or cm).
-    paper : (n, value) reference marks (already scaled).
-    baseline : {mean, ci_low, ci_high} drawn as a dashed horizontal line; its interval is a
-        grey bar right of the curves (not a band across the plot, which a wide interval would
-        fill), cut at the top of the axes with its upper end written there.
-    paper_baseline : the paper's value for the baseline (dotted line).
-    paper_label : legend text of the marks; default `paper_label(paper, paper_unit)`.
+    paper : the paper's reported values (`PaperMarks`): crosses, and a dotted line for its
+        baseline.
+    baseline : drawn as a dashed horizontal line (`Baseline`); its interval is a grey bar
+        right of the curves (not a band across the plot, which a wide interval would fill), cut
+        at the top of the axes with its upper end written there.
     dashed : labels of curves drawn dashed (e.g. one that often lies on another).
     band_alpha : opacity of the curves' bands.
     """
@@ -192,32 +225,33 @@ def curve_figure(
     if any(np.isfinite(_series(pts, scale)[2]).any() for pts in curves.values()):
         handles.append(Patch(color="0.5", alpha=0.3, label="95% interval over seeds"))
     base = None
-    if baseline is not None and baseline.get("mean") is not None:
-        label = baseline_label or "baseline"
-        base = (baseline, label)
-        base_line = ax.axhline(baseline["mean"] * scale, color="0.25", ls="--", lw=1.8, label=label)
+    if baseline is not None and baseline.point.get("mean") is not None:
+        base = baseline
+        base_line = ax.axhline(
+            baseline.point["mean"] * scale, color="0.25", ls="--", lw=1.8, label=baseline.label
+        )
         handles.append(base_line)
-    if paper_baseline is not None:
+    if paper.baseline is not None:
         handles.append(
             ax.axhline(
-                paper_baseline,
+                paper.baseline,
                 color="k",
                 ls=":",
                 lw=1.8,
-                label=f"from scratch, paper, reported in text: {paper_baseline:g}",
+                label=f"from scratch, paper, reported in text: {paper.baseline:g}",
             )
         )
-    if paper:
-        px, py = zip(*paper, strict=True)
-        text = paper_label if paper_label is not None else _paper_text(paper, paper_unit)
+    if paper.points:
+        px, py = zip(*paper.points, strict=True)
+        text = paper.label if paper.label is not None else _paper_text(paper.points, paper.unit)
         (marks,) = ax.plot(px, py, "kx", ms=11, mew=2.5, label=text, zorder=5)
         handles.append(marks)
     ax.set_xlabel("number of training tasks n")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     _set_ylim(ax, curves, scale)
-    if base is not None and base[0].get("ci_low") is not None:
-        bar = _baseline_bar(ax, curves, base[0], scale, f"{base[1]}, 95% interval")
+    if base is not None and base.point.get("ci_low") is not None:
+        bar = _baseline_bar(ax, curves, base.point, scale, f"{base.label}, 95% interval")
         handles.insert(handles.index(base_line) + 1, bar)
     ax.grid(alpha=0.3)
     _legend_below(fig, handles)
@@ -376,12 +410,8 @@ def _paper_text(points: Sequence[tuple[float, float]], unit: str) -> str:
 def policy_vs_angle_figure(
     path: str | os.PathLike,
     *,
-    angles: np.ndarray,
-    policies: np.ndarray,
-    labels: np.ndarray,
-    curve_angles: np.ndarray,
-    curve_policies: np.ndarray,
-    curve_labels: np.ndarray,
+    solved: PolicyPoints,
+    skill: PolicyPoints,
     boundaries: Sequence[float] = (),
     title: str = "",
     params: Sequence[int] = DEFAULT_PARAMS,
@@ -390,14 +420,15 @@ def policy_vs_angle_figure(
 
     Parameters
     ----------
-    angles : (n,) target angle of each training policy (rad).
-    policies : (n, D) training policies; labels : (n,) their chart.
-    curve_angles, curve_policies, curve_labels : the skill's prediction along the surface
-        (angle, policy, the chart its classifier picks), drawn as lines broken where the chart
-        changes, each segment in its chart's colour (``gid`` ``skill-chart-<c>``).
+    solved : the solved training tasks' policies and their chart (`PolicyPoints`).
+    skill : the skill's prediction along the surface (angle, policy, the chart its classifier
+        picks), drawn as lines broken where the chart changes, each segment in its chart's
+        colour (``gid`` ``skill-chart-<c>``).
     boundaries : angles where the skill's classifier switches chart (dashed verticals).
     params : indices of the parameters to show (one panel each).
     """
+    angles, policies, labels = solved.angles, solved.policies, solved.labels
+    curve_angles, curve_policies, curve_labels = skill.angles, skill.policies, skill.labels
     params = [j for j in params if j < policies.shape[1]]
     cols = 3
     rows = max(1, int(np.ceil(len(params) / cols)))

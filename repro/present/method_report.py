@@ -124,15 +124,16 @@ def methods_figures(methods: Mapping[str, dict], out_dir, scratch: dict | None =
         curves = {
             LABELS.get(m, m): [p for p in methods[m][key] if p["mean"] is not None] for m in methods
         }
-        has_scratch = key == "updates_to_threshold" and scratch and scratch.get("mean") is not None
+        baseline = None
+        if key == "updates_to_threshold" and scratch and scratch.get("mean") is not None:
+            baseline = figures.Baseline(scratch, "from scratch")
         figures.curve_figure(
             Path(out_dir) / fname,
             {label: pts for label, pts in curves.items() if pts},
             ylabel=ylabel,
             title=f"{title}, one line per skill method (95% bands over seeds)",
             scale=scale,
-            baseline=scratch if has_scratch else None,
-            baseline_label="from scratch",
+            baseline=baseline,
             dashed=[LABELS.get("one_chart", "one_chart")],  # it often equals the paper's skill
             band_alpha=0.1,
         )

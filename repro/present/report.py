@@ -187,8 +187,7 @@ def _draw_curves(evaluation: dict, metrics: dict, config, out: Path) -> dict:
         ylabel="relative policy error (%)",
         title="Figure 5: predicted policy parameter error on held-out tasks",
         scale=100.0,
-        paper=[(n, 100 * v) for n, v in PAPER["param_error"]],
-        paper_unit="%",
+        paper=figures.PaperMarks([(n, 100 * v) for n, v in PAPER["param_error"]], "%"),
     )
     figures.curve_figure(
         out / FIGURES["fig5b"],
@@ -196,9 +195,11 @@ def _draw_curves(evaluation: dict, metrics: dict, config, out: Path) -> dict:
         ylabel="relative error of the desired joint trajectory (%)",
         title="Figure 5b: the predicted motion's error (scale-free; not in the paper)",
         scale=100.0,
-        paper=[(n, 100 * v) for n, v in PAPER["param_error"]],
-        paper_label=figures.paper_label(
-            [(n, 100 * v) for n, v in PAPER["param_error"]], "% (figure 5's parameter error)"
+        paper=figures.PaperMarks(
+            [(n, 100 * v) for n, v in PAPER["param_error"]],
+            label=figures.paper_label(
+                [(n, 100 * v) for n, v in PAPER["param_error"]], "% (figure 5's parameter error)"
+            ),
         ),
     )
     figures.curve_figure(
@@ -207,19 +208,21 @@ def _draw_curves(evaluation: dict, metrics: dict, config, out: Path) -> dict:
         ylabel="distance to target before learning (cm)",
         title="Figure 6: where the predicted policy's dart lands",
         scale=100.0,
-        paper=[(n, 100 * v) for n, v in PAPER["distance_before_learning_m"]],
-        paper_unit=" cm",
+        paper=figures.PaperMarks(
+            [(n, 100 * v) for n, v in PAPER["distance_before_learning_m"]], " cm"
+        ),
     )
     figures.curve_figure(
         out / FIGURES["fig7"],
         {labels[v]: metrics["updates_to_threshold"][v] for v in variants},
         ylabel="PoWER updates to reach 5 cm",
         title="Figure 7: updates needed from the predicted policy",
-        paper=list(PAPER["updates_to_threshold"]),
-        paper_unit=" updates",
-        baseline=metrics["updates_from_scratch"],
-        baseline_label="from scratch (ours)",
-        paper_baseline=PAPER["updates_from_scratch"],
+        paper=figures.PaperMarks(
+            list(PAPER["updates_to_threshold"]),
+            " updates",
+            baseline=PAPER["updates_from_scratch"],
+        ),
+        baseline=figures.Baseline(metrics["updates_from_scratch"], "from scratch (ours)"),
     )
     seeds = {
         f"prediction n={n}": [seed for _, seed in names]
@@ -268,12 +271,12 @@ def _draw_charts(
     bounds = [b["angle"] for b in extra["structure"][rule][0]["boundaries"]]
     figures.policy_vs_angle_figure(
         out / file,
-        angles=dmc_dart.target_angle(dataset.tasks),
-        policies=dataset.policies,
-        labels=analysis.labels,
-        curve_angles=dmc_dart.target_angle(pts),
-        curve_policies=skill.predict(pts),
-        curve_labels=skill.predict_chart(pts),
+        solved=figures.PolicyPoints(
+            dmc_dart.target_angle(dataset.tasks), dataset.policies, analysis.labels
+        ),
+        skill=figures.PolicyPoints(
+            dmc_dart.target_angle(pts), skill.predict(pts), skill.predict_chart(pts)
+        ),
         boundaries=bounds,
         title=(
             f"Figure 2 ({rule} initialisation, seed {seed0}): {analysis.n_charts} chart(s), "

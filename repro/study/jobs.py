@@ -158,11 +158,7 @@ def _theta_star_config(config: RunConfig) -> RunConfig:
 def learn_and_record(
     config: RunConfig,
     root_seed: int,
-    targets: np.ndarray,
-    seeds: Sequence[int],
-    theta0s: np.ndarray,
-    sources: Sequence[int],
-    init_rule: str,
+    plan: GivenPlan,
     path: str | os.PathLike | None,
     *,
     command_line: str = "",
@@ -174,9 +170,9 @@ def learn_and_record(
     The loop of `repro run` (`repro.learning.experiment.learn_tasks`), whose
     `repro.runs.run.run_experiment`
     chooses each initial policy among the run's own earlier tasks; here they are given (the
-    nearest *training* solution, or a skill's prediction), which is the only difference. Each
-    task learns with its own seed `seeds[i]`. The recording's provenance holds ``init`` (the
-    rule's name, `init_rule`) and `provenance`.
+    nearest *training* solution, or a skill's prediction: `plan`), which is the only
+    difference. Each task learns with its own seed. The recording's provenance holds ``init``
+    (the plan's rule, ``plan.init_rule``) and `provenance`.
 
     Returns the `repro.learning.experiment.TaskOutcome` of every task.
     """
@@ -187,12 +183,11 @@ def learn_and_record(
             path,
             config,
             root_seed,
-            seeds,
+            [seed for _, seed, _, _ in plan.tasks],
             command_line=command_line,
             overwrite=True,
-            provenance={"init": init_rule, **(provenance or {})},
+            provenance={"init": plan.init_rule, **(provenance or {})},
         )
-    plan = GivenPlan(targets, seeds, theta0s, sources, init_rule)
     try:
         outcomes = learn_tasks(
             engine,
@@ -340,14 +335,17 @@ def job_test(config: RunConfig, seed: int, train_path: str, path: str, command_l
         theta0, source = initial_policy("nearest", x, solved, config)
         theta0s.append(theta0)
         sources.append(source)
-    outcomes = learn_and_record(
-        _theta_star_config(config),
-        seed,
+    plan = GivenPlan(
         targets,
         seeds,
         np.array(theta0s),
         sources,
         THETA_STAR_RULES[config.reproduce.theta_star_pool],
+    )
+    outcomes = learn_and_record(
+        _theta_star_config(config),
+        seed,
+        plan,
         path,
         command_line=command_line,
         provenance={"theta_star_pool": theta_star_entry(config)["pool_description"]},
@@ -407,34 +405,23 @@ def _empty_row(seed: int, variant: str, n: int, dataset, k: int) -> dict[str, An
 def _improve_predictions(
     config: RunConfig,
     seed: int,
-    label: str,
-    targets: np.ndarray,
-    seeds: Sequence[int],
-    pred: np.ndarray,
+    plan: GivenPlan,
     record_path: str | None,
     command_line: str,
     engine,
 ) -> list:
-    """Figure 7: PoWER from each held-out task's predicted policy (its own seed) until the
-    threshold or the cap; recorded to `record_path` (as `label`) when given. Returns the
+    """Figure 7: PoWER from each held-out task's predicted policy (`plan`: the task, its own seed
+    and the prediction) until the threshold or the cap; recorded to `record_path` (its rule
+    ``plan.init_rule`` the recording's label) when given. Returns the
     `repro.learning.experiment.TaskOutcome` of every task."""
     improve = improve_config(config)
     if record_path is not None:
         return learn_and_record(
-            improve,
-            seed,
-            targets,
-            seeds,
-            pred,
-            [-1] * len(targets),
-            label,
-            record_path,
-            command_line=command_line,
-            engine=engine,
+            improve, seed, plan, record_path, command_line=command_line, engine=engine
         )
     return [
-        learn_task(engine, targets[i], pred[i], improve, np.random.default_rng(seeds[i]))
-        for i in range(len(targets))
+        learn_task(engine, target, theta0, improve, np.random.default_rng(task_seed))
+        for target, task_seed, theta0, _ in plan.tasks
     ]
 
 
@@ -475,9 +462,8 @@ def job_evaluate(
     row["distance_m"] = landing_distances(result.hits, targets).tolist()
     row["hit"] = result.hits.tolist()
     label = f"predicted-{variant}-n{n}"
-    outcomes = _improve_predictions(
-        config, seed, label, targets, seeds, pred, record_path, command_line, engine
-    )
+    plan = GivenPlan(targets, seeds, pred, [-1] * len(targets), label)
+    outcomes = _improve_predictions(config, seed, plan, record_path, command_line, engine)
     row["updates"] = [int(o.updates_used) for o in outcomes]
     row["improved"] = [bool(o.solved) for o in outcomes]
     row["cpu_s"] = time.process_time() - t0
