@@ -75,7 +75,7 @@ def test_any_overrides_round_trip_through_the_resolved_toml(tmp_path_factory, ov
         (("experiment.nope=1",), "unknown key experiment.nope"),
         (("nosection.x=1",), r"unknown section \[nosection\]"),
         (("experiment.n_tasks=abc",), "must be an integer"),
-        (("experiment.n_tasks=0",), "n_tasks must be >= 1"),
+        (("experiment.n_tasks=0",), r"n_tasks must be in \[1, 10000\], got 0"),
         (("experiment.init=random",), "init must be one of"),
         (("power.sigma_g=-1",), "sigma"),
         (("experiment.threshold=nan",), "not finite|threshold"),
@@ -157,3 +157,37 @@ def test_structure_rules_choose_the_other_rules_training_runs(tmp_path):
         f"train{r}-s{s}" for r in ("", "-scratch") for s in (0, 1)
     )
     assert train_jobs("reproduce.structure_rules=[]") == ["train-s0", "train-s1"]
+
+
+UNBOUNDED = {"calibration.param", "calibration.target"}
+"""Fields with no bound of their own: a section.key name (checked by its form) and a target."""
+
+
+def test_every_value_field_carries_its_bounds():
+    import dataclasses
+
+    from repro.core.config import RunConfig
+
+    config = RunConfig()
+    missing = []
+    for section in dataclasses.fields(config):
+        for f in dataclasses.fields(getattr(config, section.name)):
+            name = f"{section.name}.{f.name}"
+            value = getattr(getattr(config, section.name), f.name)
+            if isinstance(value, bool) or name in UNBOUNDED:
+                continue
+            if not {"within", "one_of", "names_among"} & set(f.metadata):
+                missing.append(name)
+    assert not missing, f"fields without bounds in their metadata: {missing}"
+
+
+def test_a_bound_is_checked_from_the_fields_metadata():
+    import dataclasses
+
+    from repro.core.config import RunConfig
+
+    (field,) = [f for f in dataclasses.fields(RunConfig().power) if f.name == "sigma_g"]
+    lo, hi, unit, _, _ = field.metadata["within"]
+    load_config("smoke", (f"power.sigma_g={hi}",))
+    with pytest.raises(ConfigError, match=rf"power.sigma_g must be in \[{lo:g}, {hi:g}\]{unit}"):
+        load_config("smoke", (f"power.sigma_g={hi * 1.5}",))

@@ -31,6 +31,7 @@ UPDATE_RULES = ("feature", "feature_full", "identity")
 TASK_SCALINGS = ("room", "standardize", "none")
 SELECTIONS = ("uniform", "active")
 THETA_STAR_POOLS = ("unused", "all")
+REUSE_SOURCES = ("updates", "rollouts")
 MAX_SEED = 2**63 - 1
 """The largest root seed (`repro run --seed`, a study's ``--first-seed`` + ``--seeds`` - 1)."""
 #: Skill methods `repro reproduce` can compare (repro.skill.methods; `repro fit --method`).
@@ -41,38 +42,88 @@ class ConfigError(ValueError):
     """A configuration that cannot be used (one line naming the problem)."""
 
 
+# The bounds of a field live on it, as its metadata; `RunConfig.validate` checks every field
+# against its own in one loop (`_field_problem`), then the rules that tie fields together.
+
+
+def _within(
+    lo: float, hi: float, unit: str = "", *, open_lo: bool = False, open_hi: bool = False
+) -> dict[str, Any]:
+    """Metadata: a number in [lo, hi] (``open_lo``/``open_hi``: that end excluded); for a list
+    of integers, its largest element (and the list increasing, each element >= lo)."""
+    return {"within": (lo, hi, unit, open_lo, open_hi)}
+
+
+def _one_of(choices: Sequence[str]) -> dict[str, Any]:
+    """Metadata: a string among `choices`."""
+    return {"one_of": tuple(choices)}
+
+
+def _names_among(choices: Sequence[str]) -> dict[str, Any]:
+    """Metadata: a list of distinct names among `choices`."""
+    return {"names_among": tuple(choices)}
+
+
+def _field_problem(name: str, value: Any, meta: Any) -> str | None:
+    """What is wrong with the value of field `name` by its own bounds (`meta`), or None."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return f"{name} is not finite"
+    if "one_of" in meta and value not in meta["one_of"]:
+        return f"{name} must be one of {', '.join(meta['one_of'])}"
+    allowed = meta.get("names_among")
+    if allowed is not None and (
+        not all(v in allowed for v in value) or len(set(value)) != len(value)
+    ):
+        return f"{name} must be distinct names among {', '.join(allowed)}, got {value!r}"
+    if "within" not in meta:
+        return None
+    lo, hi, unit, open_lo, open_hi = meta["within"]
+    if isinstance(value, list):
+        if not value or any(v < lo for v in value) or value != sorted(set(value)):
+            return f"{name} must be increasing integers >= {lo:g}"
+        value = max(value)
+    above = lo < value if open_lo else lo <= value
+    below = value < hi if open_hi else value <= hi
+    if above and below:
+        return None
+    span = f"{'(' if open_lo else '['}{lo:g}, {hi:g}{')' if open_hi else ']'}"
+    return f"{name} must be in {span}{unit}, got {value!r}"
+
+
 @dataclass(frozen=True)
 class ExperimentConfig:
     """What `repro run` does: which tasks, how each is initialised, when learning stops."""
 
-    n_tasks: int = 60
+    n_tasks: int = field(default=60, metadata=_within(1, 10_000))
     """Number of tasks (targets) drawn uniformly along the 10 m of walls and ceiling."""
-    split: str = "train"
+    split: str = field(default="train", metadata=_one_of(SPLITS))
     """Task stream: "train" or "test" draw different targets from the same root seed."""
-    init: str = "nearest"
+    init: str = field(default="nearest", metadata=_one_of(INIT_RULES))
     """Initial policy of each task after the first: "nearest" (the solution of the nearest
     previously solved target: the paper's 'initialize policies for subsequent targets with ones
     computed for previously sampled tasks'), "previous" (the last solved task's) or "scratch"
     (the default policy every time)."""
-    threshold: float = 0.05
+    threshold: float = field(
+        default=0.05, metadata=_within(0, 10, " metres", open_lo=True, open_hi=True)
+    )
     """Minimum performance threshold (m): a task is solved by the first rollout landing this
     close to its target (the paper's 5 cm)."""
-    max_updates: int = 100
+    max_updates: int = field(default=100, metadata=_within(0, 10_000))
     """Give up on a task after this many policy updates."""
-    solved_by: str = "rollout"
+    solved_by: str = field(default="rollout", metadata=_one_of(SOLVED_BY))
     """When a task counts as solved: "rollout" (the paper's: the first rollout, perturbed or
     not, landing within the threshold; its parameters are the task's solution) or "policy" (the
     first batch whose unperturbed mean policy theta_k lands within the threshold; theta_k is the
     solution; needs power.include_mean)."""
-    selection: str = "uniform"
+    selection: str = field(default="uniform", metadata=_one_of(SELECTIONS))
     """Which task is learned next: "uniform" (the paper's: the targets in the order they were
     drawn uniformly along the surface) or "active" (repro.learning.selection: after each task, a
     Gaussian
     process of the distance before learning over the surface and an expected-improvement
     criterion pick the next target among ``active_candidates`` uniformly drawn ones)."""
-    active_candidates: int = 200
+    active_candidates: int = field(default=200, metadata=_within(1, 10_000))
     """Active selection: candidate targets (the first ones of the same uniform stream)."""
-    active_initial: int = 1
+    active_initial: int = field(default=1, metadata=_within(1, 10_000))
     """Active selection: the first this many tasks are taken in uniform order (no model yet)."""
 
 
@@ -80,20 +131,20 @@ class ExperimentConfig:
 class PowerConfig:
     """PoWER's settings (repro.learning.power)."""
 
-    rollouts_per_update: int = 20
+    rollouts_per_update: int = field(default=20, metadata=_within(2, 1000))
     """Rollouts between policy updates (the paper: 20)."""
-    n_best: int = 10
+    n_best: int = field(default=10, metadata=_within(1, 10_000))
     """Importance sampler: the best rollouts of the task's whole history used in an update."""
     include_mean: bool = True
     """Rollout 0 of every batch is the unperturbed current policy."""
-    sigma_lambda: float = 0.02
+    sigma_lambda: float = field(default=0.02, metadata=_within(0, 1))
     """Exploration standard deviation of lambda (release phase)."""
-    sigma_g: float = 0.35
+    sigma_g: float = field(default=0.35, metadata=_within(0, 10, " rad"))
     """Exploration standard deviation of g (rad). The start policy's g = +1 throws left; right-wall
     targets need g < 0, so a small sigma_g makes them slow to reach."""
-    sigma_w: float = 5.0
+    sigma_w: float = field(default=5.0, metadata=_within(0, 1000))
     """Exploration standard deviation of each DMP weight."""
-    update: str = "feature"
+    update: str = field(default="feature", metadata=_one_of(UPDATE_RULES))
     """PoWER's update (repro.learning.power): "feature" (the diagonal of the paper's
     W(s, t) = phi phi^T / (phi^T Sigma phi) summed over the steps before each rollout's
     release, for the weights; lambda and g weighted 1), "feature_full" (the whole matrix, with
@@ -105,9 +156,9 @@ class PowerConfig:
 class PolicyConfig:
     """The default (from scratch) policy: weights 0."""
 
-    lambda0: float = 0.5
+    lambda0: float = field(default=0.5, metadata=_within(0, 1, open_lo=True))
     """Release phase of the default policy (release at 0.17 s)."""
-    g0: float = 1.0
+    g0: float = field(default=1.0, metadata=_within(-10, 10, " rad"))
     """Goal angle (rad) of joint 2 of the default policy."""
 
 
@@ -116,7 +167,7 @@ class SkillConfig:
     """How the parameterized skill reads its task inputs (repro.skill.estimator,
     repro.skill.fitting)."""
 
-    task_scaling: str = "room"
+    task_scaling: str = field(default="room", metadata=_one_of(TASK_SCALINGS))
     """Task inputs (x, z) of the classifier and the SVRs: "room" (divided by the room's width
     and height, 4 m and 3 m, the same for every training set: a calibration, since the paper
     gives the SVR's gamma = 5 without units), "standardize" (z-scored over each training set)
@@ -129,7 +180,7 @@ class RecordingConfig:
 
     trajectories: bool = True
     """Record every rollout's joint angles from t = 0 to release."""
-    traj_stride: int = 5
+    traj_stride: int = field(default=5, metadata=_within(1, 1000))
     """Record the joints every this many 2 ms steps (5: 100 Hz)."""
 
 
@@ -137,38 +188,43 @@ class RecordingConfig:
 class ReproduceConfig:
     """`repro reproduce`: the paper's experiments (section 6) on top of `repro run`."""
 
-    n_test_tasks: int = 15
+    n_test_tasks: int = field(default=15, metadata=_within(1, 1000))
     """Held-out tasks (the paper: 15), drawn from the "test" task stream of each seed."""
     train_sizes: list[int] = field(
-        default_factory=lambda: [2, 3, 4, 5, 6, 8, 9, 10, 12, 15, 18, 20, 24, 27, 30]
+        default_factory=lambda: [2, 3, 4, 5, 6, 8, 9, 10, 12, 15, 18, 20, 24, 27, 30],
+        metadata=_within(2, 1000),
     )
     """Training-set sizes n: skills are fitted on the first n training tasks."""
-    reuse_source: str = "updates"
+    reuse_source: str = field(default="updates", metadata=_one_of(REUSE_SOURCES))
     """Trajectory reuse source for the "reuse" curves: "updates" or "rollouts"."""
-    reuse_max_per_task: int = 20
+    reuse_max_per_task: int = field(default=20, metadata=_within(1, 10_000))
     """At most this many reused samples per training task."""
-    improve_max_updates: int = 100
+    improve_max_updates: int = field(default=100, metadata=_within(0, 10_000))
     """Cap on PoWER updates when learning a held-out task in figure 7: from the predicted policy
     and from scratch alike (the same cap, so the two counts are censored alike)."""
-    theta_star: str = "policy"
+    theta_star: str = field(default="policy", metadata=_one_of(SOLVED_BY))
     """The known good solution theta* of a held-out task (figure 5): "policy" (PoWER's mean
     policy theta_k once it lands within the threshold itself) or "rollout" (the first
     exploration rollout within the threshold)."""
-    theta_star_pool: str = "unused"
+    theta_star_pool: str = field(default="unused", metadata=_one_of(THETA_STAR_POOLS))
     """Which training solutions theta* of a held-out task is warm-started from (the nearest
     solved one): "unused" (the training tasks with index >= max(train_sizes), which no
     evaluated skill is fitted on, so theta* does not inherit a training solution of the skill
     it scores; needs experiment.n_tasks > max(train_sizes)) or "all" (every training task: a
     held-out task near one of the first n then starts from a solution the skill at n was
     fitted on, which lowers its error; `repro ablation` shows by how much)."""
-    methods: list[str] = field(default_factory=lambda: list(METHOD_NAMES))
+    methods: list[str] = field(
+        default_factory=lambda: list(METHOD_NAMES), metadata=_names_among(METHOD_NAMES)
+    )
     """Skill methods compared on the same held-out tasks (repro.skill.methods): "paper" and
     "paper_reuse" are the plain and reuse curves themselves; the others are extra evaluations
     (nearest_neighbour, one_chart, gp, linear)."""
     compare_selection: bool = True
     """Also learn each seed's training tasks with ``experiment.selection = "active"`` and
     compare the paper's skill fitted on the first n of them with the uniform order."""
-    structure_rules: list[str] = field(default_factory=lambda: list(INIT_RULES))
+    structure_rules: list[str] = field(
+        default_factory=lambda: list(INIT_RULES), metadata=_names_among(INIT_RULES)
+    )
     """Initialisation rules whose training runs are learned (per seed, besides the one of
     ``experiment.init``, which every study makes) for the chart structure under each rule:
     figure 2 per rule and REPORT.md's structure table. [] learns none (`make demo`)."""
@@ -181,9 +237,9 @@ class CalibrationConfig:
 
     param: str = "power.sigma_g"
     """The calibrated setting (section.key)."""
-    first_seed: int = 100
+    first_seed: int = field(default=100, metadata=_within(0, MAX_SEED))
     """Root seeds first_seed .. first_seed + n_seeds - 1 were used to calibrate it."""
-    n_seeds: int = 20
+    n_seeds: int = field(default=20, metadata=_within(1, 1000))
     """Number of calibration seeds."""
     target: float = 22.0
     """The paper's value it was calibrated to (mean PoWER updates from scratch on the held-out
@@ -211,137 +267,47 @@ class RunConfig:
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
 
     def validate(self) -> RunConfig:
-        e, p, r = self.experiment, self.power, self.recording
-        checks = [
-            (e.n_tasks >= 1, "experiment.n_tasks must be >= 1"),
-            (e.split in SPLITS, f"experiment.split must be one of {', '.join(SPLITS)}"),
-            (e.init in INIT_RULES, f"experiment.init must be one of {', '.join(INIT_RULES)}"),
-            (0 < e.threshold < 10, "experiment.threshold must be in (0, 10) metres"),
-            (e.max_updates >= 0, "experiment.max_updates must be >= 0"),
-            (
-                e.solved_by in SOLVED_BY,
-                f"experiment.solved_by must be one of {', '.join(SOLVED_BY)}",
-            ),
+        """This config, checked: every field against its own bounds (its metadata), then the
+        rules between fields; the first problem is raised as a one-line `ConfigError`."""
+        for section in dataclasses.fields(self):
+            sub = getattr(self, section.name)
+            for f in dataclasses.fields(sub):
+                name = f"{section.name}.{f.name}"
+                problem = _field_problem(name, getattr(sub, f.name), f.metadata)
+                if problem is not None:
+                    raise ConfigError(f"invalid config: {problem}")
+        for ok, message in self._rules_between_fields():
+            if not ok:
+                raise ConfigError(f"invalid config: {message}")
+        return self
+
+    def _rules_between_fields(self) -> list[tuple[bool, str]]:
+        """`validate`'s (ok, message) checks that involve more than one field."""
+        e, p, cal = self.experiment, self.power, self.calibration
+        last_seed = cal.first_seed + cal.n_seeds - 1
+        return [
             (
                 e.solved_by != "policy" or p.include_mean,
                 'experiment.solved_by = "policy" needs power.include_mean = true',
-            ),
-            (
-                e.selection in SELECTIONS,
-                f"experiment.selection must be one of {', '.join(SELECTIONS)}",
             ),
             (
                 e.selection != "active" or e.active_candidates >= e.n_tasks,
                 "experiment.active_candidates must be >= experiment.n_tasks",
             ),
             (
-                all(m in METHOD_NAMES for m in self.reproduce.methods)
-                and len(set(self.reproduce.methods)) == len(self.reproduce.methods),
-                "reproduce.methods must be distinct names among "
-                + ", ".join(METHOD_NAMES)
-                + f", got {self.reproduce.methods!r}",
-            ),
-            (p.update in UPDATE_RULES, f"power.update must be one of {', '.join(UPDATE_RULES)}"),
-            (
-                self.skill.task_scaling in TASK_SCALINGS,
-                f"skill.task_scaling must be one of {', '.join(TASK_SCALINGS)}",
-            ),
-            (
-                self.reproduce.theta_star in SOLVED_BY,
-                f"reproduce.theta_star must be one of {', '.join(SOLVED_BY)}",
-            ),
-            (
                 self.reproduce.theta_star != "policy" or p.include_mean,
                 'reproduce.theta_star = "policy" needs power.include_mean = true',
             ),
-            (p.rollouts_per_update >= 2, "power.rollouts_per_update must be >= 2"),
-            (p.n_best >= 1, "power.n_best must be >= 1"),
-            (min(p.sigma_lambda, p.sigma_g, p.sigma_w) >= 0, "power.sigma_* must be >= 0"),
-            (0 < self.policy.lambda0 <= 1, "policy.lambda0 must be in (0, 1]"),
-            (r.traj_stride >= 1, "recording.traj_stride must be >= 1"),
-            (self.reproduce.n_test_tasks >= 1, "reproduce.n_test_tasks must be >= 1"),
             (
-                len(self.reproduce.train_sizes) >= 1
-                and all(n >= 2 for n in self.reproduce.train_sizes)
-                and self.reproduce.train_sizes == sorted(set(self.reproduce.train_sizes)),
-                "reproduce.train_sizes must be increasing integers >= 2",
+                cal.param.count(".") == 1 and all(cal.param.split(".")),
+                f"calibration.param must be section.key, got {cal.param!r}",
             ),
             (
-                self.reproduce.reuse_source in ("updates", "rollouts"),
-                "reproduce.reuse_source must be updates or rollouts",
-            ),
-            (self.reproduce.reuse_max_per_task >= 1, "reproduce.reuse_max_per_task must be >= 1"),
-            (self.reproduce.improve_max_updates >= 0, "reproduce.improve_max_updates >= 0"),
-            *self._pool_and_calibration_checks(),
-        ]
-        for ok, message in checks:
-            if not ok:
-                raise ConfigError(f"invalid config: {message}")
-        self._check_bounds()
-        for section in dataclasses.fields(self):
-            for f in dataclasses.fields(getattr(self, section.name)):
-                v = getattr(getattr(self, section.name), f.name)
-                if isinstance(v, float) and not math.isfinite(v):
-                    raise ConfigError(f"invalid config: {section.name}.{f.name} is not finite")
-        return self
-
-    def _pool_and_calibration_checks(self) -> list[tuple[bool, str]]:
-        """`validate`'s (ok, message) checks of reproduce.structure_rules,
-        reproduce.theta_star_pool and [calibration]."""
-        param = self.calibration.param
-        return [
-            (
-                all(r in INIT_RULES for r in self.reproduce.structure_rules)
-                and len(set(self.reproduce.structure_rules)) == len(self.reproduce.structure_rules),
-                "reproduce.structure_rules must be distinct names among "
-                + ", ".join(INIT_RULES)
-                + f", got {self.reproduce.structure_rules!r}",
-            ),
-            (
-                self.reproduce.theta_star_pool in THETA_STAR_POOLS,
-                f"reproduce.theta_star_pool must be one of {', '.join(THETA_STAR_POOLS)}",
-            ),
-            (
-                param.count(".") == 1 and all(param.split(".")),
-                f"calibration.param must be section.key, got {param!r}",
+                last_seed <= MAX_SEED,
+                f"calibration.first_seed + n_seeds - 1 must be in [0, {MAX_SEED:g}], "
+                f"got {last_seed!r}",
             ),
         ]
-
-    def _check_bounds(self) -> None:
-        """Upper (and lower) bounds that fit the domain and the machine: refused before
-        anything is allocated, with the allowed range in the message."""
-        e, p, r, q = self.experiment, self.power, self.recording, self.reproduce
-        bounds = [
-            ("experiment.n_tasks", e.n_tasks, 1, 10_000, ""),
-            ("experiment.max_updates", e.max_updates, 0, 10_000, ""),
-            ("experiment.active_candidates", e.active_candidates, 1, 10_000, ""),
-            ("experiment.active_initial", e.active_initial, 1, 10_000, ""),
-            ("power.rollouts_per_update", p.rollouts_per_update, 2, 1000, ""),
-            ("power.n_best", p.n_best, 1, 10_000, ""),
-            ("power.sigma_lambda", p.sigma_lambda, 0, 1, ""),
-            ("power.sigma_g", p.sigma_g, 0, 10, " rad"),
-            ("power.sigma_w", p.sigma_w, 0, 1000, ""),
-            ("policy.g0", self.policy.g0, -10, 10, " rad"),
-            ("recording.traj_stride", r.traj_stride, 1, 1000, ""),
-            ("reproduce.n_test_tasks", q.n_test_tasks, 1, 1000, ""),
-            ("reproduce.train_sizes", max(q.train_sizes, default=2), 2, 1000, ""),
-            ("reproduce.reuse_max_per_task", q.reuse_max_per_task, 1, 10_000, ""),
-            ("reproduce.improve_max_updates", q.improve_max_updates, 0, 10_000, ""),
-            ("calibration.first_seed", self.calibration.first_seed, 0, MAX_SEED, ""),
-            ("calibration.n_seeds", self.calibration.n_seeds, 1, 1000, ""),
-            (
-                "calibration.first_seed + n_seeds - 1",
-                self.calibration.first_seed + self.calibration.n_seeds - 1,
-                0,
-                MAX_SEED,
-                "",
-            ),
-        ]
-        for name, value, lo, hi, unit in bounds:
-            if not lo <= value <= hi:
-                raise ConfigError(
-                    f"invalid config: {name} must be in [{lo:g}, {hi:g}]{unit}, got {value!r}"
-                )
 
     def check_study(self, seeds: Sequence[int]) -> RunConfig:
         """What a section-6 study of these root seeds needs beyond `validate` (which any
@@ -409,13 +375,10 @@ def builtin_names() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
-_NAME_LISTS = {("reproduce", "methods"), ("reproduce", "structure_rules")}
-"""The config's lists of names (strings); its other lists hold integers."""
-
-
-def _coerce(section: str, key: str, value: Any, typ: type) -> Any:
-    name = f"{section}.{key}"
-    if typ is list and (section, key) in _NAME_LISTS:
+def _coerce(name: str, value: Any, typ: type, meta: Any) -> Any:
+    """`value` read for field `name` of type `typ` (a list of names when `meta` says so: the
+    config's other lists hold integers)."""
+    if typ is list and "names_among" in meta:
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
             raise ConfigError(f"invalid config: {name} must be a list of names, got {value!r}")
         return list(value)
@@ -468,7 +431,7 @@ def from_dict(data: dict) -> RunConfig:
                 raise ConfigError(
                     f"invalid config: unknown key {name}.{key} (known: {', '.join(fields)})"
                 )
-            sub[key] = _coerce(name, key, value, types[key])
+            sub[key] = _coerce(f"{name}.{key}", value, types[key], fields[key].metadata)
         kwargs[name] = dataclasses.replace(cls, **sub)
     return RunConfig(**kwargs).validate()
 
