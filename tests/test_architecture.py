@@ -267,3 +267,23 @@ def test_the_readme_maps_every_package_in_one_line():
         folder = package.replace(".", "/") + "/"
         named = [row for row in rows if row.startswith(f"| `{folder}`")]
         assert len(named) == 1, f"README.md's map of the code has {len(named)} rows for {folder}"
+
+
+TOML_READERS = {"repro.core.config", "repro.present.view.data"}
+"""The modules that parse TOML: the configuration (which every resolved config, a recording's
+included, is read through: `repro.recording.recorded_config`), and the Rerun view, which reads a
+run's success threshold with a fallback of its own."""
+
+
+def test_configs_are_parsed_in_one_place():
+    found = set()
+    for module, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            if "tomllib" in names:
+                found.add(module)
+    assert found <= TOML_READERS, f"TOML parsed outside repro.core.config: {found - TOML_READERS}"

@@ -145,3 +145,21 @@ def test_keep_refuses_an_existing_file_and_replaces_it_with_force(runner, record
     assert result.exit_code == 0, result.output
     assert rec.message_digest(kept) == rec.message_digest(recorded)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.mcap"]  # no temporaries left
+
+
+def test_a_recording_gives_back_the_config_it_was_made_with(recorded):
+    from repro.core.config import ConfigError, load_config
+
+    expected = load_config("smoke", ("experiment.n_tasks=3",))
+    assert rec.recorded_config(recorded) == expected
+    r = rec.read_recording(recorded, load_trajectories=False)
+    assert rec.recorded_config(r) == expected
+    broken = dataclasses.replace(r, run_info=dataclasses.replace(r.run_info, config_toml="[x"))
+    with pytest.raises(ConfigError, match="not valid TOML") as info:
+        rec.recorded_config(broken)
+    assert "\n" not in str(info.value)
+    unknown = dataclasses.replace(
+        r, run_info=dataclasses.replace(r.run_info, config_toml="[experiment]\nnope = 1\n")
+    )
+    with pytest.raises(ConfigError, match="unknown key experiment.nope"):
+        rec.recorded_config(unknown)

@@ -480,6 +480,12 @@ def _parse_toml(text: str, source: str) -> dict:
         raise ConfigError(f"config {source}: {_TOO_LONG}") from None
 
 
+def config_from_toml(text: str, source: str) -> RunConfig:
+    """The validated config of the TOML document ``text`` (from ``source``, named in the
+    one-line ConfigError when it is not valid TOML or not a valid config)."""
+    return from_dict(_parse_toml(text, source))
+
+
 def load_config(source: str | None = None, overrides: tuple[str, ...] = ()) -> RunConfig:
     """Loads a config from a path or built-in name (None: the paper's) and applies overrides."""
     source = source or "paper"

@@ -78,7 +78,7 @@ from repro.recording.inspect import (
     summarize,
 )
 from repro.recording.provenance import git_commit, library_versions, make_provenance
-from repro.recording.reader import completed_prefix, read_recording
+from repro.recording.reader import completed_prefix, read_recording, recorded_config
 from repro.recording.records import (
     DEFAULT_CHUNK_SIZE,
     FORMAT_VERSION,
@@ -141,6 +141,7 @@ __all__ = [
     "message_digest",
     "raw_messages",
     "read_recording",
+    "recorded_config",
     "recover",
     "summarize",
 ]

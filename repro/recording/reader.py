@@ -1,4 +1,5 @@
-"""Reading a recording back into the record types (read_recording, completed_prefix)."""
+"""Reading a recording back into the record types (read_recording, completed_prefix), and the
+resolved config it was made with (recorded_config)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pathlib import Path
 import numpy as np
 from google.protobuf.message import DecodeError
 
+from repro.core.config import RunConfig, config_from_toml
 from repro.recording import wire
 from repro.recording.codec import decode_record, decode_run_info
 from repro.recording.order import MessageOrder, OrderError
@@ -33,7 +35,7 @@ from repro.recording.records import (
 )
 from repro.recording.scan import Scan, load_bytes
 
-__all__ = ["completed_prefix", "read_recording"]
+__all__ = ["completed_prefix", "read_recording", "recorded_config"]
 
 _ROLLOUT_FLOATS = wire.DOUBLES
 _ROLLOUT_INTS = ("task_id", "update", "index", "rollout", "surface", "release_step")
@@ -299,3 +301,12 @@ def completed_recording(rec: Recording) -> Recording:
         status=rec.status,
         path=rec.path,
     )
+
+
+def recorded_config(recording: Recording | str | os.PathLike[str]) -> RunConfig:
+    """The resolved config a recording was made with (``RunInfo.config_toml``), validated: the
+    one place a recording's config is read. ConfigError (one line) when this version of repro
+    cannot read it."""
+    if not isinstance(recording, Recording):
+        recording = read_recording(recording, load_trajectories=False, load_rollouts=False)
+    return config_from_toml(recording.run_info.config_toml, "in the recording")

@@ -22,7 +22,6 @@ import os
 import shutil
 import tempfile
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,11 +30,11 @@ import numpy as np
 
 from repro import recording as rec
 from repro.core import safeio
-from repro.core.config import ConfigError, RunConfig, from_dict
+from repro.core.config import RunConfig
 from repro.learning.engine import Engine
 from repro.runs.run import run_experiment
 
-__all__ = ["Difference", "VerifyResult", "recorded_config", "verify_recording"]
+__all__ = ["Difference", "VerifyResult", "verify_recording"]
 
 
 @dataclass
@@ -185,18 +184,6 @@ class VerifyResult:
         }
 
 
-def recorded_config(recording: rec.Recording | str | os.PathLike[str]) -> RunConfig:
-    """The resolved config a recording was made with, validated (ConfigError if this version
-    of repro cannot run it)."""
-    if not isinstance(recording, rec.Recording):
-        recording = rec.read_recording(recording, load_trajectories=False)
-    try:
-        data = tomllib.loads(recording.run_info.config_toml)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"the recording's config is not valid TOML: {exc}") from None
-    return from_dict(data)
-
-
 def verify_recording(
     path: str | os.PathLike[str],
     *,
@@ -225,7 +212,7 @@ def verify_recording(
     if keep is not None:  # before minutes of re-running
         safeio.check_output(keep, force=force, inputs=[path])
     recorded = rec.read_recording(path, load_trajectories=False)
-    config = recorded_config(recorded)
+    config = rec.recorded_config(recorded)
     info = recorded.run_info
     old, state = rec.raw_messages(path)
     new = _rerun(path, config, info.root_seed, quiet=quiet, keep=keep, force=force, engine=engine)

@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import dmc_dart
+from repro.core.config import ConfigError
+from repro.recording import recorded_config
 
 SOURCES = ("final", "updates", "rollouts")
 
@@ -176,10 +178,9 @@ def _reuse_samples(rec, chosen, rules: ReuseRules):
 
 
 def _include_mean(rec) -> bool:
-    import tomllib
-
+    """Whether the run's batches held its mean policy (`repro.recording.recorded_config`; the
+    default, true, for a recording whose config this version cannot read)."""
     try:
-        cfg = tomllib.loads(rec.run_info.config_toml)
-        return bool(cfg.get("power", {}).get("include_mean", True))
-    except tomllib.TOMLDecodeError:
+        return recorded_config(rec).power.include_mean
+    except ConfigError:
         return True

@@ -20,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 import dmc_dart
-from repro.core.config import RunConfig
-from repro.core.config import from_dict as config_from_dict
+from repro.core.config import ConfigError, RunConfig
+from repro.recording import recorded_config
 from repro.skill import charts as charts_mod
 from repro.skill.dataset import SkillDataset
 from repro.skill.estimator import ParameterizedSkill
@@ -117,13 +117,12 @@ def make_skill(
 
 
 def recording_config(recordings) -> RunConfig | None:
-    """The config of the first recording (None if it carries none that this version reads)."""
-    import tomllib
-
+    """The config of the first recording (`repro.recording.recorded_config`; None if there is
+    none or it carries none that this version reads)."""
     for rec in recordings:
         try:
-            return config_from_dict(tomllib.loads(rec.run_info.config_toml))
-        except (tomllib.TOMLDecodeError, ValueError):
+            return recorded_config(rec)
+        except ConfigError:
             return None
     return None
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import tomllib
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -18,7 +17,7 @@ import numpy as np
 
 import dmc_dart
 from repro.core.commands import program
-from repro.core.config import RunConfig, from_dict
+from repro.core.config import RunConfig, config_from_toml
 from repro.skill.charts import DEFAULT_N_NEIGHBORS
 from repro.skill.dataset import training_set
 from repro.skill.fitting import chart_report, fit_dataset, recording_config
@@ -536,7 +535,7 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
     ``interval_method`` names (`repro.study.statistics`).
     """
     rec_dir = Path(recording_dir)
-    config = from_dict(tomllib.loads(evaluation["config_toml"]))
+    config = config_from_toml(evaluation["config_toml"], f"in {rec_dir / EVALUATION_FILE}")
     seeds = evaluation["seeds"]
     table = _Rows.of(evaluation)
     metrics, per_seed_values = _policy_curves(table)
