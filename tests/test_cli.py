@@ -218,7 +218,10 @@ def test_calibrate_prints_the_from_scratch_counts(runner):
     [
         (["calibrate", "--values", "a,b"], "--values takes comma-separated numbers"),
         (["calibrate", "--param", "power.nope"], "unknown key power.nope"),
-        (["calibrate", "--param", "power.sigma_g", "--values", "-1"], "power.sigma_*"),
+        (
+            ["calibrate", "--param", "power.sigma_g", "--values", "-1"],
+            "power.sigma_g must be in [0, 10] rad",
+        ),
         (["ablation", "--set", "power.nope=1"], "unknown key power.nope"),
     ],
 )
