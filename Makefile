@@ -95,7 +95,7 @@ sweep: $(STAMP)
 
 ## bench-sweep: the same 4-cell x 2-seed quick sweep on ray, process and inline; cluster estimate
 bench-sweep: $(STAMP)
-	$(BIN)/python -m repro.study.bench_sweep
+	$(BIN)/python -m repro.bench.sweep
 
 DEMO_REC := recordings/demo/train-s0.mcap
 

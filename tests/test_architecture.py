@@ -3,7 +3,7 @@
 The stages, in the order the data flows (each may import only those before it):
 
     dmc_dart -> repro.core -> repro.recording -> repro.jobs -> repro.learning -> repro.runs
-             -> repro.skill -> repro.study -> repro.present -> repro.cli
+             -> repro.skill -> repro.study -> repro.present -> repro.bench -> repro.cli
 
 and, narrower than that order, the packages each one may import (`ALLOWED`).
 
@@ -28,6 +28,7 @@ LAYERS = [
     "repro.skill",
     "repro.study",
     "repro.present",
+    "repro.bench",
     "repro.cli",
 ]
 ALLOWED: dict[str, set[str]] = {
@@ -57,6 +58,7 @@ ALLOWED: dict[str, set[str]] = {
         "repro.skill",
         "repro.study",
     },
+    "repro.bench": set(LAYERS) - {"repro.bench", "repro.cli"},  # it measures them all
     "repro.cli": set(LAYERS) - {"repro.cli"},
 }
 """The packages each package may import (besides itself and the package root ``repro``, which

@@ -187,7 +187,7 @@ def test_bench_recording_section(runner):
 
 
 def test_median_interval_is_a_reproducible_bootstrap_of_the_median():
-    from repro.study.bench import median_interval
+    from repro.bench.speed import median_interval
 
     assert median_interval([0.2] * 7) == (0.2, 0.2)
     rng = np.random.default_rng(1)

@@ -770,7 +770,9 @@ def test_writer_reports_an_uncreatable_path(tmp_path, run):
 
 
 def test_bench_writer_reports_rates(tmp_path):
-    out = recording.bench_writer(400, traj_len=20, directory=tmp_path)
+    from repro.bench.synthetic import bench_writer
+
+    out = bench_writer(400, traj_len=20, directory=tmp_path)
     assert out["rollouts"] == 400 and out["file_bytes"] > 400 * 20 * 3 * 4
     assert out["write_rollouts_per_s"] > 0 and out["read_rollouts_per_s"] > 0
     assert list(tmp_path.iterdir()) == []  # cleaned up
@@ -861,11 +863,9 @@ def test_each_record_field_is_declared_once_in_the_schema_and_documented():
 def test_abort_cuts_the_file_back_to_the_last_finished_task(tmp_path):
     """An interrupt mid-task (even mid-chunk) leaves an interrupted file, never a damaged one:
     `abort` keeps exactly the bytes of the finished tasks."""
-    from repro.recording.synthetic import _synthetic_run
+    from repro.bench.synthetic import synthetic_run
 
-    info, tasks = _synthetic_run(
-        120, batch_size=20, updates_per_task=2, traj_len=30, dim=37, seed=0
-    )
+    info, tasks = synthetic_run(120, batch_size=20, updates_per_task=2, traj_len=30, dim=37, seed=0)
     path = tmp_path / "cut.mcap"
     writer = RecordingWriter(  # small chunks: some close in the middle of a task
         path, info, provenance={}, attachments={}, chunk_size=4096

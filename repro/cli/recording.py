@@ -1,7 +1,7 @@
 """The commands that make and check recordings: `run`, `inspect`, `verify`, and `bench` (the
 speed of the engine and the cost of recording).
 
-Each is a thin shell over `repro.recording` (and `repro.study.bench`), imported inside the
+Each is a thin shell over `repro.recording` (and `repro.bench.speed`), imported inside the
 command so that ``repro --help`` stays instant.
 """
 
@@ -184,7 +184,7 @@ def verify(recording, keep, force, as_json, quiet):
 )
 def bench(as_json, seconds, with_recording, pairs):
     """Speed: fast engine vs dm_control step loop on the same policies; recording cost."""
-    from repro.study.bench import run_benchmarks
+    from repro.bench.speed import run_benchmarks
 
     result = run_benchmarks(
         seconds=seconds, with_recording=with_recording, echo=not as_json, pairs=pairs

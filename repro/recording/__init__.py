@@ -101,7 +101,6 @@ from repro.recording.records import (
     UpdateRecord,
 )
 from repro.recording.schemas import Surface
-from repro.recording.synthetic import bench_writer
 from repro.recording.writer import RecordingWriter
 
 __all__ = [
@@ -127,7 +126,6 @@ __all__ = [
     "TOPIC_UPDATE",
     "TaskRecord",
     "UpdateRecord",
-    "bench_writer",
     "completed_prefix",
     "decode_message",
     "digest_of",

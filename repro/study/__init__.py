@@ -1,4 +1,4 @@
 """The paper's study: the pipeline of jobs, its metrics, the paper's numbers, ablations.
 
-May import everything above it: dmc_dart, core, learning, recording, skill.
+May import everything above it: dmc_dart, core, recording, jobs, learning, runs, skill.
 """

@@ -1,4 +1,5 @@
-"""Synthetic runs for benchmarking the writer (repro bench)."""
+"""Synthetic runs shaped like real ones, for timing the recording's writer and reader
+(`bench_writer`) and for tests of the format."""
 
 from __future__ import annotations
 
@@ -10,15 +11,21 @@ from pathlib import Path
 
 import numpy as np
 
-from repro.recording.provenance import library_versions
-from repro.recording.reader import read_recording
-from repro.recording.records import MJCF_ATTACHMENT, RolloutBatch, RunInfo, TaskRecord, UpdateRecord
-from repro.recording.writer import RecordingWriter
+from repro.recording import (
+    MJCF_ATTACHMENT,
+    RecordingWriter,
+    RolloutBatch,
+    RunInfo,
+    TaskRecord,
+    UpdateRecord,
+    library_versions,
+    read_recording,
+)
 
-__all__ = ["bench_writer"]
+__all__ = ["bench_writer", "synthetic_run"]
 
 
-def _synthetic_run(
+def synthetic_run(
     n_rollouts: int, *, batch_size: int, updates_per_task: int, traj_len: int, dim: int, seed: int
 ) -> tuple[RunInfo, list[tuple[list[tuple[RolloutBatch, UpdateRecord]], TaskRecord]]]:
     """Random data shaped like a real run (for `bench_writer`)."""
@@ -97,7 +104,7 @@ def bench_writer(
         rollouts, write_s, write_rollouts_per_s, read_s, read_rollouts_per_s, read_fast_s
         (without trajectories), file_bytes, bytes_per_rollout.
     """
-    info, tasks = _synthetic_run(
+    info, tasks = synthetic_run(
         n_rollouts,
         batch_size=batch_size,
         updates_per_task=updates_per_task,

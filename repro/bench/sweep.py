@@ -1,14 +1,14 @@
 """`make bench-sweep`: the same sweep on Ray, on the process pool and inline, and what a large
 sweep would cost.
 
-``python -m repro.study.bench_sweep`` runs `repro sweep` of 4 cells (power.sigma_w = 2.5, 5 x
+``python -m repro.bench.sweep`` runs `repro sweep` of 4 cells (power.sigma_w = 2.5, 5 x
 power.n_best = 5, 10) x 2 seeds of the quick config with each executor in turn (a fresh local
 Ray instance, a fresh pool: start-up included), each into its own temporary folder, and prints
 the wall time of each, Ray's overhead over the process pool and each one's speed-up over inline.
 It then prints the measured cost of every kind of job (CPU s per job, from the cells'
 evaluation.json) and, from those, the paper estimate of a 100-cell x 20-seed sweep on N cores.
 
-``python -m repro.study.bench_sweep --estimate OUT`` prints only the estimate, from the jobs of a
+``python -m repro.bench.sweep --estimate OUT`` prints only the estimate, from the jobs of a
 sweep already in OUT (e.g. ``make sweep``'s, on the paper config).
 
 One run each, on a machine that may be busy: differences of a few per cent are noise.
@@ -106,7 +106,7 @@ def _print_estimate(costs: dict, cells: int = 100, seeds: int = 20) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m repro.study.bench_sweep")
+    parser = argparse.ArgumentParser(prog="python -m repro.bench.sweep")
     parser.add_argument("--estimate", metavar="OUT", help="only the estimate, from OUT's sweep")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--executors", default="ray,process,inline")

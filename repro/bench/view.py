@@ -1,6 +1,6 @@
 """How big a Rerun view is and how long `write_view` takes, for recordings of three sizes.
 
-``python -m repro.present.bench_view`` runs seed 0 of the smoke config, the paper config and the
+``python -m repro.bench.view`` runs seed 0 of the smoke config, the paper config and the
 paper config with ``experiment.init = "scratch"`` (recorded into a temporary folder), then writes
 the views docs/RECORDING.md's "Size and speed" describes: the default film, every rollout
 animated, no film, and (paper) with a fitted skill and a 40-throw sweep. It prints the table's
