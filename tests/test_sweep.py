@@ -311,7 +311,7 @@ def test_a_killed_driver_loses_at_most_the_running_jobs(tmp_path, monkeypatch):
     ("args", "expected"),
     [
         (["--grid", "power.sigma_x=1,2"], "sigma_x"),
-        (["--grid", "power.sigma_w=1,-3"], "power.sigma_*"),
+        (["--grid", "power.sigma_w=1,-3"], "power.sigma_w must be in [0, 1000]"),
         (["--grid", "power.sigma_w=1,,2"], "empty value"),
         (["--grid", "sigma_w=1,2"], "section.key"),
         (["--grid", "power.sigma_w=1,2", "--grid", "power.sigma_w=3"], "twice"),
