@@ -367,7 +367,9 @@ def test_ablation_headline_and_table(smoke, tmp_path):
         "paper": {"name": "paper", "headline": ablation.PAPER_HEADLINE},
         "steps": [{"name": "a step", "overrides": ["power.sigma_w=1.0"], "headline": h}],
     }
-    text = ablation.ablation_markdown(doc)
+    from repro.present.summaries import ablation_markdown
+
+    text = ablation_markdown(doc)
     rows = [line for line in text.splitlines() if line.startswith("| ")]
     assert len(rows) == 3 and rows[1].startswith("| paper |") and "`power.sigma_w=1.0`" in rows[2]
 

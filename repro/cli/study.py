@@ -229,6 +229,7 @@ def sweep(
     metric, what the results are sensitive to) and OUT/sweep_<key>.png.
     """
     from repro.present.report import report as write_report
+    from repro.present.summaries import sweep_markdown
     from repro.study.options import StudyOptions
     from repro.study.sweep import parse_grid, run_sweep
 
@@ -245,6 +246,7 @@ def sweep(
         command_line=command_line(),
         log=_progress_log(quiet),
         report=write_report,
+        summary=sweep_markdown,
     )
     try:
         run_sweep(options, base=config_source, grid=parsed, sets=overrides)
@@ -302,6 +304,7 @@ def ablation(
     metrics.json.
     """
     from repro.core import safeio
+    from repro.present.summaries import ablation_markdown
     from repro.study.ablation import run_ablation
     from repro.study.options import StudyOptions
 
@@ -322,6 +325,7 @@ def ablation(
         quiet=quiet,
         command_line=command_line(),
         log=_progress_log(quiet),
+        summary=ablation_markdown,
     )
     run_ablation(options, base=config_source or "paper", extra_overrides=overrides)
     click.echo(f"ablation written to {os.path.join(out, 'ABLATION.md')}")

@@ -15,6 +15,8 @@ Filters (each formats exactly as the f-string it replaced):
     a curve point ``{"mean", "ci_low", "ci_high"}`` as ``"mean [low, high]"`` (`cell`).
 ``x|num(digits)``
     a number, or ``n/a`` for None and non-finite values (`num`).
+``x|code``
+    ``x`` between backticks (markdown code: a key, a setting, a file name).
 ``{% filter paragraph %}...{% endfilter %}``
     joins the block's lines into one markdown line, so a long sentence can be wrapped in the
     template (a line break there reads as one space).
@@ -28,7 +30,7 @@ from pathlib import Path
 
 import jinja2
 
-__all__ = ["TEMPLATES", "cell", "num", "paragraph", "render"]
+__all__ = ["TEMPLATES", "cell", "code", "num", "paragraph", "render"]
 
 TEMPLATES = Path(__file__).with_name("templates")
 """The folder of the report's templates."""
@@ -54,6 +56,11 @@ def num(x: float | None, digits: int = 1) -> str:
     return "n/a" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
 
 
+def code(text: object) -> str:
+    """`text` as markdown code: between backticks."""
+    return f"`{text}`"
+
+
 _BREAK = re.compile(r"\s*\n\s*")
 
 
@@ -72,7 +79,7 @@ def _environment() -> jinja2.Environment:
         trim_blocks=True,
         lstrip_blocks=True,
     )
-    env.filters.update(f=format, ci=cell, num=num, paragraph=paragraph)
+    env.filters.update(f=format, ci=cell, num=num, paragraph=paragraph, code=code)
     return env
 
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +55,7 @@ __all__ = [
     "HEADLINE_KEYS",
     "headline",
     "run_ablation",
-    "ablation_markdown",
+    "COLUMNS",
     "calibrate",
 ]
 
@@ -231,11 +231,18 @@ def run_ablation(
                 "elapsed_s": metrics["elapsed_s"]["total"]["wall_s"],
             }
         )
-        _write(out, base, seed_list, entries)
+        _write(out, base, seed_list, entries, options.summary)
     return entries
 
 
-def _write(out: Path, base: str, seeds: list[int], entries: list[dict]) -> None:
+def _write(
+    out: Path,
+    base: str,
+    seeds: list[int],
+    entries: list[dict],
+    summary: Callable[[dict], str] | None,
+) -> None:
+    """ablation.json, and ABLATION.md when a `summary` writes it."""
     doc = {
         "base_config": base,
         "seeds": seeds,
@@ -243,25 +250,11 @@ def _write(out: Path, base: str, seeds: list[int], entries: list[dict]) -> None:
         "steps": entries,
     }
     safeio.write_text(out / "ablation.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
-    safeio.write_text(out / "ABLATION.md", ablation_markdown(doc))
+    if summary is not None:
+        safeio.write_text(out / "ABLATION.md", summary(doc))
 
 
-def _cell(v: Any, scale: float = 1.0, digits: int = 0, unit: str = "") -> str:
-    if v is None:
-        return ""
-    if isinstance(v, list):
-        return ", ".join(str(x) for x in v)
-    if isinstance(v, int | float):
-        return f"{v * scale:.{digits}f}{unit}"
-    if v.get("mean") is None:
-        return "n/a"
-    text = f"{v['mean'] * scale:.{digits}f}{unit}"
-    if v.get("ci_low") is not None:
-        text += f" [{v['ci_low'] * scale:.{digits}f}, {v['ci_high'] * scale:.{digits}f}]"
-    return text
-
-
-_COLUMNS = (
+COLUMNS = (
     ("param_error_6", "policy error n=6 (%)", 100.0, 0),
     ("param_error_15", "policy error n=15 (%)", 100.0, 0),
     ("motion_error_6", "motion error n=6 (%)", 100.0, 1),
@@ -276,39 +269,6 @@ _COLUMNS = (
     ("updates_from_scratch_median", "from scratch, median", 1.0, 1),
     ("n_charts_per_seed", "charts per seed", 1.0, 0),
 )
-
-
-def ablation_markdown(doc: dict) -> str:
-    """ABLATION.md: one table, the paper's row on top (95 % bootstrap intervals over seeds)."""
-    head = "| configuration | overrides | " + " | ".join(c[1] for c in _COLUMNS) + " |"
-    rule = "|" + "---|" * (len(_COLUMNS) + 2)
-    lines = [
-        "# Ablation: what each design choice does to the paper's numbers",
-        "",
-        f"Written by `repro ablation` (`make ablation`): the section-6 study on the "
-        f"`{doc['base_config']}` config with seeds {doc['seeds'][0]}-{doc['seeds'][-1]}, plain "
-        "skill, one configuration a row. Each cell is the mean over seeds with a 95 % "
-        "percentile-bootstrap interval over seeds; the policy error is the paper's relative error "
-        "||theta_pred - theta*|| / ||theta*||, the motion error the relative error of the "
-        "desired joint trajectory up to theta*'s release (unclipped; 'clipped': of the "
-        "trajectory clipped to the joint range, lower since a prediction past the clip where "
-        "theta* sits at it scores no error); updates are PoWER updates to 5 cm. theta* is "
-        "learned from the nearest training solution outside every training set, except in the "
-        "'leaky' row.",
-        "",
-        head,
-        rule,
-    ]
-    rows = [doc["paper"], *doc["steps"]]
-    for row in rows:
-        h = row["headline"]
-        cells = [_cell(h.get(k), scale, digits) for k, _, scale, digits in _COLUMNS]
-        over = ", ".join(f"`{o}`" for o in row.get("overrides", [])) or (
-            "" if row is doc["paper"] else "(none: the paper config)"
-        )
-        lines.append(f"| {row['name']} | {over} | " + " | ".join(cells) + " |")
-    lines.append("")
-    return "\n".join(lines)
 
 
 def calibrate(

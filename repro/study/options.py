@@ -62,6 +62,10 @@ class StudyOptions:
         ``report(recordings_dir, out_dir, log=...) -> metrics``: draws the figures and REPORT.md
         (`repro report`'s `repro.present.report.report`, which the CLI hands in: the study does
         not import the presentation); None: only ``metrics.json``.
+    summary : callable, optional
+        A sweep's or an ablation's markdown from its document (sweep.json, ablation.json):
+        SWEEP.md or ABLATION.md (`repro.present.summaries`, which the CLI hands in); None: the
+        JSON document only.
     progress_tty : bool, optional
         Live progress bars (True) or plain lines (False) on stderr for the train, test and
         evaluate stages; default: bars when stderr is a terminal. Nothing when `quiet`.
@@ -89,6 +93,7 @@ class StudyOptions:
     log: Callable[[str], None] | None = None
     report: Callable[..., dict] | None = None
     progress_tty: bool | None = None
+    summary: Callable[[dict], str] | None = None
     variants: Sequence[str] = VARIANTS
     other_rules: bool = True
     comparisons: bool = True

@@ -70,10 +70,9 @@ from repro.study.sweep_summary import (
     sensitivity,
     sweep_figures,
     sweep_headline,
-    sweep_markdown,
 )
 
-# HEADLINE, sweep_headline, sweep_markdown and sensitivity live in repro.study.sweep_summary
+# HEADLINE, sweep_headline and sensitivity live in repro.study.sweep_summary
 # (what is written about the cells); this module, which runs them, still offers them.
 __all__ = [
     "SWEEP_FILE",
@@ -85,7 +84,6 @@ __all__ = [
     "plan_cells",
     "sweep_headline",
     "run_sweep",
-    "sweep_markdown",
     "sensitivity",
 ]
 
@@ -302,9 +300,12 @@ class _Summary:
     """sweep.json and SWEEP.md while a sweep runs: the sweep's description (`doc`) and one entry
     per finished cell, both files rewritten whenever `write` is called."""
 
-    def __init__(self, out: Path, doc: dict[str, Any]) -> None:
+    def __init__(
+        self, out: Path, doc: dict[str, Any], markdown: Callable[[dict], str] | None
+    ) -> None:
         self.out = out
         self.doc = doc
+        self.markdown = markdown
         self.entries: dict[int, dict] = {}
 
     def add(self, cell: Cell, metrics: dict) -> None:
@@ -321,7 +322,8 @@ class _Summary:
         self.doc["cells"] = [self.entries[i] for i in sorted(self.entries)]
         text = json.dumps(self.doc, indent=1, allow_nan=False) + "\n"
         safeio.write_text(self.out / SWEEP_FILE, text)
-        safeio.write_text(self.out / SWEEP_MD, sweep_markdown(self.doc))
+        if self.markdown is not None:
+            safeio.write_text(self.out / SWEEP_MD, self.markdown(self.doc))
 
 
 @dataclass
@@ -546,7 +548,7 @@ def run_sweep(
     if force:
         _remove(earlier)
     doc = _sweep_doc(base, sets, grid, cells, seed_list, ex.name, command_line)
-    summary = _Summary(out, doc)
+    summary = _Summary(out, doc, options.summary)
     # What runs: the jobs of every cell not finished earlier, minus their finished jobs.
     todo: list[_CellRun] = []
     for cell in cells:

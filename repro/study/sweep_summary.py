@@ -1,8 +1,8 @@
 """What `repro sweep` writes about its cells besides their own folders: the headline numbers
-of each cell's metrics.json (`HEADLINE`, `sweep_headline`, kept in sweep.json), SWEEP.md
-(`sweep_markdown`: a table of every cell, the best cell per metric, `sensitivity`) and the
-``sweep_<key>.png`` figures. Everything here reads sweep.json's content only; running the cells
-is `repro.study.sweep`'s.
+of each cell's metrics.json (`HEADLINE`, `sweep_headline`, kept in sweep.json), what SWEEP.md
+says of them (`sensitivity`, `goal_score`; the text is `repro.present.summaries.sweep_markdown`'s)
+and the ``sweep_<key>.png`` figures. Everything here reads sweep.json's content only; running the
+cells is `repro.study.sweep`'s.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,8 +25,10 @@ __all__ = [
     "safe_name",
     "sensitivity",
     "sweep_figures",
+    "entry_text",
+    "goal_score",
     "sweep_headline",
-    "sweep_markdown",
+    "value_text",
 ]
 
 
@@ -127,10 +129,12 @@ def safe_name(text: str) -> str:
 
 
 # ----------------------------------------------------------------------------------------------
-# SWEEP.md and the figures
+# What SWEEP.md and the figures read
 
 
-def _fmt(e: Mapping[str, Any] | None, m: Metric) -> str:
+def entry_text(e: Mapping[str, Any] | None, m: Metric) -> str:
+    """A headline entry as ``mean [ci_low, ci_high]`` in `m`'s scale and decimals ("n/a" when
+    not measured, "inf" for an open upper end)."""
     if e is None or e.get("mean") is None:
         return "n/a"
     s = f"{e['mean'] * m.scale:.{m.digits}f}"
@@ -141,7 +145,8 @@ def _fmt(e: Mapping[str, Any] | None, m: Metric) -> str:
     return s
 
 
-def _score(e: Mapping[str, Any], m: Metric) -> float | None:
+def goal_score(e: Mapping[str, Any], m: Metric) -> float | None:
+    """How good an entry is by `m`'s goal (lower is better; None when not measured)."""
     v = e.get("mean")
     if v is None:
         return None
@@ -152,7 +157,8 @@ def _score(e: Mapping[str, Any], m: Metric) -> float | None:
     return abs(v - (m.paper or 0.0))
 
 
-def _value_text(v: Any) -> str:
+def value_text(v: Any) -> str:
+    """A swept value as SWEEP.md and the figures write it (a string as is, else JSON)."""
     return json.dumps(v) if not isinstance(v, str) else v
 
 
@@ -197,129 +203,6 @@ def sensitivity(doc: Mapping[str, Any]) -> dict[str, dict[str, dict[str, Any]]]:
     return out
 
 
-def _md_intro(doc: Mapping[str, Any], keys: Sequence[str]) -> list[str]:
-    """SWEEP.md's title and first paragraph: what was swept and how to read the numbers."""
-    return [
-        "# Sweep: the section-6 study over a grid of settings",
-        "",
-        f"Written by `repro sweep` (executor `{doc['executor']}`): the `{doc['base_config']}` "
-        "config"
-        + (f" with {', '.join(f'`{s}`' for s in doc['sets'])}" if doc["sets"] else "")
-        + f", seeds {doc['seeds'][0]}-{doc['seeds'][-1]}, every combination of "
-        + (", ".join(f"`{k}` in {doc['grid'][k]}" for k in keys) or "no grid (one cell)")
-        + f". {len(doc['cells'])} cell(s) finished. Each number is the mean over seeds with a "
-        "95 % percentile-bootstrap interval over seeds (plain skill; curve metrics at the "
-        "paper's n or the nearest measured size, noted when different). Policy error: the "
-        "paper's relative error "
-        "||theta_pred - theta*|| / ||theta*||; motion error: the relative error of the desired "
-        "joint trajectory up to the release; updates: PoWER updates to 5 cm; speed-up: the "
-        "Kaplan-Meier median of the updates from scratch over that from the prediction (updates "
-        "censored at the cap; an open upper end is unbounded). Each cell's REPORT.md has the "
-        "whole account.",
-        "",
-    ]
-
-
-def _md_value(e: Mapping[str, Any], m: Metric) -> str:
-    """One headline number of the table, with the n it was read at when not the paper's."""
-    text = _fmt(e, m)
-    default_n = {"param_error_6": 6, "distance_10_m": 10, "updates_9": 9}.get(m.key)
-    want = default_n or (15 if m.key.endswith("_15") else 24 if m.key.endswith("_24") else 20)
-    if e.get("n") is not None and e["n"] != want:
-        text += f" (n = {e['n']})"
-    return text
-
-
-def _md_table(cells: Sequence[Mapping[str, Any]], keys: Sequence[str]) -> list[str]:
-    """SWEEP.md's table: the swept values and headline numbers, the paper's row first, then
-    one row a cell (linked to its REPORT.md)."""
-    head = "| cell | " + " | ".join(f"`{k}`" for k in keys) + " | "
-    head += " | ".join(m.label for m in HEADLINE) + " |"
-    lines = [head, "|" + "---|" * (1 + len(keys) + len(HEADLINE))]
-    paper = ["" if m.paper is None else f"{m.paper * m.scale:.{m.digits}f}" for m in HEADLINE]
-    lines.append("| paper | " + " | ".join("" for _ in keys) + " | " + " | ".join(paper) + " |")
-    for c in cells:
-        vals = [_md_value(c["headline"][m.key], m) for m in HEADLINE]
-        row = f"| [{c['dir']}]({c['dir']}/REPORT.md) | "
-        row += " | ".join(_value_text(c["overrides"][k]) for k in keys)
-        lines.append(row + (" | " if keys else "") + " | ".join(vals) + " |")
-    lines.append("")
-    return lines
-
-
-def _md_best(cells: Sequence[Mapping[str, Any]], keys: Sequence[str]) -> list[str]:
-    """SWEEP.md's "Best cell per metric" (by each metric's `Metric.goal`)."""
-    lines = ["## Best cell per metric", ""]
-    for m in HEADLINE:
-        scored = [(s, c) for c in cells if (s := _score(c["headline"][m.key], m)) is not None]
-        if not scored:
-            continue
-        _, best = min(scored, key=lambda p: p[0])
-        what = {"low": "lowest", "high": "highest", "paper": "closest to the paper's"}[m.goal]
-        setting = ", ".join(f"{k}={_value_text(best['overrides'][k])}" for k in keys)
-        lines.append(
-            f"- {m.label}, {what}: `{best['dir']}` ({setting}): {_fmt(best['headline'][m.key], m)}"
-        )
-    lines.append("")
-    return lines
-
-
-def _md_key_sensitivity(key: str, sens: Mapping[str, dict[str, Any]]) -> str:
-    """One swept key's line of "What the reproduction is sensitive to": the headline metrics it
-    moves beyond the seed-to-seed spread, those it moves within it, those undecidable."""
-    yes: list[str] = []
-    maybe: list[str] = []
-    no: list[str] = []
-    for m in HEADLINE:
-        st = sens[m.key]
-        if st["move"] is None:
-            continue
-        (lv, lm), (hv, hm) = st["lowest"], st["highest"]
-        if st["move"] == 0:
-            no.append(f"{m.label} unchanged ({lm * m.scale:.{m.digits}f})")
-            continue
-        text = (
-            f"{m.label} {lm * m.scale:.{m.digits}f} at {_value_text(lv)} to "
-            f"{hm * m.scale:.{m.digits}f} at {_value_text(hv)}"
-        )
-        {True: yes, None: maybe, False: no}[st["sensitive"]].append(text)
-    return (
-        f"- **`{key}`** moves "
-        + ("; ".join(yes) if yes else "no headline metric")
-        + " beyond the seed-to-seed spread (disjoint 95 % intervals)"
-        + (f". Within the spread: {'; '.join(no)}" if no else "")
-        + (f". Not decidable (too few seeds): {'; '.join(maybe)}" if maybe else "")
-        + "."
-    )
-
-
-def _md_sensitivity(doc: Mapping[str, Any], keys: Sequence[str]) -> list[str]:
-    """SWEEP.md's "What the reproduction is sensitive to" (`sensitivity`), one line a swept
-    key, and the figures' names."""
-    sens = sensitivity(doc)
-    lines = ["## What the reproduction is sensitive to", ""]
-    lines += [_md_key_sensitivity(key, sens[key]) for key in keys]
-    return lines + [
-        "",
-        "Figures: " + ", ".join(f"`sweep_{safe_name(k)}.png`" for k in keys) + " (each "
-        "headline metric against the key's values, one line per setting of the other keys, "
-        "with 95 % bands; the paper's value dashed).",
-        "",
-    ]
-
-
-def sweep_markdown(doc: Mapping[str, Any]) -> str:
-    """SWEEP.md: one row a cell, the paper on top, best cells, sensitivity."""
-    cells = doc["cells"]
-    keys = list(doc["grid"])
-    lines = _md_intro(doc, keys) + _md_table(cells, keys)
-    if len(cells) > 1:
-        lines += _md_best(cells, keys)
-    if keys and len(cells) > 1:
-        lines += _md_sensitivity(doc, keys)
-    return "\n".join(lines)
-
-
 def sweep_figures(doc: Mapping[str, Any], out: Path) -> list[Path]:
     """``sweep_<key>.png`` per swept key: every headline metric against the key's values."""
     if not doc["grid"] or len(doc["cells"]) < 2:
@@ -341,7 +224,7 @@ def sweep_figures(doc: Mapping[str, Any], out: Path) -> list[Path]:
             groups: dict[str, list[dict]] = {}
             for c in doc["cells"]:
                 name = ", ".join(
-                    f"{k.split('.', 1)[1]}={_value_text(c['overrides'][k])}" for k in others
+                    f"{k.split('.', 1)[1]}={value_text(c['overrides'][k])}" for k in others
                 )
                 groups.setdefault(name, []).append(c)
             for name, members in groups.items():
@@ -371,7 +254,7 @@ def sweep_figures(doc: Mapping[str, Any], out: Path) -> list[Path]:
             ax.set_title(m.label, fontsize=9)
             ax.set_xlabel(key)
             if not numeric:
-                ax.set_xticks(list(pos.values()), [_value_text(v) for v in values])
+                ax.set_xticks(list(pos.values()), [value_text(v) for v in values])
         for ax in list(axes.flat)[len(HEADLINE) :]:
             ax.axis("off")
         handles, labels = axes.flat[0].get_legend_handles_labels()
