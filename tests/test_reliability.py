@@ -809,8 +809,9 @@ def test_reproduce_force_puts_the_earlier_reproduction_back_unless_it_succeeds(
         (rep / name).write_text(f"old {name}")
     before = snapshot(tmp_path)
 
-    def fake(config, seeds, out_dir, rec_dir, **kwargs):
-        assert kwargs["force"]
+    def fake(config, options):
+        assert options.force
+        out_dir, rec_dir = options.out_dir, options.recordings_dir
         assert not (Path(rec_dir) / "train-s0.mcap").exists()  # moved aside meanwhile
         (Path(rec_dir) / "train-s0.mcap").write_text("new, half written")
         (Path(rec_dir) / "predicted-s0-n4.mcap").write_text("new")
