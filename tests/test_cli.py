@@ -187,7 +187,7 @@ def test_bench_recording_section(runner):
 
 
 def test_median_interval_is_a_reproducible_bootstrap_of_the_median():
-    from repro.study.bench import median_interval
+    from repro.bench.speed import median_interval
 
     assert median_interval([0.2] * 7) == (0.2, 0.2)
     rng = np.random.default_rng(1)
@@ -218,7 +218,10 @@ def test_calibrate_prints_the_from_scratch_counts(runner):
     [
         (["calibrate", "--values", "a,b"], "--values takes comma-separated numbers"),
         (["calibrate", "--param", "power.nope"], "unknown key power.nope"),
-        (["calibrate", "--param", "power.sigma_g", "--values", "-1"], "power.sigma_*"),
+        (
+            ["calibrate", "--param", "power.sigma_g", "--values", "-1"],
+            "power.sigma_g must be in [0, 10] rad",
+        ),
         (["ablation", "--set", "power.nope=1"], "unknown key power.nope"),
     ],
 )

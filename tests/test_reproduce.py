@@ -152,24 +152,16 @@ def test_report_refuses_changed_or_missing_recordings(smoke, tmp_path):
 
 
 def test_reproduce_refuses_to_overwrite_without_force(smoke, tmp_path):
+    def options(**changes):
+        kw = {"out_dir": tmp_path, "recordings_dir": tmp_path / "r", "quiet": True}
+        return rp.StudyOptions(**(kw | changes), report=write_report)
+
     with pytest.raises(rp_jobs.ReproduceError, match="--force"):
-        rp.reproduce(
-            load_config("smoke"), 1, tmp_path, smoke["rec"], quiet=True, report=write_report
-        )
+        rp.reproduce(load_config("smoke"), options(seeds=1, recordings_dir=smoke["rec"]))
     with pytest.raises(rp_jobs.ReproduceError, match="seeds"):
-        rp.reproduce(
-            load_config("smoke"), 0, tmp_path, tmp_path / "r", quiet=True, report=write_report
-        )
+        rp.reproduce(load_config("smoke"), options(seeds=0))
     with pytest.raises(rp_jobs.ReproduceError, match="workers"):
-        rp.reproduce(
-            load_config("smoke"),
-            1,
-            tmp_path,
-            tmp_path / "r",
-            workers=0,
-            quiet=True,
-            report=write_report,
-        )
+        rp.reproduce(load_config("smoke"), options(seeds=1, workers=0))
 
 
 @pytest.mark.integration
@@ -180,14 +172,16 @@ def test_one_seed_in_process(tmp_path):
     cfg = load_config("smoke", ("reproduce.train_sizes=[2]", "reproduce.n_test_tasks=2"))
     m = rp.reproduce(
         cfg,
-        [3],
-        tmp_path / "out",
-        tmp_path / "rec",
-        workers=1,
-        quiet=True,
-        other_rules=False,
-        comparisons=False,
-        report=write_report,
+        rp.StudyOptions(
+            out_dir=tmp_path / "out",
+            recordings_dir=tmp_path / "rec",
+            seeds=[3],
+            workers=1,
+            quiet=True,
+            other_rules=False,
+            comparisons=False,
+            report=write_report,
+        ),
     )
     point = m["param_error"]["plain"][0]
     assert point["n"] == 2 and point["mean"] is not None
@@ -206,7 +200,7 @@ def test_predicted_recording_matches_the_evaluation(smoke):
         for r in ev["results"]
         if r["seed"] == fig4["seed"] and r["variant"] == "plain" and r["n"] == fig4["n"]
     )
-    rec = rp_jobs._read(smoke["rec"] / fig4["recording"], trajectories=True)
+    rec = rp_jobs.read_cached(smoke["rec"] / fig4["recording"], trajectories=True)
     cfg = smoke["config"]
     counts = [
         rp_measures.updates_to_threshold(
@@ -307,7 +301,7 @@ def test_arm_points_forward_kinematics():
 
 
 def test_arm_points_end_at_the_recorded_release_position(smoke):
-    rec = rp_jobs._read(smoke["rec"] / rp_jobs.train_name(0), trajectories=True)
+    rec = rp_jobs.read_cached(smoke["rec"] / rp_jobs.train_name(0), trajectories=True)
     xml = rec.attachments["dart.xml"].decode()
     for i in (0, len(rec.rollouts) // 2, len(rec.rollouts) - 1):
         hand = rp_report.arm_points(xml, rec.rollouts.joint_traj(i))[-1, 3]
@@ -315,7 +309,7 @@ def test_arm_points_end_at_the_recorded_release_position(smoke):
 
 
 def test_chart_structure_reports_the_split(smoke):
-    rec = rp_jobs._read(smoke["rec"] / rp_jobs.train_name(0, "scratch"))
+    rec = rp_jobs.read_cached(smoke["rec"] / rp_jobs.train_name(0, "scratch"))
     s = rp_results.chart_structure(rec)
     n_tasks = smoke["config"].experiment.n_tasks
     assert s["tasks"] == n_tasks and s["solved"] <= n_tasks
@@ -373,7 +367,9 @@ def test_ablation_headline_and_table(smoke, tmp_path):
         "paper": {"name": "paper", "headline": ablation.PAPER_HEADLINE},
         "steps": [{"name": "a step", "overrides": ["power.sigma_w=1.0"], "headline": h}],
     }
-    text = ablation.ablation_markdown(doc)
+    from repro.present.summaries import ablation_markdown
+
+    text = ablation_markdown(doc)
     rows = [line for line in text.splitlines() if line.startswith("| ")]
     assert len(rows) == 3 and rows[1].startswith("| paper |") and "`power.sigma_w=1.0`" in rows[2]
 
@@ -470,11 +466,16 @@ def test_uniform_vs_active_selection(smoke):
 @pytest.mark.integration
 def test_comparisons_leave_the_papers_numbers_unchanged(tmp_path):
     cfg = load_config("smoke", ("reproduce.train_sizes=[2, 3]", "reproduce.n_test_tasks=2"))
-    kw = {"workers": 1, "quiet": True, "other_rules": False}
+    kw = {"seeds": [1], "workers": 1, "quiet": True, "other_rules": False, "report": None}
     off = rp.reproduce(
-        cfg, [1], tmp_path / "o1", tmp_path / "r1", comparisons=False, **kw, report=None
+        cfg,
+        rp.StudyOptions(
+            out_dir=tmp_path / "o1", recordings_dir=tmp_path / "r1", comparisons=False, **kw
+        ),
     )
-    on = rp.reproduce(cfg, [1], tmp_path / "o2", tmp_path / "r2", **kw, report=None)
+    on = rp.reproduce(
+        cfg, rp.StudyOptions(out_dir=tmp_path / "o2", recordings_dir=tmp_path / "r2", **kw)
+    )
     assert off["methods"] == {} and on["methods"]
     for key in ("param_error", "distance_before_learning_m", "updates_to_threshold"):
         assert on[key] == off[key]

@@ -12,6 +12,7 @@ replacing_files`): a failure, Ctrl-C or a kill leaves the earlier one in place.
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import fnmatch
 import json
@@ -55,9 +56,9 @@ def _report_file(name: str) -> bool:
 
 
 def _reproduction_file(name: str) -> bool:
-    from repro.study.jobs import _ours
+    from repro.study.jobs import is_study_output
 
-    return _ours(name)
+    return is_study_output(name)
 
 
 def _report_set(out):
@@ -156,6 +157,7 @@ def reproduce(
     from repro.core.config import load_config
     from repro.present.report import report as write_report
     from repro.study.jobs import default_recordings_dir
+    from repro.study.options import StudyOptions
     from repro.study.reproduce import reproduce as run_reproduction
 
     if seeds < 1:
@@ -165,26 +167,28 @@ def reproduce(
     rec_dir = recordings_dir or default_recordings_dir(out)
     sets = (_reproduction_set(rec_dir), _report_set(out))
     replacing.recover_replacements(*sets)  # what a killed --force run left, first
+    options = StudyOptions(
+        out_dir=out,
+        recordings_dir=rec_dir,
+        seeds=study_seeds,
+        workers=workers,
+        executor=executor,
+        address=address,
+        force=force,
+        quiet=quiet,
+        command_line=command_line(),
+        report=write_report,
+    )
     # both folders must be writable before minutes of learning start
     _check_report_folder(out, force)
     safeio.check_folder_writable(rec_dir)
     try:
         # with --force the study writes beside the earlier one, swapped in when complete
         with replacing.replacing_files(*sets, stage=force) as (rec_to, out_to):
-            metrics = run_reproduction(
-                config,
-                study_seeds,
-                out_to,
-                rec_to,
-                workers=workers,
-                executor=executor,
-                address=address,
-                force=force,
-                quiet=quiet,
-                command_line=command_line(),
-                report=write_report,
-                names=(rec_dir, out),
+            staged = dataclasses.replace(
+                options, out_dir=out_to, recordings_dir=rec_to, names=(rec_dir, out)
             )
+            metrics = run_reproduction(config, staged)
     except KeyboardInterrupt as exc:
         raise Interrupted.after(
             exc,
@@ -254,26 +258,27 @@ def sweep(
     metric, what the results are sensitive to) and OUT/sweep_<key>.png.
     """
     from repro.present.report import report as write_report
+    from repro.present.summaries import sweep_markdown
+    from repro.study.options import StudyOptions
     from repro.study.sweep import parse_grid, run_sweep
 
     parsed = parse_grid(grid)
-    log = _progress_log(quiet)
+    options = StudyOptions(
+        out_dir=out,
+        seeds=seed_list(first_seed, seeds),
+        workers=workers,
+        executor=executor,
+        address=address,
+        force=force,
+        resume=resume,
+        quiet=quiet,
+        command_line=command_line(),
+        log=_progress_log(quiet),
+        report=write_report,
+        summary=sweep_markdown,
+    )
     try:
-        run_sweep(
-            out,
-            base=config_source,
-            grid=parsed,
-            sets=overrides,
-            seeds=seed_list(first_seed, seeds),
-            executor=executor,
-            address=address,
-            workers=workers,
-            resume=resume,
-            force=force,
-            command_line=command_line(),
-            log=log,
-            report=write_report,
-        )
+        run_sweep(options, base=config_source, grid=parsed, sets=overrides)
     except KeyboardInterrupt as exc:
         raise Interrupted.after(
             exc, f"the finished cells and jobs are kept in {out}; --resume runs the rest"
@@ -332,7 +337,9 @@ def ablation(
     metrics.json.
     """
     from repro.core import safeio
+    from repro.present.summaries import ablation_markdown
     from repro.study.ablation import run_ablation
+    from repro.study.options import StudyOptions
 
     study_seeds = seed_list(first_seed, seeds)
     _load_config(config_source, overrides)  # a bad --set fails here, before anything runs
@@ -343,17 +350,17 @@ def ablation(
         )
     safeio.check_folder_writable(out)
     safeio.check_folder_writable(recordings_dir)
-    log = _progress_log(quiet)
-    run_ablation(
-        out,
-        recordings_dir,
-        base=config_source or "paper",
+    options = StudyOptions(
+        out_dir=out,
+        recordings_dir=recordings_dir,
         seeds=study_seeds,
         workers=workers,
-        extra_overrides=overrides,
+        quiet=quiet,
         command_line=command_line(),
-        log=log,
+        log=_progress_log(quiet),
+        summary=ablation_markdown,
     )
+    run_ablation(options, base=config_source or "paper", extra_overrides=overrides)
     click.echo(f"ablation written to {os.path.join(out, 'ABLATION.md')}")
 
 

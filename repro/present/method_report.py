@@ -14,7 +14,7 @@ from repro.present import figures
 from repro.present.conclusions import no_difference_at_any_n
 from repro.present.render import render
 from repro.skill.methods import LABELS
-from repro.study.method_eval import _point, headline_sizes, methods_best
+from repro.study.method_eval import headline_sizes, methods_best, point_at
 
 __all__ = ["methods_context", "methods_figures", "methods_markdown"]
 
@@ -28,7 +28,7 @@ _TABLE = (
 )
 
 
-def _cell(p: dict | None, scale: float, digits: int) -> str:
+def cell(p: dict | None, scale: float, digits: int) -> str:
     if p is None or p["mean"] is None:
         return "-"
     text = f"{p['mean'] * scale:.{digits}f}"
@@ -48,9 +48,9 @@ def methods_context(
     for m in methods:
         cells = [LABELS.get(m, m)]
         for key, scale, digits in _TABLE[:2]:
-            cells += [_cell(_point(methods[m][key], n), scale, digits) for n in cols]
+            cells += [cell(point_at(methods[m][key], n), scale, digits) for n in cols]
         for key, scale, digits in _TABLE[2:]:
-            cells.append(_cell(_point(methods[m][key], cols[-1]), scale, digits))
+            cells.append(cell(point_at(methods[m][key], cols[-1]), scale, digits))
         rows.append(cells)
     best = methods_best(methods)
     best_lines = []
@@ -124,15 +124,16 @@ def methods_figures(methods: Mapping[str, dict], out_dir, scratch: dict | None =
         curves = {
             LABELS.get(m, m): [p for p in methods[m][key] if p["mean"] is not None] for m in methods
         }
-        has_scratch = key == "updates_to_threshold" and scratch and scratch.get("mean") is not None
+        baseline = None
+        if key == "updates_to_threshold" and scratch and scratch.get("mean") is not None:
+            baseline = figures.Baseline(scratch, "from scratch")
         figures.curve_figure(
             Path(out_dir) / fname,
             {label: pts for label, pts in curves.items() if pts},
             ylabel=ylabel,
             title=f"{title}, one line per skill method (95% bands over seeds)",
             scale=scale,
-            baseline=scratch if has_scratch else None,
-            baseline_label="from scratch",
+            baseline=baseline,
             dashed=[LABELS.get("one_chart", "one_chart")],  # it often equals the paper's skill
             band_alpha=0.1,
         )

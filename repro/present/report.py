@@ -29,7 +29,7 @@ from repro.present.figures import ArmThrow
 from repro.present.report_text import report_markdown
 from repro.skill.dataset import training_set
 from repro.skill.fitting import fit_dataset, recording_config
-from repro.study.jobs import VARIANTS, _log_default, _read, train_name
+from repro.study.jobs import VARIANTS, default_log, read_cached, train_name
 from repro.study.paper import PAPER
 from repro.study.results import compute_metrics, load_evaluation, predicted_recordings
 
@@ -117,7 +117,7 @@ def report(
         The metrics written to ``metrics.json``.
     """
 
-    log = log or _log_default(False)
+    log = log or default_log(False)
     rec_dir = Path(recording_dir)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -187,8 +187,7 @@ def _draw_curves(evaluation: dict, metrics: dict, config, out: Path) -> dict:
         ylabel="relative policy error (%)",
         title="Figure 5: predicted policy parameter error on held-out tasks",
         scale=100.0,
-        paper=[(n, 100 * v) for n, v in PAPER["param_error"]],
-        paper_unit="%",
+        paper=figures.PaperMarks([(n, 100 * v) for n, v in PAPER["param_error"]], "%"),
     )
     figures.curve_figure(
         out / FIGURES["fig5b"],
@@ -196,9 +195,11 @@ def _draw_curves(evaluation: dict, metrics: dict, config, out: Path) -> dict:
         ylabel="relative error of the desired joint trajectory (%)",
         title="Figure 5b: the predicted motion's error (scale-free; not in the paper)",
         scale=100.0,
-        paper=[(n, 100 * v) for n, v in PAPER["param_error"]],
-        paper_label=figures.paper_label(
-            [(n, 100 * v) for n, v in PAPER["param_error"]], "% (figure 5's parameter error)"
+        paper=figures.PaperMarks(
+            [(n, 100 * v) for n, v in PAPER["param_error"]],
+            label=figures.paper_label(
+                [(n, 100 * v) for n, v in PAPER["param_error"]], "% (figure 5's parameter error)"
+            ),
         ),
     )
     figures.curve_figure(
@@ -207,19 +208,21 @@ def _draw_curves(evaluation: dict, metrics: dict, config, out: Path) -> dict:
         ylabel="distance to target before learning (cm)",
         title="Figure 6: where the predicted policy's dart lands",
         scale=100.0,
-        paper=[(n, 100 * v) for n, v in PAPER["distance_before_learning_m"]],
-        paper_unit=" cm",
+        paper=figures.PaperMarks(
+            [(n, 100 * v) for n, v in PAPER["distance_before_learning_m"]], " cm"
+        ),
     )
     figures.curve_figure(
         out / FIGURES["fig7"],
         {labels[v]: metrics["updates_to_threshold"][v] for v in variants},
         ylabel="PoWER updates to reach 5 cm",
         title="Figure 7: updates needed from the predicted policy",
-        paper=list(PAPER["updates_to_threshold"]),
-        paper_unit=" updates",
-        baseline=metrics["updates_from_scratch"],
-        baseline_label="from scratch (ours)",
-        paper_baseline=PAPER["updates_from_scratch"],
+        paper=figures.PaperMarks(
+            list(PAPER["updates_to_threshold"]),
+            " updates",
+            baseline=PAPER["updates_from_scratch"],
+        ),
+        baseline=figures.Baseline(metrics["updates_from_scratch"], "from scratch (ours)"),
     )
     seeds = {
         f"prediction n={n}": [seed for _, seed in names]
@@ -257,7 +260,7 @@ def _draw_charts(
     the protocol's rule, figure 3's chart (size, dimension, note)."""
     seed0 = evaluation["seeds"][0]
     ours = rule == evaluation["init_rule"]
-    rec = _read(rec_dir / train_name(seed0, None if ours else rule), rollouts=False)
+    rec = read_cached(rec_dir / train_name(seed0, None if ours else rule), rollouts=False)
     dataset = training_set([rec])  # its solved tasks only
     if len(dataset) < 2:
         return None, None
@@ -268,12 +271,12 @@ def _draw_charts(
     bounds = [b["angle"] for b in extra["structure"][rule][0]["boundaries"]]
     figures.policy_vs_angle_figure(
         out / file,
-        angles=dmc_dart.target_angle(dataset.tasks),
-        policies=dataset.policies,
-        labels=analysis.labels,
-        curve_angles=dmc_dart.target_angle(pts),
-        curve_policies=skill.predict(pts),
-        curve_labels=skill.predict_chart(pts),
+        solved=figures.PolicyPoints(
+            dmc_dart.target_angle(dataset.tasks), dataset.policies, analysis.labels
+        ),
+        skill=figures.PolicyPoints(
+            dmc_dart.target_angle(pts), skill.predict(pts), skill.predict_chart(pts)
+        ),
         boundaries=bounds,
         title=(
             f"Figure 2 ({rule} initialisation, seed {seed0}): {analysis.n_charts} chart(s), "
@@ -298,9 +301,9 @@ def _draw_charts(
 def _draw_arm_motion(evaluation: dict, rec_dir: Path, out: Path) -> dict:
     """Figure 4: two training throws and one predicted throw, from recorded joint trajectories;
     returns its tasks (``a``, ``b``, ``c``) and the predicted and final throws of ``c``."""
-    train0 = _read(rec_dir / train_name(evaluation["seeds"][0]), trajectories=True)
+    train0 = read_cached(rec_dir / train_name(evaluation["seeds"][0]), trajectories=True)
     fig4 = evaluation["figure4"]
-    pred_rec = _read(rec_dir / fig4["recording"], trajectories=True)
+    pred_rec = read_cached(rec_dir / fig4["recording"], trajectories=True)
     solved_train = [t for t in train0.tasks if t.solved] or train0.tasks
     a = _nearest_task(solved_train, (0.0, dmc_dart.ROOM_HEIGHT))
     b = _nearest_task(solved_train, (dmc_dart.ROOM_HALF_WIDTH, 0.0))

@@ -1,7 +1,7 @@
 """MCAP recordings of a run: writer, validating reader, inspection, recovery and resume support.
 
 The format of a recording, and nothing else: it imports repro.core alone (what writes a run
-into it, `repro.runs.run`, is the next stage); the public API is re-exported here.
+into it is `repro.runs.run`, a later stage); the public API is re-exported here.
 
 One run (N tasks learned one after another with PoWER) is recorded in one MCAP file. The file
 is the archive of the run: every later stage (charts, skill, plots, Rerun views) reads only the
@@ -65,16 +65,20 @@ Choices
 from __future__ import annotations
 
 from repro.recording.inspect import (
+    RawMessage,
     config_file_text,
+    decode_message,
+    digest_of,
     format_summary,
     format_task_table,
     iter_messages,
     message_digest,
+    raw_messages,
     recover,
     summarize,
 )
 from repro.recording.provenance import git_commit, library_versions, make_provenance
-from repro.recording.reader import completed_prefix, read_recording
+from repro.recording.reader import completed_prefix, read_recording, recorded_config
 from repro.recording.records import (
     DEFAULT_CHUNK_SIZE,
     FORMAT_VERSION,
@@ -97,7 +101,6 @@ from repro.recording.records import (
     UpdateRecord,
 )
 from repro.recording.schemas import Surface
-from repro.recording.synthetic import bench_writer
 from repro.recording.writer import RecordingWriter
 
 __all__ = [
@@ -108,6 +111,7 @@ __all__ = [
     "NS_PER_ROLLOUT",
     "PROVENANCE_METADATA",
     "RECOVER_HINT",
+    "RawMessage",
     "Recording",
     "RecordingError",
     "RecordingExistsError",
@@ -122,8 +126,9 @@ __all__ = [
     "TOPIC_UPDATE",
     "TaskRecord",
     "UpdateRecord",
-    "bench_writer",
     "completed_prefix",
+    "decode_message",
+    "digest_of",
     "format_summary",
     "git_commit",
     "config_file_text",
@@ -132,7 +137,9 @@ __all__ = [
     "library_versions",
     "make_provenance",
     "message_digest",
+    "raw_messages",
     "read_recording",
+    "recorded_config",
     "recover",
     "summarize",
 ]

@@ -31,8 +31,8 @@ the reported updates from scratch are measured out of sample.
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -42,8 +42,10 @@ import numpy as np
 from repro.core import safeio
 from repro.core.config import RunConfig, load_config
 from repro.jobs.executors import worker_pool
-from repro.study.jobs import scratch_updates_job
+from repro.study.jobs import default_recordings_dir, scratch_updates_job
 from repro.study.measures import t_interval
+from repro.study.options import StudyOptions
+from repro.study.options import seed_list as options_seed_list
 from repro.study.paper import paper_headline
 from repro.study.reproduce import reproduce
 
@@ -53,7 +55,7 @@ __all__ = [
     "HEADLINE_KEYS",
     "headline",
     "run_ablation",
-    "ablation_markdown",
+    "COLUMNS",
     "calibrate",
 ]
 
@@ -174,26 +176,26 @@ def _slug(name: str) -> str:
 
 
 def run_ablation(
-    out_dir: str | os.PathLike = "reports/ablation",
-    recordings_dir: str | os.PathLike = "recordings/ablation",
+    options: StudyOptions,
     *,
     base: str = "paper",
-    seeds: int | Sequence[int] = 5,
     steps: Sequence[tuple[str, Sequence[str]]] = STEPS,
     sizes: Sequence[int] = ABLATION_SIZES,
-    workers: int = 2,
     extra_overrides: Sequence[str] = (),
-    command_line: str = "",
-    log: Callable[[str], None] = lambda _m: None,
 ) -> list[dict]:
     """Runs every step of the ablation and writes ablation.json and ABLATION.md (see above).
 
-    `seeds`: root seeds, or a count k for seeds 0..k-1. Every step's config is checked for the
-    study (`RunConfig.check_study`: theta*'s pool, calibration seeds) before the first runs.
+    `options` (`repro.study.options.StudyOptions`): ``out_dir`` and ``recordings_dir``
+    (default `repro.study.jobs.default_recordings_dir` of ``out_dir``) get one sub-folder a
+    step; ``seeds``: root seeds, or a count k for seeds 0..k-1; ``workers``, ``command_line``,
+    ``log`` (default nowhere). Every step's config is checked for the study
+    (`RunConfig.check_study`: theta*'s pool, calibration seeds) before the first runs.
     """
 
-    out = Path(out_dir)
-    seed_list = _seed_list(seeds)
+    out = Path(options.out_dir)
+    recordings_dir = options.recordings_dir or default_recordings_dir(out)
+    log = options.log or (lambda _m: None)
+    seed_list = options.seed_list
     base_config = load_config(base, tuple(extra_overrides))
     size_override = "reproduce.train_sizes=[" + ", ".join(str(n) for n in sizes) + "]"
     planned = []
@@ -206,19 +208,20 @@ def run_ablation(
     for name, resolved, config in planned:
         slug = _slug(name)
         log(f"ablation: {name} ({', '.join(resolved) or 'no overrides'})")
-        metrics = reproduce(
-            config,
-            seed_list,
-            out / slug,
-            Path(recordings_dir) / slug,
-            workers=workers,
+        step = dataclasses.replace(
+            options,
+            seeds=seed_list,
+            out_dir=out / slug,
+            recordings_dir=Path(recordings_dir) / slug,
             force=True,
             quiet=True,
-            command_line=command_line,
+            log=None,
+            report=None,
             variants=("plain",),
             other_rules=False,
             comparisons=False,
         )
+        metrics = reproduce(config, step)
         entries.append(
             {
                 "name": name,
@@ -228,16 +231,18 @@ def run_ablation(
                 "elapsed_s": metrics["elapsed_s"]["total"]["wall_s"],
             }
         )
-        _write(out, base, seed_list, entries)
+        _write(out, base, seed_list, entries, options.summary)
     return entries
 
 
-def _seed_list(seeds: int | Sequence[int]) -> list[int]:
-    """Root seeds from a count k (0..k-1) or a sequence."""
-    return list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
-
-
-def _write(out: Path, base: str, seeds: list[int], entries: list[dict]) -> None:
+def _write(
+    out: Path,
+    base: str,
+    seeds: list[int],
+    entries: list[dict],
+    summary: Callable[[dict], str] | None,
+) -> None:
+    """ablation.json, and ABLATION.md when a `summary` writes it."""
     doc = {
         "base_config": base,
         "seeds": seeds,
@@ -245,25 +250,11 @@ def _write(out: Path, base: str, seeds: list[int], entries: list[dict]) -> None:
         "steps": entries,
     }
     safeio.write_text(out / "ablation.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
-    safeio.write_text(out / "ABLATION.md", ablation_markdown(doc))
+    if summary is not None:
+        safeio.write_text(out / "ABLATION.md", summary(doc))
 
 
-def _cell(v: Any, scale: float = 1.0, digits: int = 0, unit: str = "") -> str:
-    if v is None:
-        return ""
-    if isinstance(v, list):
-        return ", ".join(str(x) for x in v)
-    if isinstance(v, int | float):
-        return f"{v * scale:.{digits}f}{unit}"
-    if v.get("mean") is None:
-        return "n/a"
-    text = f"{v['mean'] * scale:.{digits}f}{unit}"
-    if v.get("ci_low") is not None:
-        text += f" [{v['ci_low'] * scale:.{digits}f}, {v['ci_high'] * scale:.{digits}f}]"
-    return text
-
-
-_COLUMNS = (
+COLUMNS = (
     ("param_error_6", "policy error n=6 (%)", 100.0, 0),
     ("param_error_15", "policy error n=15 (%)", 100.0, 0),
     ("motion_error_6", "motion error n=6 (%)", 100.0, 1),
@@ -278,39 +269,6 @@ _COLUMNS = (
     ("updates_from_scratch_median", "from scratch, median", 1.0, 1),
     ("n_charts_per_seed", "charts per seed", 1.0, 0),
 )
-
-
-def ablation_markdown(doc: dict) -> str:
-    """ABLATION.md: one table, the paper's row on top (95 % bootstrap intervals over seeds)."""
-    head = "| configuration | overrides | " + " | ".join(c[1] for c in _COLUMNS) + " |"
-    rule = "|" + "---|" * (len(_COLUMNS) + 2)
-    lines = [
-        "# Ablation: what each design choice does to the paper's numbers",
-        "",
-        f"Written by `repro ablation` (`make ablation`): the section-6 study on the "
-        f"`{doc['base_config']}` config with seeds {doc['seeds'][0]}-{doc['seeds'][-1]}, plain "
-        "skill, one configuration a row. Each cell is the mean over seeds with a 95 % "
-        "percentile-bootstrap interval over seeds; the policy error is the paper's relative error "
-        "||theta_pred - theta*|| / ||theta*||, the motion error the relative error of the "
-        "desired joint trajectory up to theta*'s release (unclipped; 'clipped': of the "
-        "trajectory clipped to the joint range, lower since a prediction past the clip where "
-        "theta* sits at it scores no error); updates are PoWER updates to 5 cm. theta* is "
-        "learned from the nearest training solution outside every training set, except in the "
-        "'leaky' row.",
-        "",
-        head,
-        rule,
-    ]
-    rows = [doc["paper"], *doc["steps"]]
-    for row in rows:
-        h = row["headline"]
-        cells = [_cell(h.get(k), scale, digits) for k, _, scale, digits in _COLUMNS]
-        over = ", ".join(f"`{o}`" for o in row.get("overrides", [])) or (
-            "" if row is doc["paper"] else "(none: the paper config)"
-        )
-        lines.append(f"| {row['name']} | {over} | " + " | ".join(cells) + " |")
-    lines.append("")
-    return "\n".join(lines)
 
 
 def calibrate(
@@ -330,7 +288,7 @@ def calibrate(
     counted at the cap).
     """
     configs = [load_config(base, (*extra_overrides, f"{key}={v!r}")) for v in values]
-    seed_list = _seed_list(seeds)
+    seed_list = options_seed_list(seeds)
     jobs = [(c, s) for c in configs for s in seed_list]
     if workers > 1:
         with worker_pool(workers) as pool:

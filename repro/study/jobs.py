@@ -33,6 +33,7 @@ from repro.skill import metrics as m
 from repro.skill.dataset import ReuseRules, training_set
 from repro.skill.fitting import fit_dataset
 from repro.study.measures import landing_distances
+from repro.study.options import VARIANTS
 
 __all__ = [
     "EVALUATION_FILE",
@@ -56,8 +57,6 @@ EVALUATION_FORMAT = "repro-evaluation"
 EVALUATION_VERSION = 3
 """3: ``motion_error`` is the unclipped trajectory's (``motion_error_clipped`` beside it) and
 theta* comes from ``reproduce.theta_star_pool``; an older file's numbers mean other things."""
-VARIANTS = ("plain", "reuse")
-"""Skill variants: "plain" (solved tasks' final policies) and "reuse" (plus PoWER's trajectory)."""
 METRICS = ("param_error", "distance_before_learning_m", "updates_to_threshold")
 """metrics.json keys of the three curves (figures 5, 6 and 7)."""
 FIGURE4_N = 5
@@ -94,7 +93,7 @@ def predicted_name(seed: int, n: int) -> str:
     return f"predicted-s{seed}-n{n}.mcap"
 
 
-def _ours(name: str) -> bool:
+def is_study_output(name: str) -> bool:
     return name == EVALUATION_FILE or (
         name.endswith(".mcap") and name.startswith(("train-", "test-", "predicted-"))
     )
@@ -108,14 +107,14 @@ _ENGINES: dict[str, Engine] = {}
 _CACHE: dict[tuple, Any] = {}
 
 
-def _engine(variant: str = "default") -> Engine:
+def shared_engine(variant: str = "default") -> Engine:
     """This process's engine of the domain variant `variant` (one per variant, kept)."""
     if variant not in _ENGINES:
         _ENGINES[variant] = Engine(nthread=0, variant=variant)
     return _ENGINES[variant]
 
 
-def _read(path: str | os.PathLike, trajectories: bool = False, rollouts: bool = True):
+def read_cached(path: str | os.PathLike, trajectories: bool = False, rollouts: bool = True):
     """Reads a recording once per process (recordings are never modified after they are read).
     ``rollouts=False``: its run, updates and tasks only (`read_recording`'s ``load_rollouts``),
     for what reads the solved tasks alone (chart structure, figure 2)."""
@@ -129,17 +128,17 @@ def _read(path: str | os.PathLike, trajectories: bool = False, rollouts: bool = 
     return _CACHE[key]
 
 
-def _with_experiment(config: RunConfig, **changes) -> RunConfig:
+def with_experiment(config: RunConfig, **changes) -> RunConfig:
     return dataclasses.replace(
         config, experiment=dataclasses.replace(config.experiment, **changes)
     ).validate()
 
 
 def _test_config(config: RunConfig, **changes) -> RunConfig:
-    return _with_experiment(config, split="test", n_tasks=config.reproduce.n_test_tasks, **changes)
+    return with_experiment(config, split="test", n_tasks=config.reproduce.n_test_tasks, **changes)
 
 
-def _improve_config(config: RunConfig, **changes) -> RunConfig:
+def improve_config(config: RunConfig, **changes) -> RunConfig:
     """Figure 7's learning of a held-out task (from a prediction or from scratch): the same cap
     for both, solved by the paper's criterion (the first rollout within the threshold)."""
     return _test_config(
@@ -159,11 +158,7 @@ def _theta_star_config(config: RunConfig) -> RunConfig:
 def learn_and_record(
     config: RunConfig,
     root_seed: int,
-    targets: np.ndarray,
-    seeds: Sequence[int],
-    theta0s: np.ndarray,
-    sources: Sequence[int],
-    init_rule: str,
+    plan: GivenPlan,
     path: str | os.PathLike | None,
     *,
     command_line: str = "",
@@ -175,25 +170,24 @@ def learn_and_record(
     The loop of `repro run` (`repro.learning.experiment.learn_tasks`), whose
     `repro.runs.run.run_experiment`
     chooses each initial policy among the run's own earlier tasks; here they are given (the
-    nearest *training* solution, or a skill's prediction), which is the only difference. Each
-    task learns with its own seed `seeds[i]`. The recording's provenance holds ``init`` (the
-    rule's name, `init_rule`) and `provenance`.
+    nearest *training* solution, or a skill's prediction: `plan`), which is the only
+    difference. Each task learns with its own seed. The recording's provenance holds ``init``
+    (the plan's rule, ``plan.init_rule``) and `provenance`.
 
     Returns the `repro.learning.experiment.TaskOutcome` of every task.
     """
-    engine = engine or _engine(config.domain.variant)
+    engine = engine or shared_engine(config.domain.variant)
     writer = None
     if path is not None:
         writer = open_writer(
             path,
             config,
             root_seed,
-            seeds,
+            [seed for _, seed, _, _ in plan.tasks],
             command_line=command_line,
             overwrite=True,
-            provenance={"init": init_rule, **(provenance or {})},
+            provenance={"init": plan.init_rule, **(provenance or {})},
         )
-    plan = GivenPlan(targets, seeds, theta0s, sources, init_rule)
     try:
         outcomes = learn_tasks(
             engine,
@@ -220,11 +214,11 @@ def warm_up() -> float:
     """A worker's start-up, before its first job (the executor's ``warm_up``: `repro reproduce`
     and `repro sweep` hand it in): the process's engine, built once; returns the CPU s spent."""
     t0 = time.process_time()
-    _engine()
+    shared_engine()
     return time.process_time() - t0
 
 
-def _job_train(config: RunConfig, seed: int, path: str, command_line: str) -> dict:
+def job_train(config: RunConfig, seed: int, path: str, command_line: str) -> dict:
 
     t0 = time.process_time()
     summary = run_experiment(
@@ -234,7 +228,7 @@ def _job_train(config: RunConfig, seed: int, path: str, command_line: str) -> di
         force=True,
         quiet=True,
         command_line=command_line,
-        engine=_engine(config.domain.variant),
+        engine=shared_engine(config.domain.variant),
     )
     return {"summary": summary, "cpu_s": time.process_time() - t0}
 
@@ -251,12 +245,14 @@ def scratch_updates_job(config: RunConfig, seed: int) -> list[tuple[int, bool]]:
     default policy and cap): (updates to the threshold, solved) per task.
     """
 
-    cfg = _improve_config(config, init="scratch")
+    cfg = improve_config(config, init="scratch")
     targets, seeds = _test_tasks(cfg, seed)
     theta0 = default_policy(cfg.policy.lambda0, cfg.policy.g0)
     out = []
     for target, s in zip(targets, seeds, strict=True):
-        o = learn_task(_engine(cfg.domain.variant), target, theta0, cfg, np.random.default_rng(s))
+        o = learn_task(
+            shared_engine(cfg.domain.variant), target, theta0, cfg, np.random.default_rng(s)
+        )
         out.append((int(o.updates_used), bool(o.solved)))
     return out
 
@@ -323,12 +319,12 @@ def calibration_entry(config: RunConfig) -> dict[str, Any]:
     }
 
 
-def _job_test(config: RunConfig, seed: int, train_path: str, path: str, command_line: str) -> dict:
+def job_test(config: RunConfig, seed: int, train_path: str, path: str, command_line: str) -> dict:
     """Held-out tasks of one seed, each from the nearest solved solution of the training tasks
     in theta*'s pool (`theta_star_pool`)."""
 
     t0 = time.process_time()
-    train = _read(train_path)
+    train = read_cached(train_path)
     pool = theta_star_pool(config)
     solved = [
         (t.task_id, np.array([t.target_x, t.target_z]), t.final_policy)
@@ -341,14 +337,17 @@ def _job_test(config: RunConfig, seed: int, train_path: str, path: str, command_
         theta0, source = initial_policy("nearest", x, solved, config)
         theta0s.append(theta0)
         sources.append(source)
-    outcomes = learn_and_record(
-        _theta_star_config(config),
-        seed,
+    plan = GivenPlan(
         targets,
         seeds,
         np.array(theta0s),
         sources,
         THETA_STAR_RULES[config.reproduce.theta_star_pool],
+    )
+    outcomes = learn_and_record(
+        _theta_star_config(config),
+        seed,
+        plan,
         path,
         command_line=command_line,
         provenance={"theta_star_pool": theta_star_entry(config)["pool_description"]},
@@ -408,38 +407,27 @@ def _empty_row(seed: int, variant: str, n: int, dataset, k: int) -> dict[str, An
 def _improve_predictions(
     config: RunConfig,
     seed: int,
-    label: str,
-    targets: np.ndarray,
-    seeds: Sequence[int],
-    pred: np.ndarray,
+    plan: GivenPlan,
     record_path: str | None,
     command_line: str,
     engine,
 ) -> list:
-    """Figure 7: PoWER from each held-out task's predicted policy (its own seed) until the
-    threshold or the cap; recorded to `record_path` (as `label`) when given. Returns the
+    """Figure 7: PoWER from each held-out task's predicted policy (`plan`: the task, its own seed
+    and the prediction) until the threshold or the cap; recorded to `record_path` (its rule
+    ``plan.init_rule`` the recording's label) when given. Returns the
     `repro.learning.experiment.TaskOutcome` of every task."""
-    improve = _improve_config(config)
+    improve = improve_config(config)
     if record_path is not None:
         return learn_and_record(
-            improve,
-            seed,
-            targets,
-            seeds,
-            pred,
-            [-1] * len(targets),
-            label,
-            record_path,
-            command_line=command_line,
-            engine=engine,
+            improve, seed, plan, record_path, command_line=command_line, engine=engine
         )
     return [
-        learn_task(engine, targets[i], pred[i], improve, np.random.default_rng(seeds[i]))
-        for i in range(len(targets))
+        learn_task(engine, target, theta0, improve, np.random.default_rng(task_seed))
+        for target, task_seed, theta0, _ in plan.tasks
     ]
 
 
-def _job_evaluate(
+def job_evaluate(
     config: RunConfig,
     seed: int,
     variant: str,
@@ -450,13 +438,13 @@ def _job_evaluate(
     command_line: str,
 ) -> dict:
     """Fits the skill on the first n training tasks and measures it on the held-out tasks:
-    the policy error and the measures beside it (`_policy_measures`), where each predicted
+    the policy error and the measures beside it (`policy_measures`), where each predicted
     throw lands, and the updates from the prediction to the threshold
     (`_improve_predictions`)."""
 
     t0 = time.process_time()
-    train = _read(train_path)
-    test = _read(test_path)
+    train = read_cached(train_path)
+    test = read_cached(test_path)
     targets = np.array([[t.target_x, t.target_z] for t in test.tasks])
     seeds = [int(t.seed) for t in test.tasks]
     dataset = training_set([train], max_tasks=n, reuse=reuse_rules(config, variant != "plain"))
@@ -470,15 +458,14 @@ def _job_evaluate(
     pred = skill.predict(targets)
     row["n_charts"] = int(analysis.n_charts)
     row["predicted_chart"] = [int(c) for c in skill.predict_chart(targets)]
-    engine = _engine(config.domain.variant)
-    _policy_measures(row, pred, test, dataset, engine, config.experiment.threshold)
+    engine = shared_engine(config.domain.variant)
+    policy_measures(row, pred, test, dataset, engine, config.experiment.threshold)
     result = engine.simulate(pred, targets[0])  # hit points do not depend on the target
     row["distance_m"] = landing_distances(result.hits, targets).tolist()
     row["hit"] = result.hits.tolist()
     label = f"predicted-{variant}-n{n}"
-    outcomes = _improve_predictions(
-        config, seed, label, targets, seeds, pred, record_path, command_line, engine
-    )
+    plan = GivenPlan(targets, seeds, pred, [-1] * len(targets), label)
+    outcomes = _improve_predictions(config, seed, plan, record_path, command_line, engine)
     row["updates"] = [int(o.updates_used) for o in outcomes]
     row["improved"] = [bool(o.solved) for o in outcomes]
     row["cpu_s"] = time.process_time() - t0
@@ -493,7 +480,7 @@ def _first_hit_policy(recording, task, threshold: float) -> np.ndarray | None:
     return table.thetas[ok[0]].copy() if ok.size else None
 
 
-def _policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -> None:
+def policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -> None:
     """Figure 5's error and the measures beside it (`repro.skill.metrics`), into `row` per task."""
 
     known = [i for i, t in enumerate(test.tasks) if t.solved]
@@ -529,7 +516,7 @@ def _policy_measures(row: dict, pred, test, dataset, engine, threshold: float) -
             row["param_error_rollout"][i] = float(m.relative_error(p[j], first)[0])
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -537,11 +524,11 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _log_default(quiet: bool) -> Callable[[str], None]:
+def default_log(quiet: bool) -> Callable[[str], None]:
     if quiet:
         return lambda _msg: None
     return lambda msg: print(msg, file=sys.stderr, flush=True)
 
 
-def _figure4_n(sizes: Sequence[int]) -> int:
+def figure4_n(sizes: Sequence[int]) -> int:
     return min(sizes, key=lambda n: (abs(n - FIGURE4_N), n))

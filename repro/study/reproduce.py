@@ -140,32 +140,33 @@ from repro.study.jobs import (
     EVALUATION_VERSION,
     VARIANTS,
     ReproduceError,
-    _figure4_n,
-    _improve_config,
-    _job_evaluate,
-    _job_test,
-    _job_train,
-    _log_default,
-    _ours,
-    _sha256,
-    _with_experiment,
+    default_log,
     default_recordings_dir,
+    figure4_n,
+    file_sha256,
+    improve_config,
+    is_study_output,
+    job_evaluate,
+    job_test,
+    job_train,
     predicted_name,
     scratch_name,
     test_name,
     train_name,
     warm_up,
+    with_experiment,
 )
+from repro.study.options import StudyOptions
 from repro.study.results import compute_metrics, load_evaluation
 
-__all__ = ["reproduce"]
+__all__ = ["StudyOptions", "reproduce"]
 
 
 # ----------------------------------------------------------------------------------------------
 # The study as jobs (run by an executor of repro.jobs.executors)
 
 
-def _stage_entry(wall: float, cpu: float) -> dict[str, float]:
+def stage_entry(wall: float, cpu: float) -> dict[str, float]:
     wall = max(wall, 1e-6)
     return {"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "cpu_per_wall": round(cpu / wall, 2)}
 
@@ -202,58 +203,27 @@ class Study:
         return self.names or (self.rec_dir, self.out_dir)
 
 
-def prepare_study(
-    config: RunConfig,
-    seeds: int | Sequence[int],
-    out_dir: str | os.PathLike,
-    recordings_dir: str | os.PathLike | None = None,
-    *,
-    force: bool = False,
-    command_line: str = "",
-    log: Callable[[str], None] = print,
-    variants: Sequence[str] = VARIANTS,
-    other_rules: bool = True,
-    report: Callable[..., dict] | None = None,
-    keep: Iterable[str] = (),
-    comparisons: bool = True,
-) -> Study:
-    """Checks the arguments and clears the recordings folder (except the names in `keep`).
-
-    `config`, `seeds`, `out_dir`, `recordings_dir` and `log` are `reproduce`'s; the others:
-
-    force : bool
-        Replace the recordings of an earlier reproduction in the recordings folder.
-    command_line : str
-        Recorded as provenance.
-    variants : sequence of str
-        Skill variants to evaluate (default both; the ablation uses "plain" only).
-    other_rules : bool
-        Also learn the training tasks under the other initialisation rules that
-        ``reproduce.structure_rules`` names (for the chart structure each rule produces; the
-        ablation leaves them out).
-    report : callable, optional
-        ``report(recordings_dir, out_dir, log=...) -> metrics``: draws the figures and REPORT.md
-        (`repro report`'s `repro.present.report.report`, which the CLI hands in); None: only
-        ``metrics.json`` (the ablation).
-    keep : iterable of str
-        Names in the recordings folder to leave in place (a resumed sweep cell's finished jobs).
-    comparisons : bool
-        Also run `repro.study.comparisons` (other skill methods, active selection; config
-        ``reproduce.methods`` and ``reproduce.compare_selection``); the ablation leaves them out.
-    """
-    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+def prepare_study(config: RunConfig, options: StudyOptions, keep: Iterable[str] = ()) -> Study:
+    """Checks the config and `options` (`StudyOptions`: the seeds, folders, variants, ...) and
+    clears the recordings folder, except the names in `keep` (a resumed sweep cell's finished
+    jobs); an earlier reproduction there is replaced only with ``options.force``."""
+    seeds, variants = options.seeds, options.variants
+    seed_list = options.seed_list
     if not seed_list or any(s < 0 for s in seed_list) or len(set(seed_list)) != len(seed_list):
         raise ReproduceError(f"seeds must be a positive count or distinct seeds >= 0, got {seeds}")
     if not variants or any(v not in VARIANTS for v in variants):
         raise ReproduceError(f"variants must be among {', '.join(VARIANTS)}, got {variants}")
     config = config.validate().check_study(seed_list)
+    out_dir, recordings_dir = options.out_dir, options.recordings_dir
     rec_dir = (
         Path(recordings_dir) if recordings_dir is not None else default_recordings_dir(out_dir)
     )
     rec_dir.mkdir(parents=True, exist_ok=True)
     kept = set(keep)
-    existing = sorted(p.name for p in rec_dir.iterdir() if _ours(p.name) and p.name not in kept)
-    if existing and not force:
+    existing = sorted(
+        p.name for p in rec_dir.iterdir() if is_study_output(p.name) and p.name not in kept
+    )
+    if existing and not options.force:
         raise ReproduceError(
             f"{rec_dir} already holds a reproduction ({existing[0]}, ...); pass --force to "
             f"replace it, or `{command('repro', 'report', rec_dir, '--out', out_dir, '--force')}` "
@@ -270,13 +240,13 @@ def prepare_study(
         variants=tuple(variants),
         rules_other=(
             [r for r in INIT_RULES if r != rule and r in config.reproduce.structure_rules]
-            if other_rules
+            if options.other_rules
             else []
         ),
-        command_line=command_line,
-        report=report,
-        log=log,
-        comparisons=comparisons,
+        command_line=options.command_line,
+        report=options.report,
+        log=options.log or print,
+        comparisons=options.comparisons,
     )
 
 
@@ -288,7 +258,7 @@ def study_jobs(study: Study) -> list:
     config, cl, folder, p = study.config, study.command_line, str(study.rec_dir), study.prefix
     rule = config.experiment.init
     sizes = list(config.reproduce.train_sizes)
-    n_fig4 = _figure4_n(sizes)
+    n_fig4 = figure4_n(sizes)
 
     def job(key, what, stage, fn, args, needs=(), inputs=(), outputs=()):
         return Job(p + key, study.label + what, stage, fn, args, folder, needs, inputs, outputs)
@@ -298,32 +268,32 @@ def study_jobs(study: Study) -> list:
     for r in study.rules_other:  # the slower rules first
         # Only their tasks are read (chart structure, figure 2): no joint trajectories.
         cfg_r = dataclasses.replace(
-            _with_experiment(config, init=r),
+            with_experiment(config, init=r),
             recording=dataclasses.replace(config.recording, trajectories=False),
         )
         for s in study.seeds:
             name = train_name(s, r)
             args = (cfg_r, s, FileRef(name), cl)
             jobs.append(
-                job(name[:-5], f"seed {s}, train ({r})", "train", _job_train, args, (), (), (name,))
+                job(name[:-5], f"seed {s}, train ({r})", "train", job_train, args, (), (), (name,))
             )
     for s in study.seeds:
         name = train_name(s)
         args = (config, s, FileRef(name), cl)
         jobs.append(
-            job(name[:-5], f"seed {s}, train ({rule})", "train", _job_train, args, (), (), (name,))
+            job(name[:-5], f"seed {s}, train ({rule})", "train", job_train, args, (), (), (name,))
         )
-    scratch_cfg = _improve_config(config, init="scratch")
+    scratch_cfg = improve_config(config, init="scratch")
     for s in study.seeds:
         name = scratch_name(s)
         args = (scratch_cfg, s, FileRef(name), cl)
         jobs.append(
-            job(name[:-5], f"seed {s}, test (scratch)", "test", _job_train, args, (), (), (name,))
+            job(name[:-5], f"seed {s}, test (scratch)", "test", job_train, args, (), (), (name,))
         )
         tr, te = train_name(s), test_name(s)
         args = (config, s, FileRef(tr), FileRef(te), cl)
         jobs.append(
-            job(te[:-5], f"seed {s}, test", "test", _job_test, args, (p + tr[:-5],), (tr,), (te,))
+            job(te[:-5], f"seed {s}, test", "test", job_test, args, (p + tr[:-5],), (tr,), (te,))
         )
     for s in study.seeds:
         tr, te = train_name(s), test_name(s)
@@ -349,7 +319,7 @@ def study_jobs(study: Study) -> list:
                         f"evaluate-s{s}-{variant}-n{n}",
                         f"seed {s}, evaluate ({variant}, n = {n})",
                         "evaluate",
-                        _job_evaluate,
+                        job_evaluate,
                         args,
                         (p + tr[:-5], p + te[:-5]),
                         (tr, te),
@@ -369,7 +339,7 @@ def stage_times(jobs: Sequence, results: Mapping[str, Any]) -> dict[str, dict[st
         rs = [results[j.key] for j in jobs if j.stage == stage]
         if rs:
             wall = max(r.end for r in rs) - min(r.start for r in rs)
-            out[stage] = _stage_entry(wall, sum(float(r.value.get("cpu_s", 0.0)) for r in rs))
+            out[stage] = stage_entry(wall, sum(float(r.value.get("cpu_s", 0.0)) for r in rs))
     return out
 
 
@@ -482,11 +452,13 @@ def write_evaluation(
     config, seed_list, rec_dir = study.config, study.seeds, study.rec_dir
     stages: dict[str, dict[str, float]] = {"startup": startup, **stage_times(jobs, results)}
     rows = [dict(results[j.key].value) for j in jobs if j.stage == "evaluate"]
-    stages["total"] = _stage_entry(total_wall, sum(v["cpu_s"] for v in stages.values()))
+    stages["total"] = stage_entry(total_wall, sum(v["cpu_s"] for v in stages.values()))
     sizes = list(config.reproduce.train_sizes)
-    n_fig4 = _figure4_n(sizes)
+    n_fig4 = figure4_n(sizes)
     rows.sort(key=lambda r: (seed_list.index(r["seed"]), VARIANTS.index(r["variant"]), r["n"]))
-    files = sorted(p.name for p in rec_dir.iterdir() if p.suffix == ".mcap" and _ours(p.name))
+    files = sorted(
+        p.name for p in rec_dir.iterdir() if p.suffix == ".mcap" and is_study_output(p.name)
+    )
     evaluation = {
         "format": EVALUATION_FORMAT,
         "format_version": EVALUATION_VERSION,
@@ -505,7 +477,7 @@ def write_evaluation(
             "n": n_fig4,
             "recording": predicted_name(seed_list[0], n_fig4),
         },
-        "recordings": {name: _sha256(rec_dir / name) for name in files},
+        "recordings": {name: file_sha256(rec_dir / name) for name in files},
         "elapsed_s": stages,
         "results": [{k: v for k, v in r.items() if k != "cpu_s"} for r in rows],
     }
@@ -607,7 +579,7 @@ def _run_study(study: Study, ex: Executor, *, quiet: bool, progress_tty: bool | 
     with ex:  # starts the workers
         cpu = ex.startup_cpu + time.process_time() - c0
         wall = time.perf_counter() - t_start
-        startup = _stage_entry(wall, cpu)
+        startup = stage_entry(wall, cpu)
         log(f"  startup   {wall:6.1f} s wall, {cpu:6.1f} s CPU ({ex.workers} worker(s))")
         with _stage_bars(jobs, quiet=quiet, tty=progress_tty) as advance:
             logged = _stage_logger(jobs, results, log)
@@ -629,55 +601,16 @@ def _run_study(study: Study, ex: Executor, *, quiet: bool, progress_tty: bool | 
     )
 
 
-def reproduce(
-    config: RunConfig,
-    seeds: int | Sequence[int] = 5,
-    out_dir: str | os.PathLike = "reports/paper",
-    recordings_dir: str | os.PathLike | None = None,
-    *,
-    workers: int = 2,
-    executor: str | None = None,
-    address: str | None = None,
-    force: bool = False,
-    quiet: bool = False,
-    command_line: str = "",
-    log: Callable[[str], None] | None = None,
-    variants: Sequence[str] = VARIANTS,
-    other_rules: bool = True,
-    report: Callable[..., dict] | None = None,
-    progress_tty: bool | None = None,
-    comparisons: bool = True,
-    names: tuple[str | os.PathLike, str | os.PathLike] | None = None,
-) -> dict:
+def reproduce(config: RunConfig, options: StudyOptions | None = None) -> dict:
     """Reruns the paper's experiments and writes the report (see the module docstring).
 
     Parameters
     ----------
     config : RunConfig
         E.g. ``load_config("paper")``.
-    seeds : int or sequence of int
-        Root seeds (an int k: 0..k-1); a seed's numbers do not depend on the others.
-    out_dir : path
-        Report folder: figures, ``metrics.json``, ``REPORT.md`` (created if missing).
-    recordings_dir : path, optional
-        Where recordings and ``evaluation.json`` go; default `default_recordings_dir(out_dir)`.
-    workers : int
-        Worker processes, or CPUs of a local Ray instance (1 with no `executor`: everything in
-        this process).
-    executor : str, optional
-        "process", "inline" or "ray" (`repro.jobs.executors`); default "ray" with an `address`,
-        else "inline" for one worker, else "process".
-    address : str, optional
-        The Ray cluster (``auto``, ``host:port``); default RAY_ADDRESS, else a local instance.
-    quiet, log : bool, callable
-        No progress lines on stderr; or a callable that receives them instead of stderr.
-    progress_tty : bool, optional
-        Live progress bars (True) or plain lines (False) on stderr; default: bars on a terminal.
-    force, command_line, variants, other_rules, report, comparisons
-        As `prepare_study`: replace an earlier reproduction; provenance; the skill variants; the
-        other initialisation rules; the figures and REPORT.md; the comparisons beyond the paper.
-    names : (path, path), optional
-        How messages and REPORT.md name the two folders, if not as given (`Study.names`).
+    options : StudyOptions, optional
+        The seeds, folders, executor, log and report (`repro.study.options.StudyOptions`; the
+        CLI builds it from its options); default: its defaults.
 
     Returns
     -------
@@ -692,20 +625,11 @@ def reproduce(
         A job raised or its worker died (the message names the seed and the stage).
     """
 
-    log = log or _log_default(quiet)
-    ex = _executor_for(executor, workers, address)
-    study = prepare_study(
-        config,
-        seeds,
-        out_dir,
-        recordings_dir,
-        force=force,
-        command_line=command_line,
-        log=log,
-        variants=variants,
-        other_rules=other_rules,
-        report=report,
-        comparisons=comparisons,
-    )
-    study.names = None if names is None else (Path(names[0]), Path(names[1]))
-    return _run_study(study, ex, quiet=quiet, progress_tty=progress_tty)
+    options = options or StudyOptions()
+    options = dataclasses.replace(options, log=options.log or default_log(options.quiet))
+    workers = 2 if options.workers is None else options.workers
+    ex = _executor_for(options.executor, workers, options.address)
+    study = prepare_study(config, options)
+    if options.names is not None:
+        study.names = (Path(options.names[0]), Path(options.names[1]))
+    return _run_study(study, ex, quiet=options.quiet, progress_tty=options.progress_tty)
