@@ -33,7 +33,7 @@ LAYERS = [
 ]
 ALLOWED: dict[str, set[str]] = {
     "dmc_dart": set(),
-    "repro.core": set(),
+    "repro.core": {"dmc_dart"},  # the config checks the domain's variant names
     "repro.recording": {"repro.core"},  # the MCAP format only
     "repro.jobs": {"repro.core"},  # runs jobs, knows nothing of what they compute
     "repro.learning": {"dmc_dart", "repro.core"},

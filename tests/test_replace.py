@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from repro.core import replacing, safeio
-from repro.study.reproduce import _sha256
+from repro.study.jobs import file_sha256
 
 KILL_POINTS = Path(__file__).with_name("kill_points.py")
 REPRO = [sys.executable, "-m", "repro.cli"]
@@ -193,7 +193,7 @@ def reproduction_state(rec: Path, out: Path, old: dict, names: dict) -> str:
         return "mixed"
     evaluation = json.loads((rec / "evaluation.json").read_text())
     metrics = json.loads((out / "metrics.json").read_text())
-    digests = {name: _sha256(rec / name) for name in evaluation["recordings"]}
+    digests = {name: file_sha256(rec / name) for name in evaluation["recordings"]}
     if digests != evaluation["recordings"] or metrics["elapsed_s"] != evaluation["elapsed_s"]:
         return "mixed"
     return "new"

@@ -260,7 +260,7 @@ class CalibrationConfig:
 class DomainConfig:
     """Which variant of the dart domain the run throws in (dmc_dart.variants)."""
 
-    variant: str = "default"
+    variant: str = field(default="default", metadata=_one_of(VARIANTS))
     """"default" (the paper's domain) or "reach" (a release window: the dart leaves the hand by
     0.21 s, so a g > 0 swing reaches only the right side and a g < 0 swing only the left;
     `repro reach` measures it). Recorded with the config; the default is left out of a
@@ -321,10 +321,6 @@ class RunConfig:
                 last_seed <= MAX_SEED,
                 f"calibration.first_seed + n_seeds - 1 must be in [0, {MAX_SEED:g}], "
                 f"got {last_seed!r}",
-            ),
-            (
-                self.domain.variant in VARIANTS,
-                f"domain.variant must be one of {', '.join(VARIANTS)}, got {self.domain.variant!r}",
             ),
         ]
 
