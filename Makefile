@@ -31,8 +31,9 @@ $(DEV_STAMP): $(STAMP)
 setup test test-fast test-slow lint sweep bench-sweep: $(DEV_STAMP)
 view: $(VIEW_STAMP)
 
-# The paper's skill only (plain and with reuse): the comparisons beyond the paper turned off.
-PAPER_SKILL_ONLY := --set 'reproduce.methods=["paper", "paper_reuse"]' --set reproduce.compare_selection=false
+# The paper's skill only (plain, with reuse of PoWER's mean policies, with hindsight reuse of
+# every rollout): the other comparisons beyond the paper turned off.
+PAPER_SKILL_ONLY := --set 'reproduce.methods=["paper", "paper_reuse", "paper_hindsight"]' --set reproduce.compare_selection=false
 
 ## setup: create .venv and install repro with its dev tools, Ray, Playwright and Rerun (idempotent)
 setup: $(STAMP)
@@ -63,13 +64,13 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/repro bench
 
-## demo: the main job on the built-in default (configs/quick.toml, 3 seeds, the paper's skill plain and with reuse): learn, fit, figures, report
+## demo: the main job on the built-in default (configs/quick.toml, 3 seeds, the paper's skill plain, with reuse and with hindsight reuse): learn, fit, figures, report
 demo: $(STAMP)
 	$(BIN)/repro reproduce --config quick --seeds 3 --out reports/demo --force \
 		$(PAPER_SKILL_ONLY) --set 'reproduce.structure_rules=[]'
 	@echo "open reports/demo/REPORT.md; recordings kept in recordings/demo/"
 
-## reproduce: the paper's section 6 (configs/paper.toml, seeds 0-19: the paper's skill, plain and with reuse; the chart structure also from scratch), into reports/paper/
+## reproduce: the paper's section 6 (configs/paper.toml, seeds 0-19: the paper's skill, plain, with reuse and with hindsight reuse; the chart structure also from scratch), into reports/paper/
 reproduce: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 20 --out reports/paper --force \
 		$(PAPER_SKILL_ONLY) --set 'reproduce.structure_rules=["scratch"]'

@@ -157,3 +157,16 @@ def test_best_method_only_where_intervals_separate() -> None:
     assert best_at_each_n(apart, "k")[0]["best"] == "a"
     assert best_at_each_n(overlap, "k")[0]["best"] == "no difference"
     assert best_at_each_n(overlap, "k")[0]["lowest_mean"] == "a"
+
+
+def test_each_paper_method_reuses_its_own_source():
+    """paper_reuse takes the study's reuse source (PoWER's mean policies), paper_hindsight every
+    executed rollout (hindsight relabelling), with its own cap; the others reuse nothing."""
+    from repro.study.method_eval import method_reuse
+
+    config = load_config("paper", ("reproduce.hindsight_max_per_task=7",))
+    reuse = method_reuse(config, "paper_reuse")
+    assert (reuse.source, reuse.max_per_task) == ("updates", 20)
+    hindsight = method_reuse(config, "paper_hindsight")
+    assert (hindsight.source, hindsight.max_per_task) == ("rollouts", 7) and hindsight.solved_only
+    assert all(method_reuse(config, m) is None for m in METHOD_NAMES if not m.startswith("paper_"))

@@ -59,7 +59,7 @@ __all__ = ["fit", "predict"]
     default="paper",
     show_default=True,
     help="Skill method (repro.skill.methods): paper, paper_reuse (= --reuse-trajectories updates), "
-    "nearest_neighbour, one_chart, gp, linear.",
+    "paper_hindsight (= --reuse-trajectories rollouts), nearest_neighbour, one_chart, gp, linear.",
 )
 @force_option("Overwrite an existing skill file.")
 def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, method, force):
@@ -82,6 +82,8 @@ def fit(recordings, out, reuse, max_per_task, n_neighbors, max_tasks, method, fo
     check_method(method)
     if method == "paper_reuse" and reuse is None:
         reuse = "updates"
+    if method == "paper_hindsight" and reuse is None:
+        reuse = "rollouts"
     meta = out + ".json"
     for path in recordings:
         if not os.path.isfile(path):

@@ -122,10 +122,11 @@ def reproduce(
     evaluation.json) so `repro report` can redraw everything.
 
     Beyond the paper (repro.study.comparisons), on the same held-out tasks: the other skill methods
-    of `reproduce.methods` (nearest_neighbour, one_chart, gp, linear) and, with
+    of `reproduce.methods` (paper_hindsight, nearest_neighbour, one_chart, gp, linear) and, with
     `reproduce.compare_selection`, the training tasks learned again in an actively chosen order
-    (`experiment.selection = "active"`). Turn them off with --set reproduce.methods='["paper",
-    "paper_reuse"]' --set reproduce.compare_selection=false.
+    (`experiment.selection = "active"`). Keep only the paper's skill with --set
+    reproduce.methods='["paper", "paper_reuse", "paper_hindsight"]' --set
+    reproduce.compare_selection=false.
     """
     from repro.core import safeio
     from repro.core.config import load_config

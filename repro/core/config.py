@@ -34,7 +34,15 @@ THETA_STAR_POOLS = ("unused", "all")
 MAX_SEED = 2**63 - 1
 """The largest root seed (`repro run --seed`, a study's ``--first-seed`` + ``--seeds`` - 1)."""
 #: Skill methods `repro reproduce` can compare (repro.skill.methods; `repro fit --method`).
-METHOD_NAMES = ("paper", "paper_reuse", "nearest_neighbour", "one_chart", "gp", "linear")
+METHOD_NAMES = (
+    "paper",
+    "paper_reuse",
+    "paper_hindsight",
+    "nearest_neighbour",
+    "one_chart",
+    "gp",
+    "linear",
+)
 
 
 class ConfigError(ValueError):
@@ -147,6 +155,9 @@ class ReproduceConfig:
     """Trajectory reuse source for the "reuse" curves: "updates" or "rollouts"."""
     reuse_max_per_task: int = 20
     """At most this many reused samples per training task."""
+    hindsight_max_per_task: int = 20
+    """The "paper_hindsight" method: at most this many relabelled rollouts per solved training
+    task (evenly spaced along the task's learning, the last ones always kept)."""
     improve_max_updates: int = 100
     """Cap on PoWER updates when learning a held-out task in figure 7: from the predicted policy
     and from scratch alike (the same cap, so the two counts are censored alike)."""
@@ -164,7 +175,8 @@ class ReproduceConfig:
     methods: list[str] = field(default_factory=lambda: list(METHOD_NAMES))
     """Skill methods compared on the same held-out tasks (repro.skill.methods): "paper" and
     "paper_reuse" are the plain and reuse curves themselves; the others are extra evaluations
-    (nearest_neighbour, one_chart, gp, linear)."""
+    (paper_hindsight: the paper's skill trained with every executed rollout relabelled with
+    where its dart landed; nearest_neighbour, one_chart, gp, linear)."""
     compare_selection: bool = True
     """Also learn each seed's training tasks with ``experiment.selection = "active"`` and
     compare the paper's skill fitted on the first n of them with the uniform order."""
@@ -326,6 +338,7 @@ class RunConfig:
             ("reproduce.n_test_tasks", q.n_test_tasks, 1, 1000, ""),
             ("reproduce.train_sizes", max(q.train_sizes, default=2), 2, 1000, ""),
             ("reproduce.reuse_max_per_task", q.reuse_max_per_task, 1, 10_000, ""),
+            ("reproduce.hindsight_max_per_task", q.hindsight_max_per_task, 1, 10_000, ""),
             ("reproduce.improve_max_updates", q.improve_max_updates, 0, 10_000, ""),
             ("calibration.first_seed", self.calibration.first_seed, 0, MAX_SEED, ""),
             ("calibration.n_seeds", self.calibration.n_seeds, 1, 1000, ""),

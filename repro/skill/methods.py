@@ -14,6 +14,11 @@ parameters (x, z) to the 37 policy parameters, with the same ``fit`` / ``predict
     The same skill trained with PoWER's intermediate policies reused
     (`repro.skill.dataset.ReuseRules`
     from ``[reproduce]``): the "reuse" curves of `repro reproduce`.
+``paper_hindsight``
+    The same skill trained with *every executed rollout* of the solved training tasks reused,
+    each relabelled in hindsight with the target where its dart actually landed (reuse source
+    "rollouts", `repro.skill.dataset`; only darts that hit a wall or the ceiling count, at most
+    ``reproduce.hindsight_max_per_task`` per task).
 ``nearest_neighbour``
     The solution of the nearest solved training task, by target distance in metres
     (``KNeighborsRegressor(n_neighbors=1)``, one chart). It is what the run protocol's "nearest"
@@ -67,15 +72,27 @@ from repro.skill.fitting import (
     task_settings,
 )
 
-__all__ = ["CHART_METHODS", "LABELS", "check_method", "fit_method", "make_method", "predict_std"]
+__all__ = [
+    "CHART_METHODS",
+    "LABELS",
+    "PAPER_METHODS",
+    "check_method",
+    "fit_method",
+    "make_method",
+    "predict_std",
+]
 
 #: Methods that use the paper's charts (found on the training solutions) and its classifier.
-CHART_METHODS = ("paper", "paper_reuse", "gp")
+CHART_METHODS = ("paper", "paper_reuse", "paper_hindsight", "gp")
+
+#: The paper's own skill, with or without reused samples (fitted by `fit_dataset` itself).
+PAPER_METHODS = ("paper", "paper_reuse", "paper_hindsight")
 
 #: Display names.
 LABELS = {
     "paper": "paper (charts + SVR)",
     "paper_reuse": "paper + trajectory reuse",
+    "paper_hindsight": "paper + hindsight reuse",
     "nearest_neighbour": "nearest neighbour",
     "one_chart": "one chart (SVR, no charts)",
     "gp": "GP per chart",
@@ -112,7 +129,7 @@ def make_method(
     """An unfitted skill of the named method (task scaling from the config, as the paper's)."""
 
     check_method(name)
-    if name in ("paper", "paper_reuse"):
+    if name in PAPER_METHODS:
         return make_skill(n_neighbors, config)
     tasks = task_settings(config)
     if name == "gp":
@@ -147,7 +164,7 @@ def fit_method(
     """
 
     check_method(name)
-    if name in ("paper", "paper_reuse"):
+    if name in PAPER_METHODS:
         return fit_dataset(dataset, n_neighbors, config)
     finals = np.flatnonzero(dataset.source == "final")
     if finals.size < 2:

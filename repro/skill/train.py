@@ -18,7 +18,7 @@ from repro.skill.fitting import (
     fit_dataset,
     recording_config,
 )
-from repro.skill.methods import fit_method, make_method
+from repro.skill.methods import PAPER_METHODS, fit_method, make_method
 from repro.skill.metrics import relative_error
 
 
@@ -101,7 +101,7 @@ def fit_skill(
     config = recording_config(recordings)
     skill, analysis = fit_dataset(dataset, n_neighbors, config)
     labels = skill.chart_ids_[skill.chart_labels_]  # the sample_charts labels it was fitted on
-    if method not in ("paper", "paper_reuse"):
+    if method not in PAPER_METHODS:
         skill, _ = fit_method(method, dataset, n_neighbors, config)
     finals = dataset.subset(dataset.source == "final")
     feats = charts_mod.policy_features(finals.policies, group_scales=chart_scales(config))
@@ -171,7 +171,7 @@ def format_summary(summary: dict, out_path: str) -> str:
         lines.append(text)
     else:
         lines.append(f"cross-validation: {cv.get('note', 'none')}")
-    if summary.get("method", "paper") not in ("paper", "paper_reuse"):
+    if summary.get("method", "paper") not in PAPER_METHODS:
         lines.append(
             f"method: {summary['method']} ({summary['skill_charts']} chart(s) in the fitted skill)"
         )

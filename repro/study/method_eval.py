@@ -12,7 +12,7 @@ import numpy as np
 
 from repro.core.config import RunConfig
 from repro.learning.experiment import learn_task
-from repro.skill.dataset import training_set
+from repro.skill.dataset import ReuseRules, training_set
 from repro.skill.methods import MEASURES, fit_method
 from repro.study.jobs import (
     PER_TASK_FIELDS,
@@ -24,7 +24,21 @@ from repro.study.jobs import (
 )
 from repro.study.measures import curve, landing_distances
 
-__all__ = ["best_at_each_n", "evaluate_job", "methods_metrics"]
+__all__ = ["best_at_each_n", "evaluate_job", "method_reuse", "methods_metrics"]
+
+
+def method_reuse(config: RunConfig, method: str) -> ReuseRules | None:
+    """The reused samples a method's training set holds: ``paper_reuse`` the study's reuse
+    (``reproduce.reuse_source``, PoWER's mean policies by default), ``paper_hindsight`` every
+    executed rollout relabelled with where its dart landed (source "rollouts": only darts on a
+    wall or the ceiling, of solved tasks, at most ``reproduce.hindsight_max_per_task`` a task);
+    None for the others."""
+    if method == "paper_reuse":
+        return reuse_rules(config, True)
+    if method == "paper_hindsight":
+        cap = config.reproduce.hindsight_max_per_task
+        return ReuseRules(source="rollouts", solved_only=True, max_per_task=cap)
+    return None
 
 
 # ----------------------------------------------------------------------------------------------
@@ -52,7 +66,7 @@ def evaluate_job(
     test = _read(test_path)
     targets = np.array([[t.target_x, t.target_z] for t in test.tasks])
     seeds = [int(t.seed) for t in test.tasks]
-    dataset = training_set([train], max_tasks=n, reuse=reuse_rules(config, method == "paper_reuse"))
+    dataset = training_set([train], max_tasks=n, reuse=method_reuse(config, method))
     k = len(test.tasks)
     row: dict[str, Any] = {
         "seed": seed,
