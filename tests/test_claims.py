@@ -151,3 +151,35 @@ def test_the_verdict_words_follow_the_table():
     for c in claims:
         row = _claim_row(c)
         assert say("claim_label", row) and say("claim_rule", row) and row["ours_cell"]
+
+
+def _with_hindsight(metrics: dict, distance=(0.2, 0.15, 0.26), updates=(0.8, 0.5, 1.2)) -> dict:
+    """`_metrics` with the ``paper_hindsight`` method measured at n = 10 and its paired test
+    against the paper's skill (lower distance)."""
+    test = {**metrics["tests"][0], "a": "paper", "b": "paper_hindsight"}
+    return {
+        **metrics,
+        "methods": {
+            "paper": {},
+            "paper_hindsight": {
+                "distance_before_learning_m": [pt(10, *distance)],
+                "updates_to_threshold": [pt(10, *updates)],
+            },
+        },
+        "tests": [*metrics["tests"], test],
+    }
+
+
+def test_hindsight_reuse_is_claimed_lower_than_plain_and_held_to_the_goal():
+    by_id = {c["id"]: c for c in cc.claims_table(_with_hindsight(_metrics()), {}, "nearest")}
+    assert by_id["hindsight_distance_n10"]["verdict"] == "consistent"  # the test: b lower
+    assert by_id["hindsight_distance_n10"]["expect"] == "b lower"
+    assert by_id["hindsight_updates_n10"]["verdict"] == "undecided"  # not tested
+    assert by_id["hindsight_goal_distance_n10"]["verdict"] == "consistent"  # [15, 26] <= 30 cm
+    assert by_id["hindsight_goal_updates_n10"]["verdict"] == "undecided"  # [0.5, 1.2] vs 1
+    assert not any(i.startswith("method_paper_") for i in by_id)  # not "the paper's skill beats it"
+    far = _with_hindsight(_metrics(), distance=(0.5, 0.4, 0.6), updates=(0.5, 0.2, 0.9))
+    far_ids = {c["id"]: c for c in cc.claims_table(far, {}, "nearest")}
+    assert far_ids["hindsight_goal_distance_n10"]["verdict"] == "differs"
+    assert far_ids["hindsight_goal_updates_n10"]["verdict"] == "consistent"
+    assert not any(i.startswith("hindsight") for i in {c["id"] for c in cc.own_claims(_metrics())})

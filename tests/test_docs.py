@@ -143,3 +143,23 @@ def test_results_table_shows_the_metrics_and_the_claims():
     assert "3 seeds" in text and "`0123456789ab`" in text and "`make reproduce`" in text
     del m["claims"]
     assert "| claim |" not in results_markdown(m)
+
+
+def test_results_table_names_both_reuse_sources_with_the_papers_sentence():
+    from repro.study.paper import REUSE_QUOTES
+
+    def curve(mean):
+        return [{"n": 9, "mean": mean, "ci_low": mean / 2, "ci_high": 2 * mean}]
+
+    m = {**_metrics(), "methods": {}}
+    assert "reuse of PoWER" not in results_markdown(m)
+    m["methods"] = {
+        name: {"distance_before_learning_m": curve(d), "updates_to_threshold": curve(u)}
+        for name, d, u in (("paper_reuse", 0.4, 1.5), ("paper_hindsight", 0.2, 0.75))
+    }
+    text = results_markdown(m)
+    for name, (dist, upd) in (
+        ("paper_reuse", ("40 [20, 80] (n = 9)", "1.5 [0.8, 3.0] (n = 9)")),
+        ("paper_hindsight", ("20 [10, 40] (n = 9)", "0.8 [0.4, 1.5] (n = 9)")),
+    ):
+        assert f'| `{name}`: "...{REUSE_QUOTES[name]}..." | {dist} | {upd} |' in text

@@ -20,6 +20,8 @@ from typing import Any
 
 from repro.core import config as config_module
 from repro.core.config import ConfigError, RunConfig, _toml_value, from_dict
+from repro.study.measures import _point
+from repro.study.paper import REUSE_QUOTES
 from repro.study.sweep_summary import HEADLINE, sweep_headline
 
 __all__ = ["config_markdown", "field_docs", "key_range", "results_markdown"]
@@ -148,11 +150,44 @@ def _value(mean: Any, low: Any, high: Any, scale: float = 1.0, digits: int = 3) 
     return f"{f(m)} [{f(lo)}, {f(hi)}]"
 
 
+REUSE_N = 10
+"""The training-set size README's reuse table reads (the nearest size measured)."""
+
+
+def _reuse_lines(metrics: Mapping[str, Any]) -> list[str]:
+    """README's table of the two ways of reusing PoWER's trajectory (metrics.json ``methods``
+    ``paper_reuse`` and ``paper_hindsight``), each with the paper's sentence it follows, at
+    `REUSE_N`; [] when neither was measured."""
+    methods = metrics.get("methods") or {}
+    rows = [m for m in REUSE_QUOTES if isinstance(methods.get(m), Mapping)]
+    if not rows:
+        return []
+    lines = [
+        "",
+        "| reuse of PoWER's trajectory: method, the paper's sentence (section 8) it follows "
+        f"| distance before learning, n = {REUSE_N} (cm) | updates, n = {REUSE_N} |",
+        "|---|---|---|",
+    ]
+    for m in rows:
+        cells = []
+        for key, scale, digits in (
+            ("distance_before_learning_m", 100, 0),
+            ("updates_to_threshold", 1, 1),
+        ):
+            p, n_used = _point(methods[m].get(key) or [], REUSE_N)
+            p = p or {}
+            text = _value(p.get("mean"), p.get("ci_low"), p.get("ci_high"), scale, digits)
+            cells.append(text if n_used in (None, REUSE_N) else f"{text} (n = {n_used})")
+        lines.append(f'| `{m}`: "...{REUSE_QUOTES[m]}..." | {cells[0]} | {cells[1]} |')
+    return lines
+
+
 def results_markdown(
     metrics: Mapping[str, Any], provenance: Mapping[str, Any] | None = None
 ) -> str:
     """README's results block: the headline numbers (plain skill, mean and 95% interval over
-    seeds, beside the paper's) and, when metrics.json has them, the claims with their verdicts."""
+    seeds, beside the paper's), the two ways of reusing PoWER's trajectory when measured
+    (`_reuse_lines`) and, when metrics.json has them, the claims with their verdicts."""
     head = sweep_headline(metrics)
     seeds = len(metrics.get("seeds", []))
     lines = [
@@ -166,6 +201,7 @@ def results_markdown(
             paper = f"({paper})"  # the paper reports a parameter error, not a motion error
         ours = _value(e["mean"], e["ci_low"], e["ci_high"], m.scale, m.digits)
         lines.append(f"| {m.label} | {paper} | {ours} | {e.get('n', '')} |")
+    lines += _reuse_lines(metrics)
     claims = [c for c in metrics.get("claims", []) if isinstance(c, Mapping)]
     if claims:
         lines += [

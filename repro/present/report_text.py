@@ -30,7 +30,7 @@ from repro.skill.metrics import GROUPS, R2_GROUPS
 from repro.study.inference import ALPHA
 from repro.study.jobs import VARIANTS
 from repro.study.measures import _point
-from repro.study.paper import PAPER
+from repro.study.paper import PAPER, REUSE_QUOTES
 
 __all__ = ["FigureFacts", "report_context", "report_markdown"]
 
@@ -125,6 +125,8 @@ _CLAIM_FORMAT = (
     ("fig6_", 100.0, 0, " cm"),
     ("reuse_distance", 100.0, 0, " cm"),
     ("reuse_goal", 100.0, 0, " cm"),
+    ("hindsight_distance", 100.0, 0, " cm"),
+    ("hindsight_goal_distance", 100.0, 0, " cm"),
     ("method_", 100.0, 0, " cm"),
     ("selection_", 100.0, 0, " cm"),
     ("charts_", 100.0, 0, "% of seeds"),
@@ -285,6 +287,7 @@ def _differences(metrics, extra, ev, config, speed, claims: Mapping[str, dict]) 
         "fig7": _figure7(metrics, config, speed),
         "reuse_tests": _test_counts(metrics.get("tests", []), "plain", "reuse"),
         "reuse_goal": _reuse_goal(metrics, extra),
+        "reuse_sources": _reuse_sources(metrics, ev, config),
         "charts": {
             "per_seed": metrics["n_charts"]["per_seed"],
             "by_rule": [(rule, cc.rule_summary(e)) for rule, e in structure.items()],
@@ -375,6 +378,59 @@ def _reuse_goal(metrics, extra) -> dict[str, Any] | None:
     out["samples"] = None if plain is None or reuse is None else (plain, reuse)
     out["reused_per_task"] = None if out["samples"] is None else (reuse - plain) / plain
     return out
+
+
+def _reuse_sources(metrics, ev, config) -> dict[str, Any] | None:
+    """The two ways of reusing PoWER's trajectory side by side at `conclusions.REUSE_GOAL`'s n
+    (nearest measured size), each with the paper's sentence it follows
+    (`repro.study.paper.REUSE_QUOTES`), against the plain skill: per method its distance,
+    updates and policy error points and its mean training-set size; None without the
+    ``paper_hindsight`` method."""
+    methods = metrics.get("methods") or {}
+    if "paper_hindsight" not in methods:
+        return None
+    n = int(cc.REUSE_GOAL["n"])
+    rows = []
+    for name in ("paper", "paper_reuse", "paper_hindsight"):
+        curves = methods.get(name)
+        if curves is None:
+            continue
+        p, n_used = _point(curves["distance_before_learning_m"], n)
+        samples = _mean_samples(ev, name, n_used)
+        rows.append(
+            {
+                "name": name,
+                "label": LABELS.get(name, name),
+                "quote": REUSE_QUOTES.get(name),
+                "distance": p,
+                "updates": _point(curves["updates_to_threshold"], n)[0],
+                "param_error": _point(curves["param_error"], n)[0],
+                "samples": samples,
+            }
+        )
+    return {
+        "n": _point(methods["paper_hindsight"]["distance_before_learning_m"], n)[1],
+        "rows": rows,
+        "source": config.reproduce.reuse_source,
+        "reuse_cap": config.reproduce.reuse_max_per_task,
+        "hindsight_cap": config.reproduce.hindsight_max_per_task,
+        "goal_distance": cc.REUSE_GOAL["distance_before_learning_m"],
+        "goal_updates": cc.REUSE_GOAL["updates_to_threshold"],
+    }
+
+
+def _mean_samples(ev, method: str, n: int | None) -> float | None:
+    """The mean training-set size (samples) of one of the paper's methods at n, over seeds:
+    the study's own rows for "paper" (plain) and "paper_reuse" (reuse), the comparisons' rows
+    for the others; None when not measured."""
+    own = {"paper": "plain", "paper_reuse": "reuse"}
+    if method in own:
+        rows = [r for r in ev["results"] if r["variant"] == own[method]]
+        sizes = [r["n_samples"] for r in rows if r["n"] == n]
+    else:
+        rows = [r for r in ev.get("methods_results") or [] if r["method"] == method]
+        sizes = [r["n_samples"] for r in rows if r["n"] == n]
+    return float(np.mean(sizes)) if sizes else None
 
 
 def _figure7(metrics, config, speed) -> dict[str, Any]:

@@ -253,8 +253,9 @@ def paper_claims(metrics: Mapping, structure: Mapping, init_rule: str) -> list[d
 
 def own_claims(metrics: Mapping) -> list[dict]:
     """This reproduction's own claims: trajectory reuse against the plain skill (paired tests at
-    `REUSE_GOAL`'s n) and its goals there, and, when they ran, the paper's skill against each
-    other method and active against uniform selection (paired tests)."""
+    `REUSE_GOAL`'s n) and its goals there, the same for hindsight reuse (`_hindsight_claims`),
+    and, when they ran, the paper's skill against each other method and active against uniform
+    selection (paired tests)."""
     tests = metrics.get("tests", [])
     n = int(REUSE_GOAL["n"])
     out = []
@@ -282,12 +283,54 @@ def own_claims(metrics: Mapping) -> list[dict]:
                 n_used=n_used,
             )
         )
-    for other in [m for m in metrics.get("methods", {}) if m not in ("paper", "paper_reuse")]:
+    out += _hindsight_claims(metrics, n)
+    own = ("paper", "paper_reuse", "paper_hindsight")  # the paper's skill, with reuse or not
+    for other in [m for m in metrics.get("methods", {}) if m not in own]:
         t = _nearest_test(tests, "paper", other, "distance_before_learning_m", n)
         out.append(_test_claim(f"method_{other}_distance_n{n}", t, "b higher", n, method=other))
     if metrics.get("selection"):
         t = _nearest_test(tests, "uniform", "active", "distance_before_learning_m", n)
         out.append(_test_claim(f"selection_distance_n{n}", t, "b lower", n))
+    return out
+
+
+def _hindsight_claims(metrics: Mapping, n: int) -> list[dict]:
+    """Hindsight reuse (method ``paper_hindsight``) against the plain skill at n: paired tests of
+    the distance and the updates (lower expected), and `REUSE_GOAL`'s bounds on both (the
+    interval at most 30 cm, at most 1 update); [] when the method did not run."""
+    curves = metrics.get("methods", {}).get("paper_hindsight")
+    if not curves:
+        return []
+    tests = metrics.get("tests", [])
+    out = []
+    for key, short in (
+        ("distance_before_learning_m", "distance"),
+        ("updates_to_threshold", "updates"),
+    ):
+        t = _nearest_test(tests, "paper", "paper_hindsight", key, n)
+        out.append(_test_claim(f"hindsight_{short}_n{n}", t, "b lower", n, measure=key))
+    for key, short in (
+        ("distance_before_learning_m", "distance"),
+        ("updates_to_threshold", "updates"),
+    ):
+        p, n_used = _point(curves.get(key, []), n)
+        if p is None:
+            continue
+        goal = REUSE_GOAL[key]
+        v = bound_verdict(p["ci_low"], p["ci_high"], goal)
+        out.append(
+            _row(
+                f"hindsight_goal_{short}_n{n}",
+                goal,
+                p["mean"],
+                p["ci_low"],
+                p["ci_high"],
+                0.0,
+                v,
+                n=n,
+                n_used=n_used,
+            )
+        )
     return out
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["PAPER", "paper_headline"]
+__all__ = ["PAPER", "REUSE_QUOTES", "paper_headline"]
 
 PAPER: dict[str, Any] = {
     "param_error": [(6, 0.06), (15, 0.03)],
@@ -22,6 +22,22 @@ PAPER: dict[str, Any] = {
 predicted policy parameters), 6 (landing distance before learning, metres) and 7 (PoWER updates
 to the 5 cm threshold), the updates needed from scratch, the number of charts and the intrinsic
 dimension of the policy manifold."""
+
+
+REUSE_QUOTES: dict[str, str] = {
+    "paper_reuse": (
+        "at each policy update during learning they provide us with a new sample which can be "
+        "used for further train the parameterized skill"
+    ),
+    "paper_hindsight": (
+        "samples collected while estimating one policy could be used to generalize it to "
+        "different tasks"
+    ),
+}
+"""The sentences of the paper's section 8 (future work) that each way of reusing PoWER's
+trajectory follows, quoted verbatim (the paper's "for further train" included): the mean policy
+of every update (``paper_reuse``), and every executed rollout relabelled with where its dart
+landed (``paper_hindsight``, the off-policy reading)."""
 
 
 def paper_headline() -> dict[str, Any]:
