@@ -251,3 +251,49 @@ def test_creps_on_the_dart_domain_improves_on_the_start_policy(engine) -> None:
 def engine():
     with Engine(nthread=0) as e:
         yield e
+
+
+# --- C-REPS in `repro reproduce` (repro.study.creps_eval) ---------------------------------------
+
+
+def test_checkpoints_end_an_update_exactly_at_each_budget(engine) -> None:
+    """The batch before a checkpoint is shortened, so the policy read at a budget has seen
+    exactly that many rollouts (and no more): a run stopped at the budget predicts the same."""
+    targets = np.array([[-2.0, 1.5], [0.0, 3.0], [2.0, 1.0]])
+    config = DartCrepsConfig(rollouts_per_update=40)
+    long = run_creps_dart(engine, 150, targets, config, seed=3, checkpoints=(70,))
+    short = run_creps_dart(engine, 70, targets, config, seed=3)
+    assert sorted(long.checkpoints) == [0, 70, 150]
+    np.testing.assert_array_equal(long.predictions[70], short.predictions[70])
+    assert not np.array_equal(long.predictions[70], long.predictions[150])
+
+
+def test_study_gives_creps_the_rollouts_powers_training_spent(smoke_study) -> None:
+    """Equal budgets: at every n C-REPS is measured at, its training rollouts are those PoWER
+    spent on the seed's first n training tasks (read from the recording), and the paper's
+    skill is charged the same; the paired test against the paper's skill is in ``tests``."""
+    from repro.recording.reader import read_recording
+    from repro.study.jobs import train_name
+
+    metrics, rec = smoke_study["metrics"], smoke_study["rec"]
+    creps, paper = metrics["methods"]["creps"], metrics["methods"]["paper"]
+    measured = [p["n"] for p in creps["rollouts"] if p["mean"] is not None]
+    assert measured == [2, 4]
+    expected = {}
+    for n in measured:
+        per_seed = []
+        for s in metrics["seeds"]:
+            tasks = read_recording(rec / train_name(s), load_rollouts=False).tasks
+            per_seed.append(sum(t.rollouts_used for t in tasks[:n]))
+        expected[n] = float(np.mean(per_seed))
+    for curve in (creps["rollouts"], paper["rollouts"]):
+        got = {p["n"]: p["mean"] for p in curve if p["n"] in expected}
+        assert got == pytest.approx(expected)
+    for p in creps["total_rollouts"]:
+        if p["n"] in expected:
+            assert p["mean"] >= expected[p["n"]]
+    beyond = creps["beyond_budget"]
+    assert [b["rollouts"] for b in beyond] == [1000]
+    assert beyond[0]["distance_before_learning_m"]["mean"] > 0
+    tests = [t for t in metrics["tests"] if (t["a"], t["b"]) == ("paper", "creps")]
+    assert sorted({t["n"] for t in tests}) == measured and all(t["pairs"] > 0 for t in tests)

@@ -43,6 +43,10 @@ METHOD_NAMES = (
     "gp",
     "linear",
 )
+#: Methods `reproduce.methods` can list: the skill methods, and "creps" (contextual REPS,
+#: `repro.study.creps_eval`: one task-conditioned policy learned from rollouts, no per-task
+#: solutions and no regression).
+STUDY_METHOD_NAMES = (*METHOD_NAMES, "creps")
 
 
 class ConfigError(ValueError):
@@ -172,11 +176,21 @@ class ReproduceConfig:
     it scores; needs experiment.n_tasks > max(train_sizes)) or "all" (every training task: a
     held-out task near one of the first n then starts from a solution the skill at n was
     fitted on, which lowers its error; `repro ablation` shows by how much)."""
-    methods: list[str] = field(default_factory=lambda: list(METHOD_NAMES))
+    methods: list[str] = field(default_factory=lambda: list(STUDY_METHOD_NAMES))
     """Skill methods compared on the same held-out tasks (repro.skill.methods): "paper" and
     "paper_reuse" are the plain and reuse curves themselves; the others are extra evaluations
     (paper_hindsight: the paper's skill trained with every executed rollout relabelled with
-    where its dart landed; nearest_neighbour, one_chart, gp, linear)."""
+    where its dart landed; nearest_neighbour, one_chart, gp, linear; creps: contextual REPS
+    given the training rollouts PoWER spent on the first n tasks, at ``creps_sizes``)."""
+    creps_sizes: list[int] = field(default_factory=lambda: [2, 5, 10, 20, 30])
+    """The training-set sizes n at which the "creps" method is measured (those among
+    ``train_sizes``; the largest of ``train_sizes`` if none is): C-REPS learns for as many
+    rollouts as PoWER spent on the first n training tasks, one run per seed evaluated at each."""
+    creps_extra_rollouts: list[int] = field(default_factory=lambda: [4000, 16000])
+    """Budgets (rollouts) beyond the skill's, at which the "creps" run is also measured (those
+    larger than the largest equal budget): how many rollouts C-REPS needs to land as close."""
+    creps_rollouts_per_update: int = 400
+    """Rollouts per C-REPS update (each with its own target; `repro.learning.creps_dart`)."""
     compare_selection: bool = True
     """Also learn each seed's training tasks with ``experiment.selection = "active"`` and
     compare the paper's skill fitted on the first n of them with the uniform order."""
@@ -247,10 +261,10 @@ class RunConfig:
                 "experiment.active_candidates must be >= experiment.n_tasks",
             ),
             (
-                all(m in METHOD_NAMES for m in self.reproduce.methods)
+                all(m in STUDY_METHOD_NAMES for m in self.reproduce.methods)
                 and len(set(self.reproduce.methods)) == len(self.reproduce.methods),
                 "reproduce.methods must be distinct names among "
-                + ", ".join(METHOD_NAMES)
+                + ", ".join(STUDY_METHOD_NAMES)
                 + f", got {self.reproduce.methods!r}",
             ),
             (p.update in UPDATE_RULES, f"power.update must be one of {', '.join(UPDATE_RULES)}"),
@@ -339,6 +353,15 @@ class RunConfig:
             ("reproduce.train_sizes", max(q.train_sizes, default=2), 2, 1000, ""),
             ("reproduce.reuse_max_per_task", q.reuse_max_per_task, 1, 10_000, ""),
             ("reproduce.hindsight_max_per_task", q.hindsight_max_per_task, 1, 10_000, ""),
+            ("reproduce.creps_sizes", max(q.creps_sizes, default=2), 2, 1000, ""),
+            (
+                "reproduce.creps_extra_rollouts",
+                max(q.creps_extra_rollouts, default=2),
+                2,
+                10**6,
+                "",
+            ),
+            ("reproduce.creps_rollouts_per_update", q.creps_rollouts_per_update, 2, 100_000, ""),
             ("reproduce.improve_max_updates", q.improve_max_updates, 0, 10_000, ""),
             ("calibration.first_seed", self.calibration.first_seed, 0, MAX_SEED, ""),
             ("calibration.n_seeds", self.calibration.n_seeds, 1, 1000, ""),

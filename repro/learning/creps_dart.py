@@ -147,6 +147,9 @@ class DartCrepsResult:
     checkpoints: dict[int, np.ndarray] = field(default_factory=dict)
     """Rollouts so far -> distances (m) of the mean prediction on the held-out targets
     (0: the start policy)."""
+    predictions: dict[int, np.ndarray] = field(default_factory=dict)
+    """Rollouts so far -> the mean prediction (K, D) on the held-out targets (the policies
+    whose distances `checkpoints` holds)."""
     updates: list[UpdateInfo] = field(default_factory=list)
     learner: Creps | None = None
 
@@ -158,13 +161,16 @@ def run_creps_dart(
     config: DartCrepsConfig | None = None,
     seed: int = 0,
     checkpoints: tuple[int, ...] = (),
+    on_batch=None,
 ) -> DartCrepsResult:
     """Train C-REPS for ``n_rollouts`` rollouts and evaluate its mean on ``eval_targets``.
 
     Training targets are drawn one per rollout from the training distribution. The mean
-    prediction is evaluated before learning, after the update at which each of
-    ``checkpoints`` (rollout counts) is first reached, and at the end. ``seed`` seeds both
-    the policy's exploration and the training targets (independent streams).
+    prediction is evaluated before learning, at each of ``checkpoints`` (rollout counts: the
+    batch before one is shortened so that an update ends exactly there) and at the end.
+    ``seed`` seeds both the policy's exploration and the training targets (independent
+    streams). ``on_batch(targets, thetas, distances, info)``, if given, sees every batch after
+    its update (to record it).
     """
     config = DartCrepsConfig() if config is None else config
     learner_ss, target_ss = np.random.SeedSequence(seed).spawn(2)
@@ -172,21 +178,33 @@ def run_creps_dart(
     target_rng = np.random.default_rng(target_ss)
     eval_targets = np.asarray(eval_targets, dtype=float)
     result = DartCrepsResult(learner=learner)
-    result.checkpoints[0] = throw(engine, learner.mean(eval_targets), eval_targets)
-    pending = sorted(c for c in checkpoints if 0 < c < n_rollouts)
+
+    def evaluate(done: int) -> None:
+        mean = learner.mean(eval_targets)
+        result.predictions[done] = mean
+        result.checkpoints[done] = throw(engine, mean, eval_targets)
+
+    evaluate(0)
+    pending = sorted({c for c in checkpoints if 0 < c < n_rollouts})
     done = 0
     while done < n_rollouts:
-        n = min(config.rollouts_per_update, n_rollouts - done)
-        if n < 2:
+        end = pending[0] if pending else n_rollouts
+        n = min(config.rollouts_per_update, end - done)
+        if n < 2:  # a batch of one sample cannot be weighted: the policy stays as it is
+            if pending:
+                evaluate(pending.pop(0))
+                continue
             break
         targets = sample_targets(target_rng, n)
         thetas = learner.ask(targets)
         distances = throw(engine, thetas, targets)
-        result.updates.append(learner.tell(thetas, returns_of(distances, config.reward)))
+        info = learner.tell(thetas, returns_of(distances, config.reward))
+        result.updates.append(info)
+        if on_batch is not None:
+            on_batch(targets, thetas, distances, info)
         done += n
         while pending and pending[0] <= done:
-            result.checkpoints[pending.pop(0)] = throw(
-                engine, learner.mean(eval_targets), eval_targets
-            )
-    result.checkpoints[done] = throw(engine, learner.mean(eval_targets), eval_targets)
+            pending.pop(0)
+            evaluate(done)
+    evaluate(done)
     return result

@@ -70,6 +70,77 @@ def methods_context(
         "best": best_lines,
         "n_sizes": len(sizes),
         "paired": _paired(tests),
+        "creps": creps_context(methods, tests),
+    }
+
+
+def _verdict(tests: Sequence[dict], a: str, n: int) -> dict | None:
+    """The paired test of C-REPS against `a` at n on the distance before learning."""
+    for t in tests:
+        if (t["a"], t["b"], t["measure"], t["n"]) == (a, "creps", "distance_before_learning_m", n):
+            return t
+    return None
+
+
+def creps_context(methods: Mapping[str, dict], tests: Sequence[dict] = ()) -> dict | None:
+    """What REPORT.md says of C-REPS against the paper's skill at equal training rollouts
+    (``templates/methods.md.j2``): per measured n the rollouts and the distances and updates of
+    C-REPS, the paper's skill (plain and with hindsight reuse) and nearest neighbour, the paired
+    tests, C-REPS beyond the skill's budgets, its CPU cost, and the answer (`answer`: "regress"
+    when C-REPS lands farther than the paper's skill at every measured size by the paired test,
+    "direct" when nearer at every one, "mixed" otherwise). None when C-REPS did not run."""
+    creps = methods.get("creps")
+    if not creps or "rollouts" not in creps:
+        return None
+    others = [m for m in ("paper", "paper_hindsight", "nearest_neighbour") if m in methods]
+    rows = []
+    for r in creps["rollouts"]:
+        n = r["n"]
+        if r["mean"] is None:
+            continue
+        rows.append(
+            {
+                "n": n,
+                "rollouts": f"{r['mean']:.0f}",
+                "creps": _cell(_point(creps["distance_before_learning_m"], n), 100.0, 0),
+                "creps_updates": _cell(_point(creps["updates_to_threshold"], n), 1.0, 1),
+                "others": [
+                    (
+                        LABELS.get(m, m),
+                        _cell(_point(methods[m]["distance_before_learning_m"], n), 100.0, 0),
+                        _cell(_point(methods[m]["updates_to_threshold"], n), 1.0, 1),
+                    )
+                    for m in others
+                ],
+                "vs_paper": _verdict(tests, "paper", n),
+                "vs_hindsight": _verdict(tests, "paper_hindsight", n),
+            }
+        )
+    verdicts = [r["vs_paper"]["verdict"] for r in rows if r["vs_paper"]]
+    if verdicts and all(v == "b higher" for v in verdicts):
+        answer = "regress"
+    elif verdicts and all(v == "b lower" for v in verdicts):
+        answer = "direct"
+    else:
+        answer = "mixed"
+    beyond = [
+        {
+            "rollouts": b["rollouts"],
+            "distance": _cell(b["distance_before_learning_m"], 100.0, 0),
+            "updates": _cell(b["updates"], 1.0, 1),
+        }
+        for b in creps.get("beyond_budget") or []
+    ]
+    cpu = creps.get("cpu_s_per_seed") or {}
+    return {
+        "rows": rows,
+        "answer": answer,
+        "higher": sum(v == "b higher" for v in verdicts),
+        "lower": sum(v == "b lower" for v in verdicts),
+        "tested": len(verdicts),
+        "beyond": beyond,
+        "cpu_train": _cell(cpu.get("train"), 1.0, 1) if cpu else None,
+        "cpu_total": _cell(cpu.get("total"), 1.0, 1) if cpu else None,
     }
 
 

@@ -93,6 +93,7 @@ LABELS = {
     "paper": "paper (charts + SVR)",
     "paper_reuse": "paper + trajectory reuse",
     "paper_hindsight": "paper + hindsight reuse",
+    "creps": "C-REPS (contextual policy search)",
     "nearest_neighbour": "nearest neighbour",
     "one_chart": "one chart (SVR, no charts)",
     "gp": "GP per chart",

@@ -23,14 +23,23 @@ paper's study (`repro.study.reproduce`); the paper's own numbers are not touched
 from __future__ import annotations
 
 import dataclasses
+import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from repro.core.config import from_dict
 from repro.jobs.executors import FileRef
+from repro.study.creps_eval import (
+    creps_job,
+    creps_sizes,
+    extra_curve,
+    rollout_curves,
+    train_rollouts,
+)
 from repro.study.inference import paired_tests
-from repro.study.jobs import _job_train, _with_experiment, test_name, train_name
+from repro.study.jobs import _job_train, _read, _with_experiment, test_name, train_name
 from repro.study.jobs import train_name as tn
 from repro.study.measures import _num
 from repro.study.method_eval import (
@@ -62,7 +71,7 @@ def study_jobs(study, job: Callable[..., Any]) -> list:
 
     config, p = study.config, study.prefix
     rp = config.reproduce
-    extra_methods = [m for m in rp.methods if m not in ("paper", "paper_reuse")]
+    extra_methods = [m for m in rp.methods if m not in ("paper", "paper_reuse", "creps")]
     out = []
     args: tuple
     if rp.compare_selection:
@@ -87,6 +96,19 @@ def study_jobs(study, job: Callable[..., Any]) -> list:
             )
     for s in study.seeds:
         tr, te = tn(s), test_name(s)
+        if "creps" in rp.methods:
+            args = (config, s, FileRef(tr), FileRef(te))
+            out.append(
+                job(
+                    f"creps-s{s}",
+                    f"seed {s}, C-REPS (n = {', '.join(map(str, creps_sizes(config)))})",
+                    "evaluate_creps",
+                    creps_job,
+                    args,
+                    (p + tr[:-5], p + te[:-5]),
+                    (tr, te),
+                )
+            )
         for n in sorted(rp.train_sizes, reverse=True):
             for m in extra_methods:
                 args = (config, s, m, n, FileRef(tr), FileRef(te))
@@ -123,9 +145,29 @@ def collect(study, jobs: Sequence, results: Mapping[str, Any]) -> dict:
     rp = study.config.reproduce
     seeds = list(study.seeds)
     rows = [dict(results[j.key].value) for j in jobs if j.stage == "evaluate_beyond"]
+    creps = {j.args[1]: results[j.key].value for j in jobs if j.stage == "evaluate_creps"}
+    rows += [dict(r) for v in creps.values() for r in v["rows"]]
     clean = [{k: v for k, v in r.items() if k != "cpu_s"} for r in rows]
     clean.sort(key=lambda r: (seeds.index(r["seed"]), r["method"], r["n"]))
+    train = {}
+    for s in seeds:
+        path = study.rec_dir / tn(s)
+        if path.exists():
+            train[str(s)] = {
+                str(n): v for n, v in train_rollouts(_read(path), rp.train_sizes).items()
+            }
     return {
+        "train_rollouts": train,
+        "creps_cpu_s": {
+            str(s): {"train": float(v["train_cpu_s"]), "total": float(v["cpu_s"])}
+            for s, v in creps.items()
+        },
+        "creps_extra_results": [
+            {k: v for k, v in r.items() if k != "cpu_s"}
+            for s in seeds
+            if s in creps
+            for r in creps[s]["extra_rows"]
+        ],
         "methods": list(rp.methods),
         "methods_results": [r for r in clean if r["method"] != "active"],
         "compare_selection": bool(rp.compare_selection),
@@ -185,6 +227,7 @@ def comparison_metrics(evaluation: dict) -> dict:
         if any(r["variant"] == v for r in rows)
     }
     methods = methods_metrics(evaluation, own, sizes)
+    _add_rollouts(methods, evaluation, rows, sizes, seeds)
     out: dict[str, Any] = {
         "methods": methods,
         "methods_best": methods_best(methods),
@@ -226,11 +269,47 @@ def comparison_tests(evaluation: dict) -> list[dict]:
     for m in others:
         mine = [r for r in method_rows if r["method"] == m]
         if mine and plain:
-            out += paired_tests(plain, mine, "paper", m, seeds, sizes)
+            measured = sorted({int(r["n"]) for r in mine} & set(sizes))
+            out += paired_tests(plain, mine, "paper", m, seeds, measured)
+    hindsight = [r for r in method_rows if r["method"] == "paper_hindsight"]
+    creps = [r for r in method_rows if r["method"] == "creps"]
+    if hindsight and creps:  # the best way of solving then regressing, against C-REPS
+        measured = sorted({int(r["n"]) for r in creps} & set(sizes))
+        out += paired_tests(hindsight, creps, "paper_hindsight", "creps", seeds, measured)
     active = evaluation.get("selection_results") or []
     if evaluation.get("compare_selection") and active and plain:
         out += paired_tests(plain, active, "uniform", "active", seeds, sizes)
     return out
+
+
+def _add_rollouts(
+    methods: dict, evaluation: dict, rows: Sequence[dict], sizes: Sequence[int], seeds
+) -> None:
+    """Per method ``rollouts`` and ``total_rollouts`` (`repro.study.creps_eval.rollout_curves`),
+    when the evaluation holds the training runs' rollout counts."""
+    raw = evaluation.get("train_rollouts") or {}
+    if not raw:
+        return
+    train = {int(s): {int(n): int(v) for n, v in by_n.items()} for s, by_n in raw.items()}
+    rpu = int(from_dict(tomllib.loads(evaluation["config_toml"])).power.rollouts_per_update)
+    method_rows = evaluation.get("methods_results") or []
+    for name, entry in methods.items():
+        if name == "paper":
+            mine = _plain_rows_as_method(rows, "plain")
+        elif name == "paper_reuse":
+            mine = _plain_rows_as_method(rows, "reuse")
+        else:
+            mine = [r for r in method_rows if r["method"] == name]
+        entry.update(rollout_curves(mine, train, sizes, seeds, rpu))
+    if "creps" in methods and evaluation.get("creps_extra_results"):
+        methods["creps"]["beyond_budget"] = extra_curve(evaluation["creps_extra_results"], seeds)
+    cpu = evaluation.get("creps_cpu_s") or {}
+    if "creps" in methods and cpu:
+        entry = {}
+        for part in ("train", "total"):
+            m, lo, hi = bootstrap_mean([float(v[part]) for v in cpu.values()])
+            entry[part] = {"mean": _num(m), "ci_low": _num(lo), "ci_high": _num(hi)}
+        methods["creps"]["cpu_s_per_seed"] = entry
 
 
 def _paired(uniform: Sequence[int | None], active: Sequence[int | None]) -> dict:

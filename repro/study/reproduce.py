@@ -358,7 +358,7 @@ def stage_times(jobs: Sequence, results: Mapping[str, Any]) -> dict[str, dict[st
     """Per stage: wall s from its first job's start to its last job's end (stages overlap when
     an executor starts a seed's evaluation before other seeds' training ends), CPU s of its jobs."""
     out = {}
-    for stage in ("train", "test", "evaluate", "train_active", "evaluate_beyond"):
+    for stage in ("train", "test", "evaluate", "train_active", "evaluate_beyond", "evaluate_creps"):
         rs = [results[j.key] for j in jobs if j.stage == stage]
         if rs:
             wall = max(r.end for r in rs) - min(r.start for r in rs)
@@ -372,6 +372,7 @@ _STAGE_UNITS = {
     "evaluate": "fitted skills",
     "train_active": "runs",
     "evaluate_beyond": "fitted skills",
+    "evaluate_creps": "seeds of C-REPS",
 }
 
 
@@ -419,6 +420,8 @@ def _stage_logger(jobs: Sequence, results: dict, log: Callable[[str], None]) -> 
             what = "held-out tasks, warm and scratch"
         elif job.stage == "train_active":
             what = f"{len(mine)} actively chosen runs"
+        elif job.stage == "evaluate_creps":
+            what = f"{len(mine)} seeds of C-REPS, {t['cpu_s'] / len(mine):.1f} CPU-s a seed"
         else:
             what = f"{len(mine)} fitted skills"
         log(f"  {job.stage:<9} {t['wall_s']:6.1f} s wall, {t['cpu_s']:6.1f} s CPU: {what}")
