@@ -99,6 +99,34 @@ def test_figure_marks_censored_runs(tmp_path):
     assert list(ys["from scratch"]) == pytest.approx([100 * p["mean"] for p in censored])
 
 
+def test_two_censored_curves_label_their_share_apart(tmp_path):
+    censored = learning_curve([_recording([_solved_at_2(), _censored()])], THRESHOLD)
+    fig = figures.learning_curves_figure(
+        tmp_path / "f.png", {"a": censored, "b": censored}, threshold=THRESHOLD, cap=3, title="t"
+    )
+    _, share = fig.axes
+    offsets = [t.xyann for t in share.texts]
+    assert len(offsets) == 2 and offsets[0][1] != offsets[1][1]
+
+
+def test_study_records_the_curves_from_every_seed_at_the_chosen_sizes(smoke_study):
+    """reproduce.learning_curve_sizes among the study's sizes (smoke: n = 2) are recorded for
+    every seed, and the curve from the prediction there is the mean over all of them."""
+    from repro.recording import read_recording
+    from repro.study.jobs import predicted_name
+
+    metrics, rec = smoke_study["metrics"], smoke_study["rec"]
+    config = smoke_study["config"]
+    sizes = sorted(set(config.reproduce.learning_curve_sizes) & set(config.reproduce.train_sizes))
+    assert sizes == [2]
+    for s in metrics["seeds"]:
+        assert (rec / predicted_name(s, 2)).is_file()
+    assert sorted(metrics["learning_curves"]) == ["prediction n=2", "scratch"]
+    recs = [read_recording(rec / predicted_name(s, 2)) for s in metrics["seeds"]]
+    expected = learning_curve(recs, config.experiment.threshold)
+    assert metrics["learning_curves"]["prediction n=2"] == expected
+
+
 @pytest.fixture(scope="module")
 def small_view(tmp_path_factory):
     """A 4-task run from scratch, its recording and its view's entities and file."""

@@ -182,6 +182,10 @@ class ReproduceConfig:
     (paper_hindsight: the paper's skill trained with every executed rollout relabelled with
     where its dart landed; nearest_neighbour, one_chart, gp, linear; creps: contextual REPS
     given the training rollouts PoWER spent on the first n tasks, at ``creps_sizes``)."""
+    learning_curve_sizes: list[int] = field(default_factory=lambda: [2, 10, 30])
+    """Figure 7b's learning curves from the skill's prediction: at these n (those among
+    ``train_sizes``), PoWER's learning of every held-out task of every seed from the plain
+    skill's prediction is recorded (``predicted-s<seed>-n<n>.mcap``)."""
     creps_sizes: list[int] = field(default_factory=lambda: [2, 5, 10, 20, 30])
     """The training-set sizes n at which the "creps" method is measured (those among
     ``train_sizes``; the largest of ``train_sizes`` if none is): C-REPS learns for as many
@@ -353,6 +357,7 @@ class RunConfig:
             ("reproduce.train_sizes", max(q.train_sizes, default=2), 2, 1000, ""),
             ("reproduce.reuse_max_per_task", q.reuse_max_per_task, 1, 10_000, ""),
             ("reproduce.hindsight_max_per_task", q.hindsight_max_per_task, 1, 10_000, ""),
+            ("reproduce.learning_curve_sizes", max(q.learning_curve_sizes, default=2), 2, 1000, ""),
             ("reproduce.creps_sizes", max(q.creps_sizes, default=2), 2, 1000, ""),
             (
                 "reproduce.creps_extra_rollouts",

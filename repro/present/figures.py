@@ -253,6 +253,7 @@ def learning_curves_figure(
     ax, share = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1.2))
     handles: list = []
     banded = False
+    n_censored = 0
     for (label, pts), color in zip(curves.items(), COLORS, strict=False):
         if not pts:
             continue
@@ -270,7 +271,8 @@ def learning_curves_figure(
         left = np.array([p["still_learning"] for p in pts], dtype=float)
         share.step(k, 100 * left, where="post", color=color, lw=2)
         if k[-1] >= cap and left[-1] > 0:
-            _censored_end(ax, share, (k[-1], m[-1], 100 * left[-1]), color)
+            _censored_end(ax, share, (k[-1], m[-1], 100 * left[-1]), color, n_censored)
+            n_censored += 1
     if banded:
         handles.append(Patch(color="0.5", alpha=0.3, label="95% interval over seeds"))
     handles.append(
@@ -307,16 +309,17 @@ def learning_curves_figure(
     return _save(fig, path)
 
 
-def _censored_end(ax, share, end: tuple[float, float, float], color) -> None:
+def _censored_end(ax, share, end: tuple[float, float, float], color, row: int = 0) -> None:
     """Figure 7b's open circles where a curve ends at the cap with runs unsolved, and the
-    share stopped there. `end`: (update, distance, share in %)."""
+    share stopped there. `end`: (update, distance, share in %); `row`: how many labels are
+    already written (each further one a line higher, so that they do not overlap)."""
     k, m, left = end
     ax.plot(k, m, "o", mfc="white", mec=color, mew=2, ms=8, zorder=5)
     share.plot(k, left, "o", mfc="white", mec=color, mew=2, ms=8)
     share.annotate(
         f"{left:.0f}% stopped at the cap",
         (k, left),
-        xytext=(-6, 6),
+        xytext=(-10, 6 + 13 * row),
         textcoords="offset points",
         ha="right",
         color=color,

@@ -31,7 +31,7 @@ from repro.skill.dataset import training_set
 from repro.skill.fitting import fit_dataset, recording_config
 from repro.study.jobs import VARIANTS, _log_default, _read, train_name
 from repro.study.paper import PAPER
-from repro.study.results import compute_metrics, load_evaluation, predicted_recordings
+from repro.study.results import compute_metrics, curve_recordings, load_evaluation
 
 __all__ = ["FIGURES", "arm_points", "draw_figures", "report"]
 
@@ -223,13 +223,19 @@ def _draw_curves(evaluation: dict, metrics: dict, config, out: Path) -> dict:
     )
     seeds = {
         f"prediction n={n}": [seed for _, seed in names]
-        for n, names in predicted_recordings(evaluation).items()
+        for n, names in curve_recordings(evaluation).items()
     }
+
+    def seed_text(used: list[int]) -> str:
+        if len(used) > 3:
+            return f"{len(used)} seeds"
+        return f"seed{'s' if len(used) > 1 else ''} {', '.join(map(str, used))}"
+
     named = {
         "from scratch"
         if source == "scratch"
         else f"from the skill's prediction, {source[len('prediction ') :]} "
-        f"(seed {', '.join(map(str, seeds[source]))})": points
+        f"({seed_text(seeds[source])})": points
         for source, points in metrics["learning_curves"].items()
     }
     figures.learning_curves_figure(
@@ -244,7 +250,7 @@ def _draw_curves(evaluation: dict, metrics: dict, config, out: Path) -> dict:
         "cap": config.reproduce.improve_max_updates,
         "sources": list(metrics["learning_curves"]),
         "prediction_seeds": {
-            n: [seed for _, seed in names] for n, names in predicted_recordings(evaluation).items()
+            n: [seed for _, seed in names] for n, names in curve_recordings(evaluation).items()
         },
     }
 

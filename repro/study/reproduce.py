@@ -49,7 +49,8 @@ so stages overlap and a stage's wall time spans its first job's start to its las
     (figure 7). Every learning on a held-out task, here and in ``test``, uses that task's own seed,
     so plain, reuse, warm-started and from-scratch learning meet identical random streams. The job
     (the study's first seed S, plain, n = 5 or the nearest size) also records its learning,
-    ``predicted-s<S>-n<n>.mcap``, for figure 4c.
+    ``predicted-s<S>-n<n>.mcap``, for figure 4c; so do the plain jobs of every seed at the sizes
+    of ``reproduce.learning_curve_sizes``, for figure 7b's learning curves.
 ``report``
     `report`: metrics, figures, REPORT.md, from the files above only.
 
@@ -282,6 +283,8 @@ def study_jobs(study: Study) -> list:
     rule = config.experiment.init
     sizes = list(config.reproduce.train_sizes)
     n_fig4 = _figure4_n(sizes)
+    # the improvement runs of figure 7b's learning curves: every seed, the plain skill
+    curve_sizes = set(config.reproduce.learning_curve_sizes) & set(sizes)
 
     def job(key, what, stage, fn, args, needs=(), inputs=(), outputs=()):
         return Job(p + key, study.label + what, stage, fn, args, folder, needs, inputs, outputs)
@@ -322,11 +325,8 @@ def study_jobs(study: Study) -> list:
         tr, te = train_name(s), test_name(s)
         for variant in study.variants:
             for n in sorted(sizes, reverse=True):
-                rec = (
-                    predicted_name(s, n)
-                    if (s == study.seeds[0] and variant == "plain" and n == n_fig4)
-                    else None
-                )
+                recorded = (s == study.seeds[0] and n == n_fig4) or n in curve_sizes
+                rec = predicted_name(s, n) if variant == "plain" and recorded else None
                 args = (
                     config,
                     s,

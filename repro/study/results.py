@@ -53,6 +53,7 @@ from repro.study.statistics import INTERVAL_METHOD, bootstrap_mean
 __all__ = [
     "chart_structure",
     "compute_metrics",
+    "curve_recordings",
     "learning_curve",
     "load_evaluation",
     "predicted_recordings",
@@ -363,9 +364,18 @@ def _learning_curves(evaluation: dict, config: RunConfig, rec_dir: Path) -> dict
     threshold, mean_in_batch = config.experiment.threshold, config.power.include_mean
     read = partial(learning_curve, threshold=threshold, mean_in_batch=mean_in_batch)
     out = {"scratch": read([_read(rec_dir / scratch_name(s)) for s in evaluation["seeds"]])}
-    for n, names in predicted_recordings(evaluation).items():
+    for n, names in curve_recordings(evaluation).items():
         out[f"prediction n={n}"] = read([_read(rec_dir / name) for name, _ in names])
     return out
+
+
+def curve_recordings(evaluation: dict) -> dict[int, list[tuple[str, int]]]:
+    """The `predicted_recordings` the learning curves are read from: the sizes recorded for
+    every seed (``reproduce.learning_curve_sizes``) when there are any, else all of them (a
+    study whose only recorded run is figure 4's)."""
+    found = predicted_recordings(evaluation)
+    complete = {n: v for n, v in found.items() if len(v) == len(evaluation["seeds"])}
+    return complete or found
 
 
 def predicted_recordings(evaluation: dict) -> dict[int, list[tuple[str, int]]]:
