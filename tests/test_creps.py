@@ -297,3 +297,74 @@ def test_study_gives_creps_the_rollouts_powers_training_spent(smoke_study) -> No
     assert beyond[0]["distance_before_learning_m"]["mean"] > 0
     tests = [t for t in metrics["tests"] if (t["a"], t["b"]) == ("paper", "creps")]
     assert sorted({t["n"] for t in tests}) == measured and all(t["pairs"] > 0 for t in tests)
+    out = smoke_study["out"]
+    assert (out / "rollouts_figure.png").is_file()
+    assert (
+        "### Solve then regress, or learn the context directly?" in (out / "REPORT.md").read_text()
+    )
+
+
+def _pt(n: int, mean: float) -> dict:
+    return {"n": n, "mean": mean, "ci_low": mean - 0.1, "ci_high": mean + 0.1}
+
+
+def _test(a: str, n: int, verdict: str) -> dict:
+    return {
+        "a": a,
+        "b": "creps",
+        "measure": "distance_before_learning_m",
+        "n": n,
+        "median_diff": 0.5,
+        "ci_low": 0.2,
+        "ci_high": 0.8,
+        "p_holm": 0.01,
+        "verdict": verdict,
+    }
+
+
+def _methods() -> dict:
+    entry = {
+        "distance_before_learning_m": [_pt(2, 1.0), _pt(10, 0.3)],
+        "updates_to_threshold": [_pt(2, 3.0), _pt(10, 1.0)],
+        "rollouts": [_pt(2, 300.0), _pt(10, 900.0)],
+    }
+    creps = {**entry, "distance_before_learning_m": [_pt(2, 2.0), _pt(10, 1.5)]}
+    return {"paper": entry, "creps": creps}
+
+
+@pytest.mark.parametrize(
+    ("verdicts", "answer"),
+    [
+        (("b higher", "b higher"), "regress"),
+        (("b lower", "b lower"), "direct"),
+        (("b higher", "undecided"), "mixed"),
+    ],
+)
+def test_report_answers_from_the_paired_test_at_every_budget(verdicts, answer) -> None:
+    from repro.present.method_report import creps_context
+
+    tests = [_test("paper", n, v) for n, v in zip((2, 10), verdicts, strict=True)]
+    ctx = creps_context(_methods(), tests)
+    assert ctx is not None and ctx["answer"] == answer
+    assert ctx["farther_n"] == [
+        n for n, v in zip((2, 10), verdicts, strict=True) if v == "b higher"
+    ]
+    assert [r["rollouts"] for r in ctx["rows"]] == ["300", "900"]
+    assert creps_context({"paper": _methods()["paper"]}, tests) is None
+
+
+def test_rollouts_figure_draws_one_line_per_method_on_log_axes(tmp_path) -> None:
+    from repro.present.comparison_report import rollout_series, rollouts_figure
+
+    methods = _methods()
+    methods["creps"]["beyond_budget"] = [
+        {"rollouts": 4000, "distance_before_learning_m": _pt(0, 0.8) | {"n": None}}
+    ]
+    series = rollout_series(methods)
+    assert [p[0] for p in series["creps"]] == [300.0, 900.0, 4000.0]
+    assert [p[4] for p in series["creps"]] == [False, False, True]
+    assert rollouts_figure(methods, tmp_path) == ["rollouts_figure.png"]
+    assert (tmp_path / "rollouts_figure.png").is_file() and (
+        tmp_path / "rollouts_figure.svg"
+    ).is_file()
+    assert rollouts_figure({"paper": {"distance_before_learning_m": []}}, tmp_path / "x") == []

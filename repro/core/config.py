@@ -190,9 +190,11 @@ class ReproduceConfig:
     """The training-set sizes n at which the "creps" method is measured (those among
     ``train_sizes``; the largest of ``train_sizes`` if none is): C-REPS learns for as many
     rollouts as PoWER spent on the first n training tasks, one run per seed evaluated at each."""
-    creps_extra_rollouts: list[int] = field(default_factory=lambda: [4000, 16000])
+    creps_extra_rollouts: list[int] = field(default_factory=lambda: [4000, 8000])
     """Budgets (rollouts) beyond the skill's, at which the "creps" run is also measured (those
-    larger than the largest equal budget): how many rollouts C-REPS needs to land as close."""
+    larger than the largest equal budget): whether more rollouts let C-REPS land as close. The
+    run's length, the largest of them, is most of C-REPS's CPU time (REPORT.md states it per
+    seed); the default keeps `make beyond` within its time."""
     creps_rollouts_per_update: int = 400
     """Rollouts per C-REPS update (each with its own target; `repro.learning.creps_dart`)."""
     compare_selection: bool = True

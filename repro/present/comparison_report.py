@@ -106,51 +106,50 @@ ROLLOUTS_FIGURE = "rollouts_figure.png"
 ROLLOUT_METHODS = ("paper", "paper_reuse", "paper_hindsight", "nearest_neighbour", "creps")
 
 
-def rollout_series(methods: dict) -> dict[str, list[tuple[float, float, float, float, bool]]]:
-    """Per method (of `ROLLOUT_METHODS` measured with rollout counts): points (training rollouts,
-    distance before learning, its 95% interval, beyond the equal budgets?) in metres; C-REPS's
-    ``beyond_budget`` points last."""
+def rollout_series(
+    methods: dict, x_key: str = "rollouts"
+) -> dict[str, list[tuple[float, float, float, float, bool]]]:
+    """Per method (of `ROLLOUT_METHODS` measured with rollout counts): points (rollouts,
+    distance before learning, its 95% interval, beyond the equal budgets?) in metres, the
+    rollouts those of `x_key` ("rollouts": training; "total_rollouts": training and the
+    held-out tasks' learning); C-REPS's ``beyond_budget`` points last."""
     out = {}
     for m in ROLLOUT_METHODS:
         entry = methods.get(m) or {}
-        if "rollouts" not in entry:
+        if x_key not in entry:
             continue
         pts = []
-        for r, d in zip(entry["rollouts"], entry["distance_before_learning_m"], strict=True):
+        for r, d in zip(entry[x_key], entry["distance_before_learning_m"], strict=True):
             if r["mean"] is not None and d["mean"] is not None:
                 pts.append((r["mean"], d["mean"], d["ci_low"], d["ci_high"], False))
         for b in entry.get("beyond_budget") or []:
             d = b["distance_before_learning_m"]
-            if d["mean"] is not None:
-                pts.append((float(b["rollouts"]), d["mean"], d["ci_low"], d["ci_high"], True))
+            x = b["rollouts"] if x_key == "rollouts" else (b.get(x_key) or {}).get("mean")
+            if d["mean"] is not None and x is not None:
+                pts.append((float(x), d["mean"], d["ci_low"], d["ci_high"], True))
         if pts:
             out[m] = pts
     return out
 
 
-def rollouts_figure(methods: dict, out: Path) -> list[str]:
-    """rollouts_figure.png (and SVG): distance before learning against the training rollouts
-    spent (log axis), one line per method with its 95% band over seeds; C-REPS's points beyond
-    the skill's budgets hollow. [] when no method has rollout counts."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def _rollouts_panel(ax, series: dict, xlabel: str, bands: bool = True) -> None:
+    """One panel of `rollouts_figure`: bands when x grows with n (training rollouts), else
+    (total rollouts, not monotone in n) vertical interval bars."""
     from repro.skill.methods import LABELS
 
-    series = rollout_series(methods)
-    if not series:
-        return []
-    fig, ax = plt.subplots(figsize=(8.0, 5.0), layout="constrained")
     for i, (m, pts) in enumerate(series.items()):
         color = f"C{i}"
-        x = [p[0] for p in pts]
-        y = [100 * p[1] for p in pts]
-        ax.plot(x, y, "-", color=color, lw=2, label=LABELS.get(m, m))
+        ax.plot([p[0] for p in pts], [100 * p[1] for p in pts], "-", color=color, lw=2)
         equal = [p for p in pts if not p[4]]
         beyond = [p for p in pts if p[4]]
-        ax.plot([p[0] for p in equal], [100 * p[1] for p in equal], "o", color=color, ms=5)
+        ax.plot(
+            [p[0] for p in equal],
+            [100 * p[1] for p in equal],
+            "o",
+            color=color,
+            ms=5,
+            label=LABELS.get(m, m),
+        )
         if beyond:
             ax.plot(
                 [p[0] for p in beyond],
@@ -162,23 +161,54 @@ def rollouts_figure(methods: dict, out: Path) -> list[str]:
                 label="C-REPS beyond the skill's budgets",
             )
         band = [p for p in pts if p[2] is not None and p[3] is not None]
-        if band:
+        if band and not bands:
+            ax.vlines(
+                [p[0] for p in band],
+                [100 * max(0.0, p[2]) for p in band],
+                [100 * p[3] for p in band],
+                color=color,
+                alpha=0.5,
+                lw=1.5,
+            )
+        elif band:
             ax.fill_between(
                 [p[0] for p in band],
                 [100 * max(0.0, p[2]) for p in band],
                 [100 * p[3] for p in band],
                 color=color,
-                alpha=0.12,
+                alpha=0.1,
                 lw=0,
             )
     ax.axhline(100 * TASKS_TO_DISTANCE, color="k", ls=":", lw=1, label="30 cm")
     ax.set_xscale("log")
-    ax.set_xlabel("training rollouts spent (PoWER on the first n tasks; C-REPS the same count)")
-    ax.set_ylabel("distance before learning (cm)")
+    ax.set_xlabel(xlabel)
     ax.set_ylim(bottom=0)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=9, loc="upper right")
-    ax.set_title("Solve then regress, or learn the context directly? (95% bands over seeds)")
+
+
+def rollouts_figure(methods: dict, out: Path) -> list[str]:
+    """rollouts_figure.png (and SVG): distance before learning against the training rollouts
+    spent (left) and against the total rollouts, training plus the held-out tasks' learning to
+    the threshold from the prediction (right), log axes, one line per method with its 95% band
+    over seeds; C-REPS's points beyond the skill's budgets hollow. [] when no method has
+    rollout counts."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    train = rollout_series(methods, "rollouts")
+    if not train:
+        return []
+    total = rollout_series(methods, "total_rollouts")
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12.0, 5.2), sharey=True, layout="constrained")
+    _rollouts_panel(left, train, "training rollouts (PoWER on the first n tasks; C-REPS as many)")
+    _rollouts_panel(
+        right, total, "total rollouts (training + PoWER on the held-out tasks)", bands=False
+    )
+    left.set_ylabel("distance before learning (cm)")
+    left.legend(fontsize=9, loc="upper right")
+    fig.suptitle("Solve then regress, or learn the context directly? (95% bands over seeds)")
     for file in figure_files(out / ROLLOUTS_FIGURE):  # PNG and SVG, as every figure
         with atomic_output(file, force=True) as tmp:
             meta = {"Date": None} if file.suffix == ".svg" else {}

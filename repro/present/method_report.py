@@ -117,6 +117,13 @@ def creps_context(methods: Mapping[str, dict], tests: Sequence[dict] = ()) -> di
             }
         )
     verdicts = [r["vs_paper"]["verdict"] for r in rows if r["vs_paper"]]
+    by_verdict = {
+        against: {
+            v: [r["n"] for r in rows if r[key] and r[key]["verdict"] == v]
+            for v in ("b higher", "b lower")
+        }
+        for against, key in (("paper", "vs_paper"), ("hindsight", "vs_hindsight"))
+    }
     if verdicts and all(v == "b higher" for v in verdicts):
         answer = "regress"
     elif verdicts and all(v == "b lower" for v in verdicts):
@@ -138,6 +145,11 @@ def creps_context(methods: Mapping[str, dict], tests: Sequence[dict] = ()) -> di
         "higher": sum(v == "b higher" for v in verdicts),
         "lower": sum(v == "b lower" for v in verdicts),
         "tested": len(verdicts),
+        "farther_n": by_verdict["paper"]["b higher"],
+        "nearer_n": by_verdict["paper"]["b lower"],
+        "hindsight_farther_n": by_verdict["hindsight"]["b higher"],
+        "hindsight_nearer_n": by_verdict["hindsight"]["b lower"],
+        "hindsight_tested": sum(1 for r in rows if r["vs_hindsight"]),
         "beyond": beyond,
         "cpu_train": _cell(cpu.get("train"), 1.0, 1) if cpu else None,
         "cpu_total": _cell(cpu.get("total"), 1.0, 1) if cpu else None,

@@ -302,7 +302,9 @@ def _add_rollouts(
             mine = [r for r in method_rows if r["method"] == name]
         entry.update(rollout_curves(mine, train, sizes, seeds, rpu))
     if "creps" in methods and evaluation.get("creps_extra_results"):
-        methods["creps"]["beyond_budget"] = extra_curve(evaluation["creps_extra_results"], seeds)
+        methods["creps"]["beyond_budget"] = extra_curve(
+            evaluation["creps_extra_results"], seeds, rpu
+        )
     cpu = evaluation.get("creps_cpu_s") or {}
     if "creps" in methods and cpu:
         entry = {}

@@ -133,10 +133,13 @@ def creps_job(config: RunConfig, seed: int, train_path: str, test_path: str) -> 
     }
 
 
-def extra_curve(rows: Sequence[Mapping], seeds: Sequence[int]) -> list[dict]:
+def extra_curve(
+    rows: Sequence[Mapping], seeds: Sequence[int], rollouts_per_update: int
+) -> list[dict]:
     """metrics.json ``methods.creps.beyond_budget``: per extra budget (rollouts), the distance
-    before learning and the updates to the threshold, each a mean over seeds (of the per-seed
-    mean over held-out tasks) with its 95% interval."""
+    before learning, the updates to the threshold (each a mean over seeds of the per-seed mean
+    over held-out tasks) and the `total_rollouts` (mean over seeds), each with its 95%
+    interval."""
     out = []
     for b in sorted({int(r["rollouts"]) for r in rows}):
         mine = [r for r in rows if int(r["rollouts"]) == b and r["seed"] in seeds]
@@ -145,6 +148,10 @@ def extra_curve(rows: Sequence[Mapping], seeds: Sequence[int]) -> list[dict]:
             per_seed = [float(np.mean([v for v in r[field] if v is not None])) for r in mine]
             (point[key],) = curve({0: per_seed})
             point[key].pop("n")
+        (point["total_rollouts"],) = curve(
+            {0: [total_rollouts(r, b, rollouts_per_update) for r in mine]}
+        )
+        point["total_rollouts"].pop("n")
         out.append(point)
     return out
 
