@@ -249,7 +249,7 @@ def learning_curves_figure(
     title : the figure's title.
     scale, unit : factor applied to distances and their unit (default cm).
     """
-    fig = Figure(figsize=(8.0, 6.5), layout="constrained")
+    fig = Figure(figsize=(8.8, 6.8), layout="constrained")
     ax, share = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1.2))
     handles: list = []
     banded = False
@@ -294,7 +294,7 @@ def learning_curves_figure(
             mec="0.3",
             mew=2,
             ms=8,
-            label="cap reached, some runs unsolved (right-censored)",
+            label="cap reached, runs unsolved (right-censored)",
         )
     )
     ax.set_yscale("log")

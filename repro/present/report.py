@@ -227,9 +227,7 @@ def _draw_curves(evaluation: dict, metrics: dict, config, out: Path) -> dict:
     }
 
     def seed_text(used: list[int]) -> str:
-        if len(used) > 3:
-            return f"{len(used)} seeds"
-        return f"seed{'s' if len(used) > 1 else ''} {', '.join(map(str, used))}"
+        return f"{len(used)} seeds" if len(used) > 1 else f"seed {used[0]}"
 
     named = {
         "from scratch"
