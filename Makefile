@@ -75,7 +75,7 @@ reproduce: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 20 --out reports/paper --force \
 		$(PAPER_SKILL_ONLY) --set 'reproduce.structure_rules=["scratch"]'
 
-## beyond: the same study plus the other skill methods, active task selection and the chart structure under the previous-task rule (repro reproduce --config paper as it stands, seeds 0-19), into reports/beyond/
+## beyond: the same study plus the other skill methods, C-REPS at equal training rollouts, active task selection and the chart structure under the previous-task rule (repro reproduce --config paper as it stands, seeds 0-19), into reports/beyond/
 beyond: $(STAMP)
 	$(BIN)/repro reproduce --config paper --seeds 20 --out reports/beyond --force
 
