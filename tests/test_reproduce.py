@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import repro.present.report as rp_report
+import repro.study.creps_eval as creps_eval
 import repro.study.jobs as rp_jobs
 import repro.study.measures as rp_measures
 import repro.study.results as rp_results
@@ -97,7 +98,7 @@ def test_metrics_are_finite_and_in_range(smoke):
         t = m["elapsed_s"][stage]
         assert t["wall_s"] > 0 and t["cpu_s"] > 0
         assert t["cpu_per_wall"] == pytest.approx(t["cpu_s"] / t["wall_s"], abs=0.02)
-    logged = [line.split()[0] for line in smoke["log"][1:9]]
+    logged = [line.split()[0] for line in smoke["log"][1:10]]
     # a line as each stage's last job ends: the stages overlap, so only the ends are fixed
     assert logged[0] == "startup" and logged[-2:] == ["report", "total"]
     assert sorted(logged[1:-2]) == sorted(
@@ -107,6 +108,7 @@ def test_metrics_are_finite_and_in_range(smoke):
             "evaluate",
             "train_active",  # beyond the paper (comparisons): the actively chosen runs...
             "evaluate_beyond",  # ...and the other methods' and active selection's evaluations
+            "evaluate_creps",  # ...and C-REPS, one job per seed
         ]
     )
 
@@ -409,9 +411,13 @@ def test_methods_side_by_side_on_the_same_tasks(smoke):
     m = smoke["metrics"]
     sizes = smoke["config"].reproduce.train_sizes
     assert list(m["methods"]) == list(smoke["config"].reproduce.methods)
+    creps_sizes = creps_eval.creps_sizes(smoke["config"])
     for name, entry in m["methods"].items():
-        _check_curve(entry["distance_before_learning_m"], sizes, 0.0, 10.0)
-        _check_curve(entry["updates_to_threshold"], sizes, 0.0, 10.0)
+        measured = creps_sizes if name == "creps" else sizes  # C-REPS: at its budgets only
+        for key in ("distance_before_learning_m", "updates_to_threshold"):
+            assert [p["n"] for p in entry[key]] == sizes, name
+            _check_curve([p for p in entry[key] if p["n"] in measured], measured, 0.0, 10.0)
+            assert all(p["mean"] is None for p in entry[key] if p["n"] not in measured)
         assert [p["n"] for p in entry["param_error"]] == sizes, name
     # the paper's entries are the study's own curves, not a re-evaluation
     for key in ("param_error", "distance_before_learning_m", "updates_to_threshold"):
@@ -422,8 +428,9 @@ def test_methods_side_by_side_on_the_same_tasks(smoke):
         assert all(e["best"] in (*m["methods"], "no difference") for e in entries)
     ev = json.loads((smoke["rec"] / rp_jobs.EVALUATION_FILE).read_text())
     rows = ev["methods_results"]
-    assert {r["method"] for r in rows} == {"nearest_neighbour", "one_chart", "gp", "linear"}
-    assert len(rows) == 4 * SEEDS * len(sizes)
+    skills = {"paper_hindsight", "nearest_neighbour", "one_chart", "gp", "linear"}
+    assert {r["method"] for r in rows} == {*skills, "creps"}
+    assert len(rows) == len(skills) * SEEDS * len(sizes) + SEEDS * len(creps_sizes)
     assert all(r["n_charts"] == 1 for r in rows if r["method"] in ("one_chart", "linear"))
     text = (smoke["out"] / "REPORT.md").read_text()
     assert "## Skill methods side by side" in text and "| GP per chart |" in text
