@@ -14,6 +14,7 @@ from repro.core.safeio import atomic_output
 from repro.present.conclusions import interval_separation, reaches_sooner
 from repro.present.figures import figure_files
 from repro.present.method_report import _cell, methods_context, methods_figures
+from repro.skill.methods import LABELS
 from repro.study.comparisons import TASKS_TO_DISTANCE
 from repro.study.method_eval import (
     _point,
@@ -135,8 +136,6 @@ def rollout_series(
 def _rollouts_panel(ax, series: dict, xlabel: str, bands: bool = True) -> None:
     """One panel of `rollouts_figure`: bands when x grows with n (training rollouts), else
     (total rollouts, not monotone in n) vertical interval bars."""
-    from repro.skill.methods import LABELS
-
     for i, (m, pts) in enumerate(series.items()):
         color = f"C{i}"
         ax.plot([p[0] for p in pts], [100 * p[1] for p in pts], "-", color=color, lw=2)

@@ -284,19 +284,7 @@ def learning_curves_figure(
             label=f"threshold {threshold * scale:g} {unit}",
         )
     )
-    handles.append(
-        Line2D(
-            [],
-            [],
-            ls="",
-            marker="o",
-            mfc="white",
-            mec="0.3",
-            mew=2,
-            ms=8,
-            label="cap reached, runs unsolved (right-censored)",
-        )
-    )
+    handles.append(_censored_handle())
     ax.set_yscale("log")
     ax.set_ylabel(f"mean policy's distance ({unit})")
     ax.set_title(title)
@@ -307,6 +295,21 @@ def learning_curves_figure(
     share.grid(alpha=0.3)
     _legend_below(fig, handles)
     return _save(fig, path)
+
+
+def _censored_handle() -> Line2D:
+    """Figure 7b's legend entry for the open circles of `_censored_end`."""
+    return Line2D(
+        [],
+        [],
+        ls="",
+        marker="o",
+        mfc="white",
+        mec="0.3",
+        mew=2,
+        ms=8,
+        label="cap reached, runs unsolved (right-censored)",
+    )
 
 
 def _censored_end(ax, share, end: tuple[float, float, float], color, row: int = 0) -> None:
