@@ -82,6 +82,19 @@ def _verdict(tests: Sequence[dict], a: str, n: int) -> dict | None:
     return None
 
 
+def _paired_text(t: dict | None) -> str:
+    """A paired test's median difference (cm) with its interval and Holm p; "-" when absent,
+    the parts that could not be computed (e.g. from one seed) left out."""
+    if not t or t.get("median_diff") is None:
+        return "-"
+    text = f"{100 * t['median_diff']:.0f}"
+    if t.get("ci_low") is not None and t.get("ci_high") is not None:
+        text += f" [{100 * t['ci_low']:.0f}, {100 * t['ci_high']:.0f}]"
+    if t.get("p_holm") is not None:
+        text += f", Holm p = {t['p_holm']:.3f}"
+    return text
+
+
 def creps_context(methods: Mapping[str, dict], tests: Sequence[dict] = ()) -> dict | None:
     """What REPORT.md says of C-REPS against the paper's skill at equal training rollouts
     (``templates/methods.md.j2``): per measured n the rollouts and the distances and updates of
@@ -116,6 +129,8 @@ def creps_context(methods: Mapping[str, dict], tests: Sequence[dict] = ()) -> di
                 "vs_hindsight": _verdict(tests, "paper_hindsight", n),
             }
         )
+    for r in rows:
+        r["paired"] = _paired_text(r["vs_paper"])
     verdicts = [r["vs_paper"]["verdict"] for r in rows if r["vs_paper"]]
     by_verdict = {
         against: {
