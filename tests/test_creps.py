@@ -251,3 +251,120 @@ def test_creps_on_the_dart_domain_improves_on_the_start_policy(engine) -> None:
 def engine():
     with Engine(nthread=0) as e:
         yield e
+
+
+# --- C-REPS in `repro reproduce` (repro.study.creps_eval) ---------------------------------------
+
+
+def test_checkpoints_end_an_update_exactly_at_each_budget(engine) -> None:
+    """The batch before a checkpoint is shortened, so the policy read at a budget has seen
+    exactly that many rollouts (and no more): a run stopped at the budget predicts the same."""
+    targets = np.array([[-2.0, 1.5], [0.0, 3.0], [2.0, 1.0]])
+    config = DartCrepsConfig(rollouts_per_update=40)
+    long = run_creps_dart(engine, 150, targets, config, seed=3, checkpoints=(70,))
+    short = run_creps_dart(engine, 70, targets, config, seed=3)
+    assert sorted(long.checkpoints) == [0, 70, 150]
+    np.testing.assert_array_equal(long.predictions[70], short.predictions[70])
+    assert not np.array_equal(long.predictions[70], long.predictions[150])
+
+
+def test_study_gives_creps_the_rollouts_powers_training_spent(smoke_study) -> None:
+    """Equal budgets: at every n C-REPS is measured at, its training rollouts are those PoWER
+    spent on the seed's first n training tasks (read from the recording), and the paper's
+    skill is charged the same; the paired test against the paper's skill is in ``tests``."""
+    from repro.recording.reader import read_recording
+    from repro.study.jobs import train_name
+
+    metrics, rec = smoke_study["metrics"], smoke_study["rec"]
+    creps, paper = metrics["methods"]["creps"], metrics["methods"]["paper"]
+    measured = [p["n"] for p in creps["rollouts"] if p["mean"] is not None]
+    assert measured == [2, 4]
+    expected = {}
+    for n in measured:
+        per_seed = []
+        for s in metrics["seeds"]:
+            tasks = read_recording(rec / train_name(s), load_rollouts=False).tasks
+            per_seed.append(sum(t.rollouts_used for t in tasks[:n]))
+        expected[n] = float(np.mean(per_seed))
+    for curve in (creps["rollouts"], paper["rollouts"]):
+        got = {p["n"]: p["mean"] for p in curve if p["n"] in expected}
+        assert got == pytest.approx(expected)
+    for p in creps["total_rollouts"]:
+        if p["n"] in expected:
+            assert p["mean"] >= expected[p["n"]]
+    beyond = creps["beyond_budget"]
+    assert [b["rollouts"] for b in beyond] == [1000]
+    assert beyond[0]["distance_before_learning_m"]["mean"] > 0
+    tests = [t for t in metrics["tests"] if (t["a"], t["b"]) == ("paper", "creps")]
+    assert sorted({t["n"] for t in tests}) == measured and all(t["pairs"] > 0 for t in tests)
+    out = smoke_study["out"]
+    assert (out / "rollouts_figure.png").is_file()
+    assert (
+        "### Solve then regress, or learn the context directly?" in (out / "REPORT.md").read_text()
+    )
+
+
+def _pt(n: int, mean: float) -> dict:
+    return {"n": n, "mean": mean, "ci_low": mean - 0.1, "ci_high": mean + 0.1}
+
+
+def _test(a: str, n: int, verdict: str) -> dict:
+    return {
+        "a": a,
+        "b": "creps",
+        "measure": "distance_before_learning_m",
+        "n": n,
+        "median_diff": 0.5,
+        "ci_low": 0.2,
+        "ci_high": 0.8,
+        "p_holm": 0.01,
+        "verdict": verdict,
+    }
+
+
+def _methods() -> dict:
+    entry = {
+        "distance_before_learning_m": [_pt(2, 1.0), _pt(10, 0.3)],
+        "updates_to_threshold": [_pt(2, 3.0), _pt(10, 1.0)],
+        "rollouts": [_pt(2, 300.0), _pt(10, 900.0)],
+    }
+    creps = {**entry, "distance_before_learning_m": [_pt(2, 2.0), _pt(10, 1.5)]}
+    return {"paper": entry, "creps": creps}
+
+
+@pytest.mark.parametrize(
+    ("verdicts", "answer"),
+    [
+        (("b higher", "b higher"), "regress"),
+        (("b lower", "b lower"), "direct"),
+        (("b higher", "undecided"), "mixed"),
+    ],
+)
+def test_report_answers_from_the_paired_test_at_every_budget(verdicts, answer) -> None:
+    from repro.present.method_report import creps_context
+
+    tests = [_test("paper", n, v) for n, v in zip((2, 10), verdicts, strict=True)]
+    ctx = creps_context(_methods(), tests)
+    assert ctx is not None and ctx["answer"] == answer
+    assert ctx["farther_n"] == [
+        n for n, v in zip((2, 10), verdicts, strict=True) if v == "b higher"
+    ]
+    assert [r["rollouts"] for r in ctx["rows"]] == ["300", "900"]
+    assert creps_context({"paper": _methods()["paper"]}, tests) is None
+
+
+def test_rollouts_figure_draws_one_line_per_method_on_log_axes(tmp_path) -> None:
+    from repro.present.comparison_report import rollout_series, rollouts_figure
+
+    methods = _methods()
+    methods["creps"]["beyond_budget"] = [
+        {"rollouts": 4000, "distance_before_learning_m": _pt(0, 0.8) | {"n": None}}
+    ]
+    series = rollout_series(methods)
+    assert [p[0] for p in series["creps"]] == [300.0, 900.0, 4000.0]
+    assert [p[4] for p in series["creps"]] == [False, False, True]
+    assert rollouts_figure(methods, tmp_path) == ["rollouts_figure.png"]
+    assert (tmp_path / "rollouts_figure.png").is_file() and (
+        tmp_path / "rollouts_figure.svg"
+    ).is_file()
+    assert rollouts_figure({"paper": {"distance_before_learning_m": []}}, tmp_path / "x") == []

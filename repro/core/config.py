@@ -37,7 +37,19 @@ REUSE_SOURCES = ("updates", "rollouts")
 MAX_SEED = 2**63 - 1
 """The largest root seed (`repro run --seed`, a study's ``--first-seed`` + ``--seeds`` - 1)."""
 #: Skill methods `repro reproduce` can compare (repro.skill.methods; `repro fit --method`).
-METHOD_NAMES = ("paper", "paper_reuse", "nearest_neighbour", "one_chart", "gp", "linear")
+METHOD_NAMES = (
+    "paper",
+    "paper_reuse",
+    "paper_hindsight",
+    "nearest_neighbour",
+    "one_chart",
+    "gp",
+    "linear",
+)
+#: Methods `reproduce.methods` can list: the skill methods, and "creps" (contextual REPS,
+#: `repro.study.creps_eval`: one task-conditioned policy learned from rollouts, no per-task
+#: solutions and no regression).
+STUDY_METHOD_NAMES = (*METHOD_NAMES, "creps")
 
 
 class ConfigError(ValueError):
@@ -49,11 +61,18 @@ class ConfigError(ValueError):
 
 
 def _within(
-    lo: float, hi: float, unit: str = "", *, open_lo: bool = False, open_hi: bool = False
+    lo: float,
+    hi: float,
+    unit: str = "",
+    *,
+    open_lo: bool = False,
+    open_hi: bool = False,
+    may_be_empty: bool = False,
 ) -> dict[str, Any]:
     """Metadata: a number in [lo, hi] (``open_lo``/``open_hi``: that end excluded); for a list
-    of integers, its largest element (and the list increasing, each element >= lo)."""
-    return {"within": (lo, hi, unit, open_lo, open_hi)}
+    of integers, its largest element (and the list increasing, each element >= lo; empty only
+    with ``may_be_empty``)."""
+    return {"within": (lo, hi, unit, open_lo, open_hi), "may_be_empty": may_be_empty}
 
 
 def _one_of(choices: Sequence[str]) -> dict[str, Any]:
@@ -81,6 +100,8 @@ def _field_problem(name: str, value: Any, meta: Any) -> str | None:
         return None
     lo, hi, unit, open_lo, open_hi = meta["within"]
     if isinstance(value, list):
+        if not value and meta.get("may_be_empty"):
+            return None
         if not value or any(v < lo for v in value) or value != sorted(set(value)):
             return f"{name} must be increasing integers >= {lo:g}"
         value = max(value)
@@ -201,6 +222,9 @@ class ReproduceConfig:
     """Trajectory reuse source for the "reuse" curves: "updates" or "rollouts"."""
     reuse_max_per_task: int = field(default=20, metadata=_within(1, 10_000))
     """At most this many reused samples per training task."""
+    hindsight_max_per_task: int = field(default=20, metadata=_within(1, 10_000))
+    """The "paper_hindsight" method: at most this many relabelled rollouts per solved training
+    task (evenly spaced along the task's learning, the last ones always kept)."""
     improve_max_updates: int = field(default=100, metadata=_within(0, 10_000))
     """Cap on PoWER updates when learning a held-out task in figure 7: from the predicted policy
     and from scratch alike (the same cap, so the two counts are censored alike)."""
@@ -216,11 +240,34 @@ class ReproduceConfig:
     held-out task near one of the first n then starts from a solution the skill at n was
     fitted on, which lowers its error; `repro ablation` shows by how much)."""
     methods: list[str] = field(
-        default_factory=lambda: list(METHOD_NAMES), metadata=_names_among(METHOD_NAMES)
+        default_factory=lambda: list(STUDY_METHOD_NAMES), metadata=_names_among(STUDY_METHOD_NAMES)
     )
     """Skill methods compared on the same held-out tasks (repro.skill.methods): "paper" and
     "paper_reuse" are the plain and reuse curves themselves; the others are extra evaluations
-    (nearest_neighbour, one_chart, gp, linear)."""
+    (paper_hindsight: the paper's skill trained with every executed rollout relabelled with
+    where its dart landed; nearest_neighbour, one_chart, gp, linear; creps: contextual REPS
+    given the training rollouts PoWER spent on the first n tasks, at ``creps_sizes``)."""
+    learning_curve_sizes: list[int] = field(
+        default_factory=lambda: [2, 10, 30], metadata=_within(2, 1000, may_be_empty=True)
+    )
+    """Figure 7b's learning curves from the skill's prediction: at these n (those among
+    ``train_sizes``), PoWER's learning of every held-out task of every seed from the plain
+    skill's prediction is recorded (``predicted-s<seed>-n<n>.mcap``)."""
+    creps_sizes: list[int] = field(
+        default_factory=lambda: [2, 5, 10, 20, 30], metadata=_within(2, 1000, may_be_empty=True)
+    )
+    """The training-set sizes n at which the "creps" method is measured (those among
+    ``train_sizes``; the largest of ``train_sizes`` if none is): C-REPS learns for as many
+    rollouts as PoWER spent on the first n training tasks, one run per seed evaluated at each."""
+    creps_extra_rollouts: list[int] = field(
+        default_factory=lambda: [4000, 8000], metadata=_within(2, 10**6, may_be_empty=True)
+    )
+    """Budgets (rollouts) beyond the skill's, at which the "creps" run is also measured (those
+    larger than the largest equal budget): whether more rollouts let C-REPS land as close. The
+    run's length, the largest of them, is most of C-REPS's CPU time (REPORT.md states it per
+    seed); the default keeps `make beyond` within its time."""
+    creps_rollouts_per_update: int = field(default=400, metadata=_within(2, 100_000))
+    """Rollouts per C-REPS update (each with its own target; `repro.learning.creps_dart`)."""
     compare_selection: bool = True
     """Also learn each seed's training tasks with ``experiment.selection = "active"`` and
     compare the paper's skill fitted on the first n of them with the uniform order."""
@@ -260,7 +307,7 @@ class CalibrationConfig:
 class DomainConfig:
     """Which variant of the dart domain the run throws in (dmc_dart.variants)."""
 
-    variant: str = field(default="default", metadata=_one_of(VARIANTS))
+    variant: str = field(default="default", metadata=_one_of(tuple(VARIANTS)))
     """"default" (the paper's domain) or "reach" (a release window: the dart leaves the hand by
     0.21 s, so a g > 0 swing reaches only the right side and a g < 0 swing only the left;
     `repro reach` measures it). Recorded with the config; the default is left out of a

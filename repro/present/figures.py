@@ -283,10 +283,11 @@ def learning_curves_figure(
     title : the figure's title.
     scale, unit : factor applied to distances and their unit (default cm).
     """
-    fig = Figure(figsize=(8.0, 6.5), layout="constrained")
+    fig = Figure(figsize=(8.8, 6.8), layout="constrained")
     ax, share = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1.2))
     handles: list = []
     banded = False
+    n_censored = 0
     for (label, pts), color in zip(curves.items(), COLORS, strict=False):
         if not pts:
             continue
@@ -304,7 +305,8 @@ def learning_curves_figure(
         left = np.array([p["still_learning"] for p in pts], dtype=float)
         share.step(k, 100 * left, where="post", color=color, lw=2)
         if k[-1] >= cap and left[-1] > 0:
-            _censored_end(ax, share, (k[-1], m[-1], 100 * left[-1]), color)
+            _censored_end(ax, share, (k[-1], m[-1], 100 * left[-1]), color, n_censored)
+            n_censored += 1
     if banded:
         handles.append(Patch(color="0.5", alpha=0.3, label="95% interval over seeds"))
     handles.append(
@@ -316,19 +318,7 @@ def learning_curves_figure(
             label=f"threshold {threshold * scale:g} {unit}",
         )
     )
-    handles.append(
-        Line2D(
-            [],
-            [],
-            ls="",
-            marker="o",
-            mfc="white",
-            mec="0.3",
-            mew=2,
-            ms=8,
-            label="cap reached, some runs unsolved (right-censored)",
-        )
-    )
+    handles.append(_censored_handle())
     ax.set_yscale("log")
     ax.set_ylabel(f"mean policy's distance ({unit})")
     ax.set_title(title)
@@ -341,16 +331,32 @@ def learning_curves_figure(
     return _save(fig, path)
 
 
-def _censored_end(ax, share, end: tuple[float, float, float], color) -> None:
+def _censored_handle() -> Line2D:
+    """Figure 7b's legend entry for the open circles of `_censored_end`."""
+    return Line2D(
+        [],
+        [],
+        ls="",
+        marker="o",
+        mfc="white",
+        mec="0.3",
+        mew=2,
+        ms=8,
+        label="cap reached, runs unsolved (right-censored)",
+    )
+
+
+def _censored_end(ax, share, end: tuple[float, float, float], color, row: int = 0) -> None:
     """Figure 7b's open circles where a curve ends at the cap with runs unsolved, and the
-    share stopped there. `end`: (update, distance, share in %)."""
+    share stopped there. `end`: (update, distance, share in %); `row`: how many labels are
+    already written (each further one a line higher, so that they do not overlap)."""
     k, m, left = end
     ax.plot(k, m, "o", mfc="white", mec=color, mew=2, ms=8, zorder=5)
     share.plot(k, left, "o", mfc="white", mec=color, mew=2, ms=8)
     share.annotate(
         f"{left:.0f}% stopped at the cap",
         (k, left),
-        xytext=(-6, 6),
+        xytext=(-10, 6 + 13 * row),
         textcoords="offset points",
         ha="right",
         color=color,

@@ -49,7 +49,8 @@ so stages overlap and a stage's wall time spans its first job's start to its las
     (figure 7). Every learning on a held-out task, here and in ``test``, uses that task's own seed,
     so plain, reuse, warm-started and from-scratch learning meet identical random streams. The job
     (the study's first seed S, plain, n = 5 or the nearest size) also records its learning,
-    ``predicted-s<S>-n<n>.mcap``, for figure 4c.
+    ``predicted-s<S>-n<n>.mcap``, for figure 4c; so do the plain jobs of every seed at the sizes
+    of ``reproduce.learning_curve_sizes``, for figure 7b's learning curves.
 ``report``
     `report`: metrics, figures, REPORT.md, from the files above only.
 
@@ -259,6 +260,8 @@ def study_jobs(study: Study) -> list:
     rule = config.experiment.init
     sizes = list(config.reproduce.train_sizes)
     n_fig4 = figure4_n(sizes)
+    # the improvement runs of figure 7b's learning curves: every seed, the plain skill
+    curve_sizes = set(config.reproduce.learning_curve_sizes) & set(sizes)
 
     def job(key, what, stage, fn, args, needs=(), inputs=(), outputs=()):
         return Job(p + key, study.label + what, stage, fn, args, folder, needs, inputs, outputs)
@@ -299,11 +302,8 @@ def study_jobs(study: Study) -> list:
         tr, te = train_name(s), test_name(s)
         for variant in study.variants:
             for n in sorted(sizes, reverse=True):
-                rec = (
-                    predicted_name(s, n)
-                    if (s == study.seeds[0] and variant == "plain" and n == n_fig4)
-                    else None
-                )
+                recorded = (s == study.seeds[0] and n == n_fig4) or n in curve_sizes
+                rec = predicted_name(s, n) if variant == "plain" and recorded else None
                 args = (
                     config,
                     s,
@@ -335,7 +335,7 @@ def stage_times(jobs: Sequence, results: Mapping[str, Any]) -> dict[str, dict[st
     """Per stage: wall s from its first job's start to its last job's end (stages overlap when
     an executor starts a seed's evaluation before other seeds' training ends), CPU s of its jobs."""
     out = {}
-    for stage in ("train", "test", "evaluate", "train_active", "evaluate_beyond"):
+    for stage in ("train", "test", "evaluate", "train_active", "evaluate_beyond", "evaluate_creps"):
         rs = [results[j.key] for j in jobs if j.stage == stage]
         if rs:
             wall = max(r.end for r in rs) - min(r.start for r in rs)
@@ -349,6 +349,7 @@ _STAGE_UNITS = {
     "evaluate": "fitted skills",
     "train_active": "runs",
     "evaluate_beyond": "fitted skills",
+    "evaluate_creps": "seeds of C-REPS",
 }
 
 
@@ -396,6 +397,8 @@ def _stage_logger(jobs: Sequence, results: dict, log: Callable[[str], None]) -> 
             what = "held-out tasks, warm and scratch"
         elif job.stage == "train_active":
             what = f"{len(mine)} actively chosen runs"
+        elif job.stage == "evaluate_creps":
+            what = f"{len(mine)} seeds of C-REPS, {t['cpu_s'] / len(mine):.1f} CPU-s a seed"
         else:
             what = f"{len(mine)} fitted skills"
         log(f"  {job.stage:<9} {t['wall_s']:6.1f} s wall, {t['cpu_s']:6.1f} s CPU: {what}")
