@@ -23,13 +23,12 @@ paper's study (`repro.study.reproduce`); the paper's own numbers are not touched
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from repro.core.config import from_dict
+from repro.core.config import config_from_toml
 from repro.jobs.executors import FileRef
 from repro.study.creps_eval import (
     creps_job,
@@ -291,7 +290,9 @@ def _add_rollouts(
     if not raw:
         return
     train = {int(s): {int(n): int(v) for n, v in by_n.items()} for s, by_n in raw.items()}
-    rpu = int(from_dict(tomllib.loads(evaluation["config_toml"])).power.rollouts_per_update)
+    rpu = int(
+        config_from_toml(evaluation["config_toml"], "evaluation.json").power.rollouts_per_update
+    )
     method_rows = evaluation.get("methods_results") or []
     for name, entry in methods.items():
         if name == "paper":
