@@ -30,6 +30,7 @@ cluster_utils = pytest.importorskip("ray.cluster_utils")
 
 from repro.cli import main  # noqa: E402
 from repro.jobs.executors import LOCAL_HOST, RayExecutor  # noqa: E402
+from repro.study.options import StudyOptions  # noqa: E402
 from repro.study.sweep import run_sweep  # noqa: E402
 from tests import ray_sockets, sweep_stubs  # noqa: E402
 
@@ -133,16 +134,15 @@ def _without_timings(doc):
 
 def _sweep(out: Path, address: str) -> dict:
     t0 = time.perf_counter()
-    return run_sweep(
-        out,
-        base="smoke",
-        grid=GRID,
-        sets=SETS,
+    options = StudyOptions(
+        out_dir=out,
         seeds=1,
+        workers=None,
         address=address,
         executor="ray",
         log=lambda line: print(f"{time.perf_counter() - t0:6.1f} s {line}", flush=True),
     )
+    return run_sweep(options, base="smoke", grid=GRID, sets=SETS)
 
 
 def _results(out: Path) -> dict:

@@ -10,9 +10,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from repro.core.safeio import atomic_output
 from repro.present.conclusions import interval_separation, reaches_sooner
-from repro.present.figures import STYLE, figure_files
+from repro.present.figures import save_figure
 from repro.present.method_report import cell, methods_context, methods_figures
 from repro.skill.methods import LABELS
 from repro.study.comparisons import TASKS_TO_DISTANCE
@@ -208,10 +207,7 @@ def rollouts_figure(methods: dict, out: Path) -> list[str]:
     left.set_ylabel("distance before learning (cm)")
     left.legend(fontsize=9, loc="upper right")
     fig.suptitle("Solve then regress, or learn the context directly? (95% bands over seeds)")
-    for file in figure_files(out / ROLLOUTS_FIGURE):  # PNG and SVG, as every figure
-        with atomic_output(file, force=True) as tmp:
-            meta = {"Date": None} if file.suffix == ".svg" else {}
-            fig.savefig(tmp, format=file.suffix[1:], dpi=110, metadata=meta)
+    save_figure(fig, out / ROLLOUTS_FIGURE, dpi=110)  # PNG and SVG, as every figure
     plt.close(fig)
     return [ROLLOUTS_FIGURE]
 
@@ -256,11 +252,7 @@ def draw(metrics: dict, out: Path) -> list[str]:
             ax.legend(fontsize=8, loc="best")
         fig.suptitle("Uniform vs active task selection (paper's skill, 95% bands over seeds)")
         fig.tight_layout()
-        svg: dict = {k: v for k, v in STYLE.items() if k.startswith("svg.")}  # the same bytes
-        for file in figure_files(out / "selection_figure.png"):  # PNG and SVG, as every figure
-            with atomic_output(file, force=True) as tmp, plt.rc_context(svg):
-                meta = {"Date": None} if file.suffix == ".svg" else {}
-                fig.savefig(tmp, format=file.suffix[1:], dpi=110, metadata=meta)
+        save_figure(fig, out / "selection_figure.png", dpi=110)  # PNG and SVG
         plt.close(fig)
         files.append("selection_figure.png")
     return files

@@ -110,6 +110,16 @@ def _save(fig: Figure, path: str | os.PathLike) -> Figure:
     return fig
 
 
+def save_figure(fig: Figure, path: str | os.PathLike, dpi: float) -> None:
+    """Writes `fig` as PNG and SVG (`figure_files`) at `dpi`, each file atomically and the SVG
+    with `STYLE`'s fixed hash salt and no date, so the same figure gives the same bytes: for
+    the figures drawn outside `STYLE` (the comparisons')."""
+    svg: dict = {k: v for k, v in STYLE.items() if k.startswith("svg.")}
+    for file in figure_files(path):
+        with atomic_output(file, force=True) as tmp, mpl.rc_context(svg):
+            fig.savefig(tmp, format=file.suffix[1:], dpi=dpi, metadata=_metadata(file.suffix))
+
+
 def _metadata(suffix: str) -> dict:
     # no creation date: the same figure gives the same file
     return {"Date": None} if suffix == ".svg" else {}
