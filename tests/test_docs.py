@@ -139,10 +139,13 @@ def test_results_table_shows_the_metrics_and_the_claims():
     text = results_markdown(m, {"commit": "0123456789abcdef", "command": "make reproduce"})
     assert "| updates from scratch | 22.0 | 22.0 [12.0, 32.0] |  |" in text
     assert "| distance before learning, n = 24 (cm) | 30 | 30 [20, 40] | 24 |" in text
-    assert "| `fig6_distance_24` | 0.3 | 0.25 [0.16, 0.34] | consistent |" in text
+    consistent = [c["id"] for c in m["claims"] if c["verdict"] == "consistent"]
+    line = next(ln for ln in text.splitlines() if ln.startswith("- **consistent**"))
+    assert f"({len(consistent)})" in line and all(f"`{i}`" in line for i in consistent)
+    assert "`fig6_distance_24`" in line
     assert "3 seeds" in text and "`0123456789ab`" in text and "`make reproduce`" in text
     del m["claims"]
-    assert "| claim |" not in results_markdown(m)
+    assert "Verdicts of the" not in results_markdown(m)
 
 
 def test_results_table_names_both_reuse_sources_with_the_papers_sentence():

@@ -187,7 +187,7 @@ def results_markdown(
 ) -> str:
     """README's results block: the headline numbers (plain skill, mean and 95% interval over
     seeds, beside the paper's), the two ways of reusing PoWER's trajectory when measured
-    (`_reuse_lines`) and, when metrics.json has them, the claims with their verdicts."""
+    (`_reuse_lines`) and, when metrics.json has them, the claims grouped by their verdicts."""
     head = sweep_headline(metrics)
     seeds = len(metrics.get("seeds", []))
     lines = [
@@ -204,15 +204,18 @@ def results_markdown(
     lines += _reuse_lines(metrics)
     claims = [c for c in metrics.get("claims", []) if isinstance(c, Mapping)]
     if claims:
+        # one line per verdict: the claims' values and margins are REPORT.md's first table
         lines += [
             "",
-            "| claim | paper | ours: value [95% interval] | verdict |",
-            "|---|---|---|---|",
+            f"Verdicts of the {len(claims)} claims (each with the paper's value, ours with its "
+            "interval, and the margin that decides: the first table of "
+            "[results/paper/REPORT.md](results/paper/REPORT.md)):",
+            "",
         ]
-        for c in claims:
-            ours = _value(c.get("ours"), c.get("ci_low"), c.get("ci_high"), digits=-1)
-            paper = _value(c.get("paper"), None, None, digits=-1)
-            lines.append(f"| `{c.get('id')}` | {paper} | {ours} | {c.get('verdict', '')} |")
+        for verdict in ("consistent", "differs", "undecided"):
+            ids = [f"`{c.get('id')}`" for c in claims if c.get("verdict") == verdict]
+            if ids:
+                lines.append(f"- **{verdict}** ({len(ids)}): {', '.join(ids)}")
     source = f"{seeds} seeds, plain skill"
     if provenance:
         source += f"; commit `{str(provenance.get('commit', '?'))[:12]}`"
