@@ -299,7 +299,7 @@ def test_force_replaces_atomically_under_an_injected_failure(
     elif command == "view":
         out.write_bytes(b"an older view")
         args = ["view", str(smoke[0]), "--out", str(out), "--force"]
-        monkeypatch.setattr(view, "_log_progress", lambda *a: (_ for _ in ()).throw(DISK_FULL))
+        monkeypatch.setattr(view, "log_progress", lambda *a: (_ for _ in ()).throw(DISK_FULL))
     else:
         out.write_bytes(b"an older recovery")
         args = ["inspect", str(smoke[0]), "--recover", str(out), "--force"]

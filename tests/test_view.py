@@ -229,7 +229,7 @@ def test_view_opens_on_the_last_solved_tasks_final_throw(rec, full_view):
 
 
 def test_misses_are_coloured_segments_and_hits_are_crosses(rec, full_view):
-    from repro.present.view.log import _crosses
+    from repro.present.view.log import crosses
 
     summary, ents = full_view
     for path in ("/skill/errors", "/skill/hit_marks", "/world/throw/miss"):
@@ -240,7 +240,7 @@ def test_misses_are_coloured_segments_and_hits_are_crosses(rec, full_view):
     assert packed and white not in packed
     marks = _rows(summary.path, "/skill/hit_marks", "LineStrips2D:strips")[0]
     assert len(marks) == 2 * SWEEP
-    cross = _crosses(np.array([[1.0, 2.0]]), half=0.1)
+    cross = crosses(np.array([[1.0, 2.0]]), half=0.1)
     np.testing.assert_allclose(cross[0], [[0.9, 1.9], [1.1, 2.1]])
     np.testing.assert_allclose(cross[1], [[0.9, 2.1], [1.1, 1.9]])
 

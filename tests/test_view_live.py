@@ -158,7 +158,7 @@ def test_the_live_view_failing_leaves_the_run_going(fixed_clock, tmp_path, monke
     def broken(*args):
         raise RuntimeError("drawing broke\nsecond line")
 
-    monkeypatch.setattr(live_mod, "_log_stills", broken)
+    monkeypatch.setattr(live_mod, "log_stills", broken)
     view = live_mod.LiveView(_Stream(), warn=lines.append)
     from repro.core.config import load_config
     from repro.runs.run import run_experiment

@@ -111,7 +111,7 @@ Choices
   readable recording raises `repro.recording.RecordingError` (a ValueError) with one line.
 * **Pure helpers, I/O at the edge.** `forward_kinematics`, `flight_path`, `select_animated`,
   `policy_pca` and the film's frames take and return arrays; the drawing functions log through
-  one `_Log` that `write_view` opens.
+  one `ViewLog` that `write_view` opens.
 """
 
 from __future__ import annotations

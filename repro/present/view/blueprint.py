@@ -1,7 +1,7 @@
 """The default layout (Rerun blueprint) stored in the ``.rrd``: tabs and their views.
 
-Tabs Overview, PoWER, Policy, Manifold and, with a skill sweep, Skill (`_blueprint`); the time
-panel opens on the ``task`` timeline, following (at its end). Rerun allows a view in one
+Tabs Overview, PoWER, Policy, Manifold and, with a skill sweep, Skill (`default_blueprint`);
+the time panel opens on the ``task`` timeline, following (at its end). Rerun allows a view in one
 container only, so the views shown in two tabs are built twice by the small factories below.
 The blueprint's view ids are random (Rerun draws them): `rrd_digest` leaves the blueprint out.
 """
@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 
 import dmc_dart
-from repro.present.view.data import _Run
+from repro.present.view.data import PreparedRun
 from repro.present.view.plots import LEARNING_BOUNDS, policy_pca
-from repro.present.view.style import TIMELINE_ROLLOUT, TIMELINE_TASK, _param_name, _range
+from repro.present.view.style import TIMELINE_ROLLOUT, TIMELINE_TASK, param_name, plot_range
 from repro.skill.analysis import SolvedCharts
 
 
@@ -28,7 +28,7 @@ def _room_bounds() -> Any:
     return rrb.VisualBounds2D(x_range=[-w - 0.15, w + 0.15], y_range=[-h - 0.15, 0.15])
 
 
-def _plot(run: _Run, name: str, contents: Any, y: tuple[float, float] | None) -> Any:
+def _plot(run: PreparedRun, name: str, contents: Any, y: tuple[float, float] | None) -> Any:
     """A time series view over the whole timeline with a fixed y range (None: the viewer's)."""
     import rerun.blueprint as rrb
 
@@ -78,23 +78,23 @@ def _hits_view() -> Any:
     )
 
 
-def _distance_view(run: _Run, zoom: bool = False) -> Any:
+def _distance_view(run: PreparedRun, zoom: bool = False) -> Any:
     """Distance of every rollout and best distance so far (``zoom``: 0-1 m only)."""
     return _plot(
         run,
         "Distance (m): rollouts, best so far" + (" (0-1 m)" if zoom else ""),
         ["+ progress/distance/**", "+ progress/best_distance/**", "+ progress/threshold"],
-        (0.0, 1.0) if zoom else _range(run.rec.rollouts.distances, floor=0.0, quantile=0.99),
+        (0.0, 1.0) if zoom else plot_range(run.rec.rollouts.distances, floor=0.0, quantile=0.99),
     )
 
 
-def _best_view(run: _Run) -> Any:
+def _best_view(run: PreparedRun) -> Any:
     """Best distance per task, with the success threshold."""
     return _plot(
         run,
         "Best distance per task (m)",
         ["+ tasks/best_distance", "+ progress/threshold"],
-        _range([t.best_distance for t in run.rec.tasks] + [run.threshold], floor=0.0),
+        plot_range([t.best_distance for t in run.rec.tasks] + [run.threshold], floor=0.0),
     )
 
 
@@ -114,13 +114,13 @@ def _param_view(p: int) -> Any:
     import rerun.blueprint as rrb
 
     return rrb.Spatial2DView(
-        name=f"{_param_name(p)} vs target angle",
+        name=f"{param_name(p)} vs target angle",
         origin="/",
-        contents=[f"+ manifold/params/{_param_name(p)}/**"],
+        contents=[f"+ manifold/params/{param_name(p)}/**"],
     )
 
 
-def _overview_tab(run: _Run) -> Any:
+def _overview_tab(run: PreparedRun) -> Any:
     """Overview: the throw and the hits, the description, best distance and updates."""
     import rerun.blueprint as rrb
 
@@ -152,7 +152,7 @@ def _learning_view() -> Any:
     )
 
 
-def _power_tab(run: _Run) -> Any:
+def _power_tab(run: PreparedRun) -> Any:
     """PoWER: distance, return, updates and best distance per task, and the task at the cursor
     learning."""
     import rerun.blueprint as rrb
@@ -174,7 +174,7 @@ def _power_tab(run: _Run) -> Any:
     )
 
 
-def _policy_tab(run: _Run, params: Sequence[int], fit: bool = True) -> Any:
+def _policy_tab(run: PreparedRun, params: Sequence[int], fit: bool = True) -> Any:
     """Policy: the PCA of every theta_k beside one time series per parameter (``fit``: the PCA
     view and the plots' y ranges fitted to ``run``'s theta_k; else the viewer fits them)."""
     import rerun.blueprint as rrb
@@ -200,9 +200,9 @@ def _policy_tab(run: _Run, params: Sequence[int], fit: bool = True) -> Any:
             *[
                 _plot(
                     run,
-                    f"theta_k: {_param_name(p)}",
-                    [f"+ policy/{_param_name(p)}/**"],
-                    _range(thetas[:, p]) if fit else None,
+                    f"theta_k: {param_name(p)}",
+                    [f"+ policy/{param_name(p)}/**"],
+                    plot_range(thetas[:, p]) if fit else None,
                 )
                 for p in params
             ],
@@ -273,8 +273,8 @@ def _skill_tab(params: Sequence[int]) -> Any:
     )
 
 
-def _blueprint(
-    run: _Run,
+def default_blueprint(
+    run: PreparedRun,
     charts: SolvedCharts,
     params: Sequence[int],
     with_skill: bool,

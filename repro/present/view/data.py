@@ -1,8 +1,8 @@
 """Preparing a recording for the view: the arrays the drawing functions need (no Rerun here).
 
-`_prepare` restricts a recording to its completed tasks (`_completed`, with a warning when
+`prepare_run` restricts a recording to its completed tasks (`_completed`, with a warning when
 anything was cut), finds each task's final-policy rollout, the run's success threshold, the
-flight time of every rollout and each task's colour (`_Run`); `select_animated` picks the
+flight time of every rollout and each task's colour (`PreparedRun`); `select_animated` picks the
 rollouts the replay film animates.
 """
 
@@ -15,7 +15,7 @@ import numpy as np
 
 import dmc_dart
 from dmc_dart.geometry import GRAVITY
-from repro.present.view.style import ANIMATE_CHOICES, _turbo
+from repro.present.view.style import ANIMATE_CHOICES, turbo
 from repro.recording import Recording, RecordingError
 
 
@@ -63,7 +63,7 @@ def select_animated(
 
 
 @dataclass
-class _Run:
+class PreparedRun:
     """A recording's arrays as the logging functions need them."""
 
     rec: Recording
@@ -136,8 +136,9 @@ def _first_rollout(rec: Recording) -> int:
     return int(rec.rollouts.rollout[0]) if len(rec.rollouts) else 0
 
 
-def _prepare(rec: Recording, update0: int = 0) -> _Run:
-    """The arrays of ``rec``'s completed tasks the drawing needs (`_Run`); raises without any.
+def prepare_run(rec: Recording, update0: int = 0) -> PreparedRun:
+    """The arrays of ``rec``'s completed tasks the drawing needs (`PreparedRun`); raises
+    without any.
 
     ``rec`` is a whole run, or consecutive tasks of one (`LiveView`): their rollouts then start
     at a later run-wide index and their updates at the run-wide index ``update0``. Rows of
@@ -166,14 +167,14 @@ def _prepare(rec: Recording, update0: int = 0) -> _Run:
     threshold = _config_threshold(rec.run_info.config_toml)
     _, _, flight = dmc_dart.ballistic_hit(ro.release_pos, ro.release_vel, GRAVITY)
     assert ro.joint_offsets is not None
-    return _Run(
+    return PreparedRun(
         rec=rec,
         n_tasks=n_tasks,
         n_rollouts=len(ro),
         targets=targets,
         target_u=target_u,
         solved=np.array([t.solved for t in rec.tasks]),
-        task_colors=_turbo(target_u / dmc_dart.SURFACE_LENGTH),
+        task_colors=turbo(target_u / dmc_dart.SURFACE_LENGTH),
         final_rollout=final,
         threshold=threshold,
         flight_time=np.asarray(flight, dtype=np.float64),

@@ -1,10 +1,10 @@
 """The replay film: throws animated one after another on the ``replay_time`` timeline.
 
 A film is a list of `_Throw` (joint samples up to release, release state, flight, hit, target,
-colour, label): the recorded rollouts `select_animated` picked (`_recorded_throws`) and the
-skill sweep's predicted throws (`_sweep_throws`). `_film_frames` turns them into frames (pure
+colour, label): the recorded rollouts `select_animated` picked (`recorded_throws`) and the
+skill sweep's predicted throws (`sweep_throws`). `_film_frames` turns them into frames (pure
 arrays: each throw gets its own time slot, the swing at most 50 frames a second of simulated
-time, the flight to the hit, a short hold), `_film` logs them under ``ROOT/replay/``.
+time, the flight to the hit, a short hold), `log_film` logs them under ``ROOT/replay/``.
 """
 
 from __future__ import annotations
@@ -16,18 +16,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from dmc_dart.geometry import flight_path, forward_kinematics
-from repro.present.view.data import _Run
-from repro.present.view.log import _Log, _strips
+from repro.present.view.data import PreparedRun
+from repro.present.view.log import ViewLog, as_strips
 from repro.present.view.style import (
-    _ARM_COLOR,
-    _COMET_POINTS,
-    _DART_COLOR,
-    _FLIGHT_POINTS,
-    _FPS,
-    _HAND_COLOR,
-    _HOLD,
+    ARM_COLOR,
+    COMET_POINTS,
+    DART_COLOR,
+    FLIGHT_POINTS,
+    FPS,
+    HAND_COLOR,
+    HOLD,
     TIMELINE_REPLAY,
-    _chart_color,
+    chart_color,
 )
 from repro.skill.analysis import SkillSweep
 
@@ -64,7 +64,7 @@ class _Frames:
 
 def _throw_frames(th: _Throw, t: int) -> dict[str, np.ndarray]:
     """The frames of one throw starting at ``t`` ns: the swing, then the flight to the hit."""
-    frame_dt = 1.0 / _FPS
+    frame_dt = 1.0 / FPS
     T = len(th.q)
     if T:
         step = max(1, int(round(frame_dt / th.traj_dt))) if th.traj_dt > 0 else 1
@@ -82,9 +82,9 @@ def _throw_frames(th: _Throw, t: int) -> dict[str, np.ndarray]:
     path[-1, -1] = th.hit
     rel_arm = pts[-1] if len(pts) else np.full((4, 2), np.nan)
     S, F = len(pts), n_fl
-    comet = np.zeros((S + F, _COMET_POINTS, 2))
+    comet = np.zeros((S + F, COMET_POINTS, 2))
     for j in range(S):
-        k = np.arange(j - _COMET_POINTS + 1, j + 1).clip(0)
+        k = np.arange(j - COMET_POINTS + 1, j + 1).clip(0)
         comet[j] = pts[k, 3]
     return {
         "times": t + np.round(np.concatenate([swing_t, release_t + fl_t]) * 1e9).astype(np.int64),
@@ -92,7 +92,7 @@ def _throw_frames(th: _Throw, t: int) -> dict[str, np.ndarray]:
         if S
         else np.full((F, 4, 2), np.nan),
         "dart": np.concatenate([pts[:, 3] if S else np.zeros((0, 2)), path[:, -1]]),
-        "trail": np.concatenate([np.zeros((S, _FLIGHT_POINTS, 2)), path]),
+        "trail": np.concatenate([np.zeros((S, FLIGHT_POINTS, 2)), path]),
         "trail_on": np.concatenate([np.zeros(S, bool), np.ones(F, bool)]),
         "comet": comet,
     }
@@ -107,7 +107,7 @@ def _film_frames(throws: Sequence[_Throw], t0_ns: int) -> _Frames:
         parts.append(_throw_frames(th, t))
         slot_start.append(t)
         hit_time.append(int(parts[-1]["times"][-1]))
-        t = hit_time[-1] + int(_HOLD * 1e9)
+        t = hit_time[-1] + int(HOLD * 1e9)
 
     def joined(key: str) -> np.ndarray:
         return np.concatenate([p[key] for p in parts])
@@ -125,7 +125,7 @@ def _film_frames(throws: Sequence[_Throw], t0_ns: int) -> _Frames:
     )
 
 
-def _film(log: _Log, root: str, throws: Sequence[_Throw], t0_ns: int) -> tuple[int, int]:
+def log_film(log: ViewLog, root: str, throws: Sequence[_Throw], t0_ns: int) -> tuple[int, int]:
     """Animate ``throws`` one after another on replay_time from ``t0_ns``.
 
     Returns (frames written, end time in ns).
@@ -138,7 +138,7 @@ def _film(log: _Log, root: str, throws: Sequence[_Throw], t0_ns: int) -> tuple[i
     return len(frames.times), frames.end
 
 
-def _log_motion(log: _Log, root: str, fr: _Frames) -> None:
+def _log_motion(log: ViewLog, root: str, fr: _Frames) -> None:
     """``ROOT/replay/{arm,dart,trail,hand_trail}``: what moves, frame by frame."""
     import rerun as rr
 
@@ -148,20 +148,20 @@ def _log_motion(log: _Log, root: str, fr: _Frames) -> None:
     log.columns(
         f"{root}/replay/arm",
         idx,
-        rr.LineStrips2D.columns(strips=_strips(fr.arm[ok])).partition(ok.astype(int)),
+        rr.LineStrips2D.columns(strips=as_strips(fr.arm[ok])).partition(ok.astype(int)),
     )
-    log.static(f"{root}/replay/arm", rr.LineStrips2D.from_fields(colors=[_ARM_COLOR], radii=0.035))
+    log.static(f"{root}/replay/arm", rr.LineStrips2D.from_fields(colors=[ARM_COLOR], radii=0.035))
     log.columns(
         f"{root}/replay/dart",
         idx,
         rr.Points2D.columns(positions=fr.dart).partition(np.ones(n_frames, int)),
     )
-    log.static(f"{root}/replay/dart", rr.Points2D.from_fields(colors=[_DART_COLOR], radii=0.04))
+    log.static(f"{root}/replay/dart", rr.Points2D.from_fields(colors=[DART_COLOR], radii=0.04))
     on = fr.trail_on
     log.columns(
         f"{root}/replay/trail",
         idx,
-        rr.LineStrips2D.columns(strips=_strips(fr.trail[on])).partition(on.astype(int)),
+        rr.LineStrips2D.columns(strips=as_strips(fr.trail[on])).partition(on.astype(int)),
     )
     log.static(
         f"{root}/replay/trail", rr.LineStrips2D.from_fields(colors=[(255, 215, 90)], radii=0.012)
@@ -170,15 +170,17 @@ def _log_motion(log: _Log, root: str, fr: _Frames) -> None:
     log.columns(
         f"{root}/replay/hand_trail",
         idx,
-        rr.LineStrips2D.columns(strips=_strips(fr.comet[comet_on])).partition(comet_on.astype(int)),
+        rr.LineStrips2D.columns(strips=as_strips(fr.comet[comet_on])).partition(
+            comet_on.astype(int)
+        ),
     )
     log.static(
         f"{root}/replay/hand_trail",
-        rr.LineStrips2D.from_fields(colors=[_HAND_COLOR], radii=0.01),
+        rr.LineStrips2D.from_fields(colors=[HAND_COLOR], radii=0.01),
     )
 
 
-def _log_slots(log: _Log, root: str, throws: Sequence[_Throw], fr: _Frames) -> None:
+def _log_slots(log: ViewLog, root: str, throws: Sequence[_Throw], fr: _Frames) -> None:
     """Per slot: the target with a label (at the start), the hit (cleared at the start, set at
     the landing frame)."""
     import rerun as rr
@@ -209,7 +211,7 @@ def _log_slots(log: _Log, root: str, throws: Sequence[_Throw], fr: _Frames) -> N
     log.static(f"{root}/replay/hit", rr.Points2D.from_fields(radii=0.06))
 
 
-def _recorded_throws(run: _Run, rows: np.ndarray) -> list[_Throw]:
+def recorded_throws(run: PreparedRun, rows: np.ndarray) -> list[_Throw]:
     """The recorded rollouts ``rows`` as film throws, labelled with task, update and kind."""
     ro = run.rec.rollouts
     finals = set(run.final_rollout.tolist())
@@ -234,7 +236,7 @@ def _recorded_throws(run: _Run, rows: np.ndarray) -> list[_Throw]:
     return out
 
 
-def _sweep_throws(sweep: SkillSweep) -> list[_Throw]:
+def sweep_throws(sweep: SkillSweep) -> list[_Throw]:
     """The skill sweep's predicted throws as film throws, coloured by chart."""
     out = []
     for j in range(len(sweep.u)):
@@ -247,7 +249,7 @@ def _sweep_throws(sweep: SkillSweep) -> list[_Throw]:
                 flight_time=float(sweep.flight_time[j]),
                 hit=sweep.hits[j],
                 target=sweep.targets[j],
-                color=_chart_color(int(sweep.charts[j])),
+                color=chart_color(int(sweep.charts[j])),
                 label=f"skill: u = {sweep.u[j]:.2f} m, chart {sweep.charts[j]} · "
                 f"{100 * sweep.distances[j]:.1f} cm",
             )

@@ -33,24 +33,24 @@ from typing import Any
 import numpy as np
 
 from repro.learning.dmp import param_index
-from repro.present.view.blueprint import _blueprint
-from repro.present.view.data import _prepare, _Run, select_animated
-from repro.present.view.film import _film, _recorded_throws
-from repro.present.view.log import _Log
-from repro.present.view.manifold import _log_manifold
+from repro.present.view.blueprint import default_blueprint
+from repro.present.view.data import PreparedRun, prepare_run, select_animated
+from repro.present.view.film import log_film, recorded_throws
+from repro.present.view.log import ViewLog
+from repro.present.view.manifold import log_manifold
 from repro.present.view.plots import (
-    _learning_scale,
-    _log_learning_frame,
-    _log_learning_tasks,
-    _log_policy_pca,
-    _log_policy_series,
-    _log_progress_rows,
-    _log_task_bars,
+    learning_scale,
+    log_learning_frame,
+    log_learning_tasks,
+    log_policy_pca,
+    log_policy_series,
+    log_progress_rows,
+    log_task_bars,
 )
-from repro.present.view.scene import _log_room, _log_stills, _log_targets
+from repro.present.view.scene import log_room, log_stills, log_targets
 from repro.present.view.style import APPLICATION_ID, DEFAULT_PARAMS
 from repro.present.view.viewer import ViewerError, spawn_live_viewer
-from repro.present.view.write import _log_description, _no_charts
+from repro.present.view.write import log_description, no_charts
 from repro.recording import (
     Recording,
     RolloutBatch,
@@ -167,7 +167,7 @@ class LiveView:
     ) -> None:
         self.stream = stream
         self.redraw_every = redraw_every
-        self.log = _Log(stream)
+        self.log = ViewLog(stream)
         self.params = [param_index(p) for p in params]
         self.animate = animate
         self.warn = warn or (lambda line: print(line, file=sys.stderr))
@@ -222,7 +222,7 @@ class LiveView:
         batches: list[RolloutBatch],
     ) -> None:
         log = self.log
-        part = _prepare(_part(info, [task], updates, _table(batches)), update0=len(self.updates))
+        part = prepare_run(_part(info, [task], updates, _table(batches)), update0=len(self.updates))
         first = not self.tasks
         self.tasks.append(task)
         self.updates += updates
@@ -230,23 +230,23 @@ class LiveView:
         self._info, self._stale = info, True
         if first:
             whole = self._whole()
-            charts = _no_charts(whole)
+            charts = no_charts(whole)
             self.stream.send_blueprint(
-                _blueprint(whole, charts, self.params, False, live=True),
+                default_blueprint(whole, charts, self.params, False, live=True),
                 make_active=True,
                 make_default=True,
             )
-            _log_room(log)
-            self._d_max = _learning_scale(part)
-            _log_learning_frame(log, part, self._d_max)
-        _log_stills(log, part)
+            log_room(log)
+            self._d_max = learning_scale(part)
+            log_learning_frame(log, part, self._d_max)
+        log_stills(log, part)
         ro = part.rec.rollouts
         rows = select_animated(ro.task_id, ro.index, part.final_rollout, animate=self.animate)
-        _, self._film_end = _film(log, "world", _recorded_throws(part, rows), self._film_end)
+        _, self._film_end = log_film(log, "world", recorded_throws(part, rows), self._film_end)
         self._animated += len(rows)
-        _log_progress_rows(log, part)
-        _log_learning_tasks(log, part, self._d_max)
-        _log_policy_series(log, part, self.params)
+        log_progress_rows(log, part)
+        log_learning_tasks(log, part, self._d_max)
+        log_policy_series(log, part, self.params)
         if first or self._finished() or time.monotonic() - self._drawn_whole >= self.redraw_every:
             self._draw_whole()
 
@@ -255,10 +255,10 @@ class LiveView:
         info = self._info
         return bool(self.tasks) and info is not None and self.tasks[-1].task_id >= info.n_tasks - 1
 
-    def _whole(self) -> _Run:
+    def _whole(self) -> PreparedRun:
         """Every task so far, prepared for drawing (without trajectories)."""
         assert self._info is not None
-        return _prepare(
+        return prepare_run(
             _part(self._info, list(self.tasks), list(self.updates), _joined(self._tables))
         )
 
@@ -266,11 +266,11 @@ class LiveView:
         """What is drawn once per run, redrawn from every task so far."""
         whole = self._whole()
         self._drawn_whole, self._stale = time.monotonic(), False
-        log, charts = self.log, _no_charts(whole)
-        _log_targets(log, whole)
-        _log_task_bars(log, whole)
-        _log_policy_pca(log, whole)
-        _log_manifold(log, whole, charts, None, self.params)
+        log, charts = self.log, no_charts(whole)
+        log_targets(log, whole)
+        log_task_bars(log, whole)
+        log_policy_pca(log, whole)
+        log_manifold(log, whole, charts, None, self.params)
         last = self.tasks[-1]
         n, planned = last.task_id + 1, whole.rec.run_info.n_tasks  # (a resumed run: all so far)
         done = (
@@ -280,7 +280,7 @@ class LiveView:
             if self._closed
             else "the run is learning"
         )
-        _log_description(
+        log_description(
             log,
             whole,
             charts,

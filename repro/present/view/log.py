@@ -1,9 +1,9 @@
 """The one place that talks to the Rerun stream, and the small drawing helpers all parts share.
 
-`_Log` wraps a ``rerun.RecordingStream``: static rows (`_Log.static`), single rows at given
-times (`_Log.at`) and columns of rows on the timelines (`_Log.columns`), remembering every
-entity path written (the summary counts them). `_strips` packs equal-length polylines for
-rerun-sdk, `_crosses` draws a hit, `_series_style` styles one plotted series, `_log_z_up` flips
+`ViewLog` wraps a ``rerun.RecordingStream``: static rows (`ViewLog.static`), single rows at given
+times (`ViewLog.at`) and columns of rows on the timelines (`ViewLog.columns`), remembering every
+entity path written (the summary counts them). `as_strips` packs equal-length polylines for
+rerun-sdk, `crosses` draws a hit, `series_style` styles one plotted series, `log_z_up` flips
 a 2-D root so that z points up.
 """
 
@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from repro.present.view.style import _CROSS, TIMELINE_REPLAY
+from repro.present.view.style import CROSS, TIMELINE_REPLAY
 
 
-class _Log:
+class ViewLog:
     """A RecordingStream plus the set of entity paths written (for the summary)."""
 
     def __init__(self, stream: Any) -> None:
@@ -50,13 +50,13 @@ class _Log:
         self.stream.send_columns(path, indexes=cols, columns=columns)
 
 
-def _strips(points: np.ndarray) -> np.ndarray:
+def as_strips(points: np.ndarray) -> np.ndarray:
     """Equal-length strips (n, P, 2) as one contiguous float32 array: rerun-sdk converts a 3-D
     array in one go, a list of n arrays one by one (about 30x slower)."""
     return np.ascontiguousarray(points, dtype=np.float32).reshape(len(points), -1, 2)
 
 
-def _crosses(points: np.ndarray, half: float = _CROSS) -> np.ndarray:
+def crosses(points: np.ndarray, half: float = CROSS) -> np.ndarray:
     """Two strips (2n, 2, 2) per point: an x-shaped cross of half-size `half` (m)."""
     p = np.asarray(points, dtype=float).reshape(-1, 1, 2)
     d1 = np.array([[-half, -half], [half, half]])
@@ -66,7 +66,7 @@ def _crosses(points: np.ndarray, half: float = _CROSS) -> np.ndarray:
     return out.reshape(-1, 2, 2)
 
 
-def _series_style(log: _Log, path: str, color: Any, name: str, kind: str) -> None:
+def series_style(log: ViewLog, path: str, color: Any, name: str, kind: str) -> None:
     """The static style of one plotted series: its colour, name and points or lines."""
     import rerun as rr
 
@@ -77,7 +77,7 @@ def _series_style(log: _Log, path: str, color: Any, name: str, kind: str) -> Non
         log.static(path, rr.SeriesLines(colors=c, names=[name], widths=[1.5]))
 
 
-def _log_z_up(log: _Log, root: str) -> None:
+def log_z_up(log: ViewLog, root: str) -> None:
     """The static flip that makes z point up in Rerun's y-down 2-D views, at ``root``."""
     import rerun as rr
 

@@ -4,7 +4,7 @@
 embeddings. ``manifold/task_space`` (`_log_task_space`): the tasks in the room coloured by chart,
 with a skill its classifier's regions and the chart along the surface. ``manifold/params``
 (`_log_params`): each plotted policy parameter against the target angle, the final policies as
-points and, with a skill, its predicted curve. ``skill/...`` (`_log_skill`): the skill sweep's
+points and, with a skill, its predicted curve. ``skill/...`` (`log_skill`): the skill sweep's
 targets, hits, misses and flights. The charts and the sweep come computed
 (`repro.skill.analysis`); nothing here fits or simulates.
 """
@@ -18,26 +18,26 @@ import numpy as np
 
 import dmc_dart
 from dmc_dart.geometry import flight_path
-from repro.present.view.data import _Run
-from repro.present.view.log import _crosses, _Log, _log_z_up
+from repro.present.view.data import PreparedRun
+from repro.present.view.log import ViewLog, crosses, log_z_up
 from repro.present.view.style import (
-    _CHART_COLORS,
-    _GRID_COLOR,
-    _MISS_COLOR,
-    _PARAM_HEIGHT,
-    _UNSOLVED_COLOR,
-    _chart_color,
-    _dim,
-    _param_name,
-    _range,
-    _shade,
+    CHART_COLORS,
+    GRID_COLOR,
+    MISS_COLOR,
+    PARAM_HEIGHT,
+    UNSOLVED_COLOR,
+    chart_color,
+    param_name,
+    plot_range,
+    shade,
+    translucent,
 )
 from repro.skill.analysis import SkillSweep, SolvedCharts
 
 
-def _log_manifold(
-    log: _Log,
-    run: _Run,
+def log_manifold(
+    log: ViewLog,
+    run: PreparedRun,
     charts: SolvedCharts,
     sweep: SkillSweep | None,
     params: Sequence[int],
@@ -47,9 +47,9 @@ def _log_manifold(
     angle = dmc_dart.target_angle(run.targets)
     lab = charts.labels
     chart_col = (
-        np.array([_chart_color(c) for c in lab], dtype=np.uint8)
+        np.array([chart_color(c) for c in lab], dtype=np.uint8)
         if lab is not None
-        else np.tile(np.array(_CHART_COLORS[0], dtype=np.uint8), (len(tasks), 1))
+        else np.tile(np.array(CHART_COLORS[0], dtype=np.uint8), (len(tasks), 1))
     )
     ids = [run.rec.tasks[int(k)].task_id for k in tasks]
     task_labels = [f"task {i}, angle {angle[k]:.2f} rad" for i, k in zip(ids, tasks, strict=True)]
@@ -58,7 +58,9 @@ def _log_manifold(
     _log_params(log, run, charts, sweep, params, angle, chart_col)
 
 
-def _log_isomap(log: _Log, charts: SolvedCharts, angle: np.ndarray, task_labels: list[str]) -> None:
+def _log_isomap(
+    log: ViewLog, charts: SolvedCharts, angle: np.ndarray, task_labels: list[str]
+) -> None:
     """ISOMAP embeddings, one entity per chart, each joined in the order of the target angle."""
     import rerun as rr
 
@@ -73,7 +75,7 @@ def _log_isomap(log: _Log, charts: SolvedCharts, angle: np.ndarray, task_labels:
             path,
             rr.Points2D(
                 pts,
-                colors=[_chart_color(c)],
+                colors=[chart_color(c)],
                 radii=-4.0,
                 labels=[task_labels[m] for m in members],
                 show_labels=False,
@@ -86,8 +88,8 @@ def _log_isomap(log: _Log, charts: SolvedCharts, angle: np.ndarray, task_labels:
 
 
 def _log_task_space(
-    log: _Log,
-    run: _Run,
+    log: ViewLog,
+    run: PreparedRun,
     charts: SolvedCharts,
     sweep: SkillSweep | None,
     chart_col: np.ndarray,
@@ -97,7 +99,7 @@ def _log_task_space(
     import rerun as rr
 
     tasks, lab = charts.tasks, charts.labels
-    _log_z_up(log, "manifold/task_space")
+    log_z_up(log, "manifold/task_space")
     unsolved = np.flatnonzero(~run.solved)
     if len(tasks):
         log.static(
@@ -117,7 +119,7 @@ def _log_task_space(
             "manifold/task_space/unsolved",
             rr.Points2D(
                 run.targets[unsolved],
-                colors=[_UNSOLVED_COLOR],
+                colors=[UNSOLVED_COLOR],
                 radii=0.05,
                 labels=[f"task {run.rec.tasks[k].task_id} (unsolved)" for k in unsolved],
                 show_labels=False,
@@ -128,7 +130,7 @@ def _log_task_space(
             "manifold/task_space/regions",
             rr.Points2D(  # small and under everything else, the room's labels included
                 sweep.region_points,
-                colors=[_shade(_chart_color(c)) for c in sweep.region_charts],
+                colors=[shade(chart_color(c)) for c in sweep.region_charts],
                 radii=0.018,
                 draw_order=-20.0,
             ),
@@ -140,24 +142,24 @@ def _log_task_space(
 
 
 def _log_params(
-    log: _Log,
-    run: _Run,
+    log: ViewLog,
+    run: PreparedRun,
     charts: SolvedCharts,
     sweep: SkillSweep | None,
     params: Sequence[int],
     angle: np.ndarray,
     chart_col: np.ndarray,
 ) -> None:
-    """Parameters against the target angle, each scaled into a box of height _PARAM_HEIGHT."""
-    _log_z_up(log, "manifold/params")
+    """Parameters against the target angle, each scaled into a box of height PARAM_HEIGHT."""
+    log_z_up(log, "manifold/params")
     fine_angle = (
         dmc_dart.target_angle(dmc_dart.surface_point(sweep.fine_u)) if sweep is not None else None
     )
     for p in params:
         finals = np.array([run.rec.tasks[int(k)].final_policy[p] for k in charts.tasks])
         fine = sweep.fine_thetas[:, p] if sweep is not None else np.zeros(0)
-        lo, hi = _range(np.concatenate([finals, fine]))
-        base = f"manifold/params/{_param_name(p)}"
+        lo, hi = plot_range(np.concatenate([finals, fine]))
+        base = f"manifold/params/{param_name(p)}"
         if len(charts.tasks):
             _log_param_points(log, base, p, run, charts.tasks, angle, finals, chart_col, (lo, hi))
         if fine_angle is not None and sweep is not None:
@@ -170,19 +172,19 @@ def _log_params(
                     False,
                 ),
             )
-        _log_param_grid(log, base, _param_name(p), lo, hi)
+        _log_param_grid(log, base, param_name(p), lo, hi)
 
 
 def _scaled(v: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """Parameter values mapped into the plot box: lo -> 0, hi -> _PARAM_HEIGHT."""
-    return (np.asarray(v) - lo) / (hi - lo) * _PARAM_HEIGHT
+    """Parameter values mapped into the plot box: lo -> 0, hi -> PARAM_HEIGHT."""
+    return (np.asarray(v) - lo) / (hi - lo) * PARAM_HEIGHT
 
 
 def _log_param_points(
-    log: _Log,
+    log: ViewLog,
     base: str,
     p: int,
-    run: _Run,
+    run: PreparedRun,
     tasks: np.ndarray,
     angle: np.ndarray,
     finals: np.ndarray,
@@ -193,7 +195,7 @@ def _log_param_points(
     positions in ``run.rec.tasks``)."""
     import rerun as rr
 
-    name = _param_name(p)
+    name = param_name(p)
     log.static(
         base,
         rr.Points2D(
@@ -209,19 +211,19 @@ def _log_param_points(
     )
 
 
-def _log_param_grid(log: _Log, base: str, name: str, lo: float, hi: float) -> None:
+def _log_param_grid(log: ViewLog, base: str, name: str, lo: float, hi: float) -> None:
     """The hand-drawn axes of one parameter plot: wall/ceiling lines, three labelled values."""
     import rerun as rr
 
     a0, a1 = (float(a) for a in dmc_dart.target_angle(np.array([[-2.0, 0.0], [2.0, 0.0]])))
     corners = [float(a) for a in dmc_dart.target_angle(np.array([[-2.0, 3.0], [2.0, 3.0]]))]
     ticks = np.array([lo + (hi - lo) * f for f in (0.1, 0.5, 0.9)])
-    lines = [[[a, 0.0], [a, _PARAM_HEIGHT]] for a in corners]
+    lines = [[[a, 0.0], [a, PARAM_HEIGHT]] for a in corners]
     lines += [[[a0, float(t)], [a1, float(t)]] for t in _scaled(ticks, lo, hi)]
     # the hand-drawn axes: thin, under the data (draw order), labels outside the data box
     log.static(
         f"{base}/grid",
-        rr.LineStrips2D(lines, colors=[_GRID_COLOR], radii=-0.5, draw_order=-10.0),
+        rr.LineStrips2D(lines, colors=[GRID_COLOR], radii=-0.5, draw_order=-10.0),
     )
     mids = [(a0 + corners[0]) / 2, (corners[0] + corners[1]) / 2, (corners[1] + a1) / 2]
     log.static(
@@ -229,7 +231,7 @@ def _log_param_grid(log: _Log, base: str, name: str, lo: float, hi: float) -> No
         rr.Points2D(
             [[m, -0.25] for m in mids] + [[a0 - 0.75, float(t)] for t in _scaled(ticks, lo, hi)],
             radii=-0.5,
-            colors=[_GRID_COLOR],
+            colors=[GRID_COLOR],
             labels=["left wall", "ceiling", "right wall"] + [f"{name} {t:.3g}" for t in ticks],
             show_labels=True,
         ),
@@ -247,7 +249,7 @@ def _chart_segments(
     for i in range(1, len(points) + 1):
         if i == len(points) or chart[i] != chart[start]:
             strips.append(points[start : max(i, start + 1)])
-            colors.append(_chart_color(int(chart[start])))
+            colors.append(chart_color(int(chart[start])))
             labels.append(f"chart {int(chart[start])}")
             start = i
     return rr.LineStrips2D(
@@ -255,11 +257,11 @@ def _chart_segments(
     )
 
 
-def _log_skill(log: _Log, sweep: SkillSweep) -> None:
+def log_skill(log: ViewLog, sweep: SkillSweep) -> None:
     """``skill/...``: the sweep's targets, hits, miss segments, hit crosses and flights."""
     import rerun as rr
 
-    cols = np.array([_chart_color(c) for c in sweep.charts], dtype=np.uint8)
+    cols = np.array([chart_color(c) for c in sweep.charts], dtype=np.uint8)
     log.static(
         "skill/targets",
         rr.Points2D(
@@ -285,16 +287,18 @@ def _log_skill(log: _Log, sweep: SkillSweep) -> None:
     log.static(
         "skill/errors",
         rr.LineStrips2D(
-            np.stack([sweep.targets, sweep.hits], axis=1), colors=[_MISS_COLOR], radii=0.012
+            np.stack([sweep.targets, sweep.hits], axis=1), colors=[MISS_COLOR], radii=0.012
         ),
     )
     log.static(
         "skill/hit_marks",
-        rr.LineStrips2D(list(_crosses(sweep.hits)), colors=np.repeat(cols, 2, 0), radii=0.01),
+        rr.LineStrips2D(list(crosses(sweep.hits)), colors=np.repeat(cols, 2, 0), radii=0.01),
     )
     flights = flight_path(sweep.release_pos, sweep.release_vel, sweep.flight_time)
     flights[:, -1] = sweep.hits
     log.static(
         "skill/flights",
-        rr.LineStrips2D(list(flights), colors=[_dim(tuple(c)) for c in cols.tolist()], radii=0.006),
+        rr.LineStrips2D(
+            list(flights), colors=[translucent(tuple(c)) for c in cols.tolist()], radii=0.006
+        ),
     )

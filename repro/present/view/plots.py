@@ -1,10 +1,10 @@
 """PoWER's progress and the policy: time series per rollout, update and task; the policy PCA.
 
-``progress/...`` and ``tasks/...`` (`_log_progress`): distance and return of every rollout, best
+``progress/...`` and ``tasks/...`` (`log_progress`): distance and return of every rollout, best
 distance so far and mean return of every update, updates used and best distance per task (also
-as bars against the task). ``policy/...`` (`_log_policy`): the mean policy theta_k of every
+as bars against the task). ``policy/...`` (`log_policy`): the mean policy theta_k of every
 update per plotted parameter, and each task's path through parameter space in the first two
-principal components of all theta_k (`policy_pca`). ``learning/...`` (`_log_learning`): the
+principal components of all theta_k (`policy_pca`). ``learning/...`` (`log_learning`): the
 task at the cursor learning, four small plots of one 2-D view redrawn at each task's id on the
 task timeline (and at its first rollout on the rollout timeline): distance and return of each
 of its rollouts against the rollout index within the task, and per update the mean policy's
@@ -17,28 +17,28 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from repro.present.view.data import _Run
-from repro.present.view.log import _Log, _series_style
+from repro.present.view.data import PreparedRun
+from repro.present.view.log import ViewLog, series_style
 from repro.present.view.style import (
-    _GRID_COLOR,
-    _ROOM_COLOR,
-    _UNSOLVED_COLOR,
+    GRID_COLOR,
+    ROOM_COLOR,
     TIMELINE_ROLLOUT,
     TIMELINE_TASK,
     TIMELINE_UPDATE,
-    _param_name,
-    _range,
-    _task_name,
+    UNSOLVED_COLOR,
+    param_name,
+    plot_range,
+    task_name,
 )
 
 
-def _log_progress(log: _Log, run: _Run) -> None:
+def log_progress(log: ViewLog, run: PreparedRun) -> None:
     """Per rollout, per update and per task plots."""
-    _log_progress_rows(log, run)
-    _log_task_bars(log, run)
+    log_progress_rows(log, run)
+    log_task_bars(log, run)
 
 
-def _log_progress_rows(log: _Log, run: _Run) -> None:
+def log_progress_rows(log: ViewLog, run: PreparedRun) -> None:
     """The plots' rows of ``run``'s rollouts, updates and tasks (a part of a run adds its own:
     `LiveView`), and the threshold line over them."""
     import rerun as rr
@@ -53,9 +53,9 @@ def _log_progress_rows(log: _Log, run: _Run) -> None:
             TIMELINE_TASK: np.full(t.last_rollout + 1 - t.first_rollout, t.task_id),
         }
         for what, values in (("distance", ro.distances[rows]), ("return", ro.returns[rows])):
-            path = f"progress/{what}/{_task_name(t.task_id)}"
+            path = f"progress/{what}/{task_name(t.task_id)}"
             log.columns(path, idx, rr.Scalars.columns(scalars=values))
-            _series_style(log, path, color, name, "points")
+            series_style(log, path, color, name, "points")
         ups = [u for u in rec.updates if u.task_id == t.task_id]
         if not ups:
             continue
@@ -68,9 +68,9 @@ def _log_progress_rows(log: _Log, run: _Run) -> None:
             ("best_distance", [u.best_distance_so_far for u in ups]),
             ("mean_return", [u.mean_return for u in ups]),
         ):
-            path = f"progress/{what}/{_task_name(t.task_id)}"
+            path = f"progress/{what}/{task_name(t.task_id)}"
             log.columns(path, uidx, rr.Scalars.columns(scalars=np.asarray(per_update)))
-            _series_style(log, path, color, name, "lines")
+            series_style(log, path, color, name, "lines")
     # The success threshold as a reference line over the whole run (or the part).
     t0, u0 = rec.tasks[0].task_id, run.update0
     log.columns(
@@ -82,7 +82,7 @@ def _log_progress_rows(log: _Log, run: _Run) -> None:
         },
         rr.Scalars.columns(scalars=np.full(2, run.threshold)),
     )
-    _series_style(log, "progress/threshold", _GRID_COLOR, f"{100 * run.threshold:.0f} cm", "lines")
+    series_style(log, "progress/threshold", GRID_COLOR, f"{100 * run.threshold:.0f} cm", "lines")
     tidx = {
         TIMELINE_TASK: [t.task_id for t in rec.tasks],
         TIMELINE_ROLLOUT: [t.last_rollout for t in rec.tasks],
@@ -100,7 +100,7 @@ def _log_progress_rows(log: _Log, run: _Run) -> None:
         )
 
 
-def _log_task_bars(log: _Log, run: _Run) -> None:
+def log_task_bars(log: ViewLog, run: PreparedRun) -> None:
     """The updates each task used, as bars against the task (a bar chart's x is the task id)."""
     import rerun as rr
 
@@ -139,25 +139,25 @@ def _panel_xy(panel: str, x: np.ndarray, y: np.ndarray, y_max: float) -> np.ndar
     return np.stack([x0 + w * np.asarray(x, dtype=float), h * yy], axis=1)
 
 
-def _log_learning(log: _Log, run: _Run) -> None:
+def log_learning(log: ViewLog, run: PreparedRun) -> None:
     """The task at the cursor learning: ``learning/<panel>/...`` at each task's id (task
     timeline) and first rollout (rollout timeline); the frames, titles and the threshold are
     static. Distances are drawn on one scale for every task (up to the 99th percentile of all
-    rollouts, larger ones at the top edge: `_learning_scale`), the x axis fits each task (its
+    rollouts, larger ones at the top edge: `learning_scale`), the x axis fits each task (its
     end is labelled). The mean policy of an update is its own throw in the batch (row 0 when
     ``power.include_mean``), else the batch's best."""
-    d_max = _learning_scale(run)
-    _log_learning_frame(log, run, d_max)
-    _log_learning_tasks(log, run, d_max)
+    d_max = learning_scale(run)
+    log_learning_frame(log, run, d_max)
+    log_learning_tasks(log, run, d_max)
 
 
-def _learning_scale(run: _Run) -> float:
+def learning_scale(run: PreparedRun) -> float:
     """The distance (m) at the top of the learning panels: the 99th percentile of ``run``'s."""
     ro = run.rec.rollouts
-    return _range(ro.distances, floor=0.0, quantile=0.99)[1] if len(ro) else 1.0
+    return plot_range(ro.distances, floor=0.0, quantile=0.99)[1] if len(ro) else 1.0
 
 
-def _log_learning_frame(log: _Log, run: _Run, d_max: float) -> None:
+def log_learning_frame(log: ViewLog, run: PreparedRun, d_max: float) -> None:
     """The static part of ``learning/``: the panels' frames, titles, scale and threshold."""
     import rerun as rr
 
@@ -170,19 +170,19 @@ def _log_learning_frame(log: _Log, run: _Run, d_max: float) -> None:
         labels.append(f"{d_max:.2g}" if panel.startswith("distance") else "1")
         label_pos.append([x0 - 0.3, h])
     log.static("learning", rr.Transform3D(scale=[1.0, -1.0, 1.0]))
-    log.static("learning/frames", rr.LineStrips2D(frames, colors=[_GRID_COLOR], radii=-1.0))
+    log.static("learning/frames", rr.LineStrips2D(frames, colors=[GRID_COLOR], radii=-1.0))
     log.static(
         "learning/labels",
-        rr.Points2D(label_pos, labels=labels, radii=0.0, colors=[_ROOM_COLOR]),
+        rr.Points2D(label_pos, labels=labels, radii=0.0, colors=[ROOM_COLOR]),
     )
     thr = [
         _panel_xy(p, np.array([0.0, 1.0]), np.full(2, run.threshold), d_max)
         for p in ("distance_rollouts", "distance_updates")
     ]
-    log.static("learning/threshold", rr.LineStrips2D(thr, colors=[_UNSOLVED_COLOR], radii=-1.0))
+    log.static("learning/threshold", rr.LineStrips2D(thr, colors=[UNSOLVED_COLOR], radii=-1.0))
 
 
-def _log_learning_tasks(log: _Log, run: _Run, d_max: float) -> None:
+def log_learning_tasks(log: ViewLog, run: PreparedRun, d_max: float) -> None:
     """Each of ``run``'s tasks learning, at its id and first rollout, distances up to ``d_max``."""
     import rerun as rr
 
@@ -231,17 +231,17 @@ def _log_learning_tasks(log: _Log, run: _Run, d_max: float) -> None:
             f"task {t.task_id} at the cursor: {status} after {t.updates_used} update{plural}"
         )
         log.at(
-            "learning/axes", times, rr.Points2D(ends, labels=texts, radii=0.0, colors=[_ROOM_COLOR])
+            "learning/axes", times, rr.Points2D(ends, labels=texts, radii=0.0, colors=[ROOM_COLOR])
         )
 
 
-def _log_policy(log: _Log, run: _Run, params: Sequence[int]) -> None:
+def log_policy(log: ViewLog, run: PreparedRun, params: Sequence[int]) -> None:
     """theta_k of every update, per parameter and task; each task's path in the policy PCA."""
-    _log_policy_series(log, run, params)
-    _log_policy_pca(log, run)
+    log_policy_series(log, run, params)
+    log_policy_pca(log, run)
 
 
-def _update_arrays(run: _Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _update_arrays(run: PreparedRun) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per update of ``run``: its task, theta_k (n, D) and last rollout."""
     ups = run.rec.updates
     task_of = np.array([u.task_id for u in ups], dtype=np.int64)
@@ -250,7 +250,7 @@ def _update_arrays(run: _Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return task_of, theta, roll
 
 
-def _log_policy_series(log: _Log, run: _Run, params: Sequence[int]) -> None:
+def log_policy_series(log: ViewLog, run: PreparedRun, params: Sequence[int]) -> None:
     """``policy/<param>/task_NNN``: theta_k of each of ``run``'s updates, per parameter."""
     import rerun as rr
 
@@ -268,12 +268,12 @@ def _log_policy_series(log: _Log, run: _Run, params: Sequence[int]) -> None:
             TIMELINE_TASK: task_of[rows],
         }
         for p in params:
-            path = f"policy/{_param_name(p)}/{_task_name(tid)}"
+            path = f"policy/{param_name(p)}/{task_name(tid)}"
             log.columns(path, idx, rr.Scalars.columns(scalars=theta[rows, p]))
-            _series_style(log, path, run.task_colors[k], f"task {tid}", "lines")
+            series_style(log, path, run.task_colors[k], f"task {tid}", "lines")
 
 
-def _log_policy_pca(log: _Log, run: _Run) -> None:
+def log_policy_pca(log: ViewLog, run: PreparedRun) -> None:
     """``policy/pca/...`` (static): each task's path in the first two principal components of
     all of ``run``'s theta_k, and what the components explain."""
     import rerun as rr
@@ -289,7 +289,7 @@ def _log_policy_pca(log: _Log, run: _Run) -> None:
         if not len(rows):
             continue
         color = tuple(int(c) for c in run.task_colors[k])
-        path = f"policy/pca/{_task_name(tid)}"
+        path = f"policy/pca/{task_name(tid)}"
         log.static(
             path,
             rr.LineStrips2D([xy[rows]], colors=[color], radii=-1.5, labels=[f"task {tid}"]),

@@ -1,9 +1,9 @@
 """The scene in the room: walls and floor, the target boards, every rollout's still, the finals.
 
 Everything under ``world/`` but the film (`repro.present.view.film`): the static room
-(`_log_room`), each task's target board and, with active selection, the order the targets were
-picked (`_log_targets`), a still of every rollout on the ``rollout`` timeline (arm at release,
-hand path, flight, hit, miss; `_log_stills`), every hit point (``world/hits``) and each solved
+(`log_room`), each task's target board and, with active selection, the order the targets were
+picked (`log_targets`), a still of every rollout on the ``rollout`` timeline (arm at release,
+hand path, flight, hit, miss; `log_stills`), every hit point (``world/hits``) and each solved
 task's final throw on the ``task`` timeline (`_log_finals`).
 """
 
@@ -13,31 +13,31 @@ import numpy as np
 
 import dmc_dart
 from dmc_dart.geometry import flight_path, forward_kinematics
-from repro.present.view.data import _Run
-from repro.present.view.log import _crosses, _Log, _log_z_up, _strips
+from repro.present.view.data import PreparedRun
+from repro.present.view.log import ViewLog, as_strips, crosses, log_z_up
 from repro.present.view.style import (
-    _ARM_COLOR,
-    _FLOOR_COLOR,
-    _HAND_COLOR,
-    _HAND_PATH_POINTS,
-    _MISS_COLOR,
-    _ROOM_COLOR,
+    ARM_COLOR,
+    FLOOR_COLOR,
+    HAND_COLOR,
+    HAND_PATH_POINTS,
+    MISS_COLOR,
+    ROOM_COLOR,
     TIMELINE_ROLLOUT,
     TIMELINE_TASK,
 )
 
 
-def _log_room(log: _Log) -> None:
+def log_room(log: ViewLog) -> None:
     """The room: walls and ceiling (the target surfaces), floor, the arm's base."""
     import rerun as rr
 
     w, h = dmc_dart.ROOM_HALF_WIDTH, dmc_dart.ROOM_HEIGHT
-    _log_z_up(log, "world")
+    log_z_up(log, "world")
     log.static(
         "world/room/walls",
         rr.LineStrips2D(
             [[[-w, 0.0], [-w, h]], [[-w, h], [w, h]], [[w, h], [w, 0.0]]],
-            colors=[_ROOM_COLOR],
+            colors=[ROOM_COLOR],
             radii=0.03,
         ),
     )
@@ -48,7 +48,7 @@ def _log_room(log: _Log) -> None:
         "world/room/labels",
         rr.Points2D(
             [[-w + inset, 0.55 * h], [0.0, h - 0.3], [w - inset, 0.55 * h]],
-            colors=[_ROOM_COLOR],
+            colors=[ROOM_COLOR],
             radii=0.0,
             labels=["left wall", "ceiling", "right wall"],
             show_labels=True,
@@ -57,12 +57,12 @@ def _log_room(log: _Log) -> None:
     log.static(
         "world/room/floor",
         rr.LineStrips2D(
-            [[[-w, 0.0], [w, 0.0]]], colors=[_FLOOR_COLOR], radii=0.03, labels=["floor"]
+            [[[-w, 0.0], [w, 0.0]]], colors=[FLOOR_COLOR], radii=0.03, labels=["floor"]
         ),
     )
     log.static(
         "world/room/base",
-        rr.Points2D([dmc_dart.BASE_POSITION], colors=[_ARM_COLOR], radii=0.05, labels=["arm base"]),
+        rr.Points2D([dmc_dart.BASE_POSITION], colors=[ARM_COLOR], radii=0.05, labels=["arm base"]),
     )
 
 
@@ -76,7 +76,7 @@ def _boards(targets: np.ndarray, half: float) -> np.ndarray:
     return out
 
 
-def _log_targets(log: _Log, run: _Run) -> None:
+def log_targets(log: ViewLog, run: PreparedRun) -> None:
     """Every task's target board (labelled), and with active selection the order picked."""
     import rerun as rr
 
@@ -118,7 +118,7 @@ def _log_targets(log: _Log, run: _Run) -> None:
         )
 
 
-def _still_geometry(run: _Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _still_geometry(run: PreparedRun) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per rollout: the arm at release (n, 4, 2), the hand's path (n, P, 2), the flight (n, F, 2).
 
     Rollouts without joint samples get a placeholder pose (joint sample 0; their rows are
@@ -133,7 +133,7 @@ def _still_geometry(run: _Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if len(q) == 0:
         q = np.zeros((1, 3))
     arm = forward_kinematics(q[last])  # (n, 4, 2)
-    frac = np.linspace(0.0, 1.0, _HAND_PATH_POINTS)
+    frac = np.linspace(0.0, 1.0, HAND_PATH_POINTS)
     sel = start[:, None] + np.round(frac[None] * np.maximum(run.traj_len - 1, 0)[:, None]).astype(
         np.int64
     )
@@ -143,7 +143,7 @@ def _still_geometry(run: _Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return arm, hand, flight
 
 
-def _log_stills(log: _Log, run: _Run) -> None:
+def log_stills(log: ViewLog, run: PreparedRun) -> None:
     """The still of every rollout on the rollout timeline, every hit point, and the finals."""
     arm, hand, flight = _still_geometry(run)
     _log_still_throws(log, run, arm, hand, flight)
@@ -152,7 +152,7 @@ def _log_stills(log: _Log, run: _Run) -> None:
 
 
 def _log_still_throws(
-    log: _Log, run: _Run, arm: np.ndarray, hand: np.ndarray, flight: np.ndarray
+    log: ViewLog, run: PreparedRun, arm: np.ndarray, hand: np.ndarray, flight: np.ndarray
 ) -> None:
     """``world/throw/{arm,hand_path,flight}``: each rollout's arm, hand path and flight."""
     import rerun as rr
@@ -165,29 +165,29 @@ def _log_still_throws(
     log.columns(
         "world/throw/arm",
         idx,
-        rr.LineStrips2D.columns(strips=_strips(arm[has])).partition(arm_rows),
+        rr.LineStrips2D.columns(strips=as_strips(arm[has])).partition(arm_rows),
     )
-    log.static("world/throw/arm", rr.LineStrips2D.from_fields(colors=[_ARM_COLOR], radii=0.03))
+    log.static("world/throw/arm", rr.LineStrips2D.from_fields(colors=[ARM_COLOR], radii=0.03))
     log.columns(
         "world/throw/hand_path",
         idx,
-        rr.LineStrips2D.columns(strips=_strips(hand[has])).partition(arm_rows),
+        rr.LineStrips2D.columns(strips=as_strips(hand[has])).partition(arm_rows),
     )
     log.static(
         "world/throw/hand_path",
-        rr.LineStrips2D.from_fields(colors=[_HAND_COLOR], radii=0.008),
+        rr.LineStrips2D.from_fields(colors=[HAND_COLOR], radii=0.008),
     )
     log.columns(
         "world/throw/flight",
         idx,
-        rr.LineStrips2D.columns(strips=_strips(flight), colors=colors).partition(
+        rr.LineStrips2D.columns(strips=as_strips(flight), colors=colors).partition(
             np.ones(run.n_rollouts, int)
         ),
     )
     log.static("world/throw/flight", rr.LineStrips2D.from_fields(radii=0.012))
 
 
-def _log_still_marks(log: _Log, run: _Run) -> None:
+def _log_still_marks(log: ViewLog, run: PreparedRun) -> None:
     """Each rollout's hit (labelled), target, hit cross and miss segment; ``world/hits``."""
     import rerun as rr
 
@@ -218,7 +218,7 @@ def _log_still_marks(log: _Log, run: _Run) -> None:
         "world/throw/hit_mark",
         idx,
         rr.LineStrips2D.columns(
-            strips=_strips(_crosses(ro.hits)), colors=np.repeat(colors, 2, 0)
+            strips=as_strips(crosses(ro.hits)), colors=np.repeat(colors, 2, 0)
         ).partition(np.full(n, 2)),
     )
     log.static("world/throw/hit_mark", rr.LineStrips2D.from_fields(radii=0.012))
@@ -226,10 +226,10 @@ def _log_still_marks(log: _Log, run: _Run) -> None:
         "world/throw/miss",
         idx,
         rr.LineStrips2D.columns(
-            strips=_strips(np.stack([run.targets[row], ro.hits], axis=1))
+            strips=as_strips(np.stack([run.targets[row], ro.hits], axis=1))
         ).partition(np.ones(n, int)),
     )
-    log.static("world/throw/miss", rr.LineStrips2D.from_fields(colors=[_MISS_COLOR], radii=0.01))
+    log.static("world/throw/miss", rr.LineStrips2D.from_fields(colors=[MISS_COLOR], radii=0.01))
     # every hit point, also on the task timeline (all of a task's rollouts at its id)
     log.columns(
         "world/hits",
@@ -240,7 +240,7 @@ def _log_still_marks(log: _Log, run: _Run) -> None:
 
 
 def _log_finals(
-    log: _Log, run: _Run, arm: np.ndarray, hand: np.ndarray, flight: np.ndarray
+    log: ViewLog, run: PreparedRun, arm: np.ndarray, hand: np.ndarray, flight: np.ndarray
 ) -> None:
     """Each solved task's final (solving) throw on the task timeline, at the task's id.
 
@@ -261,29 +261,29 @@ def _log_finals(
     log.columns(
         "world/final/arm",
         idx,
-        rr.LineStrips2D.columns(strips=_strips(arm[rows][has])).partition(has.astype(int)),
+        rr.LineStrips2D.columns(strips=as_strips(arm[rows][has])).partition(has.astype(int)),
     )
-    log.static("world/final/arm", rr.LineStrips2D.from_fields(colors=[_ARM_COLOR], radii=0.03))
+    log.static("world/final/arm", rr.LineStrips2D.from_fields(colors=[ARM_COLOR], radii=0.03))
     log.columns(
         "world/final/hand_path",
         idx,
-        rr.LineStrips2D.columns(strips=_strips(hand[rows][has])).partition(has.astype(int)),
+        rr.LineStrips2D.columns(strips=as_strips(hand[rows][has])).partition(has.astype(int)),
     )
     log.static(
-        "world/final/hand_path", rr.LineStrips2D.from_fields(colors=[_HAND_COLOR], radii=0.008)
+        "world/final/hand_path", rr.LineStrips2D.from_fields(colors=[HAND_COLOR], radii=0.008)
     )
     ones = np.ones(len(rows), int)
     log.columns(
         "world/final/flight",
         idx,
-        rr.LineStrips2D.columns(strips=_strips(flight[rows]), colors=colors).partition(ones),
+        rr.LineStrips2D.columns(strips=as_strips(flight[rows]), colors=colors).partition(ones),
     )
     log.static("world/final/flight", rr.LineStrips2D.from_fields(radii=0.012))
     log.columns(
         "world/final/hit_mark",
         idx,
         rr.LineStrips2D.columns(
-            strips=_strips(_crosses(ro.hits[rows])), colors=np.repeat(colors, 2, 0)
+            strips=as_strips(crosses(ro.hits[rows])), colors=np.repeat(colors, 2, 0)
         ).partition(np.full(len(rows), 2)),
     )
     log.static("world/final/hit_mark", rr.LineStrips2D.from_fields(radii=0.014))

@@ -22,23 +22,23 @@ DEFAULT_PARAMS = ("lambda", "g", "w01", "w12", "w24", "w35")
 
 APPLICATION_ID = "repro"
 
-_FPS = 50.0  # (frames per simulated second) of the replay film
-_HOLD = 0.4  # (seconds) the last frame of a throw stays this long before the next one
-_HAND_PATH_POINTS = 12  # samples of the hand's path in a still
-_FLIGHT_POINTS = 16  # samples of a flight parabola
-_COMET_POINTS = 6  # frames of the hand's recent path drawn during the swing
-_PARAM_HEIGHT = 2.2  # (display units) height of a parameter plot; its x span is ~4.4 rad
+FPS = 50.0  # (frames per simulated second) of the replay film
+HOLD = 0.4  # (seconds) the last frame of a throw stays this long before the next one
+HAND_PATH_POINTS = 12  # samples of the hand's path in a still
+FLIGHT_POINTS = 16  # samples of a flight parabola
+COMET_POINTS = 6  # frames of the hand's recent path drawn during the swing
+PARAM_HEIGHT = 2.2  # (display units) height of a parameter plot; its x span is ~4.4 rad
 
-_ROOM_COLOR = (140, 140, 140)  # mid grey: its labels read on the dark and the light theme
-_FLOOR_COLOR = (110, 110, 110)
-_ARM_COLOR = (205, 145, 85)
-_HAND_COLOR = (215, 170, 110)  # the hand path, visible on white as on black
-_MISS_COLOR = (230, 30, 150)  # target-to-hit error segments: magenta, unlike walls or targets
-_CROSS = 0.07  # (m) half-size of the cross drawn at a hit
-_DART_COLOR = (235, 40, 40)
-_GRID_COLOR = (90, 90, 90)
-_UNSOLVED_COLOR = (140, 140, 140)
-_CHART_COLORS = (
+ROOM_COLOR = (140, 140, 140)  # mid grey: its labels read on the dark and the light theme
+FLOOR_COLOR = (110, 110, 110)
+ARM_COLOR = (205, 145, 85)
+HAND_COLOR = (215, 170, 110)  # the hand path, visible on white as on black
+MISS_COLOR = (230, 30, 150)  # target-to-hit error segments: magenta, unlike walls or targets
+CROSS = 0.07  # (m) half-size of the cross drawn at a hit
+DART_COLOR = (235, 40, 40)
+GRID_COLOR = (90, 90, 90)
+UNSOLVED_COLOR = (140, 140, 140)
+CHART_COLORS = (
     (31, 119, 180),
     (255, 127, 14),
     (44, 160, 44),
@@ -51,17 +51,17 @@ _CHART_COLORS = (
 )
 
 
-def _param_name(index: int) -> str:
+def param_name(index: int) -> str:
     """The name of policy parameter ``index``: lambda, g, w01..w35."""
     return "lambda" if index == 0 else "g" if index == 1 else f"w{index - 1:02d}"
 
 
-def _task_name(k: int) -> str:
+def task_name(k: int) -> str:
     """The entity name of the k-th task (task_000, task_001, ...)."""
     return f"task_{k:03d}"
 
 
-def _turbo(x: np.ndarray) -> np.ndarray:
+def turbo(x: np.ndarray) -> np.ndarray:
     """RGB (uint8) of the turbo colour map at x in [0, 1] (clipped to 0.05..0.95)."""
     from matplotlib import colormaps
 
@@ -69,20 +69,20 @@ def _turbo(x: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(rgba)[..., :3] * 255).astype(np.uint8)
 
 
-def _chart_color(c: int) -> tuple[int, int, int]:
+def chart_color(c: int) -> tuple[int, int, int]:
     """The categorical colour of chart ``c`` (0 blue, 1 orange, 2 green, ...)."""
-    return _CHART_COLORS[int(c) % len(_CHART_COLORS)]
+    return CHART_COLORS[int(c) % len(CHART_COLORS)]
 
 
-def _dim(color: tuple[int, int, int]) -> tuple[int, int, int, int]:
+def translucent(color: tuple[int, int, int]) -> tuple[int, int, int, int]:
     """``color`` made translucent (alpha 90)."""
     return (color[0], color[1], color[2], 90)
 
 
-def _shade(color: tuple[int, int, int]) -> tuple[int, int, int]:
+def shade(color: tuple[int, int, int]) -> tuple[int, int, int]:
     """``color`` halfway to mid grey, opaque: a background shade that reads the same on the
     dark and the light theme (the viewer darkens a translucent point rather than blending it
-    with the background, so `_dim`'s alpha shades turn near-black on a light one)."""
+    with the background, so `translucent`'s alpha shades turn near-black on a light one)."""
     return (
         (color[0] + 128) // 2,
         (color[1] + 128) // 2,
@@ -90,7 +90,7 @@ def _shade(color: tuple[int, int, int]) -> tuple[int, int, int]:
     )
 
 
-def _range(
+def plot_range(
     values: Any, *, floor: float | None = None, quantile: float = 1.0
 ) -> tuple[float, float]:
     """A padded (lo, hi) plot range for ``values`` (``floor`` fixes the lower end)."""

@@ -24,13 +24,13 @@ import numpy as np
 
 from repro.core import safeio
 from repro.learning.dmp import param_index
-from repro.present.view.blueprint import _blueprint
-from repro.present.view.data import ViewWarning, _prepare, _Run, select_animated
-from repro.present.view.film import _film, _recorded_throws, _sweep_throws
-from repro.present.view.log import _Log, _log_z_up
-from repro.present.view.manifold import _log_manifold, _log_skill
-from repro.present.view.plots import _log_learning, _log_policy, _log_progress
-from repro.present.view.scene import _log_room, _log_stills, _log_targets
+from repro.present.view.blueprint import default_blueprint
+from repro.present.view.data import PreparedRun, ViewWarning, prepare_run, select_animated
+from repro.present.view.film import log_film, recorded_throws, sweep_throws
+from repro.present.view.log import ViewLog, log_z_up
+from repro.present.view.manifold import log_manifold, log_skill
+from repro.present.view.plots import log_learning, log_policy, log_progress
+from repro.present.view.scene import log_room, log_stills, log_targets
 from repro.present.view.style import ANIMATE_CHOICES, APPLICATION_ID, DEFAULT_PARAMS
 from repro.recording import Recording
 from repro.skill.analysis import SkillSweep, SolvedCharts, view_recording
@@ -79,15 +79,15 @@ class ViewSummary:
         )
 
 
-def _no_charts(run: _Run) -> SolvedCharts:
+def no_charts(run: PreparedRun) -> SolvedCharts:
     """The solved tasks without charts: what the view shows when no chart analysis is given."""
     tasks = np.flatnonzero(run.solved)
     return SolvedCharts(tasks, None, None, [], "not computed (no chart analysis was given)")
 
 
-def _log_description(
-    log: _Log,
-    run: _Run,
+def log_description(
+    log: ViewLog,
+    run: PreparedRun,
     charts: SolvedCharts,
     sweep: SkillSweep | None,
     animated: np.ndarray,
@@ -157,7 +157,7 @@ def _log_description(
     log.static("description", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
 
 
-def _recording_id(run: _Run) -> str:
+def _recording_id(run: PreparedRun) -> str:
     """A recording id derived from the recording's content (same recording, same id)."""
     h = hashlib.sha256()
     info = run.rec.run_info
@@ -227,7 +227,7 @@ def write_view(
         raise ValueError(
             f"unknown animate {animate!r}; expected one of {', '.join(ANIMATE_CHOICES)}"
         )
-    run = _prepare(view_recording(recording))
+    run = prepare_run(view_recording(recording))
     if task is not None and not 0 <= task < run.n_tasks:
         raise ValueError(f"task {task} is not in the recording (tasks 0..{run.n_tasks - 1})")
     for note in run.warnings:
@@ -248,10 +248,10 @@ def _source(recording: Recording | str | os.PathLike[str]) -> list[str | os.Path
     return [recording]
 
 
-def _checked(charts: SolvedCharts | None, run: _Run) -> SolvedCharts:
+def _checked(charts: SolvedCharts | None, run: PreparedRun) -> SolvedCharts:
     """``charts``, checked to be of this recording's solved tasks (None: no charts)."""
     if charts is None:
-        return _no_charts(run)
+        return no_charts(run)
     if not np.array_equal(charts.tasks, np.flatnonzero(run.solved)):
         raise ValueError(
             "the charts are not of this recording's solved tasks "
@@ -264,7 +264,7 @@ def _checked(charts: SolvedCharts | None, run: _Run) -> SolvedCharts:
 class _Parts:
     """What one view shows: the prepared run, the analysis handed over, and the options."""
 
-    run: _Run
+    run: PreparedRun
     charts: SolvedCharts
     sweep: SkillSweep | None
     animated: np.ndarray
@@ -273,7 +273,7 @@ class _Parts:
     params: list[int]
 
 
-def _write_rrd(tmp: Path, out: Path, parts: _Parts) -> tuple[int, _Log]:
+def _write_rrd(tmp: Path, out: Path, parts: _Parts) -> tuple[int, ViewLog]:
     """Log every part of the view into the ``.rrd`` at ``tmp``; returns (film frames, log)."""
     import rerun as rr
 
@@ -288,22 +288,22 @@ def _write_rrd(tmp: Path, out: Path, parts: _Parts) -> tuple[int, _Log]:
     )
     stream.set_log_time_enabled(False)
     stream.set_log_tick_enabled(False)
-    blueprint = _blueprint(run, parts.charts, parts.params, sweep is not None)
+    blueprint = default_blueprint(run, parts.charts, parts.params, sweep is not None)
     stream.save(tmp, default_blueprint=blueprint)
-    log = _Log(stream)
-    _log_description(log, run, parts.charts, sweep, parts.animated, parts.task, parts.animate)
-    _log_room(log)
-    _log_targets(log, run)
-    _log_stills(log, run)
-    frames, t_end = _film(log, "world", _recorded_throws(run, parts.animated), 0)
-    _log_progress(log, run)
-    _log_learning(log, run)
-    _log_policy(log, run, parts.params)
-    _log_manifold(log, run, parts.charts, sweep, parts.params)
+    log = ViewLog(stream)
+    log_description(log, run, parts.charts, sweep, parts.animated, parts.task, parts.animate)
+    log_room(log)
+    log_targets(log, run)
+    log_stills(log, run)
+    frames, t_end = log_film(log, "world", recorded_throws(run, parts.animated), 0)
+    log_progress(log, run)
+    log_learning(log, run)
+    log_policy(log, run, parts.params)
+    log_manifold(log, run, parts.charts, sweep, parts.params)
     if sweep is not None:
-        _log_z_up(log, "skill")
-        _log_skill(log, sweep)
-        more, _ = _film(log, "skill", _sweep_throws(sweep), t_end + int(0.5e9))
+        log_z_up(log, "skill")
+        log_skill(log, sweep)
+        more, _ = log_film(log, "skill", sweep_throws(sweep), t_end + int(0.5e9))
         frames += more
     try:
         stream.flush()
