@@ -45,7 +45,7 @@ import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
-from repro.core.safeio import OutputInUseError, _lock_fd, _oserror, atomic_output, same_file
+from repro.core.safeio import OutputInUseError, atomic_output, lock_fd, same_file
 
 __all__ = ["FileSet", "folder_lock", "recover_replacements", "replacing_files"]
 
@@ -102,7 +102,7 @@ def folder_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
         st = os.fstat(fd)
         key = (st.st_dev, st.st_ino)
         if key not in _held_locks:
-            _lock_fd(fd, p)
+            lock_fd(fd, p)
         _held_locks[key] = _held_locks.get(key, 0) + 1
         try:
             yield
@@ -235,7 +235,7 @@ class _Staging:
         for name in staged:
             _fsync(self.path / name)
             if (folder / name).is_dir():
-                raise _oserror(errno.EISDIR, folder / name, "is a folder, expected a file")
+                raise OSError(errno.EISDIR, "is a folder, expected a file", str(folder / name))
         move = sorted(staged, key=lambda n: (last.index(n) if n in last else -1, n))
         remove = sorted(
             n

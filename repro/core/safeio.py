@@ -48,6 +48,7 @@ __all__ = [
     "exclusive_lock",
     "failed_write",
     "init_worker",
+    "lock_fd",
     "remove_stale_temporaries",
     "same_file",
     "stop_workers",
@@ -138,7 +139,9 @@ def check_output(
     return p
 
 
-def _lock_fd(fd: int, path: Path) -> None:
+def lock_fd(fd: int, path: Path) -> None:
+    """Locks the open file ``fd`` (``path``, for the message) exclusively, or raises
+    `OutputInUseError` at once when another process holds it."""
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -162,7 +165,7 @@ def exclusive_lock(path: str | os.PathLike[str]) -> Iterator[None]:
             fd = -1
             break
         try:
-            _lock_fd(fd, p)
+            lock_fd(fd, p)
             # the lock is on the inode we opened: make sure it is still the file at `path`
             if os.fstat(fd).st_ino == os.stat(p).st_ino:
                 break
@@ -240,7 +243,7 @@ def create_locked(path: str | os.PathLike[str]) -> Iterator[Path]:
             pass
         raise FileExistsError(f"{p} exists; pass --force to overwrite it") from None
     try:
-        _lock_fd(fd, p)
+        lock_fd(fd, p)
         yield p
     finally:
         os.close(fd)
@@ -255,7 +258,7 @@ def temporary_beside(path: str | os.PathLike[str]) -> Iterator[Path]:
     fd, name = tempfile.mkstemp(dir=p.parent, prefix=_temporary_prefix(p), suffix=".tmp" + p.suffix)
     tmp = Path(name)
     try:
-        _lock_fd(fd, tmp)
+        lock_fd(fd, tmp)
         os.fchmod(fd, mode)
         yield tmp
     finally:
