@@ -112,7 +112,7 @@ def _live_view(spawn: bool, connect_url: str | None):
             "the live view needs the Rerun SDK, which the runtime install (make demo) leaves "
             "out: pip install 'repro[view]', or make view / make setup in a clone"
         )
-    from repro.cli.viewer import _import_rerun_quietly
+    from repro.cli.viewer import import_rerun_quietly
     from repro.present.view import display_available
     from repro.present.view.live import LiveView, check_grpc_url
     from repro.present.view.viewer import ViewerError
@@ -123,7 +123,7 @@ def _live_view(spawn: bool, connect_url: str | None):
             "set); stream to a viewer elsewhere with --connect URL, or `repro view` the "
             "recording after the run"
         )
-    _import_rerun_quietly()
+    import_rerun_quietly()
     try:
         if spawn:
             return LiveView.spawn()

@@ -14,10 +14,10 @@ import click
 
 from repro.cli.group import Interrupted
 
-__all__ = ["view"]
+__all__ = ["import_rerun_quietly", "view"]
 
 
-def _import_rerun_quietly() -> None:
+def import_rerun_quietly() -> None:
     """Imports rerun with its Rust log lines off (unless RUST_LOG says otherwise): a failed
     write would add Rust's own ERROR and WARN lines to the command's one ``error:`` line. The
     viewer processes started later get the environment as it was."""
@@ -102,7 +102,7 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, th
     if task is not None and task < 0:
         raise ValueError(f"--task must be >= 0, got {task}")
     out = out or os.path.splitext(recording)[0] + ".rrd"
-    _import_rerun_quietly()
+    import_rerun_quietly()
     inputs = [p for p in (recording, skill_file) if p is not None]
     safeio.check_output(out, force=force, inputs=inputs)
     if screenshot:
