@@ -48,7 +48,6 @@ from dm_env import specs
 
 from dmc_dart import geometry
 from dmc_dart.geometry import (
-    _TOLERANCE,
     BASE_POSITION,
     CEILING,
     FLOOR,
@@ -61,6 +60,7 @@ from dmc_dart.geometry import (
     SUCCESS_RADIUS,
     SURFACE_LENGTH,
     SURFACE_NAMES,
+    SURFACE_TOLERANCE,
     ballistic_hit,
     get_model_and_assets,
     segment_exit,
@@ -264,7 +264,10 @@ class Throw(base.Task):
         else:
             self._target = self._fixed_target
         x, z = self._target
-        on_wall = abs(abs(x) - ROOM_HALF_WIDTH) <= _TOLERANCE and z < ROOM_HEIGHT - _TOLERANCE
+        on_wall = (
+            abs(abs(x) - ROOM_HALF_WIDTH) <= SURFACE_TOLERANCE
+            and z < ROOM_HEIGHT - SURFACE_TOLERANCE
+        )
         # The disc's axis is its local z: normal to the wall (along x) or to the ceiling.
         quat = [np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0] if on_wall else [1.0, 0.0, 0.0, 0.0]
         physics.named.model.geom_pos["target"] = [x, 0.0, z]

@@ -37,7 +37,7 @@ BASE_POSITION = (0.0, 1.5)  # (metres) the arm's base on the back wall, (x, z).
 SURFACE_LENGTH = 10.0  # (metres) left wall 3 + ceiling 4 + right wall 3.
 SUCCESS_RADIUS = 0.05  # (metres) the paper's minimum performance threshold.
 REWARD_SCALE = 10.0  # (1/metre) reward exp(-10 d): 0.61 at 5 cm, 0.37 at 10 cm, 0.0067 at 50 cm.
-_TOLERANCE = 1e-6  # (metres) how far off a surface a target may be and still be on it.
+SURFACE_TOLERANCE = 1e-6  # (metres) how far off a surface a target may be and still be on it.
 
 
 # Surfaces, as recorded in `surface` fields.
@@ -98,11 +98,11 @@ def surface_coordinate(target) -> np.ndarray:
     t = np.asarray(target, dtype=float)
     x, z = t[..., 0], t[..., 1]
     h, w = ROOM_HEIGHT, 2 * ROOM_HALF_WIDTH
-    on_left = np.abs(x + ROOM_HALF_WIDTH) <= _TOLERANCE
-    on_right = np.abs(x - ROOM_HALF_WIDTH) <= _TOLERANCE
+    on_left = np.abs(x + ROOM_HALF_WIDTH) <= SURFACE_TOLERANCE
+    on_right = np.abs(x - ROOM_HALF_WIDTH) <= SURFACE_TOLERANCE
     u_ceiling = h + (x + ROOM_HALF_WIDTH)
-    u = np.where(on_left & (z < h - _TOLERANCE), z, u_ceiling)
-    return np.where(on_right & (z < h - _TOLERANCE), h + w + (h - z), u)
+    u = np.where(on_left & (z < h - SURFACE_TOLERANCE), z, u_ceiling)
+    return np.where(on_right & (z < h - SURFACE_TOLERANCE), h + w + (h - z), u)
 
 
 def target_angle(target) -> np.ndarray:
@@ -133,7 +133,7 @@ def validate_target(target) -> np.ndarray:
     if not np.all(np.isfinite(t)):
         raise ValueError(f"target {tuple(t.tolist())} is not finite; {where}")
     x, z = t
-    tol = _TOLERANCE
+    tol = SURFACE_TOLERANCE
     in_height = -tol <= z <= ROOM_HEIGHT + tol
     in_width = -ROOM_HALF_WIDTH - tol <= x <= ROOM_HALF_WIDTH + tol
     on_wall = abs(abs(x) - ROOM_HALF_WIDTH) <= tol and in_height
