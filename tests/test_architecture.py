@@ -271,10 +271,9 @@ def test_the_readme_maps_every_package_in_one_line():
         assert len(named) == 1, f"README.md's map of the code has {len(named)} rows for {folder}"
 
 
-TOML_READERS = {"repro.core.config", "repro.present.view.data"}
-"""The modules that parse TOML: the configuration (which every resolved config, a recording's
-included, is read through: `repro.recording.recorded_config`), and the Rerun view, which reads a
-run's success threshold with a fallback of its own."""
+TOML_READERS = {"repro.core.config"}
+"""The one module that parses TOML: the configuration, which every resolved config (a
+recording's too, through `repro.recording.recorded_config`) is read through."""
 
 
 def test_configs_are_parsed_in_one_place():

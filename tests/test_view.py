@@ -352,6 +352,27 @@ def test_interrupted_recording_shows_its_completed_tasks(run_path, rec, tmp_path
     assert read_rrd(summary.path)["/world/hits"].rows == summary.rollouts
 
 
+def test_the_threshold_is_the_recorded_configs(run_path, tmp_path):
+    """The drawn success threshold is the run's (read by `recorded_config`); a config this
+    version cannot read shows the paper's threshold, with a one-line warning naming it."""
+    wide = read_recording(run_path)
+    assert "threshold = 0.05" in wide.run_info.config_toml
+    wide.run_info.config_toml = wide.run_info.config_toml.replace(
+        "threshold = 0.05", "threshold = 0.2"
+    )
+    summary = write_view(wide, tmp_path / "wide.rrd", animate="none")
+    assert summary.warnings == []
+    np.testing.assert_allclose(_scalars(summary.path, "/progress/threshold"), 0.2)
+    bad = read_recording(run_path)
+    bad.run_info.config_toml = "not a config ["
+    with pytest.warns(ViewWarning, match="not valid TOML") as caught:
+        summary = write_view(bad, tmp_path / "bad.rrd", animate="none")
+    assert len(caught) == 1 and "\n" not in str(caught[0].message)
+    np.testing.assert_allclose(
+        _scalars(summary.path, "/progress/threshold"), dmc_dart.SUCCESS_RADIUS
+    )
+
+
 def test_unreadable_files_give_one_line_errors(run_path, tmp_path):
     stub = tmp_path / "stub.mcap"
     stub.write_bytes(run_path.read_bytes()[:300])

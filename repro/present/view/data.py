@@ -8,15 +8,15 @@ rollouts the replay film animates.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 
 import numpy as np
 
 import dmc_dart
 from dmc_dart.geometry import GRAVITY
+from repro.core.config import ConfigError
 from repro.present.view.style import ANIMATE_CHOICES, turbo
-from repro.recording import Recording, RecordingError
+from repro.recording import Recording, RecordingError, recorded_config
 
 
 class ViewWarning(UserWarning):
@@ -88,13 +88,15 @@ class PreparedRun:
         return _first_rollout(self.rec)
 
 
-def _config_threshold(config_toml: str) -> float:
-    """The success threshold (m) of a run's config (the paper's 5 cm when absent)."""
+def _config_threshold(rec: Recording) -> tuple[float, list[str]]:
+    """The success threshold (m) of the run's config (`recorded_config`), and a warning when this
+    version of repro cannot read that config (the paper's threshold is shown instead)."""
     try:
-        data = tomllib.loads(config_toml)
-    except tomllib.TOMLDecodeError:
-        return dmc_dart.SUCCESS_RADIUS
-    return float(data.get("experiment", {}).get("threshold", dmc_dart.SUCCESS_RADIUS))
+        return recorded_config(rec).experiment.threshold, []
+    except ConfigError as err:
+        where = rec.path if rec.path is not None else "recording"
+        radius = dmc_dart.SUCCESS_RADIUS
+        return radius, [f"{where}: {err}; showing the paper's {100 * radius:.0f} cm threshold"]
 
 
 def _completed(rec: Recording) -> tuple[Recording, list[str]]:
@@ -164,7 +166,7 @@ def prepare_run(rec: Recording, update0: int = 0) -> PreparedRun:
             final[k] = rows.start + int(match[0])
         else:  # not an executed policy (should not happen): the task's closest rollout
             final[k] = rows.start + int(np.argmin(ro.distances[rows]))
-    threshold = _config_threshold(rec.run_info.config_toml)
+    threshold, unread = _config_threshold(rec)
     _, _, flight = dmc_dart.ballistic_hit(ro.release_pos, ro.release_vel, GRAVITY)
     assert ro.joint_offsets is not None
     return PreparedRun(
@@ -179,7 +181,7 @@ def prepare_run(rec: Recording, update0: int = 0) -> PreparedRun:
         threshold=threshold,
         flight_time=np.asarray(flight, dtype=np.float64),
         traj_len=np.diff(ro.joint_offsets),
-        warnings=notes,
+        warnings=notes + unread,
         task_row=ro.task_id - rec.tasks[0].task_id,
         update0=update0,
     )
