@@ -288,3 +288,96 @@ def test_configs_are_parsed_in_one_place():
             if "tomllib" in names:
                 found.add(module)
     assert found <= TOML_READERS, f"TOML parsed outside repro.core.config: {found - TOML_READERS}"
+
+
+PRIVATE_ACROSS_MODULES: dict[str, str] = {}
+"""The ``_private`` names one project module may still use from another, as
+``"importer: module.name"`` with the reason: none (a name used across modules is part of its
+module's interface, so it has a public name). An entry may only ever leave; a new one needs a
+reason no public name can give."""
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
+
+
+def _private_uses(module: str, path: Path):
+    """(line, "module.name") of every ``_private`` name of another project module that
+    ``module`` uses: ``from m import _name`` and ``m._name`` (``m`` bound to a project module
+    by an import)."""
+    tree = ast.parse(path.read_text())
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    bound: dict[str, str] = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # a relative import, resolved against the importer's package
+                parent = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                base = f"{parent}.{base}" if base else parent
+            if _resolve(base) is None:
+                continue
+            for alias in node.names:
+                if f"{base}.{alias.name}" in MODULES:
+                    bound[alias.asname or alias.name] = f"{base}.{alias.name}"
+                elif _private(alias.name) and base != module:
+                    yield node.lineno, f"{base}.{alias.name}"
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.asname and alias.name in MODULES:
+                    bound[alias.asname] = alias.name
+                elif not alias.asname and alias.name.split(".")[0] in MODULES:
+                    bound[alias.name.split(".")[0]] = alias.name.split(".")[0]
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Attribute):
+            continue
+        chain, value = [node.attr], node.value
+        while isinstance(value, ast.Attribute):
+            chain.insert(0, value.attr)
+            value = value.value
+        if not isinstance(value, ast.Name) or value.id not in bound:
+            continue
+        target = bound[value.id]
+        while chain and f"{target}.{chain[0]}" in MODULES:
+            target = f"{target}.{chain.pop(0)}"
+        # only the outermost attribute of a chain is counted, so `m._x.y` counts once
+        if len(chain) == 1 and _private(chain[0]) and target != module:
+            yield node.lineno, f"{target}.{chain[0]}"
+
+
+def test_private_names_stay_inside_their_module():
+    found = {
+        f"{module}: {name}": f"{path.relative_to(ROOT)}:{line}"
+        for module, path in MODULES.items()
+        for line, name in _private_uses(module, path)
+    }
+    new = [
+        f"{where} uses {key.split(': ')[1]}"
+        for key, where in found.items()
+        if key not in PRIVATE_ACROSS_MODULES
+    ]
+    assert not new, (
+        "a _private name used from another module: give it a public name, or keep it in its "
+        "module\n" + "\n".join(sorted(new))
+    )
+    gone = sorted(set(PRIVATE_ACROSS_MODULES) - set(found))
+    assert not gone, f"allowed but no longer used, remove from PRIVATE_ACROSS_MODULES: {gone}"
+
+
+def test_private_uses_are_found_in_every_form(tmp_path):
+    source = tmp_path / "example.py"
+    source.write_text(
+        "import repro.core.config as cfg\n"
+        "import repro.core.commands\n"
+        "from repro.core import safeio\n"
+        "from repro.core.safeio import _a, atomic_output\n"
+        "from .safeio import _f\n"
+        "safeio._b, cfg._c.d, repro.core.commands._e, other._g, safeio.__doc__\n"
+    )
+    found = sorted(name for _, name in _private_uses("repro.core.example", source))
+    assert found == [
+        "repro.core.commands._e",
+        "repro.core.config._c",
+        "repro.core.safeio._a",
+        "repro.core.safeio._b",
+        "repro.core.safeio._f",
+    ]
