@@ -136,6 +136,34 @@ def _map_entry_name(field_name: str) -> str:
     return "".join(part.capitalize() for part in field_name.split("_")) + "Entry"
 
 
+def add_message(
+    fdp: descriptor_pb2.FileDescriptorProto, msg_name: str, fields: list[tuple[str, str]]
+) -> None:
+    """Adds message ``msg_name`` with ``fields`` (the `MESSAGE_FIELDS` notation) to ``fdp``;
+    ``Surface`` names the enum of ``repro/recording.proto``."""
+    msg = fdp.message_type.add(name=msg_name)
+    for number, (name, type_spec) in enumerate(fields, start=1):
+        field = msg.field.add(name=name, number=number)
+        if type_spec == "map<string,string>":
+            entry_name = _map_entry_name(name)
+            entry = msg.nested_type.add(name=entry_name)
+            entry.options.map_entry = True
+            entry.field.add(name="key", number=1, type=_F.TYPE_STRING, label=_F.LABEL_OPTIONAL)
+            entry.field.add(name="value", number=2, type=_F.TYPE_STRING, label=_F.LABEL_OPTIONAL)
+            field.label = _F.LABEL_REPEATED
+            field.type = _F.TYPE_MESSAGE
+            field.type_name = f".{PACKAGE}.{msg_name}.{entry_name}"
+        elif type_spec == "Surface":
+            field.label = _F.LABEL_OPTIONAL
+            field.type = _F.TYPE_ENUM
+            field.type_name = f".{PACKAGE}.Surface"
+        else:
+            repeated = type_spec.startswith("repeated ")
+            scalar = type_spec.removeprefix("repeated ")
+            field.label = _F.LABEL_REPEATED if repeated else _F.LABEL_OPTIONAL
+            field.type = _SCALARS[scalar]
+
+
 @functools.cache
 def file_descriptor() -> descriptor_pb2.FileDescriptorProto:
     """The ``FileDescriptorProto`` of package ``repro`` (all messages and the Surface enum)."""
@@ -144,29 +172,7 @@ def file_descriptor() -> descriptor_pb2.FileDescriptorProto:
     for member in Surface:
         enum.value.add(name=member.name, number=int(member))
     for msg_name, fields in MESSAGE_FIELDS.items():
-        msg = fdp.message_type.add(name=msg_name)
-        for number, (name, type_spec) in enumerate(fields, start=1):
-            field = msg.field.add(name=name, number=number)
-            if type_spec == "map<string,string>":
-                entry_name = _map_entry_name(name)
-                entry = msg.nested_type.add(name=entry_name)
-                entry.options.map_entry = True
-                entry.field.add(name="key", number=1, type=_F.TYPE_STRING, label=_F.LABEL_OPTIONAL)
-                entry.field.add(
-                    name="value", number=2, type=_F.TYPE_STRING, label=_F.LABEL_OPTIONAL
-                )
-                field.label = _F.LABEL_REPEATED
-                field.type = _F.TYPE_MESSAGE
-                field.type_name = f".{PACKAGE}.{msg_name}.{entry_name}"
-            elif type_spec == "Surface":
-                field.label = _F.LABEL_OPTIONAL
-                field.type = _F.TYPE_ENUM
-                field.type_name = f".{PACKAGE}.Surface"
-            else:
-                repeated = type_spec.startswith("repeated ")
-                scalar = type_spec.removeprefix("repeated ")
-                field.label = _F.LABEL_REPEATED if repeated else _F.LABEL_OPTIONAL
-                field.type = _SCALARS[scalar]
+        add_message(fdp, msg_name, fields)
     return fdp
 
 
