@@ -169,8 +169,10 @@ def run_creps_dart(
     prediction is evaluated before learning, at each of ``checkpoints`` (rollout counts: the
     batch before one is shortened so that an update ends exactly there) and at the end.
     ``seed`` seeds both the policy's exploration and the training targets (independent
-    streams). ``on_batch(targets, thetas, distances, info)``, if given, sees every batch after
-    its update (to record it).
+    streams). ``on_batch(targets, thetas, sim, distances, returns, learner)``, if given, sees
+    every batch after its update (to record it): ``sim`` the engine's result of the batch (its
+    hits and surfaces), ``learner.policy`` the updated policy, ``learner.history[-1]`` the
+    update's `UpdateInfo`. It only reads: the run is the same with or without it.
     """
     config = DartCrepsConfig() if config is None else config
     learner_ss, target_ss = np.random.SeedSequence(seed).spawn(2)
@@ -197,11 +199,13 @@ def run_creps_dart(
             break
         targets = sample_targets(target_rng, n)
         thetas = learner.ask(targets)
-        distances = throw(engine, thetas, targets)
-        info = learner.tell(thetas, returns_of(distances, config.reward))
+        sim = engine.simulate(thetas, targets[0])  # as `throw`, keeping the hits
+        distances = np.linalg.norm(sim.hits - targets, axis=1)
+        returns = returns_of(distances, config.reward)
+        info = learner.tell(thetas, returns)
         result.updates.append(info)
         if on_batch is not None:
-            on_batch(targets, thetas, distances, info)
+            on_batch(targets, thetas, sim, distances, returns, learner)
         done += n
         while pending and pending[0] <= done:
             pending.pop(0)

@@ -15,6 +15,7 @@ import numpy as np
 from repro.core import safeio
 from repro.core.commands import command, program
 from repro.recording.codec import message_to_dict
+from repro.recording.creps import TOPIC_CREPS_ROLLOUT, TOPIC_CREPS_UPDATE, is_creps_recording
 from repro.recording.reader import completed_recording, load_recording
 from repro.recording.records import (
     FORMAT_VERSION,
@@ -312,11 +313,19 @@ def format_summary(summary: dict[str, Any]) -> str:
     lines = [f"{s['path']}: {s['file_bytes'] / 1e6:.2f} MB, {s['status']}"]
     if s.get("problem"):
         lines.append(f"problem: {s['problem']}")
-    lines.append(
-        f"tasks: {s['tasks']} of {s['n_tasks']} recorded, {s['solved']} solved; "
-        f"{s['rollouts']} rollouts, {s['updates']} updates; "
-        f"{s['chunks_validated']} chunks CRC-checked"
-    )
+    other = s.get("other_topics") or {}
+    if is_creps_recording(s.get("provenance") or {}):
+        lines.append(
+            f"C-REPS run: {other.get(TOPIC_CREPS_ROLLOUT, 0)} rollouts, "
+            f"{other.get(TOPIC_CREPS_UPDATE, 0)} updates of the upper-level policy; "
+            f"{s['chunks_validated']} chunks CRC-checked"
+        )
+    else:
+        lines.append(
+            f"tasks: {s['tasks']} of {s['n_tasks']} recorded, {s['solved']} solved; "
+            f"{s['rollouts']} rollouts, {s['updates']} updates; "
+            f"{s['chunks_validated']} chunks CRC-checked"
+        )
     upt = s.get("updates_per_task")
     if upt:
         lines.append(

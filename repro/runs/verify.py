@@ -31,6 +31,7 @@ import numpy as np
 from repro import recording as rec
 from repro.core import safeio
 from repro.core.config import RunConfig
+from repro.recording.creps import is_creps_recording
 from repro.runs.run import engine_for, run_experiment
 
 __all__ = ["Difference", "VerifyResult", "verify_recording"]
@@ -211,6 +212,11 @@ def verify_recording(
     if keep is not None:  # before minutes of re-running
         safeio.check_output(keep, force=force, inputs=[path])
     recorded = rec.read_recording(path, load_trajectories=False)
+    if is_creps_recording(recorded.provenance):
+        raise rec.RecordingError(
+            f"{path}: a C-REPS run of `repro reproduce` (no tasks to re-run); verify re-runs "
+            "recordings of `repro run`"
+        )
     config = rec.recorded_config(recorded)
     info = recorded.run_info
     old, state = rec.raw_messages(path)

@@ -32,6 +32,7 @@ from repro.core.config import config_from_toml
 from repro.jobs.executors import FileRef
 from repro.study.creps_eval import (
     creps_job,
+    creps_name,
     creps_sizes,
     extra_curve,
     rollout_curves,
@@ -96,7 +97,8 @@ def study_jobs(study, job: Callable[..., Any]) -> list:
     for s in study.seeds:
         tr, te = tn(s), test_name(s)
         if "creps" in rp.methods:
-            args = (config, s, FileRef(tr), FileRef(te))
+            cr = creps_name(s)
+            args = (config, s, FileRef(tr), FileRef(te), FileRef(cr), study.command_line)
             out.append(
                 job(
                     f"creps-s{s}",
@@ -106,6 +108,7 @@ def study_jobs(study, job: Callable[..., Any]) -> list:
                     args,
                     (p + tr[:-5], p + te[:-5]),
                     (tr, te),
+                    (cr,),
                 )
             )
         for n in sorted(rp.train_sizes, reverse=True):

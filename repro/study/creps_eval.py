@@ -14,6 +14,11 @@ Measures
     The same as every other method's (`repro.study.method_eval.evaluate_job`), on the same
     held-out tasks with the same PoWER cap and seeds: where C-REPS's mean prediction
     ``a + A phi(target)`` lands before learning, and the PoWER updates from it to the threshold.
+Recording
+    Each seed's run is recorded to ``creps-s<seed>.mcap`` in the recordings folder
+    (`repro.recording.creps`: every rollout, every update of the upper-level policy), with the
+    study's config, the seed, the versions and the command line; a side output, the rows are
+    the same without it.
 Total rollouts
     A method's training rollouts at n plus the rollouts PoWER spends after the prediction on
     the held-out tasks, counted as updates to the threshold times ``power.rollouts_per_update``
@@ -22,15 +27,22 @@ Total rollouts
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import time
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+import dmc_dart
+from repro import recording as rec
 from repro.core.config import RunConfig
 from repro.learning.creps_dart import DartCrepsConfig, run_creps_dart
 from repro.learning.experiment import learn_task
+from repro.recording.creps import CrepsWriter
+from repro.runs.run import mjcf_bytes
 from repro.skill.dataset import training_set
 from repro.study.jobs import (
     PER_TASK_FIELDS,
@@ -44,6 +56,8 @@ from repro.study.measures import curve, landing_distances
 __all__ = [
     "creps_config",
     "creps_job",
+    "creps_name",
+    "creps_writer",
     "creps_sizes",
     "extra_curve",
     "rollout_curves",
@@ -75,12 +89,97 @@ def train_rollouts(train, sizes: Sequence[int]) -> dict[int, int]:
     return {int(n): int(used[min(int(n), used.size) - 1]) for n in sizes if used.size}
 
 
-def creps_job(config: RunConfig, seed: int, train_path: str, test_path: str) -> dict:
+def creps_name(seed: int) -> str:
+    """The recording of one seed's C-REPS run."""
+    return f"creps-s{seed}.mcap"
+
+
+def creps_writer(
+    path: str | Path, config: RunConfig, seed: int, command_line: str, provenance: dict
+) -> CrepsWriter:
+    """A `repro.recording.creps.CrepsWriter` for one seed's run: the study's config, the seed,
+    the versions, the MJCF attached; the command line and `provenance` in the provenance."""
+    mjcf = mjcf_bytes()
+    info = rec.RunInfo(
+        config_toml=config.to_toml(),
+        root_seed=int(seed),
+        task_seeds=[],
+        versions=rec.library_versions(),
+        n_tasks=0,
+        mjcf_sha256=hashlib.sha256(mjcf).hexdigest(),
+    )
+    prov = {**rec.make_provenance(), "command_line": command_line, **provenance}
+    return CrepsWriter(
+        path, info, provenance=prov, attachments={rec.MJCF_ATTACHMENT: mjcf}, overwrite=True
+    )
+
+
+def _recorder(writer: CrepsWriter | None, epsilon: float):
+    """`run_creps_dart`'s ``on_batch`` that writes each batch to `writer` (None: no callback)."""
+    if writer is None:
+        return None
+
+    def on_batch(targets, thetas, sim, distances, returns, learner) -> None:
+        writer.write_batch(
+            targets,
+            dmc_dart.surface_coordinate(targets),
+            thetas,
+            returns,
+            sim.hits,
+            distances,
+            sim.surfaces,
+            learner.policy,
+            learner.history[-1],
+            epsilon,
+        )
+
+    return on_batch
+
+
+def _train(
+    config: RunConfig,
+    seed: int,
+    engine,
+    n_rollouts: int,
+    targets: np.ndarray,
+    checkpoints: tuple[int, ...],
+    record_path: str | None,
+    command_line: str,
+    provenance: dict,
+):
+    """`run_creps_dart` of the study's settings, recorded to `record_path` when given."""
+    cfg = creps_config(config)
+    with contextlib.ExitStack() as stack:
+        writer = None
+        if record_path is not None:
+            writer = stack.enter_context(
+                creps_writer(record_path, config, seed, command_line, provenance)
+            )
+        return run_creps_dart(
+            engine,
+            n_rollouts,
+            targets,
+            cfg,
+            seed=seed,
+            checkpoints=checkpoints,
+            on_batch=_recorder(writer, cfg.epsilon),
+        )
+
+
+def creps_job(
+    config: RunConfig,
+    seed: int,
+    train_path: str,
+    test_path: str,
+    record_path: str | None = None,
+    command_line: str = "",
+) -> dict:
     """One seed of C-REPS: trained for the budget of every size of `creps_sizes`, measured on the
     held-out tasks of `test_path` like `repro.study.method_eval.evaluate_job` measures a skill.
     Also measured at ``reproduce.creps_extra_rollouts`` larger than every equal budget (rows
-    with ``n`` None). Returns ``{"rows": [one row per n], "extra_rows", "train_cpu_s",
-    "cpu_s"}``."""
+    with ``n`` None). With `record_path` the training run is recorded there (every rollout and
+    update, `repro.recording.creps`; a side output: the rows are the same without it).
+    Returns ``{"rows": [one row per n], "extra_rows", "train_cpu_s", "cpu_s"}``."""
 
     t0 = time.process_time()
     train = read_cached(train_path)
@@ -93,14 +192,20 @@ def creps_job(config: RunConfig, seed: int, train_path: str, test_path: str) -> 
     largest = max(budgets.values())
     extra = sorted(b for b in set(config.reproduce.creps_extra_rollouts) if b > largest)
     engine = shared_engine(config.domain.variant)
-    cfg = creps_config(config)
-    result = run_creps_dart(
+    result = _train(
+        config,
+        seed,
         engine,
         max([largest, *extra]),
         targets,
-        cfg,
-        seed=seed,
-        checkpoints=(*budgets.values(), *extra),
+        (*budgets.values(), *extra),
+        record_path,
+        command_line,
+        {
+            "train": Path(train_path).name,
+            "test": Path(test_path).name,
+            "budgets": ", ".join(f"n={n}: {b}" for n, b in budgets.items()),
+        },
     )
     train_cpu = time.process_time() - t0
     improve = improve_config(config)

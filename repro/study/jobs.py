@@ -95,7 +95,7 @@ def predicted_name(seed: int, n: int) -> str:
 
 def is_study_output(name: str) -> bool:
     return name == EVALUATION_FILE or (
-        name.endswith(".mcap") and name.startswith(("train-", "test-", "predicted-"))
+        name.endswith(".mcap") and name.startswith(("train-", "test-", "predicted-", "creps-"))
     )
 
 

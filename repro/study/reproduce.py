@@ -64,7 +64,8 @@ Files
 -----
 Recordings folder (``recordings/<name>/``, kept so that `report` can redraw everything):
 ``train-s<seed>.mcap``, ``train-<rule>-s<seed>.mcap``, ``test-s<seed>.mcap``,
-``test-scratch-s<seed>.mcap``, ``predicted-s<seed>-n<n>.mcap`` (docs/RECORDING.md format) and
+``test-scratch-s<seed>.mcap``, ``predicted-s<seed>-n<n>.mcap`` (docs/RECORDING.md format), with
+method "creps" ``creps-s<seed>.mcap`` (each seed's C-REPS run, `repro.recording.creps`) and
 ``evaluation.json``: the resolved config (TOML), seeds, rules, command line, worker count,
 machine load, per-stage times, the SHA-256 of every recording (checked by `report`), and in
 ``results`` one row per (seed, variant, n) holding per held-out task: ``param_error`` (None when
