@@ -150,3 +150,26 @@ def test_the_study_records_creps_as_a_pure_side_output(smoke_study, tmp_path, mo
     assert message_digest(path) == message_digest(rec_dir / name)
     assert read_recording(path).run_info == recorded.run_info
 
+
+def test_view_writes_the_room_the_batches_and_the_progress(tmp_path, engine, smoke_config):
+    pytest.importorskip("rerun")
+    from repro.present.view import read_rrd
+
+    path = tmp_path / "creps-s0.mcap"
+    _record(path, engine, smoke_config)
+    out = tmp_path / "creps.rrd"
+    result = CliRunner().invoke(main, ["view", str(path), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "C-REPS, 60 rollouts, 3 updates" in result.output
+    ents = read_rrd(out)
+    assert ents["/world/room/walls"].static_rows == 1
+    for name in ("/world/creps/targets", "/world/creps/hits", "/world/creps/misses"):
+        assert ents[name].times["update"] == [0, 1, 2]
+        assert ents[name].times["rollout"] == [19, 39, 59]
+    for key in ("mean_distance", "best_distance", "mean_return", "kl", "eta"):
+        assert ents[f"/creps/{key}"].rows == 3
+    assert sorted(ents["/creps/rollout/distance"].times["rollout"]) == list(range(60))
+    # a C-REPS run has no tasks: --task is refused in one line
+    again = CliRunner().invoke(main, ["view", str(path), "--out", str(out), "--task", "0"])
+    assert again.exit_code == 2 and again.output.startswith("error:")
+    assert len(again.output.strip().splitlines()) == 1

@@ -30,6 +30,47 @@ def _import_rerun_quietly() -> None:
         del os.environ["RUST_LOG"]
 
 
+def _view_creps(recording, out, skill_file, task, force) -> None:
+    """`repro view` of a C-REPS recording (`repro.present.view.creps`)."""
+    from repro.present.view.creps import write_creps_view
+
+    if skill_file is not None or task is not None:
+        raise ValueError(f"{recording} is a C-REPS run: it has no tasks and no skill view")
+    done = write_creps_view(recording, out, overwrite=force)
+    click.echo(
+        f"wrote {out}: C-REPS, {done['rollouts']} rollouts, {done['updates']} updates, "
+        f"{done['entities']} entities, {done['bytes'] / 1e6:.1f} MB in {done['seconds']:.1f} s"
+    )
+
+
+def _write(recording, out, skill_file, task, animate, force) -> None:
+    """Writes the view OUT of a recording: a C-REPS run's, or a run of tasks' (with a skill)."""
+    import warnings
+
+    from repro.present import view as rview
+    from repro.recording.creps import is_creps_file
+    from repro.skill.analysis import analyze_run
+
+    if is_creps_file(recording):  # a C-REPS run: its own view (no tasks, no skill)
+        _view_creps(recording, out, skill_file, task, force)
+    else:
+        with warnings.catch_warnings(record=True):
+            warnings.simplefilter("always", rview.ViewWarning)
+            rec, charts, sweep = analyze_run(recording, skill_file)  # what the view draws
+            summary = rview.write_view(
+                rec,
+                out,
+                charts=charts,
+                skill_sweep=sweep,
+                task=task,
+                animate=animate,
+                overwrite=force,
+            )
+        for warning in summary.warnings:
+            click.echo(f"warning: {warning}", err=True)
+        click.echo(summary.line())
+
+
 @click.command()
 @click.argument("recording", type=click.Path(dir_okay=False))
 @click.option(
@@ -79,7 +120,6 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, th
     `.venv/bin/rerun OUT` when the environment is not activated).
     """
     import importlib.util
-    import warnings
 
     if importlib.util.find_spec("rerun") is None:
         raise ValueError(
@@ -89,7 +129,6 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, th
     from repro.core import safeio
     from repro.core.commands import command
     from repro.present import view as rview
-    from repro.skill.analysis import analyze_run
 
     if not os.path.isfile(recording):
         raise FileNotFoundError(f"no such recording: {recording}")
@@ -111,15 +150,7 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, th
         safeio.check_output(screenshot, force=force, inputs=[*inputs, out])
     if spawn and not rview.display_available():
         raise ValueError(rview.NO_DISPLAY)  # before anything is written
-    with warnings.catch_warnings(record=True):
-        warnings.simplefilter("always", rview.ViewWarning)
-        rec, charts, sweep = analyze_run(recording, skill_file)  # what the view draws
-        summary = rview.write_view(
-            rec, out, charts=charts, skill_sweep=sweep, task=task, animate=animate, overwrite=force
-        )
-    for warning in summary.warnings:
-        click.echo(f"warning: {warning}", err=True)
-    click.echo(summary.line())
+    _write(recording, out, skill_file, task, animate, force)
     click.echo(
         f"open it: {command('rerun', out)}   "
         f"(web: {command('rerun', '--serve-web', out, '--bind', '127.0.0.1')})"
