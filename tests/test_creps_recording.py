@@ -143,6 +143,8 @@ def test_the_study_records_creps_as_a_pure_side_output(smoke_study, tmp_path, mo
     again = creps_job(*args)
     rows = json.loads(json.dumps(again["rows"]))
     assert rows == study_rows
+    assert again["record_cpu_s"] == 0.0
+    assert evaluation["creps_cpu_s"][str(seed)]["record"] > 0.0
     # the largest budget: every rollout of the run is in the recording
     assert recorded.rollouts["rollout"].size == max(r["rollouts"] for r in again["extra_rows"])
     path = tmp_path / name

@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -177,6 +178,8 @@ class CrepsWriter:
         self._next_rollout = 0
         self._update = 0
         self._seq: dict[int, int] = {}
+        self.cpu_s = 0.0
+        """CPU seconds spent in `write_batch` and `close` (what recording costs)."""
         self._mcap = Writer(
             self._file,
             compression=CompressionType.ZSTD,
@@ -222,6 +225,7 @@ class CrepsWriter:
         `repro.learning.creps.UpdateInfo`)."""
         if self._closed:
             raise ValueError(f"the recording {self.path} is already closed")
+        t0 = time.process_time()
         roll = _message_class("CrepsRollout")
         n = len(thetas)
         first = self._next_rollout
@@ -267,16 +271,19 @@ class CrepsWriter:
         )
         self._next_rollout = last + 1
         self._update += 1
+        self.cpu_s += time.process_time() - t0
 
     def close(self) -> None:
         """Summary and footer, then close (idempotent)."""
         if self._closed:
             return
         self._closed = True
+        t0 = time.process_time()
         try:
             self._mcap.finish()
         finally:
             self._file.close()
+            self.cpu_s += time.process_time() - t0
 
     def abort(self) -> None:
         """Close and remove the file (a C-REPS run is recorded whole or not at all)."""

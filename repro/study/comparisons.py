@@ -161,7 +161,11 @@ def collect(study, jobs: Sequence, results: Mapping[str, Any]) -> dict:
     return {
         "train_rollouts": train,
         "creps_cpu_s": {
-            str(s): {"train": float(v["train_cpu_s"]), "total": float(v["cpu_s"])}
+            str(s): {
+                "train": float(v["train_cpu_s"]),
+                "record": float(v.get("record_cpu_s", 0.0)),
+                "total": float(v["cpu_s"]),
+            }
             for s, v in creps.items()
         },
         "creps_extra_results": [

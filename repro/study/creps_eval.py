@@ -147,15 +147,19 @@ def _train(
     command_line: str,
     provenance: dict,
 ):
-    """`run_creps_dart` of the study's settings, recorded to `record_path` when given."""
+    """`run_creps_dart` of the study's settings, recorded to `record_path` when given; returns
+    the run and the CPU seconds the recording took (0 without one)."""
     cfg = creps_config(config)
+    opening = 0.0
     with contextlib.ExitStack() as stack:
         writer = None
         if record_path is not None:
+            t0 = time.process_time()
             writer = stack.enter_context(
                 creps_writer(record_path, config, seed, command_line, provenance)
             )
-        return run_creps_dart(
+            opening = time.process_time() - t0
+        result = run_creps_dart(
             engine,
             n_rollouts,
             targets,
@@ -164,6 +168,7 @@ def _train(
             checkpoints=checkpoints,
             on_batch=_recorder(writer, cfg.epsilon),
         )
+    return result, opening + (writer.cpu_s if writer is not None else 0.0)
 
 
 def creps_job(
@@ -179,7 +184,8 @@ def creps_job(
     Also measured at ``reproduce.creps_extra_rollouts`` larger than every equal budget (rows
     with ``n`` None). With `record_path` the training run is recorded there (every rollout and
     update, `repro.recording.creps`; a side output: the rows are the same without it).
-    Returns ``{"rows": [one row per n], "extra_rows", "train_cpu_s", "cpu_s"}``."""
+    Returns ``{"rows": [one row per n], "extra_rows", "train_cpu_s" (C-REPS's learning, without
+    the recording), "record_cpu_s", "cpu_s" (the whole job)}``."""
 
     t0 = time.process_time()
     train = read_cached(train_path)
@@ -192,7 +198,7 @@ def creps_job(
     largest = max(budgets.values())
     extra = sorted(b for b in set(config.reproduce.creps_extra_rollouts) if b > largest)
     engine = shared_engine(config.domain.variant)
-    result = _train(
+    result, record_cpu = _train(
         config,
         seed,
         engine,
@@ -207,7 +213,7 @@ def creps_job(
             "budgets": ", ".join(f"n={n}: {b}" for n, b in budgets.items()),
         },
     )
-    train_cpu = time.process_time() - t0
+    train_cpu = time.process_time() - t0 - record_cpu  # C-REPS's cost, not the recording's
     improve = improve_config(config)
     k = len(test.tasks)
     rows = []
@@ -240,6 +246,7 @@ def creps_job(
         "rows": [r for r in rows if r["n"] is not None],
         "extra_rows": [r for r in rows if r["n"] is None],
         "train_cpu_s": train_cpu,
+        "record_cpu_s": record_cpu,
         "cpu_s": time.process_time() - t0,
     }
 
