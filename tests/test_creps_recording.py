@@ -115,6 +115,19 @@ def test_a_damaged_file_is_refused(tmp_path, engine, smoke_config):
     path.write_bytes(bytes(data))
     with pytest.raises(RecordingError):
         read_creps(path)
+    out = CliRunner().invoke(main, ["inspect", str(path)])
+    assert "damaged" in out.output and "Traceback" not in out.output
+    # cut short (no footer): the data is intact, but a C-REPS run is not recovered in part
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data[:-300]))
+    with pytest.raises(RecordingError, match="ends inside"):
+        read_creps(path)
+    out = CliRunner().invoke(main, ["inspect", str(path)])
+    assert "run the study again" in out.output
+    out = CliRunner().invoke(main, ["inspect", str(path), "--recover", str(tmp_path / "r.mcap")])
+    assert out.exit_code == 2 and not (tmp_path / "r.mcap").exists()
+    (line,) = out.output.strip().splitlines()
+    assert line.startswith("error:") and "C-REPS" in line
 
 
 def test_the_study_records_creps_as_a_pure_side_output(smoke_study, tmp_path, monkeypatch):

@@ -220,6 +220,8 @@ def _diagnosis(loaded: Any, status: str, p: Path) -> tuple[str, str | None]:
         problem = loaded.problem or f"missing /run/info ({scan.problem or 'no data'})"
         return problem, "nothing can be salvaged: the run information is unreadable"
     problem = loaded.problem or (scan.problem if status != "complete" else "")
+    if status != "complete" and is_creps_recording(scan.provenance):
+        return problem, "a C-REPS run is recorded whole: run the study again to record it"
     hint = RECOVER_HINT.format(repro=program(), src=p)
     if status == "truncated":
         return problem, (
@@ -271,6 +273,10 @@ def recover(
         raise RecordingError(
             f"{src_p}: nothing to recover, /run/info is unreadable "
             f"({loaded.problem or loaded.scan.problem})"
+        )
+    if is_creps_recording(loaded.scan.provenance):
+        raise RecordingError(
+            f"{src_p}: a C-REPS run has no tasks to recover; run the study again to record it"
         )
     rec = loaded.recording()
     prefix = completed_recording(rec)
