@@ -20,7 +20,7 @@ from repro.present.view.style import TIMELINE_ROLLOUT, TIMELINE_TASK, param_name
 from repro.skill.analysis import SolvedCharts
 
 
-def _room_bounds() -> Any:
+def room_bounds() -> Any:
     """The room (walls, ceiling, floor) with a small margin, in the z-up 2-D views."""
     import rerun.blueprint as rrb
 
@@ -54,7 +54,7 @@ def _throw_view() -> Any:
         name="Throw at the cursor",
         origin="/",
         contents=["+ world/**", "- world/hits"],
-        visual_bounds=_room_bounds(),
+        visual_bounds=room_bounds(),
     )
 
 
@@ -66,7 +66,7 @@ def _hits_view() -> Any:
         name="Hits up to the cursor",
         origin="/",
         contents=["+ world/room/**", "+ world/targets", "+ world/hits"],
-        visual_bounds=_room_bounds(),
+        visual_bounds=room_bounds(),
         time_ranges=[
             rrb.VisibleTimeRange(
                 timeline,
@@ -246,7 +246,7 @@ def _manifold_tab(charts: SolvedCharts, params: Sequence[int], with_skill: bool)
         name="Targets by chart" + (" (shade: classifier)" if with_skill else ""),
         origin="/",
         contents=["+ world/room/**", "+ manifold/task_space/**"],
-        visual_bounds=_room_bounds(),
+        visual_bounds=room_bounds(),
     )
     return rrb.Vertical(
         rrb.Horizontal(task_space, *iso) if iso else task_space,
@@ -263,7 +263,7 @@ def _skill_tab(params: Sequence[int]) -> Any:
         name="Skill: predicted throws along the surface",
         origin="/",
         contents=["+ world/room/**", "+ skill/**"],
-        visual_bounds=_room_bounds(),
+        visual_bounds=room_bounds(),
     )
     return rrb.Horizontal(
         skill_world,

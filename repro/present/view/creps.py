@@ -20,15 +20,15 @@ from typing import Any
 import numpy as np
 
 from repro.core import safeio
-from repro.present.view.blueprint import _room_bounds
-from repro.present.view.log import _crosses, _Log, _strips
-from repro.present.view.scene import _log_room
+from repro.present.view.blueprint import room_bounds
+from repro.present.view.log import ViewLog, as_strips, crosses
+from repro.present.view.scene import log_room
 from repro.present.view.style import (
-    _MISS_COLOR,
     APPLICATION_ID,
+    MISS_COLOR,
     TIMELINE_ROLLOUT,
     TIMELINE_UPDATE,
-    _turbo,
+    turbo,
 )
 from repro.recording.creps import CrepsRecording, read_creps
 
@@ -45,10 +45,10 @@ _PLOTS = (
 
 def _colors(u: np.ndarray) -> np.ndarray:
     """The targets' colours: the turbo map over the arc length, as for PoWER's tasks."""
-    return _turbo(np.asarray(u, dtype=float) / 10.0)
+    return turbo(np.asarray(u, dtype=float) / 10.0)
 
 
-def _log_batches(log: _Log, run: CrepsRecording) -> None:
+def _log_batches(log: ViewLog, run: CrepsRecording) -> None:
     """Each update's batch in the room, one row per update (on ``update`` and ``rollout``)."""
     import rerun as rr
 
@@ -64,17 +64,17 @@ def _log_batches(log: _Log, run: CrepsRecording) -> None:
         log.at(
             "world/creps/hits",
             times,
-            rr.LineStrips2D(_strips(_crosses(hits)), colors=np.repeat(colors, 2, axis=0)),
+            rr.LineStrips2D(as_strips(crosses(hits)), colors=np.repeat(colors, 2, axis=0)),
         )
         segments = np.stack([targets, hits], axis=1)
         log.at(
             "world/creps/misses",
             times,
-            rr.LineStrips2D(_strips(segments), colors=[_MISS_COLOR], radii=0.005),
+            rr.LineStrips2D(as_strips(segments), colors=[MISS_COLOR], radii=0.005),
         )
 
 
-def _log_progress(log: _Log, run: CrepsRecording) -> None:
+def _log_progress(log: ViewLog, run: CrepsRecording) -> None:
     """Per update: the batch's distances and return, the KL and eta; per rollout: its own."""
     import rerun as rr
 
@@ -130,7 +130,7 @@ def _blueprint() -> Any:
         name="The batch at the cursor",
         origin="/",
         contents=["+ world/**"],
-        visual_bounds=_room_bounds(),
+        visual_bounds=room_bounds(),
     )
     tab = rrb.Horizontal(
         rrb.Vertical(room, rrb.TextDocumentView(origin="description"), row_shares=[3, 1]),
@@ -177,11 +177,11 @@ def write_creps_view(
         stream.set_log_time_enabled(False)
         stream.set_log_tick_enabled(False)
         stream.save(tmp, default_blueprint=_blueprint())
-        log = _Log(stream)
+        log = ViewLog(stream)
         log.static(
             "description", rr.TextDocument(_description(run), media_type=rr.MediaType.MARKDOWN)
         )
-        _log_room(log)
+        log_room(log)
         _log_batches(log, run)
         _log_progress(log, run)
         try:
