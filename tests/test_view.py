@@ -229,7 +229,7 @@ def test_view_opens_on_the_last_solved_tasks_final_throw(rec, full_view):
 
 
 def test_misses_are_coloured_segments_and_hits_are_crosses(rec, full_view):
-    from repro.present.view.log import _crosses
+    from repro.present.view.log import crosses
 
     summary, ents = full_view
     for path in ("/skill/errors", "/skill/hit_marks", "/world/throw/miss"):
@@ -240,7 +240,7 @@ def test_misses_are_coloured_segments_and_hits_are_crosses(rec, full_view):
     assert packed and white not in packed
     marks = _rows(summary.path, "/skill/hit_marks", "LineStrips2D:strips")[0]
     assert len(marks) == 2 * SWEEP
-    cross = _crosses(np.array([[1.0, 2.0]]), half=0.1)
+    cross = crosses(np.array([[1.0, 2.0]]), half=0.1)
     np.testing.assert_allclose(cross[0], [[0.9, 1.9], [1.1, 2.1]])
     np.testing.assert_allclose(cross[1], [[0.9, 2.1], [1.1, 1.9]])
 
@@ -350,6 +350,27 @@ def test_interrupted_recording_shows_its_completed_tasks(run_path, rec, tmp_path
     assert summary.rollouts == partial.tasks[-1].last_rollout + 1
     assert len(summary.warnings) == 1 and "\n" not in summary.warnings[0]
     assert read_rrd(summary.path)["/world/hits"].rows == summary.rollouts
+
+
+def test_the_threshold_is_the_recorded_configs(run_path, tmp_path):
+    """The drawn success threshold is the run's (read by `recorded_config`); a config this
+    version cannot read shows the paper's threshold, with a one-line warning naming it."""
+    wide = read_recording(run_path)
+    assert "threshold = 0.05" in wide.run_info.config_toml
+    wide.run_info.config_toml = wide.run_info.config_toml.replace(
+        "threshold = 0.05", "threshold = 0.2"
+    )
+    summary = write_view(wide, tmp_path / "wide.rrd", animate="none")
+    assert summary.warnings == []
+    np.testing.assert_allclose(_scalars(summary.path, "/progress/threshold"), 0.2)
+    bad = read_recording(run_path)
+    bad.run_info.config_toml = "not a config ["
+    with pytest.warns(ViewWarning, match="not valid TOML") as caught:
+        summary = write_view(bad, tmp_path / "bad.rrd", animate="none")
+    assert len(caught) == 1 and "\n" not in str(caught[0].message)
+    np.testing.assert_allclose(
+        _scalars(summary.path, "/progress/threshold"), dmc_dart.SUCCESS_RADIUS
+    )
 
 
 def test_unreadable_files_give_one_line_errors(run_path, tmp_path):

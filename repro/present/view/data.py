@@ -1,22 +1,22 @@
 """Preparing a recording for the view: the arrays the drawing functions need (no Rerun here).
 
-`_prepare` restricts a recording to its completed tasks (`_completed`, with a warning when
+`prepare_run` restricts a recording to its completed tasks (`_completed`, with a warning when
 anything was cut), finds each task's final-policy rollout, the run's success threshold, the
-flight time of every rollout and each task's colour (`_Run`); `select_animated` picks the
+flight time of every rollout and each task's colour (`PreparedRun`); `select_animated` picks the
 rollouts the replay film animates.
 """
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 
 import numpy as np
 
 import dmc_dart
 from dmc_dart.geometry import GRAVITY
-from repro.present.view.style import ANIMATE_CHOICES, _turbo
-from repro.recording import Recording, RecordingError
+from repro.core.config import ConfigError
+from repro.present.view.style import ANIMATE_CHOICES, turbo
+from repro.recording import Recording, RecordingError, recorded_config
 
 
 class ViewWarning(UserWarning):
@@ -63,7 +63,7 @@ def select_animated(
 
 
 @dataclass
-class _Run:
+class PreparedRun:
     """A recording's arrays as the logging functions need them."""
 
     rec: Recording
@@ -88,13 +88,15 @@ class _Run:
         return _first_rollout(self.rec)
 
 
-def _config_threshold(config_toml: str) -> float:
-    """The success threshold (m) of a run's config (the paper's 5 cm when absent)."""
+def _config_threshold(rec: Recording) -> tuple[float, list[str]]:
+    """The success threshold (m) of the run's config (`recorded_config`), and a warning when this
+    version of repro cannot read that config (the paper's threshold is shown instead)."""
     try:
-        data = tomllib.loads(config_toml)
-    except tomllib.TOMLDecodeError:
-        return dmc_dart.SUCCESS_RADIUS
-    return float(data.get("experiment", {}).get("threshold", dmc_dart.SUCCESS_RADIUS))
+        return recorded_config(rec).experiment.threshold, []
+    except ConfigError as err:
+        where = rec.path if rec.path is not None else "recording"
+        radius = dmc_dart.SUCCESS_RADIUS
+        return radius, [f"{where}: {err}; showing the paper's {100 * radius:.0f} cm threshold"]
 
 
 def _completed(rec: Recording) -> tuple[Recording, list[str]]:
@@ -136,8 +138,9 @@ def _first_rollout(rec: Recording) -> int:
     return int(rec.rollouts.rollout[0]) if len(rec.rollouts) else 0
 
 
-def _prepare(rec: Recording, update0: int = 0) -> _Run:
-    """The arrays of ``rec``'s completed tasks the drawing needs (`_Run`); raises without any.
+def prepare_run(rec: Recording, update0: int = 0) -> PreparedRun:
+    """The arrays of ``rec``'s completed tasks the drawing needs (`PreparedRun`); raises
+    without any.
 
     ``rec`` is a whole run, or consecutive tasks of one (`LiveView`): their rollouts then start
     at a later run-wide index and their updates at the run-wide index ``update0``. Rows of
@@ -163,22 +166,22 @@ def _prepare(rec: Recording, update0: int = 0) -> _Run:
             final[k] = rows.start + int(match[0])
         else:  # not an executed policy (should not happen): the task's closest rollout
             final[k] = rows.start + int(np.argmin(ro.distances[rows]))
-    threshold = _config_threshold(rec.run_info.config_toml)
+    threshold, unread = _config_threshold(rec)
     _, _, flight = dmc_dart.ballistic_hit(ro.release_pos, ro.release_vel, GRAVITY)
     assert ro.joint_offsets is not None
-    return _Run(
+    return PreparedRun(
         rec=rec,
         n_tasks=n_tasks,
         n_rollouts=len(ro),
         targets=targets,
         target_u=target_u,
         solved=np.array([t.solved for t in rec.tasks]),
-        task_colors=_turbo(target_u / dmc_dart.SURFACE_LENGTH),
+        task_colors=turbo(target_u / dmc_dart.SURFACE_LENGTH),
         final_rollout=final,
         threshold=threshold,
         flight_time=np.asarray(flight, dtype=np.float64),
         traj_len=np.diff(ro.joint_offsets),
-        warnings=notes,
+        warnings=notes + unread,
         task_row=ro.task_id - rec.tasks[0].task_id,
         update0=update0,
     )
