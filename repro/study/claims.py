@@ -266,23 +266,7 @@ def own_claims(metrics: Mapping) -> list[dict]:
         t = _nearest_test(tests, "plain", "reuse", key, n)
         out.append(_test_claim(f"reuse_{short}_n{n}", t, "b lower", n, measure=key))
     reuse_curve = metrics["distance_before_learning_m"].get("reuse", [])
-    p, n_used = nearest_point(reuse_curve, n)
-    if p is not None:
-        goal = REUSE_GOAL["distance_before_learning_m"]
-        v = bound_verdict(p["ci_low"], p["ci_high"], goal)
-        out.append(
-            _row(
-                f"reuse_goal_distance_n{n}",
-                goal,
-                p["mean"],
-                p["ci_low"],
-                p["ci_high"],
-                0.0,
-                v,
-                n=n,
-                n_used=n_used,
-            )
-        )
+    out += _goal_row(f"reuse_goal_distance_n{n}", reuse_curve, "distance_before_learning_m", n)
     out += _hindsight_claims(metrics, n)
     own = ("paper", "paper_reuse", "paper_hindsight")  # the paper's skill, with reuse or not
     for other in [m for m in metrics.get("methods", {}) if m not in own]:
@@ -313,25 +297,19 @@ def _hindsight_claims(metrics: Mapping, n: int) -> list[dict]:
         ("distance_before_learning_m", "distance"),
         ("updates_to_threshold", "updates"),
     ):
-        p, n_used = nearest_point(curves.get(key, []), n)
-        if p is None:
-            continue
-        goal = REUSE_GOAL[key]
-        v = bound_verdict(p["ci_low"], p["ci_high"], goal)
-        out.append(
-            _row(
-                f"hindsight_goal_{short}_n{n}",
-                goal,
-                p["mean"],
-                p["ci_low"],
-                p["ci_high"],
-                0.0,
-                v,
-                n=n,
-                n_used=n_used,
-            )
-        )
+        out += _goal_row(f"hindsight_goal_{short}_n{n}", curves.get(key, []), key, n)
     return out
+
+
+def _goal_row(claim_id: str, curve: list[dict], key: str, n: int) -> list[dict]:
+    """The claim that `curve` (a measure's points over n) at the size nearest `n` meets the
+    reuse goal `REUSE_GOAL[key]` (`bound_verdict` of its interval); [] when nothing was run."""
+    p, n_used = nearest_point(curve, n)
+    if p is None:
+        return []
+    goal = REUSE_GOAL[key]
+    v = bound_verdict(p["ci_low"], p["ci_high"], goal)
+    return [_row(claim_id, goal, p["mean"], p["ci_low"], p["ci_high"], 0.0, v, n=n, n_used=n_used)]
 
 
 def claims_table(metrics: Mapping, structure: Mapping, init_rule: str) -> list[dict]:
