@@ -253,6 +253,22 @@ def engine():
         yield e
 
 
+def test_a_run_does_not_depend_on_the_callers_blas_threads(engine) -> None:
+    """A Ray worker runs with one BLAS thread, a driver with several: at 400 rollouts a batch,
+    OpenBLAS splits the update's products over its threads, which changes their rounding, so
+    the run must be the same bit for bit whatever its caller's limit is."""
+    from threadpoolctl import threadpool_limits
+
+    targets = np.array([[2.0, 1.0], [0.0, 3.0]])
+    config = DartCrepsConfig(rollouts_per_update=400)
+    runs = []
+    for threads in (2, 1):
+        with threadpool_limits(limits=threads, user_api="blas"):
+            runs.append(run_creps_dart(engine, 800, targets, config, seed=3).learner.policy)
+    for name in ("a", "A", "cov"):
+        np.testing.assert_array_equal(getattr(runs[0], name), getattr(runs[1], name))
+
+
 # --- C-REPS in `repro reproduce` (repro.study.creps_eval) ---------------------------------------
 
 

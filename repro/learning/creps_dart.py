@@ -43,6 +43,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 import dmc_dart
 from repro.learning.creps import Creps, CrepsSettings, LinearGaussianPolicy, UpdateInfo
@@ -173,7 +174,18 @@ def run_creps_dart(
     every batch after its update (to record it): ``sim`` the engine's result of the batch (its
     hits and surfaces), ``learner.policy`` the updated policy, ``learner.history[-1]`` the
     update's `UpdateInfo`. It only reads: the run is the same with or without it.
+
+    The run's linear algebra uses one BLAS thread: a batch of hundreds of rollouts is large
+    enough for OpenBLAS to split its products over threads, which changes their rounding (by
+    about 1e-10), so without the limit a run's policies and recording would depend on the
+    thread count of the process it runs in (a Ray worker has one, a driver several).
     """
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run(engine, n_rollouts, eval_targets, config, seed, checkpoints, on_batch)
+
+
+def _run(engine, n_rollouts, eval_targets, config, seed, checkpoints, on_batch):
+    """`run_creps_dart`'s loop, under its thread limit."""
     config = DartCrepsConfig() if config is None else config
     learner_ss, target_ss = np.random.SeedSequence(seed).spawn(2)
     learner = make_learner(config, np.random.default_rng(learner_ss))
