@@ -32,7 +32,7 @@ from repro.study.jobs import VARIANTS
 from repro.study.measures import nearest_point
 from repro.study.paper import PAPER, REUSE_QUOTES
 
-__all__ = ["FigureFacts", "report_context", "report_markdown"]
+__all__ = ["FigureFacts", "report_context", "report_markdown", "stopped_improvements"]
 
 FigureFacts = Mapping[str, Any]
 """What `repro.present.report.draw_figures` drew that the text names: ``files`` (figure key ->
@@ -409,14 +409,41 @@ def _reuse_sources(metrics, ev, config) -> dict[str, Any] | None:
                 "samples": samples,
             }
         )
+    n_used = nearest_point(methods["paper_hindsight"]["distance_before_learning_m"], n)[1]
     return {
-        "n": nearest_point(methods["paper_hindsight"]["distance_before_learning_m"], n)[1],
+        "n": n_used,
         "rows": rows,
+        "stopped": stopped_improvements(metrics, ev, "paper_hindsight", n_used),
         "source": config.reproduce.reuse_source,
         "reuse_cap": config.reproduce.reuse_max_per_task,
         "hindsight_cap": config.reproduce.hindsight_max_per_task,
         "goal_distance": cc.REUSE_GOAL["distance_before_learning_m"],
         "goal_updates": cc.REUSE_GOAL["updates_to_threshold"],
+    }
+
+
+def stopped_improvements(metrics, ev, method: str, n: int | None) -> dict[str, Any] | None:
+    """The improvements of `method` at n that stopped at the cap (metrics.json ``censored``,
+    `repro.study.censored`): how many of how many, their share of all the updates counted at
+    n (the restricted mean's numerator), and per task its seed, target angle, where the
+    prediction landed, and whether scratch and the plain skill fared the same; None when the
+    metrics do not list them."""
+    censored = metrics.get("censored")
+    if censored is None or n is None:
+        return None
+    rows = [r for r in ev.get("methods_results", []) if r["method"] == method and r["n"] == n]
+    total = sum(u for r in rows for u in r["updates"] if u is not None)
+    tasks = [t for t in censored["tasks"] if t["method"] == method and t["n"] == n]
+    return {
+        "count": len(tasks),
+        "of": sum(len(r["updates"]) for r in rows),
+        "cap": censored["cap"],
+        "share": (sum(t["updates"] for t in tasks) / total) if total else None,
+        "tasks": tasks,
+        "seeds": sorted({t["seed"] for t in tasks}),
+        "all_floor": bool(tasks) and all(t["hit_surface"] == "floor" for t in tasks),
+        "scratch_solved": sum(1 for t in tasks if t["scratch_solved"]),
+        "plain_censored": sum(1 for t in tasks if t["plain_censored"]),
     }
 
 

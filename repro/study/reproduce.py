@@ -110,7 +110,11 @@ Report folder: the figures (`FIGURES`), ``REPORT.md`` and ``metrics.json`` with
 ``seeds``, ``elapsed_s``
     per stage ``{wall_s, cpu_s, cpu_per_wall}`` (CPU of all processes);
 ``counts``
-    held-out tasks with a theta*, censored improvements, skills that could not be fitted.
+    held-out tasks with a theta*, censored improvements, skills that could not be fitted;
+``censored``
+    ``{cap, tasks}``: every improvement (method, seed, n, held-out task) that stopped at the cap,
+    with its target, the predicted throw's hit and surface, and whether PoWER solved the same
+    task from scratch and from the plain skill's prediction (`repro.study.censored`).
 
 Speed: one `repro.learning.engine.Engine` per process with ``nthread=0`` (a batch of 20 rollouts
 run on two

@@ -22,6 +22,7 @@ from repro.skill.charts import DEFAULT_N_NEIGHBORS
 from repro.skill.dataset import training_set
 from repro.skill.fitting import chart_report, fit_dataset, recording_config
 from repro.skill.metrics import GROUPS, R2_GROUPS, relative_error
+from repro.study.censored import censored_tasks
 from repro.study.claims import claims_table
 from repro.study.comparisons import comparison_metrics, comparison_tests
 from repro.study.inference import OTHER_CAPS, km_entry, paired_tests, speed_up, updates_km
@@ -564,6 +565,7 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
     held = _held_out(seeds, rec_dir)
     scratch_censored = metrics["updates_from_scratch"]["censored"]
     metrics["counts"] = _counts(table, config, len(seeds), held, scratch_censored)
+    metrics["censored"] = censored_tasks(evaluation, config, rec_dir)
     metrics["claims"] = claims_table(metrics, structure, evaluation["init_rule"])
     extra = {
         "config": config,
