@@ -330,7 +330,7 @@ def _test(a: str, n: int, verdict: str) -> dict:
         "b": "creps",
         "measure": "distance_before_learning_m",
         "n": n,
-        "median_diff": 0.5,
+        "mean_diff": 0.5,
         "ci_low": 0.2,
         "ci_high": 0.8,
         "p_holm": 0.01,

@@ -55,7 +55,7 @@ def test_speed_up_ratios_and_their_cap():
 
 
 def test_paired_tests_decide_with_holm_across_sizes():
-    seeds = list(range(4))
+    seeds = list(range(8))
     a = [row(s, n, distance=[0.5] * 6, updates=(1,) * 6) for s in seeds for n in (2, 4)]
     b = [row(s, 2, "reuse", distance=[0.5] * 6, updates=(1,) * 6) for s in seeds]
     b += [
@@ -65,8 +65,34 @@ def test_paired_tests_decide_with_holm_across_sizes():
     tests = inf.paired_tests(a, b, "plain", "reuse", seeds, [2, 4], {"d": "distance_m"})
     assert [(t["n"], t["verdict"]) for t in tests] == [(2, "undecided"), (4, "b lower")]
     t4 = tests[1]
-    assert t4["pairs"] == 24 and t4["p_holm"] == pytest.approx(min(1.0, 2 * t4["p"]))
-    assert t4["ci_high"] < 0 and t4["median_diff"] == pytest.approx(-0.325)
-    assert tests[0]["p"] == 1.0 and tests[0]["median_diff"] == 0.0
+    assert t4["pairs"] == 48 and t4["seeds"] == 8
+    assert t4["p"] == pytest.approx(2 / 2**8)  # every seed lower: the exact signed-rank p
+    assert t4["p_holm"] == pytest.approx(min(1.0, 2 * t4["p"]))
+    assert t4["mean_diff"] == pytest.approx(-0.325) and t4["ci_high"] < 0
+    assert t4["median_diff"] == pytest.approx(-0.325)
+    assert tests[0]["p"] == 1.0 and tests[0]["mean_diff"] == 0.0
     flipped = inf.paired_tests(b, a, "reuse", "plain", seeds, [4], {"d": "distance_m"})
     assert flipped[0]["verdict"] == "b higher"
+
+
+def test_the_seed_is_the_unit_of_the_paired_test():
+    """Many tasks of few seeds are not many observations: 5 seeds whose every task is lower
+    give 150 pairs but only 5 per-seed means, and the signed-rank test of 5 values cannot go
+    below p = 2/32, so the comparison stays undecided."""
+    seeds = list(range(5))
+    a = [row(s, 2, distance=[0.5] * 30, updates=(1,) * 30) for s in seeds]
+    b = [row(s, 2, "reuse", distance=[0.2] * 30, updates=(1,) * 30) for s in seeds]
+    (t,) = inf.paired_tests(a, b, "plain", "reuse", seeds, [2], {"d": "distance_m"})
+    assert t["pairs"] == 150 and t["seeds"] == 5
+    assert t["p"] == pytest.approx(2 / 2**5) and t["verdict"] == "undecided"
+
+
+def test_a_verdict_needs_its_interval_off_zero():
+    """15 seeds a little lower and one far higher: the signed-rank p is small, but the mean
+    difference's interval over seeds straddles 0, so no direction is claimed."""
+    seeds = list(range(16))
+    a = [row(s, 2, distance=[1.0], updates=(1,)) for s in seeds]
+    b = [row(s, 2, "reuse", distance=[0.0 if s else 13.0], updates=(1,)) for s in seeds]
+    (t,) = inf.paired_tests(a, b, "plain", "reuse", seeds, [2], {"d": "distance_m"})
+    assert t["p_holm"] < inf.ALPHA
+    assert t["ci_low"] < 0 < t["ci_high"] and t["verdict"] == "undecided"

@@ -94,21 +94,6 @@ def test_wilcoxon_p_handles_ties_and_empty_input():
     assert st.wilcoxon_p([-1.0, 1.0] * 6) > 0.5
 
 
-def test_paired_median_diff_resamples_whole_seeds():
-    m, lo, hi = st.paired_median_diff([[-1.0, -2.0, -3.0], [-1.0, -1.0], [-4.0]])
-    assert m == -1.5 and -4.0 <= lo <= m <= hi <= -1.0
-    same = st.paired_median_diff([[-1.0], [-1.0]])
-    assert same == (-1.0, -1.0, -1.0)
-    assert math.isnan(st.paired_median_diff([[], []])[0])
-
-
-def test_weighted_median_follows_np_median():
-    v = np.array([1.0, 2.0, 3.0, 4.0])
-    w = np.array([[1, 1, 1, 1], [1, 1, 1, 0], [0, 0, 0, 0], [0, 2, 0, 1]], dtype=float)
-    out = st._weighted_median(v, w)
-    assert out[:2].tolist() == [2.5, 2.0] and math.isnan(out[2]) and out[3] == 2.0
-
-
 def test_holm_adjusts_in_step_down_order():
     adj = st.holm([0.01, 0.04, None, 0.03])
     assert adj[0] == pytest.approx(0.03) and adj[2] is None

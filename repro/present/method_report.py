@@ -83,11 +83,11 @@ def _verdict(tests: Sequence[dict], a: str, n: int) -> dict | None:
 
 
 def _paired_text(t: dict | None) -> str:
-    """A paired test's median difference (cm) with its interval and Holm p; "-" when absent,
-    the parts that could not be computed (e.g. from one seed) left out."""
-    if not t or t.get("median_diff") is None:
+    """A paired test's mean difference over seeds (cm) with its interval and Holm p; "-" when
+    absent, the parts that could not be computed (e.g. from one seed) left out."""
+    if not t or t.get("mean_diff") is None:
         return "-"
-    text = f"{100 * t['median_diff']:.0f}"
+    text = f"{100 * t['mean_diff']:.0f}"
     if t.get("ci_low") is not None and t.get("ci_high") is not None:
         text += f" [{100 * t['ci_low']:.0f}, {100 * t['ci_high']:.0f}]"
     if t.get("p_holm") is not None:

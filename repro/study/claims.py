@@ -200,7 +200,7 @@ def _test_claim(claim_id: str, test: Mapping | None, expect: str, n: int, **more
     return _row(
         claim_id,
         None,
-        test["median_diff"],
+        test["mean_diff"],
         test["ci_low"],
         test["ci_high"],
         0.0,
@@ -209,6 +209,7 @@ def _test_claim(claim_id: str, test: Mapping | None, expect: str, n: int, **more
         n_used=test["n"],
         p_holm=test["p_holm"],
         pairs=test["pairs"],
+        seeds=test["seeds"],
         expect=expect,
         **more,
     )

@@ -11,11 +11,18 @@
     cap), each ``{value, ci_low, ci_high}`` with scratch and the variant resampled with the same
     seeds; at the stated cap and re-censored at every smaller cap of `OTHER_CAPS`.
 ``tests``
-    Paired comparisons over (seed, held-out task) pairs: the Wilcoxon signed-rank test, Holm's
-    correction across the training-set sizes of one comparison (a, b, measure), the median
-    paired difference b - a with a bootstrap interval over seeds, and a verdict. Update counts
-    are compared as recorded, a censored improvement counting as the cap on either side: both
-    sides share the cap, so the test compares min(T, cap), which is defined for every pair.
+    Paired comparisons of two methods on the same held-out tasks of the same seeds. The seed is
+    the unit of replication (its training set is shared by its held-out tasks, whose paired
+    differences are therefore not independent), so each seed gives one number, the mean of its
+    tasks' paired differences b - a, and the test is the Wilcoxon signed-rank test of those
+    per-seed means (Pratt's zero handling), with Holm's correction across the training-set
+    sizes of one comparison (a, b, measure). The effect is their mean over seeds with a
+    percentile-bootstrap interval over seeds; the verdict is a direction only when the Holm p
+    is below `ALPHA` and that interval excludes 0 on the same side. With k seeds the smallest
+    two-sided p is 2 / 2^k (0.0625 for 5 seeds): fewer than 6 seeds never decide a comparison.
+    The pooled median of the (seed, task) differences is kept beside it as a descriptor. Update
+    counts are compared as recorded, a censored improvement counting as the cap on either side:
+    both sides share the cap, so the test compares min(T, cap), which is defined for every pair.
 """
 
 from __future__ import annotations
@@ -29,10 +36,10 @@ import numpy as np
 from repro.study.measures import json_number
 from repro.study.statistics import (
     bootstrap,
+    bootstrap_mean,
     holm,
     km_histograms,
     km_summary,
-    paired_median_diff,
     recensor,
     wilcoxon_p,
 )
@@ -218,12 +225,6 @@ def _diffs(row_a: Mapping | None, row_b: Mapping | None, field: str) -> list[flo
     ]
 
 
-def _direction(median: float, diffs: Sequence[float]) -> float:
-    if median != 0 and math.isfinite(median):
-        return median
-    return float(np.mean(diffs)) if diffs else 0.0
-
-
 def paired_tests(
     rows_a: Sequence[Mapping],
     rows_b: Sequence[Mapping],
@@ -233,10 +234,11 @@ def paired_tests(
     sizes: Sequence[int],
     measures: Mapping[str, str] = PAIRED_MEASURES,
 ) -> list[dict]:
-    """The paired tests of b against a, one per measure and size n: ``{a, b, measure, n, pairs,
-    median_diff, ci_low, ci_high, p, p_holm, verdict}``. The verdict is "b lower" / "b higher"
-    (Holm-adjusted p below `ALPHA`; the direction is the median difference's sign, or the mean
-    difference's when the median is 0) or "undecided"."""
+    """The paired tests of b against a, one per measure and size n: ``{a, b, measure, n, seeds,
+    pairs, mean_diff, ci_low, ci_high, median_diff, p, p_holm, verdict}`` (see the module
+    docstring: one mean paired difference per seed, tested and averaged over seeds). The
+    verdict is "b lower" / "b higher" (Holm-adjusted p below `ALPHA` and the interval of
+    ``mean_diff`` on that side of 0) or "undecided"."""
     index_a = {(r["seed"], int(r["n"])): r for r in rows_a}
     index_b = {(r["seed"], int(r["n"])): r for r in rows_b}
     out = []
@@ -246,28 +248,39 @@ def paired_tests(
             per_seed = [
                 _diffs(index_a.get((s, int(n))), index_b.get((s, int(n))), field) for s in seeds
             ]
+            seed_means = [float(np.mean(ds)) for ds in per_seed if ds]
             flat = [d for ds in per_seed for d in ds]
-            med, lo, hi = paired_median_diff(per_seed)
+            mean, lo, hi = bootstrap_mean(seed_means)
             family.append(
                 {
                     "a": a,
                     "b": b,
                     "measure": key,
                     "n": int(n),
+                    "seeds": len(seed_means),
                     "pairs": len(flat),
-                    "median_diff": json_number(med),
+                    "mean_diff": json_number(mean),
                     "ci_low": json_number(lo),
                     "ci_high": json_number(hi),
-                    "p": wilcoxon_p(flat),
-                    "_direction": _direction(med, flat),
+                    "median_diff": json_number(float(np.median(flat)) if flat else math.nan),
+                    "p": wilcoxon_p(seed_means),
                 }
             )
         for t, p_holm in zip(family, holm([t["p"] for t in family]), strict=True):
-            direction = t.pop("_direction")
             t["p_holm"] = p_holm
-            significant = p_holm is not None and p_holm < ALPHA and direction != 0
-            t["verdict"] = (
-                ("b lower" if direction < 0 else "b higher") if significant else "undecided"
-            )
+            t["verdict"] = _verdict(t, p_holm)
         out += family
     return out
+
+
+def _verdict(test: Mapping, p_holm: float | None) -> str:
+    """ "b lower" / "b higher" when the Holm p is below `ALPHA` and the mean difference's interval
+    lies on one side of 0; otherwise "undecided" (also without an interval: one seed)."""
+    lo, hi = test["ci_low"], test["ci_high"]
+    if p_holm is None or p_holm >= ALPHA or lo is None or hi is None:
+        return "undecided"
+    if hi < 0:
+        return "b lower"
+    if lo > 0:
+        return "b higher"
+    return "undecided"

@@ -26,11 +26,11 @@ Choices, and why:
   below. Re-censoring at a smaller cap c (counts above c censored at c) shows how a summary moves
   with the cap.
 - **Paired tests.** Variants and methods are measured on the same held-out tasks of the same
-  seeds, so they are compared pair by pair (seed, task) with the Wilcoxon signed-rank test
-  (Pratt's treatment of zero differences: they are ranked, then dropped, so many ties at 0
-  updates do not inflate the evidence), Holm's step-down correction across the training-set
-  sizes of one comparison, and the median paired difference with a bootstrap interval over
-  seeds (clusters: tasks of one seed share its training set, so they are not independent).
+  seeds. The tasks of one seed share its training set, so their paired differences are not
+  independent: the seed is the unit, each seed's mean paired difference is one observation,
+  and those are compared with the Wilcoxon signed-rank test (Pratt's treatment of zero
+  differences: ranked, then dropped) and Holm's step-down correction across the training-set
+  sizes of one comparison (`repro.study.inference.paired_tests`).
 - **Shares of seeds** (how many seeds show 2 charts): the Clopper-Pearson exact interval.
 """
 
@@ -52,7 +52,6 @@ __all__ = [
     "holm",
     "km_histograms",
     "km_summary",
-    "paired_median_diff",
     "percentile_interval",
     "recensor",
     "seed_weights",
@@ -196,36 +195,6 @@ def wilcoxon_p(diffs) -> float | None:
     if not np.any(d != 0):
         return 1.0
     return float(stats.wilcoxon(d, zero_method="pratt").pvalue)
-
-
-def _weighted_median(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Median of `values` (sorted, (p,)) under each row of `weights` ((m, p)); NaN where a row's
-    weights are all 0. Same convention as np.median (the mean of the two middle values)."""
-    cw = np.cumsum(weights, axis=1)
-    total = cw[:, -1:]
-    lo = np.argmax(cw >= total / 2, axis=1)
-    hi = np.argmax(cw > total / 2, axis=1)
-    out = (values[lo] + values[hi]) / 2
-    return np.where(total[:, 0] > 0, out, np.nan)
-
-
-def paired_median_diff(
-    diffs_per_seed: Sequence[Sequence[float]], confidence: float = CONFIDENCE
-) -> tuple[float, float, float]:
-    """Median of the pooled paired differences and its percentile-bootstrap interval, resampling
-    seeds (each seed's differences stay together)."""
-    values, owner = [], []
-    for i, seed_diffs in enumerate(diffs_per_seed):
-        d = np.asarray(seed_diffs, dtype=float)
-        d = d[np.isfinite(d)]
-        values.extend(d.tolist())
-        owner.extend([i] * d.size)
-    if not values:
-        return math.nan, math.nan, math.nan
-    order = np.argsort(values, kind="stable")
-    v = np.asarray(values)[order]
-    own = np.asarray(owner)[order]
-    return bootstrap(lambda w: _weighted_median(v, w[:, own]), len(diffs_per_seed), confidence)
 
 
 def holm(pvalues: Sequence[float | None]) -> list[float | None]:
