@@ -34,15 +34,12 @@ from typing import Any
 
 import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
-from repro import __version__ as _REPRO_VERSION
 from repro.recording.codec import decode_run_info, encode_run_info
-from repro.recording.provenance import media_type
+from repro.recording.mcapfile import create_mcap
 from repro.recording.records import (
     MJCF_ATTACHMENT,
     NS_PER_ROLLOUT,
-    PROVENANCE_METADATA,
     TOPIC_RUN_INFO,
     RecordingError,
     RunInfo,
@@ -173,31 +170,25 @@ class CrepsWriter:
         if mjcf is not None and hashlib.sha256(mjcf).hexdigest() != run_info.mjcf_sha256:
             raise ValueError(f"attachment {MJCF_ATTACHMENT} does not match RunInfo.mjcf_sha256")
         self.path = Path(path)
-        self._file = open(self.path, "wb" if overwrite else "xb")
         self._closed = False
         self._next_rollout = 0
         self._update = 0
         self._seq: dict[int, int] = {}
         self.cpu_s = 0.0
         """CPU seconds spent in `write_batch` and `close` (what recording costs)."""
-        self._mcap = Writer(
-            self._file,
-            compression=CompressionType.ZSTD,
-            enable_crcs=True,
-            enable_data_crcs=True,
+        opened = create_mcap(
+            self.path,
+            overwrite=overwrite,
+            provenance={**provenance, "kind": CREPS_KIND},
+            attachments=attachments,
+            topics={t: (name, file_descriptor_set(t)) for t, name in CREPS_TOPIC_SCHEMAS.items()},
         )
-        self._mcap.start(profile="", library=f"repro {_REPRO_VERSION}; {LIBRARY_IDENTIFIER}")
-        self._mcap.add_metadata(PROVENANCE_METADATA, {**provenance, "kind": CREPS_KIND})
-        for name, blob in attachments.items():
-            self._mcap.add_attachment(
-                create_time=0, log_time=0, name=name, media_type=media_type(name), data=blob
-            )
-        self._channels = {}
-        for topic, schema_name in CREPS_TOPIC_SCHEMAS.items():
-            data = file_descriptor_set(topic)
-            sid = self._mcap.register_schema(schema_name, "protobuf", data)
-            self._channels[topic] = self._mcap.register_channel(topic, "protobuf", sid)
-        self._add(TOPIC_RUN_INFO, 0, encode_run_info(run_info))
+        self._file, self._mcap, self._channels = opened.file, opened.writer, opened.channels
+        try:
+            self._add(TOPIC_RUN_INFO, 0, encode_run_info(run_info))
+        except BaseException:
+            self._file.close()
+            raise
 
     def _add(self, topic: str, log_time: int, data: bytes) -> None:
         channel = self._channels[topic]

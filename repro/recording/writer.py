@@ -11,23 +11,19 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
-from repro import __version__ as _REPRO_VERSION
 from repro.recording.codec import encode_rollouts, encode_run_info, encode_task, encode_update
+from repro.recording.mcapfile import create_mcap
 from repro.recording.order import MessageOrder
-from repro.recording.provenance import media_type
 from repro.recording.records import (
     DEFAULT_CHUNK_SIZE,
     MJCF_ATTACHMENT,
     NS_PER_ROLLOUT,
-    PROVENANCE_METADATA,
     TOPIC_ROLLOUT,
     TOPIC_RUN_INFO,
     TOPIC_TASK,
     TOPIC_UPDATE,
     Recording,
-    RecordingExistsError,
     RolloutBatch,
     RunInfo,
     TaskRecord,
@@ -101,37 +97,17 @@ class RecordingWriter:
         self._closed = False
         self._seq = MessageOrder(run_info.n_tasks)
         self._n_sequence: Counter[int] = Counter()
+        schema_data = descriptor_set_bytes()
+        opened = create_mcap(
+            self.path,
+            overwrite=overwrite,
+            provenance=provenance,
+            attachments=attachments,
+            topics={topic: (name, schema_data) for topic, name in TOPIC_SCHEMAS.items()},
+            chunk_size=chunk_size,
+        )
+        self._file, self._mcap, self._channels = opened.file, opened.writer, opened.channels
         try:
-            self._file = open(self.path, "wb" if overwrite else "xb")
-        except FileExistsError:
-            raise RecordingExistsError(
-                f"{self.path} already exists (refusing to overwrite it)"
-            ) from None
-        except OSError as err:
-            raise ValueError(f"cannot create {self.path}: {err.strerror}") from None
-        try:
-            self._mcap = Writer(
-                self._file,
-                chunk_size=chunk_size,
-                compression=CompressionType.ZSTD,
-                enable_crcs=True,
-                enable_data_crcs=True,
-            )
-            self._mcap.start(profile="", library=f"repro {_REPRO_VERSION}; {LIBRARY_IDENTIFIER}")
-            self._mcap.add_metadata(PROVENANCE_METADATA, provenance)
-            for name, blob in attachments.items():
-                self._mcap.add_attachment(
-                    create_time=0,
-                    log_time=0,
-                    name=name,
-                    media_type=media_type(name),
-                    data=bytes(blob),
-                )
-            schema_data = descriptor_set_bytes()
-            self._channels: dict[str, int] = {}
-            for topic, schema_name in TOPIC_SCHEMAS.items():
-                schema_id = self._mcap.register_schema(schema_name, "protobuf", schema_data)
-                self._channels[topic] = self._mcap.register_channel(topic, "protobuf", schema_id)
             self._add(TOPIC_RUN_INFO, 0, encode_run_info(run_info))
             self._mcap.flush()
             self._file.flush()
