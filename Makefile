@@ -11,7 +11,7 @@ VIEW_STAMP := $(VENV)/.installed-view
 DEV_STAMP  := $(VENV)/.installed-dev
 export MUJOCO_GL ?= disable
 
-.PHONY: setup test test-fast test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean results check-docs reach
+.PHONY: setup test test-fast test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean results results-copy check-docs reach
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -88,9 +88,9 @@ calibrate: $(STAMP)
 	$(BIN)/repro calibrate --config paper --param power.sigma_g --values 0.25,0.3,0.35,0.4,0.5 \
 		--first-seed 100 --seeds 20
 
-## ablation: the study once per design choice, into reports/ablation/
+## ablation: the study once per design choice, into reports/ablation/ (replacing an earlier one)
 ablation: $(STAMP)
-	$(BIN)/repro ablation --config paper --seeds 5 --out reports/ablation
+	$(BIN)/repro ablation --config paper --seeds 5 --out reports/ablation --force
 
 ## sweep: the exploration widths and the importance sampler, on Ray, into reports/sweep-exploration/ (the paper's skill only: the comparisons of other methods and active selection are off)
 sweep: $(STAMP)
@@ -119,6 +119,10 @@ results: $(STAMP)
 	$(MAKE) reproduce
 	$(MAKE) beyond
 	$(MAKE) ablation
+	$(MAKE) results-copy
+
+## results-copy: the copy step of make results alone (reports/ into results/, each with PROVENANCE.json naming HEAD), then the generated docs
+results-copy: $(STAMP)
 	commit=$$(git rev-parse HEAD); dirty=$$(test -z "$$(git status --porcelain -- repro dmc_dart configs)" && echo false || echo true); \
 	for pair in $(RESULTS); do \
 		name=$${pair%%:*}; target=$${pair##*:}; \
