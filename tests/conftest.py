@@ -61,6 +61,13 @@ def _built_once(tmp_path_factory, name: str, build: Callable[[Path], object]):
     return json.loads(done.read_text())
 
 
+@pytest.fixture(scope="session")
+def built_once(tmp_path_factory) -> Callable[[str, Callable[[Path], object]], object]:
+    """`built_once(name, build)`: `build(folder)`'s JSON result, computed once per session for
+    every xdist worker (`_built_once`), for a module's own read-only inputs."""
+    return lambda name, build: _built_once(tmp_path_factory, name, build)
+
+
 #: `repro run` settings of the shared smoke recording (seed 0): 6 tasks of the smoke config.
 SMOKE_RUN = ("--config", "smoke", "--set", "experiment.n_tasks=6")
 

@@ -5,12 +5,20 @@ complete old result or the complete new one, the next command puts right what th
 
 The old results are stand-ins (every file says "old NAME", plus a figure the new result does
 not have and a file of the user's), so that old, new and a mixture are told apart by content.
+
+The killed commands are real processes; the next command, which finds what the kill left, runs
+in this process (`CliRunner`). The study and the report the tests compare with are built once
+for every xdist worker (read-only: a test that runs `repro report` on the recordings copies
+them first, since every command locks the folders it reads), so the tests spread over the
+workers.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -19,7 +27,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from click.testing import CliRunner
 
+from repro.cli import main
 from repro.core import replacing, safeio
 from repro.study.jobs import file_sha256
 
@@ -35,9 +45,8 @@ SMALL = [
 
 
 def kills(test):
-    """Marks a test that kills commands: integration (real processes, a small study), on the
-    one xdist worker that builds the study the module's tests share."""
-    return pytest.mark.integration(pytest.mark.xdist_group("replace")(test))
+    """Marks a test that kills commands: integration (real processes, a small study)."""
+    return pytest.mark.integration(test)
 
 
 def env() -> dict[str, str]:
@@ -48,10 +57,39 @@ def run(args: list[str], timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run(args, env=env(), capture_output=True, text=True, timeout=timeout)
 
 
+def folders_of(args: list[str]) -> list[Path]:
+    """The folders ``repro ARGS`` locks: its output folders, and the recordings a report reads."""
+    found = [Path(args[1])] if args[0] == "report" else []
+    found += [Path(args[i + 1]) for i, a in enumerate(args) if a in ("--out", "--recordings")]
+    return found
+
+
+def released(args: list[str], timeout: float = 60) -> None:
+    """Waits until no process holds the folders of ``repro ARGS``: the processes a killed
+    command forked (the report's figure workers) hold its locks until they end, and the next
+    command would rightly find the folders in use."""
+    deadline = time.monotonic() + timeout
+    for folder in folders_of(args):
+        if not folder.is_dir():
+            continue
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            while True:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    assert time.monotonic() < deadline, f"{folder} still locked"
+                    time.sleep(0.02)
+        finally:
+            os.close(fd)  # releases the lock
+
+
 def killed_at(point: str, args: list[str]) -> None:
     """Runs ``repro ARGS`` until it SIGKILLs itself at ``point`` (tests/kill_points.py)."""
     done = run([sys.executable, str(KILL_POINTS), point, *args])
     assert done.returncode == -signal.SIGKILL, (point, done.returncode, done.stderr)
+    released(args)
 
 
 def killed_when(ready: Callable[[], bool], args: list[str], timeout: float = 300) -> None:
@@ -67,6 +105,7 @@ def killed_when(ready: Callable[[], bool], args: list[str], timeout: float = 300
             time.sleep(0.02)
         proc.send_signal(signal.SIGKILL)
         assert proc.wait(timeout=60) == -signal.SIGKILL
+        released(args)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -101,11 +140,17 @@ def plant_old(folder: Path, names: list[str], gone: str) -> dict[str, bytes]:
     return visible(folder)
 
 
+def in_process(args: list[str]):
+    """``repro ARGS`` in this process (the killed command's locks died with it)."""
+    return CliRunner().invoke(main, args, env={"MUJOCO_GL": "disable"})
+
+
 def next_run(args: list[str], outcome: str) -> str:
     """The next command on the folders: its one ``note:`` line, which says ``outcome``."""
-    done = run([*REPRO, *args])
+    done = in_process(args)
     notes = [line for line in done.stderr.splitlines() if line.startswith("note:")]
     assert len(notes) == 1 and outcome in notes[0], done.stderr
+    assert done.exception is None or isinstance(done.exception, SystemExit), done.exception
     assert "Traceback" not in done.stderr, done.stderr
     return done.stderr
 
@@ -115,30 +160,55 @@ def next_run(args: list[str], outcome: str) -> str:
 
 
 @pytest.fixture(scope="module")
-def reproduced(tmp_path_factory) -> dict:
-    """A small undisturbed `repro reproduce`: its recordings folder, and the file names it
-    writes ({"rec": path, "rec_names", "report_names"})."""
-    base = tmp_path_factory.mktemp("replace-reproduce")
-    rec, out = base / "rec", base / "out"
-    done = run([*REPRO, "reproduce", *SMALL, "--out", str(out), "--recordings", str(rec)])
-    assert done.returncode == 0, done.stderr
-    return {"rec": rec, "rec_names": sorted(visible(rec)), "report_names": sorted(visible(out))}
+def reproduced(built_once) -> dict:
+    """A small undisturbed `repro reproduce` (built once for all workers, read-only): its
+    recordings folder, and the file names it writes ({"rec": path, "rec_names",
+    "report_names"})."""
+
+    def build(base: Path) -> dict:
+        rec, out = base / "rec", base / "out"
+        done = in_process(["reproduce", *SMALL, "--out", str(out), "--recordings", str(rec)])
+        assert done.exit_code == 0, done.output
+        names = {"rec_names": sorted(visible(rec)), "report_names": sorted(visible(out))}
+        return {"rec": str(rec), **names}
+
+    doc = built_once("replace-reproduce", build)
+    return {**doc, "rec": Path(doc["rec"])}
+
+
+def normalized(out: Path, rec: Path) -> dict[str, bytes]:
+    """The report in ``out``, the names of its folder and of its recordings' replaced by OUT
+    and REC (REPORT.md names both)."""
+    files = visible(out).items()
+    return {
+        k: v.replace(str(out).encode(), b"OUT").replace(str(rec).encode(), b"REC") for k, v in files
+    }
 
 
 @pytest.fixture(scope="module")
-def drawn(reproduced, tmp_path_factory) -> dict:
-    """The report `repro report` draws, undisturbed, from `reproduced`'s recordings ({"rec",
-    "report": name -> bytes, the report folder's name replaced by OUT})."""
-    out = tmp_path_factory.mktemp("replace-report") / "rpt"
-    done = run([*REPRO, "report", str(reproduced["rec"]), "--out", str(out)])
-    assert done.returncode == 0, done.stderr
-    report = {k: v.replace(str(out).encode(), b"OUT") for k, v in visible(out).items()}
-    return {"rec": reproduced["rec"], "report": report}
+def drawn(reproduced, built_once) -> dict:
+    """The report `repro report` draws, undisturbed, from `reproduced`'s recordings (built once
+    for all workers): {"rec": a copy of the recordings for this test, "report": name -> bytes,
+    normalized}."""
+
+    def build(base: Path) -> str:
+        out = base / "rpt"
+        done = in_process(["report", str(reproduced["rec"]), "--out", str(out)])
+        assert done.exit_code == 0, done.output
+        return str(out)
+
+    out = Path(built_once("replace-report", build))
+    return {"rec": reproduced["rec"], "report": normalized(out, reproduced["rec"])}
 
 
-def report_state(out: Path, old: dict[str, bytes], drawn: dict) -> str:
-    files = {k: v.replace(str(out).encode(), b"OUT") for k, v in visible(out).items()}
-    if files == drawn["report"]:
+@pytest.fixture
+def recordings(drawn, tmp_path) -> Path:
+    """This test's copy of the shared recordings: the commands lock what they read."""
+    return Path(shutil.copytree(drawn["rec"], tmp_path / "rec"))
+
+
+def report_state(out: Path, rec: Path, old: dict[str, bytes], drawn: dict) -> str:
+    if normalized(out, rec) == drawn["report"]:
         return "new"
     return "old" if visible(out) == old else "mixed"
 
@@ -153,30 +223,32 @@ def report_state(out: Path, old: dict[str, bytes], drawn: dict) -> str:
         ("swapped:1", "new", "new", "finished replacing the report"),
     ],
 )
-def test_report_force_killed_in_its_commit(drawn, tmp_path, point, now, then, outcome):
+def test_report_force_killed_in_its_commit(drawn, recordings, tmp_path, point, now, then, outcome):
     out = tmp_path / "rpt"
     old = plant_old(out, sorted(drawn["report"]), "fig9_gone.png")
-    args = ["report", str(drawn["rec"]), "--out", str(out), "--force"]
+    args = ["report", str(recordings), "--out", str(out), "--force"]
     killed_at(point, args)
-    assert report_state(out, old, drawn) == now
+    assert report_state(out, recordings, old, drawn) == now
     assert hidden(out)  # what the next command puts right
     # the next command (here one that then refuses to replace the report) repairs it
-    next_run(["report", str(drawn["rec"]), "--out", str(out)], outcome)
-    assert report_state(out, old, drawn) == then
-    assert hidden(out, drawn["rec"]) == []
+    next_run(["report", str(recordings), "--out", str(out)], outcome)
+    assert report_state(out, recordings, old, drawn) == then
+    assert hidden(out, recordings) == []
     assert (out / USER_FILE).read_text() == "mine"
 
 
 @kills
 @pytest.mark.parametrize("figures", [1, 10])
-def test_report_force_killed_while_drawing_keeps_the_old_report(drawn, tmp_path, figures):
+def test_report_force_killed_while_drawing_keeps_the_old_report(
+    drawn, recordings, tmp_path, figures
+):
     out = tmp_path / "rpt"
     old = plant_old(out, ["REPORT.md", "metrics.json", "fig5_param_error.png"], "fig9_gone.png")
-    args = ["report", str(drawn["rec"]), "--out", str(out), "--force"]
+    args = ["report", str(recordings), "--out", str(out), "--force"]
     killed_when(lambda: staged(out, ".png") >= figures, args)
-    assert report_state(out, old, drawn) == "old"
+    assert report_state(out, recordings, old, drawn) == "old"
     next_run(args, "removed an unfinished replacement of the report")  # and draws it anew
-    assert report_state(out, old, drawn) == "new"
+    assert report_state(out, recordings, old, drawn) == "new"
     assert hidden(out) == []
     assert (out / USER_FILE).read_text() == "mine"
 
@@ -245,8 +317,8 @@ def test_a_killed_reproduce_force_is_cleaned_up_by_the_next_one(reproduced, old_
     killed_at("staged", args)
     assert reproduction_state(rec, out, old, reproduced) == "old"
     assert len(hidden(rec, out)) == 2
-    done = run([*REPRO, *args])
-    assert done.returncode == 0, done.stderr
+    done = in_process(args)
+    assert done.exit_code == 0, done.output
     notes = [line for line in done.stderr.splitlines() if line.startswith("note:")]
     assert len(notes) == 1 and "removed an unfinished replacement of the recordings and" in notes[0]
     assert reproduction_state(rec, out, old, reproduced) == "new"
