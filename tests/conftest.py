@@ -27,19 +27,21 @@ settings.load_profile("repro")
 
 #: Fixtures whose tests are integration tests whatever else they do (whole studies, Ray).
 INTEGRATION_FIXTURES = ("smoke_study", "local_ray")
+#: Of those, the fixtures whose users run on one xdist worker (one Ray instance at a time).
+GROUPED_FIXTURES = ("local_ray",)
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Marks `integration` every test that uses a fixture of `INTEGRATION_FIXTURES`, and puts
-    its users in one xdist group per fixture (one worker runs them: the other does not wait for
-    the smoke study to be built, and one Ray instance runs at a time)."""
+    the users of one of `GROUPED_FIXTURES` in one xdist group per fixture."""
     for item in items:
         names = getattr(item, "fixturenames", ())
-        used = [name for name in INTEGRATION_FIXTURES if name in names]
-        if used:
+        if any(name in names for name in INTEGRATION_FIXTURES):
             item.add_marker(pytest.mark.integration)
-            item.add_marker(pytest.mark.xdist_group(used[0]))
+        grouped = [name for name in GROUPED_FIXTURES if name in names]
+        if grouped:
+            item.add_marker(pytest.mark.xdist_group(grouped[0]))
 
 
 def _session_root(tmp_path_factory) -> Path:
@@ -107,31 +109,33 @@ def smoke_skill(smoke_recording, tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def smoke_study(tmp_path_factory) -> dict:
     """`repro reproduce --config smoke --seeds 2` on the process pool (2 workers), with its
-    report and figures: {"rec", "out", "metrics", "log", "config"}."""
+    report and figures: {"rec", "out", "metrics", "log", "config"} (the metrics as JSON
+    gives them back)."""
     from repro.core.config import load_config
     from repro.present.report import report as write_report
     from repro.study import reproduce as rp
 
-    base = tmp_path_factory.mktemp("smoke-study")
-    rec, out = base / "recordings", base / "report"
-    lines: list[str] = []
-    options = rp.StudyOptions(
-        out_dir=out,
-        recordings_dir=rec,
-        seeds=2,
-        workers=2,
-        log=lines.append,
-        command_line="test",
-        report=write_report,
-    )
-    metrics = rp.reproduce(load_config("smoke"), options)
-    return {
-        "rec": rec,
-        "out": out,
-        "metrics": metrics,
-        "log": lines,
-        "config": load_config("smoke"),
-    }
+    def build(base: Path) -> dict:
+        lines: list[str] = []
+        options = rp.StudyOptions(
+            out_dir=base / "report",
+            recordings_dir=base / "recordings",
+            seeds=2,
+            workers=2,
+            log=lines.append,
+            command_line="test",
+            report=write_report,
+        )
+        metrics = rp.reproduce(load_config("smoke"), options)
+        return {
+            "rec": str(options.recordings_dir),
+            "out": str(options.out_dir),
+            "metrics": metrics,
+            "log": lines,
+        }
+
+    doc = _built_once(tmp_path_factory, "smoke-study", build)
+    return {**doc, "rec": Path(doc["rec"]), "out": Path(doc["out"]), "config": load_config("smoke")}
 
 
 @pytest.fixture(scope="module")

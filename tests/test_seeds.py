@@ -5,6 +5,7 @@ motion error is measured on the unclipped desired trajectory beside the clipped 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -41,15 +42,20 @@ def _reproduce(tmp, name: str, *args: str) -> tuple:
 
 
 @pytest.fixture(scope="module")
-def studies(tmp_path_factory, smoke_study):
-    """The smoke study on seeds 1-2 (``--first-seed 1 --seeds 2``) and the session's smoke study
-    on seeds 0-1 (`smoke_study` of tests/conftest.py, read only): seed 1 is in both."""
-    tmp = tmp_path_factory.mktemp("seeds")
-    rec = smoke_study["rec"]
-    zero = (rec, json.loads((rec / "evaluation.json").read_text()), smoke_study["metrics"])
+def studies(built_once, smoke_study):
+    """The smoke study on seeds 1-2 (``--first-seed 1 --seeds 2``, built once for all xdist
+    workers) and the session's smoke study on seeds 0-1 (`smoke_study` of tests/conftest.py),
+    both read only: seed 1 is in both."""
+
+    def build(tmp: Path) -> list:
+        rec, evaluation, metrics = _reproduce(tmp, "shifted", "--first-seed", "1", "--seeds", "2")
+        return [str(rec), evaluation, metrics]
+
+    rec, evaluation, metrics = built_once("seeds-shifted", build)
+    zero = smoke_study["rec"]
     return {
-        "shifted": _reproduce(tmp, "shifted", "--first-seed", "1", "--seeds", "2"),
-        "zero": zero,
+        "shifted": (Path(rec), evaluation, metrics),
+        "zero": (zero, json.loads((zero / "evaluation.json").read_text()), smoke_study["metrics"]),
     }
 
 
