@@ -163,6 +163,7 @@ def demo(tmp_path_factory):
 
 
 @pytest.mark.integration
+@pytest.mark.xdist_group("experience_demo")  # one worker builds `demo`
 def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo):
     _, result = demo
     err = result.stderr
@@ -176,6 +177,7 @@ def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo):
 
 
 @pytest.mark.integration
+@pytest.mark.xdist_group("experience_demo")  # one worker builds `demo`
 def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(demo):
     base, _ = demo
     text = (base / "report" / "REPORT.md").read_text()

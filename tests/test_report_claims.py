@@ -13,6 +13,9 @@ from repro.core.config import load_config
 from repro.present.report import report as write_report
 from repro.study import reproduce as rp
 
+# every test reads the module's study: one xdist worker builds it and runs them
+pytestmark = pytest.mark.xdist_group("report_claims")
+
 VERDICT_WORDS = {"consistent": "Consistent:", "differs": "Differs:", "undecided": "Undecided:"}
 
 
