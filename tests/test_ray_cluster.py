@@ -7,12 +7,15 @@ node at once, as a preempted machine or an OOM-killed raylet would go. Ray runs 
 were on it again (`RayExecutor.MAX_RETRIES`), on the nodes left: the sweep's files equal those of
 an undisturbed run. A job whose node is lost on every try fails the sweep with one line.
 
-Each test starts its own cluster in a Ray temp folder of its own and shuts it down whatever
-happens (`cluster`), within `LIMIT_S` seconds (a SIGALRM ends a test that hangs).
+The tests share one cluster (`cluster`: a head without CPUs, in a Ray temp folder of its own,
+shut down after the module whatever happens); a test uses the worker node of one CPU it finds
+(`worker`) or removes it, and adds, kills and replaces nodes as it needs. Each test, the
+cluster's start and its shutdown take at most `LIMIT_S` seconds (a SIGALRM ends one that hangs).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 import signal
@@ -44,44 +47,74 @@ SETS = ["reproduce.train_sizes=[2, 4]", 'reproduce.structure_rules=["scratch"]']
 SETS += ['reproduce.methods=["paper"]', "reproduce.compare_selection=false"]
 GRID = {"power.sigma_w": ["2"]}
 
-HEALTH_CHECKS = {"health_check_period_ms": 1000, "health_check_failure_threshold": 5}
+HEALTH_CHECKS = {"health_check_period_ms": 1000, "health_check_failure_threshold": 2}
 """How often the head checks that a node lives: a killed node fails each check at once, and is
-declared dead after 5 checks in a row (5 s here, 15 s with Ray's default period of 3 s; the
-tasks whose leases it held wait until then). A live node fails a check only when it does not
-answer within Ray's timeout, 10 s: a loaded machine does not lose its head."""
+declared dead after 2 checks in a row (2 s here, 15 s with Ray's defaults, a period of 3 s and
+5 checks; the tasks whose leases it held wait until then). A live node fails a check only when
+it does not answer within Ray's timeout, 10 s: a loaded machine does not lose its head."""
+
+
+@contextlib.contextmanager
+def _at_most(seconds: int, what: str):
+    """Raises `TimeoutError` (a SIGALRM) in the block once it has run for `seconds`."""
+
+    def too_long(signum, frame):
+        raise TimeoutError(f"{what} ran for over {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, too_long)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A `Cluster` of a head without CPUs whose nodes listen on 127.0.0.1 (Ray puts a node
+    whose IP is the loopback address on the machine's network address unless clusters are
+    disabled, as on macOS: the nodes inherit the setting), shut down after the module."""
+    temp = tempfile.mkdtemp(prefix="rc", dir="/tmp")  # short: Ray's socket paths live under it
+    nodes = None
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("RAY_TMPDIR", temp)
+        mp.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+        mp.setattr(ray._private.ray_constants, "ENABLE_RAY_CLUSTER", False)
+        assert not ray.is_initialized()
+        try:
+            with _at_most(LIMIT_S, "the cluster's start"):
+                # no token: the nodes and their ports are on the loopback interface only
+                nodes = cluster_utils.Cluster(enable_token_auth=False)
+                _add_node(nodes, 0)
+            yield nodes
+        finally:
+            with _at_most(LIMIT_S, "the cluster's shutdown"):
+                try:
+                    ray.shutdown()
+                    if nodes is not None:
+                        nodes.shutdown()
+                finally:
+                    shutil.rmtree(temp, ignore_errors=True)
+
+
+@pytest.fixture(autouse=True)
+def limited(cluster):
+    """Each test: SIGALRM ends it after `LIMIT_S` seconds; the driver disconnects after it."""
+    with _at_most(LIMIT_S, "a cluster test"):
+        try:
+            yield
+        finally:
+            ray.shutdown()
 
 
 @pytest.fixture
-def cluster(monkeypatch):
-    """An empty `Cluster` whose nodes listen on 127.0.0.1 (Ray puts a node whose IP is the
-    loopback address on the machine's network address unless clusters are disabled, as on
-    macOS: the nodes inherit the setting), shut down after the test, which SIGALRM ends after
-    `LIMIT_S` seconds."""
-    temp = tempfile.mkdtemp(prefix="rc", dir="/tmp")  # short: Ray's socket paths live under it
-    monkeypatch.setenv("RAY_TMPDIR", temp)
-    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
-    monkeypatch.setattr(ray._private.ray_constants, "ENABLE_RAY_CLUSTER", False)
-
-    def too_long(signum, frame):
-        raise TimeoutError(f"a cluster test ran for over {LIMIT_S} s")
-
-    assert not ray.is_initialized()
-    previous = signal.signal(signal.SIGALRM, too_long)
-    signal.alarm(LIMIT_S)
-    nodes = None
-    try:
-        # no token: the nodes and their ports are on the loopback interface only
-        nodes = cluster_utils.Cluster(enable_token_auth=False)
-        yield nodes
-    finally:
-        try:
-            ray.shutdown()
-            if nodes is not None:
-                nodes.shutdown()
-        finally:
-            signal.alarm(0)
-            signal.signal(signal.SIGALRM, previous)
-            shutil.rmtree(temp, ignore_errors=True)
+def worker(cluster, limited):
+    """The cluster's one worker node of one CPU when the test starts (started if the last test
+    left none); the test may kill it."""
+    live = list(cluster.worker_nodes)
+    assert len(live) <= 1, live
+    return live[0] if live else _add_node(cluster, 1)
 
 
 def _add_node(cluster, cpus: int):
@@ -154,11 +187,11 @@ def _results(out: Path) -> dict:
 
 
 def test_a_sweep_whose_worker_node_is_lost_finishes_with_the_same_results(
-    cluster, tmp_path, record_property
+    cluster, worker, tmp_path, record_property
 ):
-    head = _add_node(cluster, 1)  # the driver's node, which does jobs too
-    worker = _add_node(cluster, 1)
-    assert [head.node_ip_address, worker.node_ip_address] == [LOCAL_HOST] * 2
+    keeper, worker = worker, _add_node(cluster, 1)  # two nodes of one CPU: worker will be lost
+    nodes = [cluster.head_node, keeper, worker]
+    assert [node.node_ip_address for node in nodes] == [LOCAL_HOST] * 3
     sockets = ray_sockets.of_this_process()
     assert {"gcs_server", "raylet"} <= {name for name, _, _ in sockets}, sockets
     assert sorted(s for s in sockets if not ray_sockets.is_loopback(s[1])) == []
@@ -187,6 +220,8 @@ def test_a_sweep_whose_worker_node_is_lost_finishes_with_the_same_results(
     finally:
         stop.set()
         killer.join(timeout=30)
+        if not killed:  # the next test starts with one worker node
+            cluster.remove_node(worker)
     end = time.perf_counter()
     assert killed, "the worker node never ran a job after the first ones finished"
     assert _results(lost) == _results(tmp_path / "whole")
@@ -203,12 +238,13 @@ def test_a_sweep_whose_worker_node_is_lost_finishes_with_the_same_results(
 def test_a_job_whose_node_is_lost_on_every_try_fails_the_sweep_in_one_line(
     cluster, tmp_path, monkeypatch
 ):
-    """A head without CPUs and one worker node, killed as soon as the sweep's first job (a
+    """The head without CPUs and one worker node, killed as soon as the sweep's first job (a
     stub that sleeps) runs on it and replaced by a new one, until the job's tries run out. The
     sweep's driver runs in a thread: Ray starts a node from the main thread only."""
     sweep_stubs.install(monkeypatch.setattr)
+    for left in list(cluster.worker_nodes):  # the earlier test's: without the setting below
+        cluster.remove_node(left)
     monkeypatch.setenv("REPRO_STUB_PAUSE", "60")  # the nodes inherit it: every job sleeps
-    _add_node(cluster, 0)
     node = _add_node(cluster, 1)
     out = tmp_path / "out"
     args = ["sweep", "--config", "smoke", "--grid", "power.sigma_w=2", "--seeds", "1"]
