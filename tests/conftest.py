@@ -34,7 +34,12 @@ GROUPED_FIXTURES = ("local_ray",)
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Marks `integration` every test that uses a fixture of `INTEGRATION_FIXTURES`, and puts
-    the users of one of `GROUPED_FIXTURES` in one xdist group per fixture."""
+    the users of one of `GROUPED_FIXTURES` in one xdist group per fixture.
+
+    Then puts the modules that hold an integration test (the long tests) first, each module's
+    tests still together and in their order: pytest-xdist hands the tests out in this order
+    (after its groups), so the long tests start early and the short ones fill in at the end,
+    rather than one worker starting a long test when the other has nothing left to run."""
     for item in items:
         names = getattr(item, "fixturenames", ())
         if any(name in names for name in INTEGRATION_FIXTURES):
@@ -42,6 +47,8 @@ def pytest_collection_modifyitems(config, items):
         grouped = [name for name in GROUPED_FIXTURES if name in names]
         if grouped:
             item.add_marker(pytest.mark.xdist_group(grouped[0]))
+    heavy = {item.nodeid.split("::")[0] for item in items if item.get_closest_marker("integration")}
+    items.sort(key=lambda item: item.nodeid.split("::")[0] not in heavy)
 
 
 def _session_root(tmp_path_factory) -> Path:
