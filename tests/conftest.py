@@ -27,19 +27,28 @@ settings.load_profile("repro")
 
 #: Fixtures whose tests are integration tests whatever else they do (whole studies, Ray).
 INTEGRATION_FIXTURES = ("smoke_study", "local_ray")
+#: Of those, the fixtures whose users run on one xdist worker (one Ray instance at a time).
+GROUPED_FIXTURES = ("local_ray",)
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Marks `integration` every test that uses a fixture of `INTEGRATION_FIXTURES`, and puts
-    its users in one xdist group per fixture (one worker runs them: the other does not wait for
-    the smoke study to be built, and one Ray instance runs at a time)."""
+    the users of one of `GROUPED_FIXTURES` in one xdist group per fixture.
+
+    Then puts the modules that hold an integration test (the long tests) first, each module's
+    tests still together and in their order: pytest-xdist hands the tests out in this order
+    (after its groups), so the long tests start early and the short ones fill in at the end,
+    rather than one worker starting a long test when the other has nothing left to run."""
     for item in items:
         names = getattr(item, "fixturenames", ())
-        used = [name for name in INTEGRATION_FIXTURES if name in names]
-        if used:
+        if any(name in names for name in INTEGRATION_FIXTURES):
             item.add_marker(pytest.mark.integration)
-            item.add_marker(pytest.mark.xdist_group(used[0]))
+        grouped = [name for name in GROUPED_FIXTURES if name in names]
+        if grouped:
+            item.add_marker(pytest.mark.xdist_group(grouped[0]))
+    heavy = {item.nodeid.split("::")[0] for item in items if item.get_closest_marker("integration")}
+    items.sort(key=lambda item: item.nodeid.split("::")[0] not in heavy)
 
 
 def _session_root(tmp_path_factory) -> Path:
@@ -59,6 +68,13 @@ def _built_once(tmp_path_factory, name: str, build: Callable[[Path], object]):
             folder.mkdir(exist_ok=True)
             done.write_text(json.dumps(build(folder)))
     return json.loads(done.read_text())
+
+
+@pytest.fixture(scope="session")
+def built_once(tmp_path_factory) -> Callable[[str, Callable[[Path], object]], object]:
+    """`built_once(name, build)`: `build(folder)`'s JSON result, computed once per session for
+    every xdist worker (`_built_once`), for a module's own read-only inputs."""
+    return lambda name, build: _built_once(tmp_path_factory, name, build)
 
 
 #: `repro run` settings of the shared smoke recording (seed 0): 6 tasks of the smoke config.
@@ -100,31 +116,33 @@ def smoke_skill(smoke_recording, tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def smoke_study(tmp_path_factory) -> dict:
     """`repro reproduce --config smoke --seeds 2` on the process pool (2 workers), with its
-    report and figures: {"rec", "out", "metrics", "log", "config"}."""
+    report and figures: {"rec", "out", "metrics", "log", "config"} (the metrics as JSON
+    gives them back)."""
     from repro.core.config import load_config
     from repro.present.report import report as write_report
     from repro.study import reproduce as rp
 
-    base = tmp_path_factory.mktemp("smoke-study")
-    rec, out = base / "recordings", base / "report"
-    lines: list[str] = []
-    options = rp.StudyOptions(
-        out_dir=out,
-        recordings_dir=rec,
-        seeds=2,
-        workers=2,
-        log=lines.append,
-        command_line="test",
-        report=write_report,
-    )
-    metrics = rp.reproduce(load_config("smoke"), options)
-    return {
-        "rec": rec,
-        "out": out,
-        "metrics": metrics,
-        "log": lines,
-        "config": load_config("smoke"),
-    }
+    def build(base: Path) -> dict:
+        lines: list[str] = []
+        options = rp.StudyOptions(
+            out_dir=base / "report",
+            recordings_dir=base / "recordings",
+            seeds=2,
+            workers=2,
+            log=lines.append,
+            command_line="test",
+            report=write_report,
+        )
+        metrics = rp.reproduce(load_config("smoke"), options)
+        return {
+            "rec": str(options.recordings_dir),
+            "out": str(options.out_dir),
+            "metrics": metrics,
+            "log": lines,
+        }
+
+    doc = _built_once(tmp_path_factory, "smoke-study", build)
+    return {**doc, "rec": Path(doc["rec"]), "out": Path(doc["out"]), "config": load_config("smoke")}
 
 
 @pytest.fixture(scope="module")
