@@ -1,4 +1,5 @@
-"""metrics.json's ``censored`` (repro.study.censored) and the report's sentence on it."""
+"""metrics.json's ``censored`` (repro.study.censored, through `compute_metrics`, as `repro report`
+computes it) and the report's sentence on it."""
 
 from __future__ import annotations
 
@@ -10,9 +11,8 @@ import dmc_dart
 from repro.present import report_text
 from repro.recording import read_recording
 from repro.study import jobs
-from repro.study.censored import censored_tasks
 from repro.study.measures import updates_to_threshold
-from repro.study.results import load_evaluation
+from repro.study.results import compute_metrics, load_evaluation
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +56,7 @@ def test_each_stopped_improvement_is_described_from_the_recordings(smoke_study, 
     _stop(plain, 1, cap)
     _stop(other, 1, cap)
     _stop(other, 0, cap)
-    out = censored_tasks(ev, config, smoke_study["rec"])
+    out = compute_metrics(ev, smoke_study["rec"])[0]["censored"]
     by_key = {(t["method"], t["task"]): t for t in out["tasks"]}
     assert set(by_key) == {("paper", 1), (other["method"], 1), (other["method"], 0)}
 
@@ -94,7 +94,7 @@ def test_hit_surfaces_are_named_from_the_hit_point(smoke_study, evaluation) -> N
     for task, hit in points.items():
         _stop(plain, task, config.reproduce.improve_max_updates)
         plain["hit"][task] = hit
-    out = censored_tasks(ev, config, smoke_study["rec"])
+    out = compute_metrics(ev, smoke_study["rec"])[0]["censored"]
     names = {t["task"]: t["hit_surface"] for t in out["tasks"]}
     assert names == {0: "floor", 1: "ceiling", 2: "left_wall"}
 

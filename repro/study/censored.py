@@ -3,20 +3,20 @@
 Figure 7's mean updates count an improvement that never lands within the threshold at the cap
 (``reproduce.improve_max_updates``): a restricted mean. A few such tasks can make most of a
 mean, so the report says which they are: where their targets lie, where the skill's predicted
-throw landed, and whether PoWER solves the same task from scratch within the same cap (the
-``test-scratch`` recording) and from the plain skill's prediction. These are facts about the
+throw landed, and whether PoWER solves the same task from scratch within the same cap (figure
+7's dashed line) and from the plain skill's prediction. These are facts about the
 held-out tasks, not a second measure: the means stay as they are.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import dmc_dart
 from repro.core.config import RunConfig
-from repro.study.jobs import read_cached, scratch_name, test_name
-from repro.study.measures import updates_to_threshold
+from repro.study.jobs import read_cached, test_name
 
 __all__ = ["STUDY_METHODS", "censored_tasks"]
 
@@ -31,28 +31,17 @@ def _rows(evaluation: dict) -> list[tuple[str, dict]]:
     return out
 
 
-def _scratch_solved(config: RunConfig, rec_dir: Path, seed: int) -> list[bool]:
-    """Per held-out task of `seed`, whether PoWER from the default policy reached the
-    threshold within the improvement cap (figure 7's dashed line)."""
-    rec = read_cached(rec_dir / scratch_name(seed))
-    table, cap = rec.rollouts, config.reproduce.improve_max_updates
-    out = []
-    for t in rec.tasks:
-        rows = slice(t.first_rollout, t.last_rollout + 1)
-        _, ok = updates_to_threshold(
-            table.update[rows], table.distances[rows], config.experiment.threshold, cap
-        )
-        out.append(bool(ok))
-    return out
-
-
-def censored_tasks(evaluation: dict, config: RunConfig, rec_dir: Path) -> dict[str, Any]:
+def censored_tasks(
+    evaluation: dict, config: RunConfig, rec_dir: Path, scratch_censored: Mapping[int, list[bool]]
+) -> dict[str, Any]:
     """metrics.json's ``censored``: ``{"cap", "tasks": [...]}``, one entry per improvement
     (method, seed, n, held-out task) that stopped at the cap: its ``target`` and ``angle`` (rad,
     around the arm's base, pi/2 straight above it), the predicted throw's ``hit`` and
-    ``hit_surface``, ``scratch_solved`` (PoWER from the default policy, same cap) and
-    ``plain_censored`` (the plain skill's improvement of the same task at the same n also
-    stopped at the cap; None for the plain skill itself)."""
+    ``hit_surface``, ``scratch_solved`` (PoWER from the default policy reached the threshold
+    within the same cap: not censored in `scratch_censored`, each seed's flags per held-out task
+    as figure 7's dashed line counted them) and ``plain_censored`` (the plain skill's
+    improvement of the same task at the same n also stopped at the cap; None for the plain
+    skill itself)."""
     rows = _rows(evaluation)
     plain_stopped = {
         (r["seed"], r["n"], i)
@@ -63,16 +52,14 @@ def censored_tasks(evaluation: dict, config: RunConfig, rec_dir: Path) -> dict[s
     }
     tasks: list[dict[str, Any]] = []
     targets: dict[int, list] = {}
-    scratch: dict[int, list[bool]] = {}
     for method, r in rows:
         for i, ok in enumerate(r["improved"]):
             if ok is not False:
                 continue
             seed = int(r["seed"])
             if seed not in targets:
-                test = read_cached(rec_dir / test_name(seed), rollouts=False)
+                test = read_cached(rec_dir / test_name(seed))
                 targets[seed] = [[t.target_x, t.target_z] for t in test.tasks]
-                scratch[seed] = _scratch_solved(config, rec_dir, seed)
             hit = r["hit"][i]
             tasks.append(
                 {
@@ -85,7 +72,7 @@ def censored_tasks(evaluation: dict, config: RunConfig, rec_dir: Path) -> dict[s
                     "angle": float(dmc_dart.target_angle(targets[seed][i])),
                     "hit": None if hit is None else [float(v) for v in hit],
                     "hit_surface": None if hit is None else _surface(hit),
-                    "scratch_solved": scratch[seed][i],
+                    "scratch_solved": not scratch_censored[seed][i],
                     "plain_censored": None
                     if method == "paper"
                     else (seed, int(r["n"]), i) in plain_stopped,

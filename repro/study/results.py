@@ -565,7 +565,8 @@ def compute_metrics(evaluation: dict, recording_dir: str | os.PathLike) -> tuple
     held = _held_out(seeds, rec_dir)
     scratch_censored = metrics["updates_from_scratch"]["censored"]
     metrics["counts"] = _counts(table, config, len(seeds), held, scratch_censored)
-    metrics["censored"] = censored_tasks(evaluation, config, rec_dir)
+    scratch_flags = {s: censored for s, (_, censored) in zip(seeds, scratch_per_seed, strict=True)}
+    metrics["censored"] = censored_tasks(evaluation, config, rec_dir, scratch_flags)
     metrics["claims"] = claims_table(metrics, structure, evaluation["init_rule"])
     extra = {
         "config": config,
