@@ -30,6 +30,7 @@ from repro.skill.metrics import GROUPS, R2_GROUPS
 from repro.study.inference import ALPHA
 from repro.study.jobs import VARIANTS
 from repro.study.measures import nearest_point
+from repro.study.options import VARIANT_METHODS
 from repro.study.paper import PAPER, REUSE_QUOTES
 
 __all__ = ["FigureFacts", "report_context", "report_markdown", "stopped_improvements"]
@@ -451,7 +452,7 @@ def _mean_samples(ev, method: str, n: int | None) -> float | None:
     """The mean training-set size (samples) of one of the paper's methods at n, over seeds:
     the study's own rows for "paper" (plain) and "paper_reuse" (reuse), the comparisons' rows
     for the others; None when not measured."""
-    own = {"paper": "plain", "paper_reuse": "reuse"}
+    own = {m: v for v, m in VARIANT_METHODS.items()}
     if method in own:
         rows = [r for r in ev["results"] if r["variant"] == own[method]]
         sizes = [r["n_samples"] for r in rows if r["n"] == n]

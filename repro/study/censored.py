@@ -17,16 +17,14 @@ from typing import Any
 import dmc_dart
 from repro.core.config import RunConfig
 from repro.study.jobs import read_cached, test_name
+from repro.study.options import VARIANT_METHODS
 
-__all__ = ["STUDY_METHODS", "censored_tasks"]
-
-STUDY_METHODS = {"plain": "paper", "reuse": "paper_reuse"}
-"""The study's own variants under their method names (`repro.skill.methods`)."""
+__all__ = ["censored_tasks"]
 
 
 def _rows(evaluation: dict) -> list[tuple[str, dict]]:
     """(method, row) of every evaluation row: the study's variants and the other methods."""
-    out = [(STUDY_METHODS.get(r["variant"], r["variant"]), r) for r in evaluation["results"]]
+    out = [(VARIANT_METHODS.get(r["variant"], r["variant"]), r) for r in evaluation["results"]]
     out += [(r["method"], r) for r in evaluation.get("methods_results", [])]
     return out
 

@@ -49,6 +49,7 @@ from repro.study.method_eval import (
     methods_metrics,
     seed_mean,
 )
+from repro.study.options import VARIANT_METHODS
 from repro.study.statistics import bootstrap_mean
 
 __all__ = ["TASKS_TO_DISTANCE", "collect", "comparison_metrics", "comparison_tests", "study_jobs"]
@@ -301,11 +302,10 @@ def _add_rollouts(
         config_from_toml(evaluation["config_toml"], "evaluation.json").power.rollouts_per_update
     )
     method_rows = evaluation.get("methods_results") or []
+    variant_of = {m: v for v, m in VARIANT_METHODS.items()}
     for name, entry in methods.items():
-        if name == "paper":
-            mine = _plain_rows_as_method(rows, "plain")
-        elif name == "paper_reuse":
-            mine = _plain_rows_as_method(rows, "reuse")
+        if name in variant_of:
+            mine = _plain_rows_as_method(rows, variant_of[name])
         else:
             mine = [r for r in method_rows if r["method"] == name]
         entry.update(rollout_curves(mine, train, sizes, seeds, rpu))

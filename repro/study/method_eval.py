@@ -23,6 +23,7 @@ from repro.study.jobs import (
     shared_engine,
 )
 from repro.study.measures import curve, landing_distances
+from repro.study.options import VARIANT_METHODS
 
 __all__ = ["best_at_each_n", "evaluate_job", "method_reuse", "methods_metrics"]
 
@@ -170,12 +171,12 @@ def methods_metrics(
     wanted = evaluation.get("methods") or []
     rows = evaluation.get("methods_results") or []
     seeds = evaluation["seeds"]
+    variant_of = {m: v for v, m in VARIANT_METHODS.items()}
     out: dict[str, Any] = {}
     for name in wanted:
-        if name == "paper" and "plain" in plain_reuse:
-            out[name] = plain_reuse["plain"]
-        elif name == "paper_reuse" and "reuse" in plain_reuse:
-            out[name] = plain_reuse["reuse"]
+        variant = variant_of.get(name, "")
+        if variant in plain_reuse:
+            out[name] = plain_reuse[variant]
         else:
             mine = [r for r in rows if r["method"] == name]
             if mine:

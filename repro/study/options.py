@@ -13,10 +13,14 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-__all__ = ["VARIANTS", "StudyOptions", "seed_list"]
+__all__ = ["VARIANTS", "VARIANT_METHODS", "StudyOptions", "seed_list"]
 
 VARIANTS = ("plain", "reuse")
 """Skill variants: "plain" (solved tasks' final policies) and "reuse" (plus PoWER's trajectory)."""
+
+VARIANT_METHODS = {"plain": "paper", "reuse": "paper_reuse"}
+"""Each variant's name among the skill methods (`repro.skill.methods`): the study's own rows
+(evaluation.json ``results``) are those methods' rows."""
 
 
 def seed_list(seeds: int | Sequence[int]) -> list[int]:
