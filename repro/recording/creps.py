@@ -25,7 +25,6 @@ for byte (`repro.recording.message_digest`), and with the same provenance the sa
 from __future__ import annotations
 
 import functools
-import hashlib
 import os
 import time
 from dataclasses import dataclass
@@ -38,7 +37,6 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from repro.recording.codec import decode_run_info, encode_run_info
 from repro.recording.mcapfile import create_mcap
 from repro.recording.records import (
-    MJCF_ATTACHMENT,
     NS_PER_ROLLOUT,
     TOPIC_RUN_INFO,
     RecordingError,
@@ -166,9 +164,6 @@ class CrepsWriter:
     ) -> None:
         if run_info.n_tasks != 0:
             raise ValueError("a C-REPS recording's RunInfo has n_tasks = 0")
-        mjcf = attachments.get(MJCF_ATTACHMENT)
-        if mjcf is not None and hashlib.sha256(mjcf).hexdigest() != run_info.mjcf_sha256:
-            raise ValueError(f"attachment {MJCF_ATTACHMENT} does not match RunInfo.mjcf_sha256")
         self.path = Path(path)
         self._closed = False
         self._next_rollout = 0
@@ -182,6 +177,7 @@ class CrepsWriter:
             provenance={**provenance, "kind": CREPS_KIND},
             attachments=attachments,
             topics={t: (name, file_descriptor_set(t)) for t, name in CREPS_TOPIC_SCHEMAS.items()},
+            mjcf_sha256=run_info.mjcf_sha256,
         )
         self._file, self._mcap, self._channels = opened.file, opened.writer, opened.channels
         try:

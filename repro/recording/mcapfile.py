@@ -3,13 +3,15 @@
 
 Both writers use it: `repro.recording.writer.RecordingWriter` (PoWER runs) and
 `repro.recording.creps.CrepsWriter` (C-REPS runs). It never replaces a file unless asked
-(`RecordingExistsError` otherwise), turns an OS error into one ``ValueError`` naming the path,
+(`RecordingExistsError` otherwise), checks what it writes before it creates anything, turns
+an OS error into one ``ValueError`` naming the path,
 and closes the file again if anything after opening it fails, so a failed start leaves no open
 descriptor behind.
 """
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import os
 from collections.abc import Mapping
@@ -21,7 +23,12 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from repro import __version__ as _REPRO_VERSION
 from repro.recording.provenance import media_type
-from repro.recording.records import PROVENANCE_METADATA, RecordingExistsError
+from repro.recording.records import (
+    MJCF_ATTACHMENT,
+    PROVENANCE_METADATA,
+    RecordingExistsError,
+    str_map,
+)
 
 __all__ = ["NewMcap", "create_mcap"]
 
@@ -45,12 +52,24 @@ def create_mcap(
     provenance: Mapping[str, str],
     attachments: Mapping[str, bytes],
     topics: Mapping[str, tuple[str, bytes]],
+    mjcf_sha256: str,
     chunk_size: int | None = None,
 ) -> NewMcap:
     """Creates `path` (replacing it only with `overwrite`) and starts its MCAP stream: the
     provenance metadata record, the attachments, then one protobuf schema and channel per topic
     of `topics` (``{topic: (schema name, FileDescriptorSet bytes)}``, in its order).
-    ``chunk_size`` None keeps the mcap library's default."""
+    ``chunk_size`` None keeps the mcap library's default.
+
+    Checked before the file is touched (ValueError): the provenance maps str to str, the
+    attachments map str to bytes, and an attached MJCF has the SHA-256 the run's `RunInfo`
+    names (`mjcf_sha256`)."""
+    provenance = str_map(provenance, "provenance")
+    for name, blob in attachments.items():
+        if not isinstance(name, str) or not isinstance(blob, bytes | bytearray):
+            raise ValueError(f"attachments must map str to bytes, got {name!r}")
+    mjcf = attachments.get(MJCF_ATTACHMENT)
+    if mjcf is not None and hashlib.sha256(mjcf).hexdigest() != mjcf_sha256:
+        raise ValueError(f"attachment {MJCF_ATTACHMENT} does not match RunInfo.mjcf_sha256")
     path = Path(path)
     try:
         file = open(path, "wb" if overwrite else "xb")
@@ -67,7 +86,7 @@ def create_mcap(
             enable_data_crcs=True,
         )
         writer.start(profile="", library=f"repro {_REPRO_VERSION}; {LIBRARY_IDENTIFIER}")
-        writer.add_metadata(PROVENANCE_METADATA, dict(provenance))
+        writer.add_metadata(PROVENANCE_METADATA, provenance)
         for name, blob in attachments.items():
             writer.add_attachment(
                 create_time=0, log_time=0, name=name, media_type=media_type(name), data=bytes(blob)

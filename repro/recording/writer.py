@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import os
 from collections import Counter
 from collections.abc import Mapping, Sequence
@@ -17,7 +16,6 @@ from repro.recording.mcapfile import create_mcap
 from repro.recording.order import MessageOrder
 from repro.recording.records import (
     DEFAULT_CHUNK_SIZE,
-    MJCF_ATTACHMENT,
     NS_PER_ROLLOUT,
     TOPIC_ROLLOUT,
     TOPIC_RUN_INFO,
@@ -28,7 +26,6 @@ from repro.recording.records import (
     RunInfo,
     TaskRecord,
     UpdateRecord,
-    str_map,
     values_equal,
 )
 from repro.recording.schemas import TOPIC_SCHEMAS, descriptor_set_bytes
@@ -81,14 +78,6 @@ class RecordingWriter:
     ) -> None:
         if not isinstance(run_info, RunInfo):
             raise ValueError(f"run_info must be a RunInfo, got {type(run_info).__name__}")
-        provenance = str_map(provenance, "provenance")
-        attachments = dict(attachments)
-        for name, blob in attachments.items():
-            if not isinstance(name, str) or not isinstance(blob, bytes | bytearray):
-                raise ValueError(f"attachments must map str to bytes, got {name!r}")
-        mjcf = attachments.get(MJCF_ATTACHMENT)
-        if mjcf is not None and hashlib.sha256(mjcf).hexdigest() != run_info.mjcf_sha256:
-            raise ValueError(f"attachment {MJCF_ATTACHMENT} does not match RunInfo.mjcf_sha256")
         if chunk_size < 1:
             raise ValueError(f"chunk_size must be positive, got {chunk_size}")
         self.path = Path(path)
@@ -104,6 +93,7 @@ class RecordingWriter:
             provenance=provenance,
             attachments=attachments,
             topics={topic: (name, schema_data) for topic, name in TOPIC_SCHEMAS.items()},
+            mjcf_sha256=run_info.mjcf_sha256,
             chunk_size=chunk_size,
         )
         self._file, self._mcap, self._channels = opened.file, opened.writer, opened.channels
