@@ -10,10 +10,8 @@ docs/RECORDING.md ("C-REPS views") lists the entities.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import time
-import uuid
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +19,9 @@ import numpy as np
 
 from repro.core import safeio
 from repro.present.view.blueprint import room_bounds
-from repro.present.view.log import ViewLog, as_strips, crosses
+from repro.present.view.log import ViewLog, as_strips, content_id, crosses, new_stream
 from repro.present.view.scene import log_room
 from repro.present.view.style import (
-    APPLICATION_ID,
     MISS_COLOR,
     TIMELINE_ROLLOUT,
     TIMELINE_UPDATE,
@@ -147,10 +144,11 @@ def _blueprint() -> Any:
 
 
 def _recording_id(run: CrepsRecording) -> str:
-    h = hashlib.sha256(run.run_info.config_toml.encode())
-    h.update(str((run.run_info.root_seed, len(run.updates))).encode())
-    h.update(np.ascontiguousarray(run.rollouts["distances"]).tobytes())
-    return str(uuid.UUID(hex=h.hexdigest()[:32]))
+    return content_id(
+        run.run_info.config_toml.encode(),
+        str((run.run_info.root_seed, len(run.updates))).encode(),
+        np.ascontiguousarray(run.rollouts["distances"]).tobytes(),
+    )
 
 
 def write_creps_view(
@@ -168,14 +166,7 @@ def write_creps_view(
     safeio.check_output(out, force=overwrite, inputs=[recording])
     run = read_creps(recording)
     with safeio.atomic_output(out, force=overwrite, inputs=[recording]) as tmp:
-        stream = rr.RecordingStream(
-            APPLICATION_ID,
-            recording_id=_recording_id(run),
-            send_properties=False,
-            batcher_config=rr.ChunkBatcherConfig(flush_num_rows=1),
-        )
-        stream.set_log_time_enabled(False)
-        stream.set_log_tick_enabled(False)
+        stream = new_stream(_recording_id(run))
         stream.save(tmp, default_blueprint=_blueprint())
         log = ViewLog(stream)
         log.static(

@@ -36,7 +36,7 @@ from repro.learning.dmp import param_index
 from repro.present.view.blueprint import default_blueprint
 from repro.present.view.data import PreparedRun, prepare_run, select_animated
 from repro.present.view.film import log_film, recorded_throws
-from repro.present.view.log import ViewLog
+from repro.present.view.log import ViewLog, new_stream
 from repro.present.view.manifold import log_manifold
 from repro.present.view.plots import (
     learning_scale,
@@ -48,7 +48,7 @@ from repro.present.view.plots import (
     log_task_bars,
 )
 from repro.present.view.scene import log_room, log_stills, log_targets
-from repro.present.view.style import APPLICATION_ID, DEFAULT_PARAMS
+from repro.present.view.style import DEFAULT_PARAMS
 from repro.present.view.viewer import ViewerError, spawn_live_viewer
 from repro.present.view.write import log_description, no_charts
 from repro.recording import (
@@ -326,13 +326,6 @@ def _joined(tables: Sequence[RolloutTable]) -> RolloutTable:
 
 
 def _stream() -> Any:
-    """A recording stream like `write_view`'s: no wall-clock timelines, no properties; a new
+    """A recording stream like `write_view`'s, with the batcher's default chunks and a new
     recording id for every run (two runs of one config are two recordings in the viewer)."""
-    import rerun as rr
-
-    stream = rr.RecordingStream(
-        APPLICATION_ID, recording_id=str(uuid.uuid4()), send_properties=False
-    )
-    stream.set_log_time_enabled(False)
-    stream.set_log_tick_enabled(False)
-    return stream
+    return new_stream(str(uuid.uuid4()), chunk_per_row=False)

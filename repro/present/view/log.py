@@ -1,19 +1,49 @@
 """The one place that talks to the Rerun stream, and the small drawing helpers all parts share.
 
-`ViewLog` wraps a ``rerun.RecordingStream``: static rows (`ViewLog.static`), single rows at given
-times (`ViewLog.at`) and columns of rows on the timelines (`ViewLog.columns`), remembering every
-entity path written (the summary counts them). `as_strips` packs equal-length polylines for
-rerun-sdk, `crosses` draws a hit, `series_style` styles one plotted series, `log_z_up` flips
-a 2-D root so that z points up.
+`new_stream` makes every recording stream of repro's views, `content_id` the id of a view
+written from a recording. `ViewLog` wraps a ``rerun.RecordingStream``: static rows
+(`ViewLog.static`), single rows at given times (`ViewLog.at`) and columns of rows on the
+timelines (`ViewLog.columns`), remembering every entity path written (the summary counts them).
+`as_strips` packs equal-length polylines for rerun-sdk, `crosses` draws a hit, `series_style`
+styles one plotted series, `log_z_up` flips a 2-D root so that z points up.
 """
 
 from __future__ import annotations
 
+import hashlib
+import uuid
 from typing import Any
 
 import numpy as np
 
-from repro.present.view.style import CROSS, TIMELINE_REPLAY
+from repro.present.view.style import APPLICATION_ID, CROSS, TIMELINE_REPLAY
+
+
+def new_stream(recording_id: str, *, chunk_per_row: bool = True) -> Any:
+    """A Rerun recording stream as every view makes it: application `APPLICATION_ID`, no
+    wall-clock timelines, no properties. ``chunk_per_row``: one chunk per logged row (what a
+    written ``.rrd`` needs: the batcher's default also cuts chunks by elapsed time, which would
+    make the chunks, hence `rrd_digest`, of two writes of one view differ); a live view keeps
+    the batcher's default."""
+    import rerun as rr
+
+    stream = rr.RecordingStream(
+        APPLICATION_ID,
+        recording_id=recording_id,
+        send_properties=False,
+        batcher_config=rr.ChunkBatcherConfig(flush_num_rows=1) if chunk_per_row else None,
+    )
+    stream.set_log_time_enabled(False)
+    stream.set_log_tick_enabled(False)
+    return stream
+
+
+def content_id(*parts: bytes) -> str:
+    """A recording id derived from content (the same recording gives the same id)."""
+    h = hashlib.sha256()
+    for part in parts:
+        h.update(part)
+    return str(uuid.UUID(hex=h.hexdigest()[:32]))
 
 
 class ViewLog:

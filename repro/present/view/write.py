@@ -11,10 +11,8 @@ charts and the skill's predicted throws come from `repro.skill.analysis`.
 from __future__ import annotations
 
 import errno
-import hashlib
 import os
 import time
-import uuid
 import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -27,11 +25,11 @@ from repro.learning.dmp import param_index
 from repro.present.view.blueprint import default_blueprint
 from repro.present.view.data import PreparedRun, ViewWarning, prepare_run, select_animated
 from repro.present.view.film import log_film, recorded_throws, sweep_throws
-from repro.present.view.log import ViewLog, log_z_up
+from repro.present.view.log import ViewLog, content_id, log_z_up, new_stream
 from repro.present.view.manifold import log_manifold, log_skill
 from repro.present.view.plots import log_learning, log_policy, log_progress
 from repro.present.view.scene import log_room, log_stills, log_targets
-from repro.present.view.style import ANIMATE_CHOICES, APPLICATION_ID, DEFAULT_PARAMS
+from repro.present.view.style import ANIMATE_CHOICES, DEFAULT_PARAMS
 from repro.recording import Recording
 from repro.skill.analysis import SkillSweep, SolvedCharts, view_recording
 
@@ -159,12 +157,12 @@ def log_description(
 
 def _recording_id(run: PreparedRun) -> str:
     """A recording id derived from the recording's content (same recording, same id)."""
-    h = hashlib.sha256()
     info = run.rec.run_info
-    h.update(info.config_toml.encode())
-    h.update(str((info.root_seed, info.n_tasks, run.n_tasks, run.n_rollouts)).encode())
-    h.update(np.ascontiguousarray(run.rec.rollouts.distances).tobytes())
-    return str(uuid.UUID(hex=h.hexdigest()[:32]))
+    return content_id(
+        info.config_toml.encode(),
+        str((info.root_seed, info.n_tasks, run.n_tasks, run.n_rollouts)).encode(),
+        np.ascontiguousarray(run.rec.rollouts.distances).tobytes(),
+    )
 
 
 def write_view(
@@ -275,19 +273,9 @@ class _Parts:
 
 def _write_rrd(tmp: Path, out: Path, parts: _Parts) -> tuple[int, ViewLog]:
     """Log every part of the view into the ``.rrd`` at ``tmp``; returns (film frames, log)."""
-    import rerun as rr
 
     run, sweep = parts.run, parts.sweep
-    # One chunk per logged row: the batcher's default also cuts chunks by elapsed time, which
-    # would make the chunks (hence `rrd_digest`) of two writes of one view differ.
-    stream = rr.RecordingStream(
-        APPLICATION_ID,
-        recording_id=_recording_id(run),
-        send_properties=False,
-        batcher_config=rr.ChunkBatcherConfig(flush_num_rows=1),
-    )
-    stream.set_log_time_enabled(False)
-    stream.set_log_tick_enabled(False)
+    stream = new_stream(_recording_id(run))
     blueprint = default_blueprint(run, parts.charts, parts.params, sweep is not None)
     stream.save(tmp, default_blueprint=blueprint)
     log = ViewLog(stream)
