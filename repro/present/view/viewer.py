@@ -18,6 +18,7 @@ import tempfile
 import time
 import urllib.parse
 import urllib.request
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -93,6 +94,41 @@ def _exited(proc: subprocess.Popen[bytes], log: Any) -> ViewerError:
     return ViewerError(f"the rerun viewer exited with code {proc.returncode}: {_last_line(log)}")
 
 
+def _await(
+    proc: subprocess.Popen[bytes],
+    log: Any,
+    ready: Callable[[], bool],
+    timeout: float,
+    interval: float,
+    failure: str,
+    what: str = "rerun viewer",
+) -> None:
+    """Polls ``ready()`` (an OSError counts as not yet) every `interval` s until it is true;
+    a ViewerError when the process exits first (its last line) or after `timeout` s ("the
+    `what` `failure` in `timeout` s"). On any failure the process is stopped; the log is
+    closed either way."""
+    deadline = time.monotonic() + timeout
+    try:
+        while True:
+            if proc.poll() is not None:
+                raise _exited(proc, log)
+            try:
+                if ready():
+                    return
+            except OSError:
+                pass
+            if time.monotonic() > deadline:
+                raise ViewerError(f"the {what} {failure} in {timeout:g} s")
+            time.sleep(interval)
+    except BaseException:
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait()
+        raise
+    finally:
+        log.close()
+
+
 def spawn_viewer(rrd: str | os.PathLike[str], *, startup: float = 3.0) -> subprocess.Popen[bytes]:
     """Open the native viewer on ``rrd``; returns the process once it has run ``startup`` s.
 
@@ -133,26 +169,12 @@ def spawn_live_viewer(*, timeout: float = 20.0) -> tuple[subprocess.Popen[bytes]
         raise ViewerError(NO_DISPLAY)
     port = _free_port()
     proc, log = _start([rerun_executable(), "--bind", "127.0.0.1", "--port", str(port)])
-    deadline = time.monotonic() + timeout
-    try:
-        while True:
-            if proc.poll() is not None:
-                raise _exited(proc, log)
-            try:
-                with socket.create_connection(("127.0.0.1", port), timeout=1):
-                    break
-            except OSError:
-                pass
-            if time.monotonic() > deadline:
-                raise ViewerError(f"the rerun viewer did not listen on {port} in {timeout:g} s")
-            time.sleep(0.1)
-    except BaseException:
-        if proc.poll() is None:
-            proc.terminate()
-            proc.wait()
-        raise
-    finally:
-        log.close()
+
+    def listening() -> bool:
+        with socket.create_connection(("127.0.0.1", port), timeout=1):
+            return True
+
+    _await(proc, log, listening, timeout, 0.1, f"did not listen on {port}")
     return proc, f"rerun+http://127.0.0.1:{port}/proxy"
 
 
@@ -203,27 +225,12 @@ def serve_web(
     host = f"[{bind}]" if ":" in bind else bind
     base = f"http://{host}:{web_port}"
     proxy = urllib.parse.quote(f"rerun+http://{host}:{grpc_port}/proxy", safe="")
-    deadline = time.monotonic() + timeout
-    try:
-        while True:
-            if proc.poll() is not None:
-                raise _exited(proc, log)
-            try:
-                with urllib.request.urlopen(base + "/", timeout=2) as response:
-                    if response.status == 200 and proc.poll() is None:
-                        break
-            except OSError:
-                pass
-            if time.monotonic() > deadline:
-                raise ViewerError(f"the rerun web viewer did not answer at {base} in {timeout:g} s")
-            time.sleep(0.2)
-    except BaseException:
-        if proc.poll() is None:
-            proc.terminate()
-            proc.wait()
-        log.close()
-        raise
-    log.close()
+
+    def answering() -> bool:
+        with urllib.request.urlopen(base + "/", timeout=2) as response:
+            return response.status == 200 and proc.poll() is None
+
+    _await(proc, log, answering, timeout, 0.2, f"did not answer at {base}", "rerun web viewer")
     return WebViewer(proc, f"{base}/?url={proxy}", web_port, grpc_port)
 
 
