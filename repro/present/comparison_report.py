@@ -159,24 +159,14 @@ def _rollouts_panel(ax, series: dict, xlabel: str, bands: bool = True) -> None:
                 label="C-REPS beyond the skill's budgets",
             )
         band = [p for p in pts if p[2] is not None and p[3] is not None]
-        if band and not bands:
-            ax.vlines(
-                [p[0] for p in band],
-                [100 * max(0.0, p[2]) for p in band],
-                [100 * p[3] for p in band],
-                color=color,
-                alpha=0.5,
-                lw=1.5,
-            )
-        elif band:
-            ax.fill_between(
-                [p[0] for p in band],
-                [100 * max(0.0, p[2]) for p in band],
-                [100 * p[3] for p in band],
-                color=color,
-                alpha=0.1,
-                lw=0,
-            )
+        if band:
+            xs = [p[0] for p in band]
+            lows = [100 * max(0.0, p[2]) for p in band]
+            highs = [100 * p[3] for p in band]
+            if bands:
+                ax.fill_between(xs, lows, highs, color=color, alpha=0.1, lw=0)
+            else:
+                ax.vlines(xs, lows, highs, color=color, alpha=0.5, lw=1.5)
     ax.axhline(100 * TASKS_TO_DISTANCE, color="k", ls=":", lw=1, label="30 cm")
     ax.set_xscale("log")
     ax.set_xlabel(xlabel)

@@ -87,9 +87,8 @@ def _paired_text(t: dict | None) -> str:
     absent, the parts that could not be computed (e.g. from one seed) left out."""
     if not t or t.get("mean_diff") is None:
         return "-"
-    text = f"{100 * t['mean_diff']:.0f}"
-    if t.get("ci_low") is not None and t.get("ci_high") is not None:
-        text += f" [{100 * t['ci_low']:.0f}, {100 * t['ci_high']:.0f}]"
+    point = {"mean": t["mean_diff"], "ci_low": t.get("ci_low"), "ci_high": t.get("ci_high")}
+    text = cell(point, 100, 0)
     if t.get("p_holm") is not None:
         text += f", Holm p = {t['p_holm']:.3f}"
     return text
