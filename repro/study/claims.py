@@ -252,6 +252,10 @@ def paper_claims(metrics: Mapping, structure: Mapping, init_rule: str) -> list[d
     return out
 
 
+_PAIRED_MEASURES = (("distance_before_learning_m", "distance"), ("updates_to_threshold", "updates"))
+"""The measures of the reuse and hindsight claims and the short names in their ids."""
+
+
 def own_claims(metrics: Mapping) -> list[dict]:
     """This reproduction's own claims: trajectory reuse against the plain skill (paired tests at
     `REUSE_GOAL`'s n) and its goals there, the same for hindsight reuse (`_hindsight_claims`),
@@ -260,10 +264,7 @@ def own_claims(metrics: Mapping) -> list[dict]:
     tests = metrics.get("tests", [])
     n = int(REUSE_GOAL["n"])
     out = []
-    for key, short in (
-        ("distance_before_learning_m", "distance"),
-        ("updates_to_threshold", "updates"),
-    ):
+    for key, short in _PAIRED_MEASURES:
         t = _nearest_test(tests, "plain", "reuse", key, n)
         out.append(_test_claim(f"reuse_{short}_n{n}", t, "b lower", n, measure=key))
     reuse_curve = metrics["distance_before_learning_m"].get("reuse", [])
@@ -288,16 +289,10 @@ def _hindsight_claims(metrics: Mapping, n: int) -> list[dict]:
         return []
     tests = metrics.get("tests", [])
     out = []
-    for key, short in (
-        ("distance_before_learning_m", "distance"),
-        ("updates_to_threshold", "updates"),
-    ):
+    for key, short in _PAIRED_MEASURES:
         t = _nearest_test(tests, "paper", "paper_hindsight", key, n)
         out.append(_test_claim(f"hindsight_{short}_n{n}", t, "b lower", n, measure=key))
-    for key, short in (
-        ("distance_before_learning_m", "distance"),
-        ("updates_to_threshold", "updates"),
-    ):
+    for key, short in _PAIRED_MEASURES:
         out += _goal_row(f"hindsight_goal_{short}_n{n}", curves.get(key, []), key, n)
     return out
 
