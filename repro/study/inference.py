@@ -268,15 +268,15 @@ def paired_tests(
             )
         for t, p_holm in zip(family, holm([t["p"] for t in family]), strict=True):
             t["p_holm"] = p_holm
-            t["verdict"] = _verdict(t, p_holm)
+            t["verdict"] = _verdict(t)
         out += family
     return out
 
 
-def _verdict(test: Mapping, p_holm: float | None) -> str:
+def _verdict(test: Mapping) -> str:
     """ "b lower" / "b higher" when the Holm p is below `ALPHA` and the mean difference's interval
     lies on one side of 0; otherwise "undecided" (also without an interval: one seed)."""
-    lo, hi = test["ci_low"], test["ci_high"]
+    p_holm, lo, hi = test["p_holm"], test["ci_low"], test["ci_high"]
     if p_holm is None or p_holm >= ALPHA or lo is None or hi is None:
         return "undecided"
     if hi < 0:
