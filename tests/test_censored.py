@@ -10,7 +10,7 @@ import pytest
 import dmc_dart
 from repro.present import report_text
 from repro.recording import read_recording
-from repro.study import jobs
+from repro.study import files
 from repro.study.measures import updates_to_threshold
 from repro.study.results import compute_metrics, load_evaluation
 
@@ -61,8 +61,8 @@ def test_each_stopped_improvement_is_described_from_the_recordings(smoke_study, 
     assert set(by_key) == {("paper", 1), (other["method"], 1), (other["method"], 0)}
 
     seed = plain["seed"]
-    test = read_recording(smoke_study["rec"] / jobs.test_name(seed))
-    scratch = read_recording(smoke_study["rec"] / jobs.scratch_name(seed))
+    test = read_recording(smoke_study["rec"] / files.test_name(seed))
+    scratch = read_recording(smoke_study["rec"] / files.scratch_name(seed))
     for (method, task), entry in by_key.items():
         t = test.tasks[task]
         assert entry["seed"] == seed and entry["n"] == plain["n"] and entry["updates"] == cap

@@ -289,7 +289,7 @@ def test_study_gives_creps_the_rollouts_powers_training_spent(smoke_study) -> No
     spent on the seed's first n training tasks (read from the recording), and the paper's
     skill is charged the same; the paired test against the paper's skill is in ``tests``."""
     from repro.recording.reader import read_recording
-    from repro.study.jobs import train_name
+    from repro.study.files import train_name
 
     metrics, rec = smoke_study["metrics"], smoke_study["rec"]
     creps, paper = metrics["methods"]["creps"], metrics["methods"]["paper"]

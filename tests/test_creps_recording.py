@@ -16,7 +16,7 @@ from repro.learning.engine import Engine
 from repro.recording import RecordingError, message_digest, read_recording
 from repro.recording.creps import read_creps
 from repro.study import creps_eval
-from repro.study import jobs as study_jobs
+from repro.study import files as study_files
 from repro.study.creps_eval import creps_job, creps_name, creps_writer
 
 FIXED = {"hostname": "h", "start_time_utc": "t", "git_commit": "c"}
@@ -150,8 +150,8 @@ def test_the_study_records_creps_as_a_pure_side_output(smoke_study, tmp_path, mo
     args = (
         smoke_study["config"],
         seed,
-        rec_dir / study_jobs.train_name(seed),
-        rec_dir / study_jobs.test_name(seed),
+        rec_dir / study_files.train_name(seed),
+        rec_dir / study_files.test_name(seed),
     )
     again = creps_job(*args)
     rows = json.loads(json.dumps(again["rows"]))

@@ -113,7 +113,7 @@ def test_study_records_the_curves_from_every_seed_at_the_chosen_sizes(smoke_stud
     """reproduce.learning_curve_sizes among the study's sizes (smoke: n = 2) are recorded for
     every seed, and the curve from the prediction there is the mean over all of them."""
     from repro.recording import read_recording
-    from repro.study.jobs import predicted_name
+    from repro.study.files import predicted_name
 
     metrics, rec = smoke_study["metrics"], smoke_study["rec"]
     config = smoke_study["config"]

@@ -16,6 +16,7 @@ import pytest
 
 import repro.present.report as rp_report
 import repro.study.creps_eval as creps_eval
+import repro.study.files as rp_files
 import repro.study.jobs as rp_jobs
 import repro.study.measures as rp_measures
 import repro.study.results as rp_results
@@ -53,17 +54,17 @@ def test_every_file_is_written(smoke):
         assert f"]({name})" in text
     for s in range(SEEDS):
         for name in (
-            rp_jobs.train_name(s),
-            rp_jobs.train_name(s, "scratch"),
-            rp_jobs.train_name(s, "previous"),
-            rp_jobs.test_name(s),
-            rp_jobs.scratch_name(s),
+            rp_files.train_name(s),
+            rp_files.train_name(s, "scratch"),
+            rp_files.train_name(s, "previous"),
+            rp_files.test_name(s),
+            rp_files.scratch_name(s),
         ):
             assert (rec / name).is_file(), name
     assert (
-        rec / rp_jobs.predicted_name(0, 4)
+        rec / rp_files.predicted_name(0, 4)
     ).is_file()  # figure 4c: n = 5 is not run, 4 is nearest
-    assert (rec / rp_jobs.EVALUATION_FILE).is_file()
+    assert (rec / rp_files.EVALUATION_FILE).is_file()
 
 
 def _check_curve(points, sizes, lo, hi):
@@ -114,7 +115,7 @@ def test_metrics_are_finite_and_in_range(smoke):
 
 
 def test_curves_are_the_seed_means_of_the_evaluation_file(smoke):
-    ev = json.loads((smoke["rec"] / rp_jobs.EVALUATION_FILE).read_text())
+    ev = json.loads((smoke["rec"] / rp_files.EVALUATION_FILE).read_text())
     m = smoke["metrics"]
     for variant in rp_jobs.VARIANTS:
         for point in m["distance_before_learning_m"][variant]:
@@ -140,7 +141,7 @@ def test_report_refuses_changed_or_missing_recordings(smoke, tmp_path):
 
     copy = tmp_path / "rec"
     shutil.copytree(smoke["rec"], copy)
-    victim = copy / rp_jobs.scratch_name(1)
+    victim = copy / rp_files.scratch_name(1)
     data = bytearray(victim.read_bytes())
     data[len(data) // 2] ^= 0xFF
     victim.write_bytes(bytes(data))
@@ -189,13 +190,13 @@ def test_one_seed_in_process(tmp_path):
     assert point["n"] == 2 and point["mean"] is not None
     assert point["ci_low"] is None and point["ci_high"] is None
     assert m["seeds"] == [3]
-    assert (tmp_path / "rec" / rp_jobs.predicted_name(3, 2)).is_file()
+    assert (tmp_path / "rec" / rp_files.predicted_name(3, 2)).is_file()
     json.loads((tmp_path / "out" / "metrics.json").read_text())  # valid JSON (no NaN)
 
 
 def test_predicted_recording_matches_the_evaluation(smoke):
     """Figure 4c's recording is the same learning the evaluation counted."""
-    ev = json.loads((smoke["rec"] / rp_jobs.EVALUATION_FILE).read_text())
+    ev = json.loads((smoke["rec"] / rp_files.EVALUATION_FILE).read_text())
     fig4 = ev["figure4"]
     row = next(
         r
@@ -303,7 +304,7 @@ def test_arm_points_forward_kinematics():
 
 
 def test_arm_points_end_at_the_recorded_release_position(smoke):
-    rec = rp_jobs.read_cached(smoke["rec"] / rp_jobs.train_name(0), trajectories=True)
+    rec = rp_jobs.read_cached(smoke["rec"] / rp_files.train_name(0), trajectories=True)
     xml = rec.attachments["dart.xml"].decode()
     for i in (0, len(rec.rollouts) // 2, len(rec.rollouts) - 1):
         hand = rp_report.arm_points(xml, rec.rollouts.joint_traj(i))[-1, 3]
@@ -311,7 +312,7 @@ def test_arm_points_end_at_the_recorded_release_position(smoke):
 
 
 def test_chart_structure_reports_the_split(smoke):
-    rec = rp_jobs.read_cached(smoke["rec"] / rp_jobs.train_name(0, "scratch"))
+    rec = rp_jobs.read_cached(smoke["rec"] / rp_files.train_name(0, "scratch"))
     s = rp_results.chart_structure(rec)
     n_tasks = smoke["config"].experiment.n_tasks
     assert s["tasks"] == n_tasks and s["solved"] <= n_tasks
@@ -325,7 +326,7 @@ def test_chart_structure_reports_the_split(smoke):
 def test_measures_beside_figure_5_are_in_range_and_consistent(smoke):
     m = smoke["metrics"]
     sizes = smoke["config"].reproduce.train_sizes
-    ev = json.loads((smoke["rec"] / rp_jobs.EVALUATION_FILE).read_text())
+    ev = json.loads((smoke["rec"] / rp_files.EVALUATION_FILE).read_text())
     for variant in rp_jobs.VARIANTS:
         _check_curve(m["motion_error"][variant], sizes, 0.0, 5.0)
         _check_curve(m["param_error_abs"][variant], sizes, 0.0, 1e4)
@@ -422,7 +423,7 @@ def test_methods_side_by_side_on_the_same_tasks(smoke):
     for key, entries in m["methods_best"].items():
         assert [e["n"] for e in entries] == sizes, key
         assert all(e["best"] in (*m["methods"], "no difference") for e in entries)
-    ev = json.loads((smoke["rec"] / rp_jobs.EVALUATION_FILE).read_text())
+    ev = json.loads((smoke["rec"] / rp_files.EVALUATION_FILE).read_text())
     rows = ev["methods_results"]
     skills = {"paper_hindsight", "nearest_neighbour", "one_chart", "gp", "linear"}
     assert {r["method"] for r in rows} == {*skills, "creps"}
@@ -458,12 +459,12 @@ def test_uniform_vs_active_selection(smoke):
         strict=True,
     ):
         assert d == (None if None in (u, a) else u - a)
-    active = read_recording(smoke["rec"] / rp_jobs.train_name(0, "active"))
+    active = read_recording(smoke["rec"] / rp_files.train_name(0, "active"))
     rules = [t.selection_rule for t in active.tasks]
     assert rules[0] == "uniform" and set(rules[1:]) == {"active"}
     assert math.isnan(active.tasks[0].acquisition)
     assert all(t.acquisition > 0 for t in active.tasks[1:])
-    uniform = read_recording(smoke["rec"] / rp_jobs.train_name(0))
+    uniform = read_recording(smoke["rec"] / rp_files.train_name(0))
     assert {t.selection_rule for t in uniform.tasks} == {"uniform"}
     text = (smoke["out"] / "REPORT.md").read_text()
     assert "## Uniform vs active task selection" in text

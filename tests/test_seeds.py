@@ -16,6 +16,7 @@ from repro.core.config import MAX_SEED, ConfigError, load_config
 from repro.learning.dmp import DMP, default_policy
 from repro.recording import read_recording
 from repro.skill.metrics import motion_error
+from repro.study import files as rp_files
 from repro.study import jobs as rp_jobs
 
 PAPER_ONLY = [
@@ -75,7 +76,7 @@ def test_first_seed_names_the_seeds_in_recordings_and_evaluation(studies):
     assert sorted({r["seed"] for r in evaluation["results"]}) == [1, 2]
     names = set(evaluation["recordings"])
     for s in (1, 2):
-        for name in (rp_jobs.train_name(s), rp_jobs.test_name(s), rp_jobs.scratch_name(s)):
+        for name in (rp_files.train_name(s), rp_files.test_name(s), rp_files.scratch_name(s)):
             assert name in names
             assert read_recording(rec / name).run_info.root_seed == s
     assert not any("-s0" in n for n in names)
@@ -148,7 +149,7 @@ def test_theta_star_never_starts_from_a_training_set_task(studies):
     assert metrics["theta_star"]["pool_tasks"] == [largest, config.experiment.n_tasks - 1]
     started_from_pool = 0
     for s in evaluation["seeds"]:
-        test = read_recording(rec / rp_jobs.test_name(s))
+        test = read_recording(rec / rp_files.test_name(s))
         assert test.provenance["init"] == metrics["theta_star"]["rule"]
         assert "never in a training set" in test.provenance["theta_star_pool"]
         for task in test.tasks:

@@ -56,7 +56,7 @@ def _report_file(name: str) -> bool:
 
 
 def _reproduction_file(name: str) -> bool:
-    from repro.study.jobs import is_study_output
+    from repro.study.files import is_study_output
 
     return is_study_output(name)
 
@@ -71,7 +71,7 @@ def _report_set(out):
 def _reproduction_set(rec_dir):
     """A reproduction's recordings and evaluation.json in `rec_dir`."""
     from repro.core.replacing import FileSet
-    from repro.study.jobs import EVALUATION_FILE
+    from repro.study.files import EVALUATION_FILE
 
     return FileSet(rec_dir, _reproduction_file, "recordings", (EVALUATION_FILE,))
 
@@ -157,7 +157,7 @@ def reproduce(
     from repro.core import replacing, safeio
     from repro.core.config import load_config
     from repro.present.report import report as write_report
-    from repro.study.jobs import default_recordings_dir
+    from repro.study.files import default_recordings_dir
     from repro.study.options import StudyOptions
     from repro.study.reproduce import reproduce as run_reproduction
 

@@ -29,7 +29,8 @@ from repro.present.figures import ArmThrow
 from repro.present.report_text import report_markdown
 from repro.skill.dataset import training_set
 from repro.skill.fitting import fit_dataset, recording_config
-from repro.study.jobs import VARIANTS, default_log, read_cached, train_name
+from repro.study.files import train_name
+from repro.study.jobs import VARIANTS, default_log, read_cached
 from repro.study.paper import PAPER
 from repro.study.results import compute_metrics, curve_recordings, load_evaluation
 

@@ -42,7 +42,8 @@ import numpy as np
 from repro.core import safeio
 from repro.core.config import RunConfig, load_config
 from repro.jobs.executors import worker_pool
-from repro.study.jobs import default_recordings_dir, scratch_updates_job
+from repro.study.files import default_recordings_dir
+from repro.study.jobs import scratch_updates_job
 from repro.study.measures import t_interval
 from repro.study.options import StudyOptions
 from repro.study.options import seed_list as options_seed_list
@@ -186,7 +187,7 @@ def run_ablation(
     """Runs every step of the ablation and writes ablation.json and ABLATION.md (see above).
 
     `options` (`repro.study.options.StudyOptions`): ``out_dir`` and ``recordings_dir``
-    (default `repro.study.jobs.default_recordings_dir` of ``out_dir``) get one sub-folder a
+    (default `repro.study.files.default_recordings_dir` of ``out_dir``) get one sub-folder a
     step; ``seeds``: root seeds, or a count k for seeds 0..k-1; ``workers``, ``command_line``,
     ``log`` (default nowhere). Every step's config is checked for the study
     (`RunConfig.check_study`: theta*'s pool, calibration seeds) before the first runs.

@@ -16,7 +16,8 @@ from typing import Any
 
 import dmc_dart
 from repro.core.config import RunConfig
-from repro.study.jobs import read_cached, test_name
+from repro.study.files import test_name
+from repro.study.jobs import read_cached
 from repro.study.options import VARIANT_METHODS
 
 __all__ = ["censored_tasks"]

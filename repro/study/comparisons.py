@@ -38,9 +38,10 @@ from repro.study.creps_eval import (
     rollout_curves,
     train_rollouts,
 )
+from repro.study.files import test_name, train_name
+from repro.study.files import train_name as tn
 from repro.study.inference import paired_tests
-from repro.study.jobs import job_train, read_cached, test_name, train_name, with_experiment
-from repro.study.jobs import train_name as tn
+from repro.study.jobs import job_train, read_cached, with_experiment
 from repro.study.measures import json_number
 from repro.study.method_eval import (
     evaluate_job,

@@ -1,4 +1,5 @@
-"""The study's jobs: file names, per-process state, and one job per (seed, stage).
+"""The study's jobs: per-process state, and one job per (seed, stage) (the file names are in
+`repro.study.files`).
 
 Learning given tasks from given initial policies (recorded like `repro run`), the held-out
 tasks, the evaluation of one fitted skill. Module-level functions, so that "spawn" workers and
@@ -8,7 +9,6 @@ Ray tasks can run them (`repro.jobs.executors`).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import os
 import sys
 import time
@@ -36,23 +36,16 @@ from repro.study.measures import landing_distances
 from repro.study.options import VARIANTS
 
 __all__ = [
-    "EVALUATION_FILE",
     "METRICS",
     "ReproduceError",
     "VARIANTS",
     "calibration_entry",
-    "default_recordings_dir",
     "learn_and_record",
-    "predicted_name",
-    "scratch_name",
-    "test_name",
     "theta_star_entry",
     "theta_star_pool",
-    "train_name",
     "warm_up",
 ]
 
-EVALUATION_FILE = "evaluation.json"
 EVALUATION_FORMAT = "repro-evaluation"
 EVALUATION_VERSION = 3
 """3: ``motion_error`` is the unclipped trajectory's (``motion_error_clipped`` beside it) and
@@ -65,38 +58,6 @@ FIGURE4_N = 5
 
 class ReproduceError(ValueError):
     """A reproduction that cannot run or a recordings folder that cannot be reported (one line)."""
-
-
-# ----------------------------------------------------------------------------------------------
-# File names
-
-
-def default_recordings_dir(out_dir: str | os.PathLike) -> Path:
-    """``recordings/<name of out_dir>``: where `reproduce` keeps its recordings by default."""
-    return Path("recordings") / Path(out_dir).resolve().name
-
-
-def train_name(seed: int, rule: str | None = None) -> str:
-    """Training recording of one seed: the protocol's rule (None) or another rule's."""
-    return f"train-s{seed}.mcap" if rule is None else f"train-{rule}-s{seed}.mcap"
-
-
-def test_name(seed: int) -> str:
-    return f"test-s{seed}.mcap"
-
-
-def scratch_name(seed: int) -> str:
-    return f"test-scratch-s{seed}.mcap"
-
-
-def predicted_name(seed: int, n: int) -> str:
-    return f"predicted-s{seed}-n{n}.mcap"
-
-
-def is_study_output(name: str) -> bool:
-    return name == EVALUATION_FILE or (
-        name.endswith(".mcap") and name.startswith(("train-", "test-", "predicted-", "creps-"))
-    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -514,14 +475,6 @@ def policy_measures(row: dict, pred, test, dataset, engine, threshold: float) ->
         first = _first_hit_policy(test, test.tasks[i], threshold)
         if first is not None:
             row["param_error_rollout"][i] = float(m.relative_error(p[j], first)[0])
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def default_log(quiet: bool) -> Callable[[str], None]:

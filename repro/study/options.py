@@ -39,7 +39,7 @@ class StudyOptions:
         one folder a cell; the ablation: ablation.json, ABLATION.md, one folder a step).
     recordings_dir : path, optional
         Where recordings and ``evaluation.json`` go; default
-        `repro.study.jobs.default_recordings_dir` of `out_dir` (the ablation: one sub-folder a
+        `repro.study.files.default_recordings_dir` of `out_dir` (the ablation: one sub-folder a
         step; a sweep: each cell's own ``recordings``).
     seeds : int or sequence of int
         Root seeds (an int k: 0..k-1); a seed's numbers do not depend on the others.

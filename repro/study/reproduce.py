@@ -140,25 +140,27 @@ from repro.core.progress import Bar
 from repro.core.safeio import write_text
 from repro.jobs.executors import Executor, FileRef, Job, make_executor
 from repro.study import comparisons
-from repro.study.jobs import (
+from repro.study.files import (
     EVALUATION_FILE,
+    default_recordings_dir,
+    file_sha256,
+    is_study_output,
+    predicted_name,
+    scratch_name,
+    test_name,
+    train_name,
+)
+from repro.study.jobs import (
     EVALUATION_FORMAT,
     EVALUATION_VERSION,
     VARIANTS,
     ReproduceError,
     default_log,
-    default_recordings_dir,
     figure4_n,
-    file_sha256,
     improve_config,
-    is_study_output,
     job_evaluate,
     job_test,
     job_train,
-    predicted_name,
-    scratch_name,
-    test_name,
-    train_name,
     warm_up,
     with_experiment,
 )

@@ -25,20 +25,16 @@ from repro.skill.metrics import GROUPS, R2_GROUPS, relative_error
 from repro.study.censored import censored_tasks
 from repro.study.claims import claims_table
 from repro.study.comparisons import comparison_metrics, comparison_tests
+from repro.study.files import EVALUATION_FILE, file_sha256, scratch_name, test_name, train_name
 from repro.study.inference import OTHER_CAPS, km_entry, paired_tests, speed_up, updates_km
 from repro.study.jobs import (
-    EVALUATION_FILE,
     EVALUATION_FORMAT,
     EVALUATION_VERSION,
     VARIANTS,
     ReproduceError,
     calibration_entry,
-    file_sha256,
     read_cached,
-    scratch_name,
-    test_name,
     theta_star_entry,
-    train_name,
 )
 from repro.study.measures import (
     curve,
