@@ -10,17 +10,30 @@ POINT is one of
 ``rename:K``
     right after the K-th file renamed out of a staging folder into its output folder;
 ``swapped:K``
-    right after the K-th output folder's swap, before its staging folder is removed.
+    right after the K-th output folder's swap, before its staging folder is removed;
+``never``
+    no point: the command runs on (the test kills it when it sees fit).
 
 The points are found by wrapping functions of `repro.core.replacing` in this process only:
 the code under test carries no hook for them.
+
+``python tests/kill_points.py POINT --copy REC OUT ARGS...`` replaces the study's work by
+copies (`stand_ins`): `repro report` copies the report in OUT (the folder names its REPORT.md
+holds, REC and OUT, replaced by those of this command) and `repro reproduce` copies the
+recordings in REC and the report in OUT, one file at a time (`PAUSE_S` apart), into the
+folders the command gives them. Everything else is the real command: its recovery, its
+checks, its locks and its replacement of the real file names. A kill test then costs a
+second, not a whole study; REC and OUT are an undisturbed run's.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
+import time
+import types
 from collections.abc import Callable
 from pathlib import Path
 
@@ -47,6 +60,8 @@ def install(point: str) -> None:
     from repro.core import replacing
 
     what, _, k = point.partition(":")
+    if what == "never":
+        return
     if what == "staged":
         _before(replacing, "_commit")
     elif what == "committed":
@@ -70,11 +85,55 @@ def install(point: str) -> None:
         raise SystemExit(f"unknown kill point {point!r}")
 
 
+PAUSE_S = 0.05
+"""Pause after each file copied (`stand_ins`): a test that kills while files are staged sees
+them appear one by one."""
+
+
+def _copy_files(src: Path, dst: Path, renames: dict[str, str]) -> None:
+    """Every visible file of `src` into `dst`, with the texts of `renames` replaced."""
+    dst.mkdir(parents=True, exist_ok=True)
+    for file in sorted(src.iterdir()):
+        if file.name.startswith(".") or not file.is_file():
+            continue
+        data = file.read_bytes()
+        for old, new in renames.items():
+            data = data.replace(old.encode(), new.encode())
+        (dst / file.name).write_bytes(data)
+        time.sleep(PAUSE_S)
+
+
+def stand_ins(rec: Path, out: Path) -> dict[str, types.ModuleType]:
+    """Stand-ins of the modules `repro.present.report` and `repro.study.reproduce` (the
+    commands import them when they run) that copy `rec` and `out` instead of learning and
+    drawing: {module name: module}."""
+
+    def report(recording_dir, out_dir, *, log=None, names=None, workers=None) -> dict:
+        shown_rec, shown_out = names or (recording_dir, out_dir)
+        _copy_files(out, Path(out_dir), {str(out): str(shown_out), str(rec): str(shown_rec)})
+        return json.loads((Path(out_dir) / "metrics.json").read_text())
+
+    def reproduce(config, options) -> dict:
+        _copy_files(rec, Path(options.recordings_dir), {})
+        _copy_files(out, Path(options.out_dir), {})
+        return json.loads((Path(options.out_dir) / "metrics.json").read_text())
+
+    modules = {}
+    for name, fn in (("repro.present.report", report), ("repro.study.reproduce", reproduce)):
+        modules[name] = types.ModuleType(name, "stand-in of tests/kill_points.py")
+        setattr(modules[name], name.rsplit(".", 1)[1], fn)
+    return modules
+
+
 def main(argv: list[str]) -> None:
     install(argv[0])
+    args = argv[1:]
+    if args[:1] == ["--copy"]:
+        sys.modules.update(stand_ins(Path(args[1]), Path(args[2])))
+        args = args[3:]
     from repro.cli import main as cli
 
-    cli(argv[1:], prog_name="repro")
+    cli(args, prog_name="repro")
 
 
 if __name__ == "__main__":

@@ -1,16 +1,20 @@
 """`repro report --force` and `repro reproduce --force` killed with SIGKILL at several points
-(after delays and at the points of tests/kill_points.py): after each kill the folders hold the
-complete old result or the complete new one, the next command puts right what the kill left
-(one ``note:`` line) and no hidden folder is left after it.
+(while they draw or learn, and at the points of tests/kill_points.py): after each kill the
+folders hold the complete old result or the complete new one, the next command puts right what
+the kill left (one ``note:`` line) and no hidden folder is left after it.
 
 The old results are stand-ins (every file says "old NAME", plus a figure the new result does
 not have and a file of the user's), so that old, new and a mixture are told apart by content.
 
-The killed commands are real processes; the next command, which finds what the kill left, runs
-in this process (`CliRunner`). The study and the report the tests compare with are built once
-for every xdist worker (read-only: a test that runs `repro report` on the recordings copies
-them first, since every command locks the folders it reads), so the tests spread over the
-workers.
+The killed commands are real processes. Those killed while they draw or learn do the real
+work; those killed at a point of the replacement itself have their work (the drawing, the
+learning) replaced by copies of an undisturbed run's files (``kill_points.py --copy``), so that
+each point costs a second rather than a study: the command's recovery, checks, locks and
+replacement of its real file names are the real ones. The next command, which finds what the
+kill left, runs in this process (`CliRunner`). The study and the report the tests compare with
+are built once for every xdist worker (read-only: a test that runs `repro report` on the
+recordings copies them first, since every command locks the folders it reads), so the tests
+spread over the workers.
 """
 
 from __future__ import annotations
@@ -31,7 +35,8 @@ from click.testing import CliRunner
 
 from repro.cli import main
 from repro.core import replacing, safeio
-from repro.study.jobs import file_sha256
+from repro.study.files import file_sha256
+from tests import kill_points
 
 KILL_POINTS = Path(__file__).with_name("kill_points.py")
 REPRO = [sys.executable, "-m", "repro.cli"]
@@ -85,17 +90,30 @@ def released(args: list[str], timeout: float = 60) -> None:
             os.close(fd)  # releases the lock
 
 
-def killed_at(point: str, args: list[str]) -> None:
-    """Runs ``repro ARGS`` until it SIGKILLs itself at ``point`` (tests/kill_points.py)."""
-    done = run([sys.executable, str(KILL_POINTS), point, *args])
+def copying(copy: tuple[Path, Path] | None) -> list[str]:
+    """kill_points.py's options that replace the work by copies of ``copy`` = (REC, OUT)."""
+    return [] if copy is None else ["--copy", str(copy[0]), str(copy[1])]
+
+
+def killed_at(point: str, args: list[str], copy: tuple[Path, Path] | None = None) -> None:
+    """Runs ``repro ARGS`` until it SIGKILLs itself at ``point`` (tests/kill_points.py), its
+    work replaced by copies of ``copy`` = (REC, OUT) if given."""
+    done = run([sys.executable, str(KILL_POINTS), point, *copying(copy), *args])
     assert done.returncode == -signal.SIGKILL, (point, done.returncode, done.stderr)
     released(args)
 
 
-def killed_when(ready: Callable[[], bool], args: list[str], timeout: float = 300) -> None:
-    """Runs ``repro ARGS`` and SIGKILLs it as soon as ``ready()`` holds."""
+def killed_when(
+    ready: Callable[[], bool],
+    args: list[str],
+    copy: tuple[Path, Path] | None = None,
+    timeout: float = 300,
+) -> None:
+    """Runs ``repro ARGS`` (its work replaced by copies of ``copy`` if given) and SIGKILLs it
+    as soon as ``ready()`` holds."""
+    command = [sys.executable, str(KILL_POINTS), "never", *copying(copy)] if copy else REPRO
     proc = subprocess.Popen(
-        [*REPRO, *args], env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        [*command, *args], env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
     deadline = time.monotonic() + timeout
     try:
@@ -170,10 +188,10 @@ def reproduced(built_once) -> dict:
         done = in_process(["reproduce", *SMALL, "--out", str(out), "--recordings", str(rec)])
         assert done.exit_code == 0, done.output
         names = {"rec_names": sorted(visible(rec)), "report_names": sorted(visible(out))}
-        return {"rec": str(rec), **names}
+        return {"rec": str(rec), "out": str(out), **names}
 
     doc = built_once("replace-reproduce", build)
-    return {**doc, "rec": Path(doc["rec"])}
+    return {**doc, "rec": Path(doc["rec"]), "copy": (Path(doc["rec"]), Path(doc["out"]))}
 
 
 def normalized(out: Path, rec: Path) -> dict[str, bytes]:
@@ -188,8 +206,8 @@ def normalized(out: Path, rec: Path) -> dict[str, bytes]:
 @pytest.fixture(scope="module")
 def drawn(reproduced, built_once) -> dict:
     """The report `repro report` draws, undisturbed, from `reproduced`'s recordings (built once
-    for all workers): {"rec": a copy of the recordings for this test, "report": name -> bytes,
-    normalized}."""
+    for all workers): {"rec": those recordings, "report": name -> bytes, normalized, "copy":
+    (the recordings, the report) for kill_points.py --copy}."""
 
     def build(base: Path) -> str:
         out = base / "rpt"
@@ -198,7 +216,8 @@ def drawn(reproduced, built_once) -> dict:
         return str(out)
 
     out = Path(built_once("replace-report", build))
-    return {"rec": reproduced["rec"], "report": normalized(out, reproduced["rec"])}
+    rec = reproduced["rec"]
+    return {"rec": rec, "report": normalized(out, rec), "copy": (rec, out)}
 
 
 @pytest.fixture
@@ -227,7 +246,7 @@ def test_report_force_killed_in_its_commit(drawn, recordings, tmp_path, point, n
     out = tmp_path / "rpt"
     old = plant_old(out, sorted(drawn["report"]), "fig9_gone.png")
     args = ["report", str(recordings), "--out", str(out), "--force"]
-    killed_at(point, args)
+    killed_at(point, args, copy=drawn["copy"])
     assert report_state(out, recordings, old, drawn) == now
     assert hidden(out)  # what the next command puts right
     # the next command (here one that then refuses to replace the report) repairs it
@@ -238,15 +257,19 @@ def test_report_force_killed_in_its_commit(drawn, recordings, tmp_path, point, n
 
 
 @kills
-@pytest.mark.parametrize("figures", [1, 10])
+@pytest.mark.parametrize(("figures", "work"), [(1, "copied"), (10, "drawn")])
 def test_report_force_killed_while_drawing_keeps_the_old_report(
-    drawn, recordings, tmp_path, figures
+    drawn, recordings, tmp_path, monkeypatch, figures, work
 ):
     out = tmp_path / "rpt"
     old = plant_old(out, ["REPORT.md", "metrics.json", "fig5_param_error.png"], "fig9_gone.png")
     args = ["report", str(recordings), "--out", str(out), "--force"]
-    killed_when(lambda: staged(out, ".png") >= figures, args)
+    copy = drawn["copy"] if work == "copied" else None
+    killed_when(lambda: staged(out, ".png") >= figures, args, copy=copy)
     assert report_state(out, recordings, old, drawn) == "old"
+    if copy:  # the next command copies too
+        for name, module in kill_points.stand_ins(*copy).items():
+            monkeypatch.setitem(sys.modules, name, module)
     next_run(args, "removed an unfinished replacement of the report")  # and draws it anew
     assert report_state(out, recordings, old, drawn) == "new"
     assert hidden(out) == []
@@ -301,7 +324,7 @@ def test_reproduce_force_killed_keeps_one_whole_reproduction(
         assert reproduction_state(rec, out, old, reproduced) == "old"
     else:  # the report's files are renamed first, then the recordings'
         last = len(reproduced["report_names"]) + len(reproduced["rec_names"]) - 1
-        killed_at(point.replace("last", str(last)), args)
+        killed_at(point.replace("last", str(last)), args, copy=reproduced["copy"])
     assert hidden(rec, out)
     # `repro report` of those recordings repairs both folders, then refuses to replace
     stderr = next_run(["report", str(rec), "--out", str(out)], outcome)
@@ -314,7 +337,7 @@ def test_reproduce_force_killed_keeps_one_whole_reproduction(
 @kills
 def test_a_killed_reproduce_force_is_cleaned_up_by_the_next_one(reproduced, old_reproduction):
     rec, out, old, args = (old_reproduction[k] for k in ("rec", "out", "old", "args"))
-    killed_at("staged", args)
+    killed_at("staged", args, copy=reproduced["copy"])
     assert reproduction_state(rec, out, old, reproduced) == "old"
     assert len(hidden(rec, out)) == 2
     done = in_process(args)
