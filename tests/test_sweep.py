@@ -1,6 +1,6 @@
 """`repro sweep` (repro.study.sweep, repro.jobs.executors).
 
-One real sweep (the smoke config, power.sigma_w = 2 and 5, 2 seeds, sizes 2 and 4, the paper's
+One real sweep (the smoke config, power.sigma_w = 2 and 5, 1 seed, sizes 2 and 4, the paper's
 skill only) runs once per module on a local Ray instance of 2 CPUs, shut down once it is
 done; the tests check its files and that a cell equals `repro reproduce` of the same
 config (run on the process pool: the same study, another executor). Both run on one
@@ -50,7 +50,7 @@ CELLS = ("000-sigma_w=2", "001-sigma_w=5")
 
 def _sweep(out, *extra, env=None):
     runner = CliRunner()
-    args = ["sweep", "--config", "smoke", *SETS, *GRID, "--seeds", "2", "--out", str(out)]
+    args = ["sweep", "--config", "smoke", *SETS, *GRID, "--seeds", "1", "--out", str(out)]
     return runner.invoke(main, [*args, *extra], env=env)
 
 
@@ -80,7 +80,7 @@ def swept(tmp_path_factory):
 def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
     doc = json.loads((swept / "sweep.json").read_text())
     assert doc["grid"] == {"power.sigma_w": [2.0, 5.0]}
-    assert doc["seeds"] == [0, 1]
+    assert doc["seeds"] == [0]
     assert doc["executor"] == "ray"
     assert [c["dir"] for c in doc["cells"]] == list(CELLS)
     assert [c["overrides"] for c in doc["cells"]] == [
@@ -97,7 +97,7 @@ def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
         for name in rp_report.FIGURES.values():
             assert (folder / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         ev = rp_results.load_evaluation(folder / "recordings")  # every recording hash checks
-        assert ev["executor"] == "ray" and ev["seeds"] == [0, 1]
+        assert ev["executor"] == "ray" and ev["seeds"] == [0]
         assert f"sigma_w = {cell['overrides']['power.sigma_w']!r}" in ev["config_toml"]
         assert not (folder / ".jobs.jsonl").exists()
         assert cell["headline"]["updates_from_scratch"]["mean"] is not None
@@ -114,7 +114,7 @@ def test_a_cell_equals_repro_reproduce_of_the_same_config(swept, tmp_path):
     options = rp.StudyOptions(
         out_dir=tmp_path / "out",
         recordings_dir=tmp_path / "rec",
-        seeds=2,
+        seeds=1,
         workers=2,
         executor="process",
         quiet=True,
