@@ -240,8 +240,10 @@ def test_a_job_whose_node_is_lost_on_every_try_fails_the_sweep_in_one_line(
 ):
     """The head without CPUs and one worker node, killed as soon as the sweep's first job (a
     stub that sleeps) runs on it and replaced by a new one, until the job's tries run out. The
-    sweep's driver runs in a thread: Ray starts a node from the main thread only."""
+    sweep's driver runs in a thread: Ray starts a node from the main thread only. Two tries
+    rather than `RayExecutor.MAX_RETRIES` + 1: each costs a node's start."""
     sweep_stubs.install(monkeypatch.setattr)
+    monkeypatch.setattr(RayExecutor, "MAX_RETRIES", 1)
     for left in list(cluster.worker_nodes):  # the earlier test's: without the setting below
         cluster.remove_node(left)
     monkeypatch.setenv("REPRO_STUB_PAUSE", "60")  # the nodes inherit it: every job sleeps
