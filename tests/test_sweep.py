@@ -1,10 +1,10 @@
 """`repro sweep` (repro.study.sweep, repro.jobs.executors).
 
 One real sweep (the smoke config, power.sigma_w = 2 and 5, 1 seed, sizes 2 and 4, the paper's
-skill only) runs once per module on a local Ray instance of 2 CPUs, shut down once it is
-done; the tests check its files and that a cell equals `repro reproduce` of the same
-config (run on the process pool: the same study, another executor). Both run on one
-pytest-xdist worker (the group "sweep"), so the sweep is built once.
+skill only) runs once per module on the process pool of 2 workers; the tests check its files
+and that a cell equals `repro reproduce` of the same config run inline (the same study,
+another executor). Both run on one pytest-xdist worker (the group "sweep"), so the sweep is
+built once. A real sweep on Ray, on a cluster that loses a node, is tests/test_ray_cluster.py's.
 
 The driver's contracts (a failing job or report is named with its cell and seed, --resume runs
 only what is missing, a killed driver loses at most the running jobs, a cell's report runs
@@ -37,8 +37,6 @@ from repro.jobs.executors import (
 from repro.study import reproduce as rp
 from tests import sweep_stubs
 
-ray = pytest.importorskip("ray")
-
 # the chart structure of the scratch rule only (the previous rule's runs are test_reproduce's),
 # the paper's skill only (as `make sweep`: the comparisons are the smoke study's)
 SETS = ["--set", "reproduce.train_sizes=[2, 4]", "--set", 'reproduce.structure_rules=["scratch"]']
@@ -60,17 +58,9 @@ def _metrics_without_times(m: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    """The real sweep, on a local Ray instance of 2 CPUs that is shut down once it is done (the
-    process-pool tests that follow fork their workers again)."""
+    """The real sweep, on the process pool of 2 workers."""
     out = tmp_path_factory.mktemp("sweep") / "out"
-    started = not ray.is_initialized()
-    if started:
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
-    try:
-        result = _sweep(out)
-    finally:
-        if started:
-            ray.shutdown()
+    result = _sweep(out, "--executor", "process", "--workers", "2")
     assert result.exit_code == 0, result.output
     return out
 
@@ -81,7 +71,7 @@ def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
     doc = json.loads((swept / "sweep.json").read_text())
     assert doc["grid"] == {"power.sigma_w": [2.0, 5.0]}
     assert doc["seeds"] == [0]
-    assert doc["executor"] == "ray"
+    assert doc["executor"] == "process"
     assert [c["dir"] for c in doc["cells"]] == list(CELLS)
     assert [c["overrides"] for c in doc["cells"]] == [
         {"power.sigma_w": 2.0},
@@ -97,7 +87,7 @@ def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
         for name in rp_report.FIGURES.values():
             assert (folder / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         ev = rp_results.load_evaluation(folder / "recordings")  # every recording hash checks
-        assert ev["executor"] == "ray" and ev["seeds"] == [0]
+        assert ev["executor"] == "process" and ev["seeds"] == [0]
         assert f"sigma_w = {cell['overrides']['power.sigma_w']!r}" in ev["config_toml"]
         assert not (folder / ".jobs.jsonl").exists()
         assert cell["headline"]["updates_from_scratch"]["mean"] is not None
@@ -115,8 +105,8 @@ def test_a_cell_equals_repro_reproduce_of_the_same_config(swept, tmp_path):
         out_dir=tmp_path / "out",
         recordings_dir=tmp_path / "rec",
         seeds=1,
-        workers=2,
-        executor="process",
+        workers=1,
+        executor="inline",
         quiet=True,
         report=None,  # metrics.json only: the same metrics as the cell's report job's
     )
