@@ -61,16 +61,17 @@ def report_context(ev, metrics, extra, drawn, config, rec_dir, out) -> dict[str,
     and the run's config."""
     claims = metrics.get("claims") or cc.claims_table(metrics, extra["structure"], ev["init_rule"])
     speed = _speedups(metrics)
+    rows = [_claim_row(c) for c in claims]  # the table and the summary name claims alike
     return {
         **_header(ev, metrics, extra, config, rec_dir, out),
         "claims": claims,
-        "claim_rows": [_claim_row(c) for c in claims],
+        "claim_rows": rows,
         "by_verdict": cc.claims_by_verdict(claims),
         "margins": cc.MARGINS,
         **_tables(metrics, speed),
         **_figures(drawn, ev, config),
         "structure_rows": _structure_rows(extra["structure"]),
-        **_differences(metrics, extra, ev, config, speed, {c["id"]: c for c in claims}),
+        **_differences(metrics, extra, ev, config, speed, {r["id"]: r for r in rows}),
         **_protocol(metrics, extra, config),
         **_timing(ev),
         **comparison_report.context(metrics, extra["sizes"], len(ev["seeds"])),
