@@ -9,10 +9,6 @@ import re
 
 import pytest
 
-from repro.core.config import load_config
-from repro.present.report import report as write_report
-from repro.study import reproduce as rp
-
 # every test reads the module's study: one xdist worker builds it and runs them
 pytestmark = pytest.mark.xdist_group("report_claims")
 
@@ -20,21 +16,9 @@ VERDICT_WORDS = {"consistent": "Consistent:", "differs": "Differs:", "undecided"
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory):
-    base = tmp_path_factory.mktemp("claims")
-    cfg = load_config("smoke", ("reproduce.train_sizes=[2, 3, 4]", "reproduce.n_test_tasks=3"))
-    options = rp.StudyOptions(
-        out_dir=base / "report",
-        recordings_dir=base / "recordings",
-        seeds=[0, 1],
-        workers=2,
-        quiet=True,
-        other_rules=False,
-        comparisons=False,
-        report=write_report,
-    )
-    rp.reproduce(cfg, options)
-    out = base / "report"
+def study(smoke_study):
+    """The shared smoke study's metrics.json and REPORT.md (read-only)."""
+    out = smoke_study["out"]
     return json.loads((out / "metrics.json").read_text()), (out / "REPORT.md").read_text()
 
 
