@@ -204,19 +204,12 @@ def normalized(out: Path, rec: Path) -> dict[str, bytes]:
 
 
 @pytest.fixture(scope="module")
-def drawn(reproduced, built_once) -> dict:
-    """The report `repro report` draws, undisturbed, from `reproduced`'s recordings (built once
-    for all workers): {"rec": those recordings, "report": name -> bytes, normalized, "copy":
-    (the recordings, the report) for kill_points.py --copy}."""
-
-    def build(base: Path) -> str:
-        out = base / "rpt"
-        done = in_process(["report", str(reproduced["rec"]), "--out", str(out)])
-        assert done.exit_code == 0, done.output
-        return str(out)
-
-    out = Path(built_once("replace-report", build))
-    rec = reproduced["rec"]
+def drawn(reproduced) -> dict:
+    """The report of `reproduced`, undisturbed: what `repro report` draws from its recordings
+    (the same files, the folders' names aside: a report drawn again equals the one the study
+    drew, or the tests that compare with it fail). {"rec": those recordings, "report": name ->
+    bytes, normalized, "copy": (the recordings, the report) for kill_points.py --copy}."""
+    rec, out = reproduced["copy"]
     return {"rec": rec, "report": normalized(out, rec), "copy": (rec, out)}
 
 
