@@ -135,7 +135,8 @@ def test_program_is_the_environment_script_spelled_from_the_current_folder(at_ro
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    """`repro reproduce` through the CLI from the repository root, stderr not a terminal."""
+    """`repro reproduce` through the CLI from the repository root, stderr not a terminal (the
+    paper's skill only: the stages the tests check)."""
     base = tmp_path_factory.mktemp("demo")
     cwd = os.getcwd()
     os.chdir(ROOT)
@@ -148,6 +149,8 @@ def demo(tmp_path_factory):
             "reproduce.train_sizes=[2, 4]",
             "--set",
             "reproduce.n_test_tasks=2",
+            *("--set", 'reproduce.methods=["paper", "paper_reuse"]'),  # the stages it checks
+            *("--set", "reproduce.compare_selection=false"),
             "--seeds",
             "1",
             "--out",
