@@ -26,7 +26,7 @@ settings.register_profile("repro", deadline=None, database=None, print_blob=True
 settings.load_profile("repro")
 
 #: Fixtures whose tests are integration tests whatever else they do (whole studies, Ray).
-INTEGRATION_FIXTURES = ("smoke_study", "local_ray")
+INTEGRATION_FIXTURES = ("smoke_study", "smoke_redrawn", "local_ray")
 #: Of those, the fixtures whose users run on one xdist worker (one Ray instance at a time).
 GROUPED_FIXTURES = ("local_ray",)
 
@@ -143,6 +143,23 @@ def smoke_study(tmp_path_factory) -> dict:
 
     doc = _built_once(tmp_path_factory, "smoke-study", build)
     return {**doc, "rec": Path(doc["rec"]), "out": Path(doc["out"]), "config": load_config("smoke")}
+
+
+@pytest.fixture(scope="session")
+def smoke_redrawn(smoke_study, tmp_path_factory) -> dict:
+    """`smoke_study`'s report drawn again from its recordings (`repro.present.report.report`),
+    into ``<folder>/paper`` beside a stand-in ``<folder>/reach/REPORT.md`` (a reach report, which
+    the reproduction's report links to): {"out", "metrics"}."""
+    from repro.present.report import report
+
+    def build(base: Path) -> dict:
+        (base / "reach").mkdir()
+        (base / "reach" / "REPORT.md").write_text("# reach\n")
+        out = base / "paper"
+        return {"out": str(out), "metrics": report(smoke_study["rec"], out, log=lambda _m: None)}
+
+    doc = _built_once(tmp_path_factory, "smoke-redrawn", build)
+    return {**doc, "out": Path(doc["out"])}
 
 
 @pytest.fixture(scope="module")

@@ -216,16 +216,11 @@ def test_family_split_is_the_cut_with_fewest_solutions_of_the_wrong_family():
     assert family_split(tasks, policies) == (None, 0)
 
 
-def test_the_reproductions_report_points_to_the_reach_report(smoke_study, tmp_path):
-    from repro.present.report import report
-
+def test_the_reproductions_report_points_to_the_reach_report(smoke_study, smoke_redrawn):
     # the study's own report, drawn by `repro.present.report.report`: nothing beside it
     assert not (smoke_study["out"].parent / "reach").exists()
     text = (smoke_study["out"] / "REPORT.md").read_text()
     assert "`make reach` writes reports/reach/REPORT.md" in text
     assert "](../reach/REPORT.md)" not in text  # no link
-    out = tmp_path / "paper"
-    (tmp_path / "reach").mkdir()
-    (tmp_path / "reach" / "REPORT.md").write_text("# reach\n")
-    report(smoke_study["rec"], out)
-    assert "[its report](../reach/REPORT.md)" in (out / "REPORT.md").read_text()
+    # drawn again beside a reach report: a link to it
+    assert "[its report](../reach/REPORT.md)" in (smoke_redrawn["out"] / "REPORT.md").read_text()

@@ -128,12 +128,12 @@ def test_curves_are_the_seed_means_of_the_evaluation_file(smoke):
     assert keys == {(r["seed"], r["n"]) for r in ev["results"] if r["variant"] == "reuse"}
 
 
-def test_report_redraws_the_same_metrics_from_the_saved_files(smoke, tmp_path):
-    again = rp_report.report(smoke["rec"], tmp_path, log=lambda _m: None)
-    assert again == smoke["metrics"]
-    assert (tmp_path / "metrics.json").read_text() == (smoke["out"] / "metrics.json").read_text()
+def test_report_redraws_the_same_metrics_from_the_saved_files(smoke, smoke_redrawn):
+    again = smoke_redrawn["out"]
+    assert smoke_redrawn["metrics"] == smoke["metrics"]
+    assert (again / "metrics.json").read_text() == (smoke["out"] / "metrics.json").read_text()
     for name in rp_report.FIGURES.values():
-        assert (tmp_path / name).is_file()
+        assert (again / name).is_file()
 
 
 def test_report_refuses_changed_or_missing_recordings(smoke, tmp_path):
