@@ -39,7 +39,7 @@ def test_ray_starts_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path,
 
     jobs = [
         job("bad", operator.truediv, 1, 0),
-        job("slow", os.system, f"echo slow >> {log}; sleep 3"),
+        job("slow", os.system, f"echo slow >> {log}; sleep 1.5"),
     ]
     jobs += [job(f"j{i}", os.system, f"echo j{i} >> {log}") for i in range(4)]
     jobs += [job(f"k{i}", os.system, f"echo k{i} >> {log}", needs=("slow",)) for i in range(4)]
@@ -47,7 +47,7 @@ def test_ray_starts_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path,
         assert ex.workers == 2
         with pytest.raises(JobFailed, match="job bad failed: ZeroDivisionError"):
             ex.run(jobs, lambda job, result: None)
-    time.sleep(5)  # the slow job's 3 s, and time for any job started after the failure
+    time.sleep(3)  # the slow job's 1.5 s, and time for any job started after the failure
     started = log.read_text().split() if log.exists() else []
     assert set(started) <= {"slow"} and not cancelled, started
     ran = RayExecutor().__enter__()  # the instance is still usable: the same jobs, no fault
