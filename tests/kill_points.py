@@ -20,10 +20,10 @@ the code under test carries no hook for them.
 ``python tests/kill_points.py POINT --copy REC OUT ARGS...`` replaces the study's work by
 copies (`stand_ins`): `repro report` copies the report in OUT (the folder names its REPORT.md
 holds, REC and OUT, replaced by those of this command) and `repro reproduce` copies the
-recordings in REC and the report in OUT, one file at a time (`PAUSE_S` apart), into the
-folders the command gives them. Everything else is the real command: its recovery, its
-checks, its locks and its replacement of the real file names. A kill test then costs a
-second, not a whole study; REC and OUT are an undisturbed run's.
+recordings in REC and the report in OUT into the folders the command gives them, one file at
+a time (`PAUSE_S` apart at the point ``never``). Everything else is the real command: its
+recovery, its checks, its locks and its replacement of the real file names. A kill test then
+costs a second, not a whole study; REC and OUT are an undisturbed run's.
 """
 
 from __future__ import annotations
@@ -85,13 +85,15 @@ def install(point: str) -> None:
         raise SystemExit(f"unknown kill point {point!r}")
 
 
-PAUSE_S = 0.05
-"""Pause after each file copied (`stand_ins`): a test that kills while files are staged sees
-them appear one by one."""
+PAUSE_S = 0.1
+"""Pause after each file copied (`stand_ins`) with the point ``never``: a test that kills
+while files are staged sees them appear one by one (a report's 30 files: 3 s). At the other
+points the files are copied at once."""
 
 
-def _copy_files(src: Path, dst: Path, renames: dict[str, str]) -> None:
-    """Every visible file of `src` into `dst`, with the texts of `renames` replaced."""
+def _copy_files(src: Path, dst: Path, renames: dict[str, str], pause: float) -> None:
+    """Every visible file of `src` into `dst`, with the texts of `renames` replaced, `pause`
+    seconds after each."""
     dst.mkdir(parents=True, exist_ok=True)
     for file in sorted(src.iterdir()):
         if file.name.startswith(".") or not file.is_file():
@@ -100,22 +102,23 @@ def _copy_files(src: Path, dst: Path, renames: dict[str, str]) -> None:
         for old, new in renames.items():
             data = data.replace(old.encode(), new.encode())
         (dst / file.name).write_bytes(data)
-        time.sleep(PAUSE_S)
+        time.sleep(pause)
 
 
-def stand_ins(rec: Path, out: Path) -> dict[str, types.ModuleType]:
+def stand_ins(rec: Path, out: Path, pause: float = 0.0) -> dict[str, types.ModuleType]:
     """Stand-ins of the modules `repro.present.report` and `repro.study.reproduce` (the
     commands import them when they run) that copy `rec` and `out` instead of learning and
     drawing: {module name: module}."""
 
     def report(recording_dir, out_dir, *, log=None, names=None, workers=None) -> dict:
         shown_rec, shown_out = names or (recording_dir, out_dir)
-        _copy_files(out, Path(out_dir), {str(out): str(shown_out), str(rec): str(shown_rec)})
+        renames = {str(out): str(shown_out), str(rec): str(shown_rec)}
+        _copy_files(out, Path(out_dir), renames, pause)
         return json.loads((Path(out_dir) / "metrics.json").read_text())
 
     def reproduce(config, options) -> dict:
-        _copy_files(rec, Path(options.recordings_dir), {})
-        _copy_files(out, Path(options.out_dir), {})
+        _copy_files(rec, Path(options.recordings_dir), {}, pause)
+        _copy_files(out, Path(options.out_dir), {}, pause)
         return json.loads((Path(options.out_dir) / "metrics.json").read_text())
 
     modules = {}
@@ -129,7 +132,8 @@ def main(argv: list[str]) -> None:
     install(argv[0])
     args = argv[1:]
     if args[:1] == ["--copy"]:
-        sys.modules.update(stand_ins(Path(args[1]), Path(args[2])))
+        pause = PAUSE_S if argv[0] == "never" else 0.0
+        sys.modules.update(stand_ins(Path(args[1]), Path(args[2]), pause))
         args = args[3:]
     from repro.cli import main as cli
 
