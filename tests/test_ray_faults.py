@@ -26,7 +26,9 @@ pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("local_ray")]
 
 @pytest.fixture(scope="module")
 def stale_ray():
-    """A RayExecutor started (1 CPU) where a dead cluster's address is still on file."""
+    """A RayExecutor started (1 CPU) where a dead cluster's address is still on file; its jobs
+    have two tries, not `RayExecutor.MAX_RETRIES` + 1 (each try of a job whose worker dies
+    starts a worker)."""
     saved = os.environ.get("RAY_TMPDIR")
     # short: Ray's socket paths live under it (a Unix socket path has at most 107 bytes)
     temp = tempfile.mkdtemp(prefix="rf", dir="/tmp")
@@ -34,6 +36,7 @@ def stale_ray():
     Path(temp, "ray", "ray_current_cluster").write_text("127.0.0.1:6399\n")  # nobody listens
     os.environ["RAY_TMPDIR"] = temp
     executor = RayExecutor(workers=1)
+    executor.MAX_RETRIES = 1
     try:
         assert not ray.is_initialized()
         executor.start()
@@ -70,6 +73,7 @@ def test_a_job_whose_worker_dies_is_retried_then_fails_in_one_line(stale_ray, tm
     finally:
         del os.environ["REPRO_FAULT"]
     message = str(failed.value)
-    tries = RayExecutor.MAX_RETRIES + 1
+    tries = stale_ray.MAX_RETRIES + 1
+    assert tries == 2
     assert message.startswith("cell 000, seed 0, test failed: its worker process died")
     assert f"on the last of its {tries} tries" in message and "\n" not in message
