@@ -95,9 +95,11 @@ def test_a_follow_up_on_ray_reads_its_files_from_the_drivers_disk(local_ray, tmp
 @pytest.mark.parametrize(("fault", "reason"), sweep_stubs.FAULTS)
 def test_a_failing_job_is_named_on_ray(local_ray, tmp_path, monkeypatch, fault, reason):
     """As on the other executors (tests/test_sweep.py): the job is named, whether it raised or
-    its worker died."""
+    its worker died (two tries: the retries are tests/test_ray_faults.py's)."""
     monkeypatch.setenv("REPRO_FAULT", f"j2:{fault}")
-    sweep_stubs.a_failing_job_is_named(RayExecutor(), tmp_path, reason)
+    executor = RayExecutor()
+    executor.MAX_RETRIES = 1  # each try of a job whose worker dies starts a worker
+    sweep_stubs.a_failing_job_is_named(executor, tmp_path, reason)
 
 
 @pytest.mark.integration
