@@ -42,9 +42,9 @@ setup: $(STAMP)
 # e.g. those of the module's Ray instance, run on one process)
 TEST_JOBS ?= 2
 
-## test: the default test suite, what CI runs (slow checks excluded), on TEST_JOBS processes
+## test: the default test suite, what CI runs (slow checks excluded), on TEST_JOBS processes; prints the ten slowest steps
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadgroup
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadgroup --durations=10
 
 ## test-fast: the unit tests only, while editing (no integration or slow checks)
 test-fast: $(STAMP)
