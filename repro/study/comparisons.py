@@ -39,7 +39,6 @@ from repro.study.creps_eval import (
     train_rollouts,
 )
 from repro.study.files import test_name, train_name
-from repro.study.files import train_name as tn
 from repro.study.inference import paired_tests
 from repro.study.jobs import job_train, read_cached, with_experiment
 from repro.study.measures import json_number
@@ -97,7 +96,7 @@ def study_jobs(study, job: Callable[..., Any]) -> list:
                 )
             )
     for s in study.seeds:
-        tr, te = tn(s), test_name(s)
+        tr, te = train_name(s), test_name(s)
         if "creps" in rp.methods:
             cr = creps_name(s)
             args = (config, s, FileRef(tr), FileRef(te), FileRef(cr), study.command_line)
@@ -155,7 +154,7 @@ def collect(study, jobs: Sequence, results: Mapping[str, Any]) -> dict:
     clean.sort(key=lambda r: (seeds.index(r["seed"]), r["method"], r["n"]))
     train = {}
     for s in seeds:
-        path = study.rec_dir / tn(s)
+        path = study.rec_dir / train_name(s)
         if path.exists():
             train[str(s)] = {
                 str(n): v for n, v in train_rollouts(read_cached(path), rp.train_sizes).items()
