@@ -26,7 +26,7 @@ settings.register_profile("repro", deadline=None, database=None, print_blob=True
 settings.load_profile("repro")
 
 #: Fixtures whose tests are integration tests whatever else they do (whole studies, Ray).
-INTEGRATION_FIXTURES = ("smoke_study", "smoke_redrawn", "local_ray")
+INTEGRATION_FIXTURES = ("smoke_study", "local_ray")
 #: Of those, the fixtures whose users run on one xdist worker (one Ray instance at a time).
 GROUPED_FIXTURES = ("local_ray",)
 

@@ -11,8 +11,8 @@ work; those killed at a point of the replacement itself have their work (the dra
 learning) replaced by copies of an undisturbed run's files (``kill_points.py --copy``), so that
 each point costs a second rather than a study: the command's recovery, checks, locks and
 replacement of its real file names are the real ones. The next command, which finds what the
-kill left, runs in this process (`CliRunner`). The study and the report the tests compare with
-are built once for every xdist worker (read-only: a test that runs `repro report` on the
+kill left, runs in this process (`CliRunner`). The study, whose report the tests compare
+with, is built once for every xdist worker (read-only: a test that runs `repro report` on the
 recordings copies them first, since every command locks the folders it reads), so the tests
 spread over the workers.
 """

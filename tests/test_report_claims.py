@@ -9,9 +9,6 @@ import re
 
 import pytest
 
-# every test reads the module's study: one xdist worker builds it and runs them
-pytestmark = pytest.mark.xdist_group("report_claims")
-
 VERDICT_WORDS = {"consistent": "Consistent:", "differs": "Differs:", "undecided": "Undecided:"}
 
 
