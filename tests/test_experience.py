@@ -8,6 +8,7 @@ import io
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -129,6 +130,10 @@ def test_reproduce_shows_each_stage_across_worker_processes_on_a_terminal(tmp_pa
 def test_program_is_the_environment_script_spelled_from_the_current_folder(at_root):
     prog = program("repro")
     path = shlex.split(prog)[0]
+    if os.sep not in path:  # the bare name: on PATH (an activated environment), and this one's
+        found = shutil.which(path)
+        assert found is not None
+        path = found
     assert Path(path).resolve() == (Path(sys.executable).parent / "repro").resolve()
     assert command("repro", "report", "a b") == f"{prog} report 'a b'"
 
