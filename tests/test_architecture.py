@@ -13,6 +13,7 @@ Read with `ast`, not by importing, so a violation is found even in code no test 
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -104,13 +105,23 @@ def _resolve(name: str) -> str | None:
     return None
 
 
-def _imports(path: Path):
+@functools.cache
+def _tree(path: Path) -> ast.Module:
+    """The parsed file, once per session (the tests only read the trees)."""
+    return ast.parse(path.read_text())
+
+
+@functools.cache
+def _imports(path: Path) -> list[tuple[str, int, bool]]:
     """(imported project module, line, at module level) of every import in a file; an import
     inside a function counts as at module level when its line says ``# lazy: <why>`` (a project
     module that pulls in a heavy third-party package, imported only on the path that needs it)."""
-    text = path.read_text()
-    lines = text.splitlines()
-    tree = ast.parse(text)
+    return list(_each_import(path))
+
+
+def _each_import(path: Path):
+    lines = path.read_text().splitlines()
+    tree = _tree(path)
     top = set(map(id, tree.body))
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -204,7 +215,7 @@ def test_modules_and_functions_stay_small():
         n = text.count("\n")
         if n > KNOWN_LARGE.get(rel, MAX_MODULE_LINES):
             big.append(f"{rel}: {n} lines")
-        for node in ast.walk(ast.parse(text)):
+        for node in ast.walk(_tree(path)):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 length = node.end_lineno - node.lineno + 1
                 if length > KNOWN_LARGE.get(f"{rel}::{node.name}", MAX_FUNCTION_LINES):
@@ -254,7 +265,7 @@ def test_the_learners_are_pure(module):
     assert _layer(module) == LAYERS.index("repro.learning")
     assert not list(_imports(path)), f"{module} imports a project module"
     found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(_tree(path)):
         if isinstance(node, ast.Import):
             found |= {a.name.split(".")[0] for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module:
@@ -279,7 +290,7 @@ recording's too, through `repro.recording.recorded_config`) is read through."""
 def test_configs_are_parsed_in_one_place():
     found = set()
     for module, path in MODULES.items():
-        for node in ast.walk(ast.parse(path.read_text())):
+        for node in ast.walk(_tree(path)):
             names = []
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
@@ -305,7 +316,7 @@ def _private_uses(module: str, path: Path):
     """(line, "module.name") of every ``_private`` name of another project module that
     ``module`` uses: ``from m import _name`` and ``m._name`` (``m`` bound to a project module
     by an import)."""
-    tree = ast.parse(path.read_text())
+    tree = _tree(path)
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     bound: dict[str, str] = {}
     for node in ast.walk(tree):
