@@ -145,23 +145,6 @@ def smoke_study(tmp_path_factory) -> dict:
     return {**doc, "rec": Path(doc["rec"]), "out": Path(doc["out"]), "config": load_config("smoke")}
 
 
-@pytest.fixture(scope="session")
-def smoke_redrawn(smoke_study, tmp_path_factory) -> dict:
-    """`smoke_study`'s report drawn again from its recordings (`repro.present.report.report`),
-    into ``<folder>/paper`` beside a stand-in ``<folder>/reach/REPORT.md`` (a reach report, which
-    the reproduction's report links to): {"out", "metrics"}."""
-    from repro.present.report import report
-
-    def build(base: Path) -> dict:
-        (base / "reach").mkdir()
-        (base / "reach" / "REPORT.md").write_text("# reach\n")
-        out = base / "paper"
-        return {"out": str(out), "metrics": report(smoke_study["rec"], out, log=lambda _m: None)}
-
-    doc = _built_once(tmp_path_factory, "smoke-redrawn", build)
-    return {**doc, "out": Path(doc["out"])}
-
-
 @pytest.fixture(scope="module")
 def local_ray():
     """A local Ray instance with 2 CPUs, for one module (its users are in one xdist group).

@@ -21,6 +21,7 @@ from repro.cli import main
 from repro.core.commands import command, program
 from repro.core.config import load_config
 from repro.core.progress import Bar
+from repro.present import report as rp_report
 from repro.runs.run import run_experiment
 from repro.study import reproduce as rp
 
@@ -141,7 +142,7 @@ def test_program_is_the_environment_script_spelled_from_the_current_folder(at_ro
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     """`repro reproduce` through the CLI from the repository root, stderr not a terminal (the
-    paper's skill only: the stages the tests check)."""
+    paper's skill only, the protocol's rule only: the stages the tests check)."""
     base = tmp_path_factory.mktemp("demo")
     cwd = os.getcwd()
     os.chdir(ROOT)
@@ -156,6 +157,7 @@ def demo(tmp_path_factory):
             "reproduce.n_test_tasks=2",
             *("--set", 'reproduce.methods=["paper", "paper_reuse"]'),  # the stages it checks
             *("--set", "reproduce.compare_selection=false"),
+            *("--set", "reproduce.structure_rules=[]"),
             "--seeds",
             "1",
             "--out",
@@ -177,7 +179,7 @@ def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo):
     err = result.stderr
     assert "\r" not in err and "\x1b" not in err
     for stage, unit, n in (
-        ("train", "runs", 3),
+        ("train", "runs", 1),
         ("test", "runs", 2),
         ("evaluate", "fitted skills", 4),
     ):
@@ -187,13 +189,25 @@ def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo):
 @pytest.mark.integration
 @pytest.mark.xdist_group("experience_demo")  # one worker builds `demo`
 def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(demo):
+    """The command REPORT.md prints redraws it, as printed, with the same metrics; drawn
+    beside a reach report (``<out>/../reach/REPORT.md``), the report links to it."""
     base, _ = demo
-    text = (base / "report" / "REPORT.md").read_text()
+    out = base / "report"
+    text = (out / "REPORT.md").read_text()
+    metrics = (out / "metrics.json").read_text()
+    assert "`make reach` writes reports/reach/REPORT.md" in text  # nothing beside it: no link
+    assert "](../reach/REPORT.md)" not in text
     cmd = re.search(r"Redraw this report without learning[^`]*`([^`]+)`", text).group(1)
     assert shlex.split(cmd)[0] in ("repro", program("repro"))
+    (base / "reach").mkdir()
+    (base / "reach" / "REPORT.md").write_text("# reach\n")
     done = _run_printed(cmd, ROOT)
     assert done.returncode == 0, done.stderr
     assert "report written to" in done.stdout
+    assert (out / "metrics.json").read_text() == metrics
+    for name in rp_report.FIGURES.values():
+        assert (out / name).is_file(), name
+    assert "[its report](../reach/REPORT.md)" in (out / "REPORT.md").read_text()
 
 
 @pytest.mark.integration

@@ -214,13 +214,3 @@ def test_family_split_is_the_cut_with_fewest_solutions_of_the_wrong_family():
     assert misplaced == 1 and split == pytest.approx(0.5 * (angles[4] + angles[5]))
     policies[:, 1] = 1.0
     assert family_split(tasks, policies) == (None, 0)
-
-
-def test_the_reproductions_report_points_to_the_reach_report(smoke_study, smoke_redrawn):
-    # the study's own report, drawn by `repro.present.report.report`: nothing beside it
-    assert not (smoke_study["out"].parent / "reach").exists()
-    text = (smoke_study["out"] / "REPORT.md").read_text()
-    assert "`make reach` writes reports/reach/REPORT.md" in text
-    assert "](../reach/REPORT.md)" not in text  # no link
-    # drawn again beside a reach report: a link to it
-    assert "[its report](../reach/REPORT.md)" in (smoke_redrawn["out"] / "REPORT.md").read_text()

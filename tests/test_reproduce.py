@@ -128,12 +128,14 @@ def test_curves_are_the_seed_means_of_the_evaluation_file(smoke):
     assert keys == {(r["seed"], r["n"]) for r in ev["results"] if r["variant"] == "reuse"}
 
 
-def test_report_redraws_the_same_metrics_from_the_saved_files(smoke, smoke_redrawn):
-    again = smoke_redrawn["out"]
-    assert smoke_redrawn["metrics"] == smoke["metrics"]
-    assert (again / "metrics.json").read_text() == (smoke["out"] / "metrics.json").read_text()
-    for name in rp_report.FIGURES.values():
-        assert (again / name).is_file()
+def test_report_computes_the_same_metrics_from_the_saved_files(smoke):
+    """What `repro report` writes to metrics.json, from the recordings and evaluation.json
+    alone, is what the study wrote (the figures drawn again: tests/test_experience.py's
+    redraw as printed, and tests/test_replace.py's redraw after a kill, byte for byte)."""
+    evaluation = rp_results.load_evaluation(smoke["rec"])
+    metrics, _ = rp_results.compute_metrics(evaluation, smoke["rec"])
+    assert json.loads(json.dumps(metrics)) == smoke["metrics"]
+    assert json.loads((smoke["out"] / "metrics.json").read_text()) == smoke["metrics"]
 
 
 def test_report_refuses_changed_or_missing_recordings(smoke, tmp_path):
