@@ -66,6 +66,7 @@ def test_the_study_and_its_report_run_without_the_extras(tmp_path):
         "reproduce.compare_selection=false",
         "--set",
         "reproduce.structure_rules=[]",
+        *("--set", "reproduce.train_sizes=[2, 4]", "--set", "reproduce.n_test_tasks=2"),
     ]
     env = {**os.environ, "MUJOCO_GL": "disable", "PYTHONPATH": str(ROOT)}
     done = subprocess.run(

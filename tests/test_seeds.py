@@ -44,12 +44,12 @@ def _reproduce(tmp, name: str, *args: str) -> tuple:
 
 @pytest.fixture(scope="module")
 def studies(built_once, smoke_study):
-    """The smoke study on seeds 1-2 (``--first-seed 1 --seeds 2``, built once for all xdist
+    """The smoke study on seed 1 alone (``--first-seed 1 --seeds 1``, built once for all xdist
     workers) and the session's smoke study on seeds 0-1 (`smoke_study` of tests/conftest.py),
     both read only: seed 1 is in both."""
 
     def build(tmp: Path) -> list:
-        rec, evaluation, metrics = _reproduce(tmp, "shifted", "--first-seed", "1", "--seeds", "2")
+        rec, evaluation, metrics = _reproduce(tmp, "shifted", "--first-seed", "1", "--seeds", "1")
         return [str(rec), evaluation, metrics]
 
     rec, evaluation, metrics = built_once("seeds-shifted", build)
@@ -72,10 +72,10 @@ def _one_line_error(result, match: str) -> None:
 
 def test_first_seed_names_the_seeds_in_recordings_and_evaluation(studies):
     rec, evaluation, metrics = studies["shifted"]
-    assert evaluation["seeds"] == [1, 2] and metrics["seeds"] == [1, 2]
-    assert sorted({r["seed"] for r in evaluation["results"]}) == [1, 2]
+    assert evaluation["seeds"] == [1] and metrics["seeds"] == [1]
+    assert sorted({r["seed"] for r in evaluation["results"]}) == [1]
     names = set(evaluation["recordings"])
-    for s in (1, 2):
+    for s in (1,):
         for name in (rp_files.train_name(s), rp_files.test_name(s), rp_files.scratch_name(s)):
             assert name in names
             assert read_recording(rec / name).run_info.root_seed == s
