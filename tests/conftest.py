@@ -26,7 +26,7 @@ settings.register_profile("repro", deadline=None, database=None, print_blob=True
 settings.load_profile("repro")
 
 #: Fixtures whose tests are integration tests whatever else they do (whole studies, Ray).
-INTEGRATION_FIXTURES = ("smoke_study", "local_ray")
+INTEGRATION_FIXTURES = ("smoke_study", "demo_study", "local_ray")
 #: Of those, the fixtures whose users run on one xdist worker (one Ray instance at a time).
 GROUPED_FIXTURES = ("local_ray",)
 
@@ -143,6 +143,55 @@ def smoke_study(tmp_path_factory) -> dict:
 
     doc = _built_once(tmp_path_factory, "smoke-study", build)
     return {**doc, "rec": Path(doc["rec"]), "out": Path(doc["out"]), "config": load_config("smoke")}
+
+
+#: `repro reproduce` arguments of the demo study: the smoke config, 1 seed, sizes 2 and 4, 2
+#: held-out tasks, the paper's skill (plain and with reuse) and the protocol's rule only.
+DEMO_ARGS = (
+    *("reproduce", "--config", "smoke", "--seeds", "1"),
+    *("--set", "reproduce.train_sizes=[2, 4]", "--set", "reproduce.n_test_tasks=2"),
+    *("--set", 'reproduce.methods=["paper", "paper_reuse"]'),
+    *("--set", "reproduce.compare_selection=false", "--set", "reproduce.structure_rules=[]"),
+)
+
+
+@pytest.fixture(scope="session")
+def demo_study(tmp_path_factory) -> dict:
+    """A small `repro reproduce` (`DEMO_ARGS`) as a user runs it on the runtime install alone:
+    a process of its own, started from the repository root, the extras' modules unimportable
+    (tests/blocked_extras.py), stderr not a terminal. Its report folder has a stand-in reach
+    report beside it (``<base>/reach/REPORT.md``), which the report links to.
+    {"base", "out", "rec", "returncode", "stderr"}."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+
+    def build(base: Path) -> dict:
+        (base / "reach").mkdir()
+        (base / "reach" / "REPORT.md").write_text("# reach\n")
+        out, rec = base / "report", base / "rec"
+        script = root / "tests" / "blocked_extras.py"
+        args = [*DEMO_ARGS, "--out", str(out), "--recordings", str(rec)]
+        env = {**os.environ, "MUJOCO_GL": "disable", "PYTHONPATH": str(root)}
+        done = subprocess.run(
+            [sys.executable, str(script), *args],
+            cwd=root,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        return {
+            "base": str(base),
+            "out": str(out),
+            "rec": str(rec),
+            "returncode": done.returncode,
+            "stderr": done.stderr,
+        }
+
+    doc = _built_once(tmp_path_factory, "demo-study", build)
+    return {**doc, **{k: Path(doc[k]) for k in ("base", "out", "rec")}}
 
 
 @pytest.fixture(scope="module")

@@ -139,44 +139,9 @@ def test_program_is_the_environment_script_spelled_from_the_current_folder(at_ro
     assert command("repro", "report", "a b") == f"{prog} report 'a b'"
 
 
-@pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    """`repro reproduce` through the CLI from the repository root, stderr not a terminal (the
-    paper's skill only, the protocol's rule only: the stages the tests check)."""
-    base = tmp_path_factory.mktemp("demo")
-    cwd = os.getcwd()
-    os.chdir(ROOT)
-    try:
-        args = [
-            "reproduce",
-            "--config",
-            "smoke",
-            "--set",
-            "reproduce.train_sizes=[2, 4]",
-            "--set",
-            "reproduce.n_test_tasks=2",
-            *("--set", 'reproduce.methods=["paper", "paper_reuse"]'),  # the stages it checks
-            *("--set", "reproduce.compare_selection=false"),
-            *("--set", "reproduce.structure_rules=[]"),
-            "--seeds",
-            "1",
-            "--out",
-            str(base / "report"),
-            "--recordings",
-            str(base / "rec"),
-        ]
-        result = CliRunner().invoke(main, args)
-    finally:
-        os.chdir(cwd)
-    assert result.exit_code == 0, result.output
-    return base, result
-
-
-@pytest.mark.integration
-@pytest.mark.xdist_group("experience_demo")  # one worker builds `demo`
-def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo):
-    _, result = demo
-    err = result.stderr
+def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo_study):
+    err = demo_study["stderr"]
+    assert demo_study["returncode"] == 0, err[-2000:]
     assert "\r" not in err and "\x1b" not in err
     for stage, unit, n in (
         ("train", "runs", 1),
@@ -186,28 +151,21 @@ def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo):
         assert re.search(rf"^{stage}: {n}/{n} {unit} \(100%\), [\d.]+ s elapsed$", err, re.M), stage
 
 
-@pytest.mark.integration
-@pytest.mark.xdist_group("experience_demo")  # one worker builds `demo`
-def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(demo):
-    """The command REPORT.md prints redraws it, as printed, with the same metrics; drawn
-    beside a reach report (``<out>/../reach/REPORT.md``), the report links to it."""
-    base, _ = demo
-    out = base / "report"
-    text = (out / "REPORT.md").read_text()
-    metrics = (out / "metrics.json").read_text()
-    assert "`make reach` writes reports/reach/REPORT.md" in text  # nothing beside it: no link
-    assert "](../reach/REPORT.md)" not in text
+def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(demo_study):
+    """The command REPORT.md prints redraws it, as printed: the same files, byte for byte
+    (so the shared study is left as it was). Drawn beside a reach report, the report links to
+    it (tests/test_reproduce.py checks the sentence of a report with none beside it)."""
+    out = demo_study["out"]
+    before = {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")}
+    text = before["REPORT.md"].decode()
+    assert "[its report](../reach/REPORT.md)" in text
     cmd = re.search(r"Redraw this report without learning[^`]*`([^`]+)`", text).group(1)
     assert shlex.split(cmd)[0] in ("repro", program("repro"))
-    (base / "reach").mkdir()
-    (base / "reach" / "REPORT.md").write_text("# reach\n")
     done = _run_printed(cmd, ROOT)
     assert done.returncode == 0, done.stderr
     assert "report written to" in done.stdout
-    assert (out / "metrics.json").read_text() == metrics
-    for name in rp_report.FIGURES.values():
-        assert (out / name).is_file(), name
-    assert "[its report](../reach/REPORT.md)" in (out / "REPORT.md").read_text()
+    assert {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")} == before
+    assert set(rp_report.FIGURES.values()) <= before.keys()
 
 
 @pytest.mark.integration

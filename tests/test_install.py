@@ -4,10 +4,7 @@ tools), and `repro view` without the Rerun SDK is one line saying how to install
 
 from __future__ import annotations
 
-import os
 import re
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
@@ -17,20 +14,6 @@ from repro.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-EXTRAS_ONLY = ("rerun", "ray", "playwright", "pytest", "ruff", "mypy")
-"""Top-level modules of the extras: `dev`, `ray`, `web` and `view`."""
-
-BLOCK = """
-import sys
-class Block:
-    def find_spec(self, name, path=None, target=None):
-        if name.split('.')[0] in {names!r}:
-            raise ImportError('blocked for the test: ' + name)
-sys.meta_path.insert(0, Block())
-sys.argv = ['repro', *sys.argv[1:]]
-from repro.cli import main
-main()
-"""
 
 
 def _name(requirement: str) -> str:
@@ -45,36 +28,11 @@ def test_runtime_dependencies_leave_the_extras_out():
     assert heavy <= extras
 
 
-def test_the_study_and_its_report_run_without_the_extras(tmp_path):
-    code = BLOCK.format(names=set(EXTRAS_ONLY))
-    args = [
-        "reproduce",
-        "--config",
-        "smoke",
-        "--seeds",
-        "1",
-        "--out",
-        str(tmp_path / "out"),
-        "--recordings",
-        str(tmp_path / "rec"),
-        "--workers",
-        "1",
-        "--quiet",
-        "--set",
-        'reproduce.methods=["paper", "paper_reuse"]',
-        "--set",
-        "reproduce.compare_selection=false",
-        "--set",
-        "reproduce.structure_rules=[]",
-        *("--set", "reproduce.train_sizes=[2, 4]", "--set", "reproduce.n_test_tasks=2"),
-    ]
-    env = {**os.environ, "MUJOCO_GL": "disable", "PYTHONPATH": str(ROOT)}
-    done = subprocess.run(
-        [sys.executable, "-c", code, *args], env=env, capture_output=True, text=True, timeout=300
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert (tmp_path / "out" / "REPORT.md").is_file()
-    assert (tmp_path / "out" / "metrics.json").is_file()
+def test_the_study_and_its_report_run_without_the_extras(demo_study):
+    """The demo study of tests/conftest.py ran with the extras' modules unimportable."""
+    assert demo_study["returncode"] == 0, demo_study["stderr"][-2000:]
+    assert (demo_study["out"] / "REPORT.md").is_file()
+    assert (demo_study["out"] / "metrics.json").is_file()
 
 
 def test_view_without_rerun_is_one_line(tmp_path, monkeypatch):

@@ -138,6 +138,15 @@ def test_report_computes_the_same_metrics_from_the_saved_files(smoke):
     assert json.loads((smoke["out"] / "metrics.json").read_text()) == smoke["metrics"]
 
 
+def test_a_report_with_no_reach_report_beside_it_says_how_to_make_one(smoke):
+    # the study's own report: nothing beside it (a report beside a reach report links to it:
+    # tests/test_experience.py's demo)
+    assert not (smoke["out"].parent / "reach").exists()
+    text = (smoke["out"] / "REPORT.md").read_text()
+    assert "`make reach` writes reports/reach/REPORT.md" in text
+    assert "](../reach/REPORT.md)" not in text
+
+
 def test_report_refuses_changed_or_missing_recordings(smoke, tmp_path):
     import shutil
 
