@@ -11,7 +11,9 @@ work; those killed at a point of the replacement itself have their work (the dra
 learning) replaced by copies of an undisturbed run's files (``kill_points.py --copy``), so that
 each point costs a second rather than a study: the command's recovery, checks, locks and
 replacement of its real file names are the real ones. The next command, which finds what the
-kill left, runs in this process (`CliRunner`). The study, whose report the tests compare
+kill left, runs in this process (`CliRunner`); where it replaces the result, its work is copied
+too (`copied`): that a report drawn again equals the study's, byte for byte, is
+tests/test_experience.py's redraw as printed. The study, whose report the tests compare
 with, is built once for every xdist worker (read-only: a test that runs `repro report` on the
 recordings copies them first, since every command locks the folders it reads), so the tests
 spread over the workers.
@@ -163,6 +165,13 @@ def in_process(args: list[str]):
     return CliRunner().invoke(main, args, env={"MUJOCO_GL": "disable"})
 
 
+def copied(monkeypatch, copy: tuple[Path, Path]) -> None:
+    """This process's next command copies ``copy`` = (REC, OUT) instead of learning and drawing
+    (`kill_points.stand_ins`), as a killed command given ``--copy`` does."""
+    for name, module in kill_points.stand_ins(*copy).items():
+        monkeypatch.setitem(sys.modules, name, module)
+
+
 def next_run(args: list[str], outcome: str) -> str:
     """The next command on the folders: its one ``note:`` line, which says ``outcome``."""
     done = in_process(args)
@@ -260,10 +269,8 @@ def test_report_force_killed_while_drawing_keeps_the_old_report(
     copy = drawn["copy"] if work == "copied" else None
     killed_when(lambda: staged(out, ".png") >= figures, args, copy=copy)
     assert report_state(out, recordings, old, drawn) == "old"
-    if copy:  # the next command copies too
-        for name, module in kill_points.stand_ins(*copy).items():
-            monkeypatch.setitem(sys.modules, name, module)
-    next_run(args, "removed an unfinished replacement of the report")  # and draws it anew
+    copied(monkeypatch, drawn["copy"])  # the next command's drawing (test_experience redraws)
+    next_run(args, "removed an unfinished replacement of the report")  # and "draws" it anew
     assert report_state(out, recordings, old, drawn) == "new"
     assert hidden(out) == []
     assert (out / USER_FILE).read_text() == "mine"
@@ -328,11 +335,14 @@ def test_reproduce_force_killed_keeps_one_whole_reproduction(
 
 
 @kills
-def test_a_killed_reproduce_force_is_cleaned_up_by_the_next_one(reproduced, old_reproduction):
+def test_a_killed_reproduce_force_is_cleaned_up_by_the_next_one(
+    reproduced, old_reproduction, monkeypatch
+):
     rec, out, old, args = (old_reproduction[k] for k in ("rec", "out", "old", "args"))
     killed_at("staged", args, copy=reproduced["copy"])
     assert reproduction_state(rec, out, old, reproduced) == "old"
     assert len(hidden(rec, out)) == 2
+    copied(monkeypatch, reproduced["copy"])  # the learning and drawing (`reproduced`'s are real)
     done = in_process(args)
     assert done.exit_code == 0, done.output
     notes = [line for line in done.stderr.splitlines() if line.startswith("note:")]
