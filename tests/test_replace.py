@@ -43,7 +43,7 @@ from tests import kill_points
 KILL_POINTS = Path(__file__).with_name("kill_points.py")
 REPRO = [sys.executable, "-m", "repro.cli"]
 USER_FILE = "notes.txt"
-#: a small study: one seed, the paper's skill only, no extra rules, in this process
+#: the killed reproductions: one seed, the paper's skill only, no extra rules
 SMALL = [
     *("--config", "smoke", "--seeds", "1", "--workers", "1", "--quiet"),
     *("--set", 'reproduce.methods=["paper"]', "--set", "reproduce.compare_selection=false"),
@@ -187,20 +187,14 @@ def next_run(args: list[str], outcome: str) -> str:
 
 
 @pytest.fixture(scope="module")
-def reproduced(built_once) -> dict:
-    """A small undisturbed `repro reproduce` (built once for all workers, read-only): its
-    recordings folder, and the file names it writes ({"rec": path, "rec_names",
-    "report_names"})."""
-
-    def build(base: Path) -> dict:
-        rec, out = base / "rec", base / "out"
-        done = in_process(["reproduce", *SMALL, "--out", str(out), "--recordings", str(rec)])
-        assert done.exit_code == 0, done.output
-        names = {"rec_names": sorted(visible(rec)), "report_names": sorted(visible(out))}
-        return {"rec": str(rec), "out": str(out), **names}
-
-    doc = built_once("replace-reproduce", build)
-    return {**doc, "rec": Path(doc["rec"]), "copy": (Path(doc["rec"]), Path(doc["out"]))}
+def reproduced(demo_study) -> dict:
+    """An undisturbed `repro reproduce`: the session's demo study (tests/conftest.py,
+    read-only): its recordings folder, and the file names it writes ({"rec": path,
+    "rec_names", "report_names", "copy": (the recordings, the report)})."""
+    assert demo_study["returncode"] == 0, demo_study["stderr"][-2000:]
+    rec, out = demo_study["rec"], demo_study["out"]
+    names = {"rec_names": sorted(visible(rec)), "report_names": sorted(visible(out))}
+    return {"rec": rec, **names, "copy": (rec, out)}
 
 
 def normalized(out: Path, rec: Path) -> dict[str, bytes]:
