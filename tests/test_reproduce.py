@@ -179,30 +179,18 @@ def test_reproduce_refuses_to_overwrite_without_force(smoke, tmp_path):
 
 
 @pytest.mark.integration
-def test_one_seed_in_process(tmp_path):
-    """workers=1 runs in this process; with one seed the intervals are undefined (None), and
-    the report is drawn (the protocol's rule only: the other rules and the comparisons are the
-    smoke study's)."""
-    cfg = load_config("smoke", ("reproduce.train_sizes=[2]", "reproduce.n_test_tasks=2"))
-    m = rp.reproduce(
-        cfg,
-        rp.StudyOptions(
-            out_dir=tmp_path / "out",
-            recordings_dir=tmp_path / "rec",
-            seeds=[3],
-            workers=1,
-            quiet=True,
-            other_rules=False,
-            comparisons=False,
-            report=write_report,
-        ),
-    )
+def test_one_seed_has_no_intervals_and_still_a_report(demo_study):
+    """With one seed (the demo study of tests/conftest.py) the intervals are undefined (None)
+    and the report is drawn. (The study in this process, workers=1, is
+    test_comparisons_leave_the_papers_numbers_unchanged's and test_sweep's.)"""
+    assert demo_study["returncode"] == 0, demo_study["stderr"][-2000:]
+    m = json.loads((demo_study["out"] / "metrics.json").read_text())  # valid JSON (no NaN)
     point = m["param_error"]["plain"][0]
     assert point["n"] == 2 and point["mean"] is not None
     assert point["ci_low"] is None and point["ci_high"] is None
-    assert m["seeds"] == [3]
-    assert (tmp_path / "rec" / rp_files.predicted_name(3, 2)).is_file()
-    json.loads((tmp_path / "out" / "metrics.json").read_text())  # valid JSON (no NaN)
+    assert m["seeds"] == [0]
+    assert (demo_study["rec"] / rp_files.predicted_name(0, 2)).is_file()
+    assert (demo_study["out"] / "REPORT.md").is_file()
 
 
 def test_predicted_recording_matches_the_evaluation(smoke):
