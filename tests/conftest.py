@@ -27,18 +27,14 @@ settings.load_profile("repro")
 
 #: Fixtures whose tests are integration tests whatever else they do (whole studies, Ray).
 INTEGRATION_FIXTURES = ("smoke_study", "demo_study", "local_ray")
-#: The xdist group of every test that starts or uses Ray (tests/test_ray*.py): one Ray instance
-#: at a time, and one worker that mostly waits on Ray while the other keeps both cores' work
-#: going (two workers both waiting on Ray at the start left the cores idle for 40 s).
-RAY_GROUP = "ray"
-#: Of `INTEGRATION_FIXTURES`, the fixtures whose users are in `RAY_GROUP`.
+#: Of those, the fixtures whose users run on one xdist worker (one Ray instance at a time).
 GROUPED_FIXTURES = ("local_ray",)
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Marks `integration` every test that uses a fixture of `INTEGRATION_FIXTURES`, and puts
-    the users of one of `GROUPED_FIXTURES` in the xdist group `RAY_GROUP`.
+    the users of one of `GROUPED_FIXTURES` in one xdist group per fixture.
 
     Then puts the modules that hold an integration test (the long tests) first, each module's
     tests still together and in their order: pytest-xdist hands the tests out in this order
@@ -48,8 +44,9 @@ def pytest_collection_modifyitems(config, items):
         names = getattr(item, "fixturenames", ())
         if any(name in names for name in INTEGRATION_FIXTURES):
             item.add_marker(pytest.mark.integration)
-        if any(name in names for name in GROUPED_FIXTURES):
-            item.add_marker(pytest.mark.xdist_group(RAY_GROUP))
+        grouped = [name for name in GROUPED_FIXTURES if name in names]
+        if grouped:
+            item.add_marker(pytest.mark.xdist_group(grouped[0]))
     heavy = {item.nodeid.split("::")[0] for item in items if item.get_closest_marker("integration")}
     items.sort(key=lambda item: item.nodeid.split("::")[0] not in heavy)
 

@@ -3,10 +3,9 @@ job is named, no job starts after a failure and nothing is cancelled, a follow-u
 files, and `repro reproduce` on Ray fails with one line naming the seed. (The real sweep on
 Ray is tests/test_ray_cluster.py's.)
 
-In the xdist group "ray" (`conftest.RAY_GROUP`), with the other Ray modules: one worker runs
-them one after the other. The instance is shut down once the module's tests are done, before
-the worker runs any other module's (a pool started while Ray runs spawns its workers instead
-of forking them).
+Its own module, in the xdist group "local_ray": the instance is shut down once the module's
+tests are done, before the worker runs any other module's (a pool started while Ray runs spawns
+its workers instead of forking them).
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ from repro.study.options import StudyOptions  # noqa: E402
 from repro.study.sweep import run_sweep  # noqa: E402
 from tests import ray_sockets, sweep_stubs  # noqa: E402
 
-pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("ray")]  # conftest.RAY_GROUP
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("ray_cluster")]
 
 LIMIT_S = 150
 """Longest a test of this module may take (cluster start and shutdown included)."""

@@ -21,7 +21,7 @@ psutil = pytest.importorskip("psutil")
 from repro.jobs.executors import Job, JobFailed, RayExecutor  # noqa: E402
 from tests import ray_sockets  # noqa: E402
 
-pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("ray")]  # conftest.RAY_GROUP
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("local_ray")]
 
 
 @pytest.fixture(scope="module")
