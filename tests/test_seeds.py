@@ -12,45 +12,42 @@ import pytest
 from click.testing import CliRunner
 
 from repro.cli import main
+from repro.cli.options import seed_list
 from repro.core.config import MAX_SEED, ConfigError, load_config
 from repro.learning.dmp import DMP, default_policy
 from repro.recording import read_recording
 from repro.skill.metrics import motion_error
 from repro.study import files as rp_files
 from repro.study import jobs as rp_jobs
+from repro.study import reproduce as rp
 
-PAPER_ONLY = [
-    "--set",
+#: the paper's skill (plain and with reuse) and the protocol's rule only
+PAPER_ONLY = (
     'reproduce.methods=["paper", "paper_reuse"]',
-    "--set",
     "reproduce.compare_selection=false",
-    "--set",
     "reproduce.structure_rules=[]",
-]
-
-
-def _reproduce(tmp, name: str, *args: str) -> tuple:
-    out, rec = tmp / name, tmp / f"{name}-rec"
-    result = CliRunner().invoke(
-        main,
-        ["reproduce", "--config", "smoke", "--out", str(out), "--recordings", str(rec)]
-        + ["--workers", "2", "--quiet", *PAPER_ONLY, *args],
-    )
-    assert result.exit_code == 0, result.output
-    evaluation = json.loads((rec / "evaluation.json").read_text())
-    metrics = json.loads((out / "metrics.json").read_text())
-    return rec, evaluation, metrics
+)
 
 
 @pytest.fixture(scope="module")
 def studies(built_once, smoke_study):
-    """The smoke study on seed 1 alone (``--first-seed 1 --seeds 1``, built once for all xdist
-    workers) and the session's smoke study on seeds 0-1 (`smoke_study` of tests/conftest.py),
-    both read only: seed 1 is in both."""
+    """The smoke study on seed 1 alone (as ``--first-seed 1 --seeds 1`` runs it, built once for
+    all xdist workers, without its report: the tests read its recordings and evaluation) and
+    the session's smoke study on seeds 0-1 (`smoke_study` of tests/conftest.py), both read
+    only: seed 1 is in both."""
 
     def build(tmp: Path) -> list:
-        rec, evaluation, metrics = _reproduce(tmp, "shifted", "--first-seed", "1", "--seeds", "1")
-        return [str(rec), evaluation, metrics]
+        rec = tmp / "shifted-rec"
+        options = rp.StudyOptions(
+            out_dir=tmp / "shifted",
+            recordings_dir=rec,
+            seeds=seed_list(1, 1),
+            workers=2,
+            quiet=True,
+            report=None,
+        )
+        metrics = rp.reproduce(load_config("smoke", PAPER_ONLY), options)
+        return [str(rec), json.loads((rec / "evaluation.json").read_text()), metrics]
 
     rec, evaluation, metrics = built_once("seeds-shifted", build)
     zero = smoke_study["rec"]
@@ -58,6 +55,22 @@ def studies(built_once, smoke_study):
         "shifted": (Path(rec), evaluation, metrics),
         "zero": (zero, json.loads((zero / "evaluation.json").read_text()), smoke_study["metrics"]),
     }
+
+
+def test_first_seed_gives_the_study_its_seeds(monkeypatch, tmp_path):
+    """``repro reproduce --first-seed 1 --seeds 1`` runs the study on seed 1 (the study itself
+    is stubbed: what it does with those seeds is `studies`')."""
+    given = []
+
+    def study(config, options):
+        given.append(options.seeds)
+        return {}
+
+    monkeypatch.setattr(rp, "reproduce", study)
+    args = ["reproduce", "--config", "smoke", "--out", str(tmp_path / "out"), "--quiet"]
+    result = CliRunner().invoke(main, [*args, "--first-seed", "1", "--seeds", "1"])
+    assert result.exit_code == 0, result.output
+    assert given == [[1]]
 
 
 def _one_line_error(result, match: str) -> None:
