@@ -38,9 +38,9 @@ from repro.study import reproduce as rp
 from tests import sweep_stubs
 
 # the chart structure of the scratch rule only (the previous rule's runs are test_reproduce's),
-# the paper's skill only (as `make sweep`: the comparisons are the smoke study's)
+# the paper's skill, plain only (reuse and the comparisons are the smoke and demo studies')
 SETS = ["--set", "reproduce.train_sizes=[2, 4]", "--set", 'reproduce.structure_rules=["scratch"]']
-SETS += ["--set", 'reproduce.methods=["paper", "paper_reuse"]']
+SETS += ["--set", 'reproduce.methods=["paper"]']
 SETS += ["--set", "reproduce.compare_selection=false"]
 GRID = ["--grid", "power.sigma_w=2,5"]
 CELLS = ("000-sigma_w=2", "001-sigma_w=5")
