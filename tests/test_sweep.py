@@ -245,9 +245,9 @@ def test_a_failed_report_job_is_named_and_resume_runs_only_the_report(stubs, tmp
 
 @pytest.mark.integration
 def test_a_killed_driver_loses_at_most_the_running_jobs(tmp_path, monkeypatch):
-    """SIGKILL of the driver (a subprocess, process pool of 2) mid-sweep, then --resume: the
-    finished jobs are not run again, at most the 2 running ones are, and the result equals an
-    uninterrupted sweep's."""
+    """SIGKILL of the driver (a subprocess, process pool of 2) mid-sweep, then --resume (in
+    this process, as the next command): the finished jobs are not run again, at most the 2
+    running ones are, and the result equals an uninterrupted sweep's."""
     stub = Path(sweep_stubs.__file__)
     log = tmp_path / "started.txt"
     env = {**os.environ, "MUJOCO_GL": "disable", "REPRO_STUB_LOG": str(log)}
@@ -279,8 +279,10 @@ def test_a_killed_driver_loses_at_most_the_running_jobs(tmp_path, monkeypatch):
             pass  # a line cut short by the kill
     assert 3 <= len(kept) < 9
     before = _started(log)
-    done = subprocess.run(sweep(out, *pool, "--resume"), capture_output=True, text=True, env=env)
-    assert done.returncode == 0, done.stderr
+    sweep_stubs.install(monkeypatch.setattr)
+    monkeypatch.setenv("REPRO_STUB_LOG", str(log))
+    done = CliRunner().invoke(main, sweep(out, *pool, "--resume")[2:])
+    assert done.exit_code == 0, done.output
     assert "jobs finished earlier, kept" in done.stderr
     again = _started(log)[len(before) :]
     assert not kept & set(again)  # no finished job runs again
@@ -288,7 +290,6 @@ def test_a_killed_driver_loses_at_most_the_running_jobs(tmp_path, monkeypatch):
     assert len(again) == 9 - len(kept) + 1  # the others and the report
     got = json.loads((out / CELLS[0] / "metrics.json").read_text())
     whole = tmp_path / "whole"  # uninterrupted, in this process
-    sweep_stubs.install(monkeypatch.setattr)
     clean = CliRunner().invoke(main, [*sweep(whole, "--executor", "inline")[2:]])
     assert clean.exit_code == 0, clean.output
     assert got == json.loads((whole / CELLS[0] / "metrics.json").read_text())
