@@ -9,8 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
 from repro import recording as rec
+from repro.cli import main
 from repro.core.config import load_config
 from repro.learning.engine import Engine
 from repro.runs.run import run_experiment
@@ -110,9 +112,9 @@ def _cli(*args, **kw):
 @pytest.mark.integration
 def test_resume_after_a_real_kill_gives_the_uninterrupted_content(tmp_path):
     overrides = ["--set", "experiment.n_tasks=12", "--set", "experiment.init=scratch"]
-    full = tmp_path / "full.mcap"
-    p = _cli("run", "--config", "paper", *overrides, "--out", str(full), "--quiet")
-    assert p.wait(timeout=300) == 0, p.stderr.read()
+    full = tmp_path / "full.mcap"  # uninterrupted, in this process
+    args = ["run", "--config", "paper", *overrides, "--quiet"]
+    assert CliRunner().invoke(main, [*args, "--out", str(full)]).exit_code == 0
     killed = tmp_path / "killed.mcap"
     p = _cli("run", "--config", "paper", *overrides, "--out", str(killed), "--quiet")
     # kill it once at least 2 tasks are safely on disk, well before the end
@@ -132,8 +134,9 @@ def test_resume_after_a_real_kill_gives_the_uninterrupted_content(tmp_path):
     assert not partial.complete, "the run finished before it could be killed"
     done = len(rec.completed_prefix(killed).tasks)
     assert 2 <= done < 12
-    p = _cli("run", "--config", "paper", *overrides, "--out", str(killed), "--resume", "--quiet")
-    assert p.wait(timeout=300) == 0, p.stderr.read()
+    # the next command, in this process
+    resumed = CliRunner().invoke(main, [*args, "--out", str(killed), "--resume"])
+    assert resumed.exit_code == 0, resumed.output
     assert rec.read_recording(killed).finished
     assert rec.message_digest(killed) == rec.message_digest(full)
     assert not Path(str(killed) + ".resume-tmp").exists()
