@@ -324,12 +324,11 @@ def test_ctrl_c_during_run_force_keeps_the_old_file(runner, smoke, tmp_path, mon
     assert temporaries(tmp_path) == []
 
 
-def _refused_while_running(args, cwd, running, out):
-    b = subprocess.run(
-        [REPRO, "run", *args], cwd=cwd, env=env(), capture_output=True, text=True, timeout=120
-    )
+def _refused_while_running(args, running, out):
+    """``repro run ARGS`` in this process, while the process `running` holds `out`: refused."""
+    b = CliRunner().invoke(main, ["run", *args])
     assert running.poll() is None, f"the first process ended ({running.returncode}) first"
-    assert b.returncode == 2, (b.returncode, b.stderr)
+    assert b.exit_code == 2, (b.exit_code, b.output)
     assert errors_of(b.stderr) == [
         f"error: {out} is in use by another repro process; wait for it to finish"
     ], b.stderr
@@ -353,7 +352,7 @@ def test_a_lock_held_across_two_real_processes(tmp_path):
         procs.append(a)
         a_err = Lines(a)
         a_err.wait_for("; task 0 (")
-        _refused_while_running([*args, "--force"], tmp_path, a, out)
+        _refused_while_running([*args, "--force"], a, out)
         _interrupt(a, a_err)
         before = rec.summarize(out)["tasks"]
         assert before >= 1
@@ -362,7 +361,7 @@ def test_a_lock_held_across_two_real_processes(tmp_path):
         procs.append(a)
         a_err = Lines(a)
         a_err.wait_for(f"; task {before} (")
-        _refused_while_running([*args, "--resume"], tmp_path, a, out)
+        _refused_while_running([*args, "--resume"], a, out)
         assert "Traceback" not in _interrupt(a, a_err)
     finally:
         for p in procs:
