@@ -146,9 +146,10 @@ def smoke_study(tmp_path_factory) -> dict:
 
 
 #: `repro reproduce` arguments of the demo study: the smoke config, 1 seed, sizes 2 and 4, 2
-#: held-out tasks, the paper's skill (plain and with reuse) and the protocol's rule only.
+#: held-out tasks, the paper's skill (plain and with reuse) and the protocol's rule only; the
+#: jobs in the command's own process (one worker), where the extras are blocked.
 DEMO_ARGS = (
-    *("reproduce", "--config", "smoke", "--seeds", "1"),
+    *("reproduce", "--config", "smoke", "--seeds", "1", "--workers", "1"),
     *("--set", "reproduce.train_sizes=[2, 4]", "--set", "reproduce.n_test_tasks=2"),
     *("--set", 'reproduce.methods=["paper", "paper_reuse"]'),
     *("--set", "reproduce.compare_selection=false", "--set", "reproduce.structure_rules=[]"),
