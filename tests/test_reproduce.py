@@ -468,21 +468,3 @@ def test_uniform_vs_active_selection(smoke):
     text = (smoke["out"] / "REPORT.md").read_text()
     assert "## Uniform vs active task selection" in text
     assert (smoke["out"] / "selection_figure.png").read_bytes()[:4] == b"\x89PNG"
-
-
-@pytest.mark.integration
-def test_comparisons_leave_the_papers_numbers_unchanged(tmp_path):
-    cfg = load_config("smoke", ("reproduce.train_sizes=[2, 3]", "reproduce.n_test_tasks=2"))
-    kw = {"seeds": [1], "workers": 1, "quiet": True, "other_rules": False, "report": None}
-    off = rp.reproduce(
-        cfg,
-        rp.StudyOptions(
-            out_dir=tmp_path / "o1", recordings_dir=tmp_path / "r1", comparisons=False, **kw
-        ),
-    )
-    on = rp.reproduce(
-        cfg, rp.StudyOptions(out_dir=tmp_path / "o2", recordings_dir=tmp_path / "r2", **kw)
-    )
-    assert off["methods"] == {} and on["methods"]
-    for key in ("param_error", "distance_before_learning_m", "updates_to_threshold"):
-        assert on[key] == off[key]

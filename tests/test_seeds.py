@@ -97,10 +97,14 @@ def test_first_seed_names_the_seeds_in_recordings_and_evaluation(studies):
 
 
 def test_a_seed_gives_the_same_numbers_whatever_the_first_seed(studies):
-    _, shifted, _ = studies["shifted"]
-    _, zero, _ = studies["zero"]
-    # seed 1 is the second seed of the session's study (every method and rule) and the first of
-    # the shifted one (the paper's skill only): its rows of the two variants are the same
+    """Seed 1 is the second seed of the session's study (every method, the comparisons and
+    the other rules beside the paper's skill) and the first of the shifted one (the paper's
+    skill only, no comparison): its rows of the paper's two variants are the same, so neither
+    the first seed nor what runs beside the paper's skill changes its numbers."""
+    _, shifted, shifted_metrics = studies["shifted"]
+    _, zero, zero_metrics = studies["zero"]
+    paper = {"paper", "paper_reuse"}
+    assert set(shifted_metrics["methods"]) == paper < set(zero_metrics["methods"])
     a = [r for r in shifted["results"] if r["seed"] == 1]
     b = [r for r in zero["results"] if r["seed"] == 1 and r["variant"] in ("plain", "reuse")]
     assert a and a == b
