@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,21 +23,26 @@ STALE_WIDTHS = (0.05, 1.0, 20.0)
 
 
 @pytest.fixture(scope="module")
-def fitted_and_viewed(tmp_path_factory):
+def fitted_and_viewed(built_once):
     """A 30-task smoke run (its solutions form two charts), `repro fit` on it and `repro view`
-    of it with that skill: (recording path, fit summary, view .rrd path, view output)."""
-    tmp = tmp_path_factory.mktemp("view-charts")
-    rec, skill, rrd = tmp / "run.mcap", tmp / "skill.skops", tmp / "run.rrd"
-    runner = CliRunner()
-    for args in (
-        ["run", "--config", "smoke", "--set", "experiment.n_tasks=30", "--out", str(rec)],
-        ["fit", str(rec), "--out", str(skill)],
-        ["view", str(rec), "--skill", str(skill), "--out", str(rrd), "--animate", "none"],
-    ):
-        result = runner.invoke(main, args)
-        assert result.exit_code == 0, result.output
-    summary = json.loads(skill.with_name(skill.name + ".json").read_text())
-    return rec, summary, rrd, result.output
+    of it with that skill, built once for every xdist worker (read-only): (recording path, fit
+    summary, view .rrd path, view output)."""
+
+    def build(tmp: Path) -> list:
+        rec, skill, rrd = tmp / "run.mcap", tmp / "skill.skops", tmp / "run.rrd"
+        runner = CliRunner()
+        for args in (
+            ["run", "--config", "smoke", "--set", "experiment.n_tasks=30", "--out", str(rec)],
+            ["fit", str(rec), "--out", str(skill)],
+            ["view", str(rec), "--skill", str(skill), "--out", str(rrd), "--animate", "none"],
+        ):
+            result = runner.invoke(main, args)
+            assert result.exit_code == 0, result.output
+        summary = json.loads(skill.with_name(skill.name + ".json").read_text())
+        return [str(rec), summary, str(rrd), result.output]
+
+    rec, summary, rrd, output = built_once("view-charts", build)
+    return Path(rec), summary, Path(rrd), output
 
 
 def _view_charts(rrd) -> dict[int, int]:
