@@ -2,8 +2,8 @@
 
 A smoke reproduction (configs/smoke.toml: 5 training tasks, 3 held-out tasks, sizes [2, 3, 4],
 2 seeds, 2 worker processes: `smoke_study` of tests/conftest.py) runs once per session; the
-tests check its files, that `report` redraws the same metrics from the saved files alone, and
-the metric functions on hand-checked cases.
+tests check its files, that the report's metrics come again from the saved files alone, and
+the metric functions on hand-checked cases. A one-seed study is the session's `demo_study`.
 """
 
 from __future__ import annotations
