@@ -151,12 +151,17 @@ def test_reproduce_prints_plain_stage_lines_when_not_a_terminal(demo_study):
         assert re.search(rf"^{stage}: {n}/{n} {unit} \(100%\), [\d.]+ s elapsed$", err, re.M), stage
 
 
+def _visible_files(folder: Path) -> dict[str, bytes]:
+    """Every file of `folder` but the hidden ones (a command's staging folders), by name."""
+    return {p.name: p.read_bytes() for p in folder.iterdir() if not p.name.startswith(".")}
+
+
 def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(demo_study):
     """The command REPORT.md prints redraws it, as printed: the same files, byte for byte
     (so the shared study is left as it was). Drawn beside a reach report, the report links to
     it (tests/test_reproduce.py checks the sentence of a report with none beside it)."""
     out = demo_study["out"]
-    before = {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")}
+    before = _visible_files(out)
     text = before["REPORT.md"].decode()
     assert "[its report](../reach/REPORT.md)" in text
     cmd = re.search(r"Redraw this report without learning[^`]*`([^`]+)`", text).group(1)
@@ -164,7 +169,7 @@ def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(demo
     done = _run_printed(cmd, ROOT)
     assert done.returncode == 0, done.stderr
     assert "report written to" in done.stdout
-    assert {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")} == before
+    assert _visible_files(out) == before
     assert set(rp_report.FIGURES.values()) <= before.keys()
 
 

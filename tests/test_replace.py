@@ -208,10 +208,10 @@ def normalized(out: Path, rec: Path) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def drawn(reproduced) -> dict:
-    """The report of `reproduced`, undisturbed: what `repro report` draws from its recordings
-    (the same files, the folders' names aside: a report drawn again equals the one the study
-    drew, or the tests that compare with it fail). {"rec": those recordings, "report": name ->
-    bytes, normalized, "copy": (the recordings, the report) for kill_points.py --copy}."""
+    """The report of `reproduced`, undisturbed (a report drawn again from its recordings is
+    the same files, the folders' names aside: tests/test_experience.py's redraw as printed).
+    {"rec": those recordings, "report": name -> bytes, normalized, "copy": (the recordings,
+    the report) for kill_points.py --copy}."""
     rec, out = reproduced["copy"]
     return {"rec": rec, "report": normalized(out, rec), "copy": (rec, out)}
 

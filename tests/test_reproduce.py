@@ -130,8 +130,8 @@ def test_curves_are_the_seed_means_of_the_evaluation_file(smoke):
 
 def test_report_computes_the_same_metrics_from_the_saved_files(smoke):
     """What `repro report` writes to metrics.json, from the recordings and evaluation.json
-    alone, is what the study wrote (the figures drawn again: tests/test_experience.py's
-    redraw as printed, and tests/test_replace.py's redraw after a kill, byte for byte)."""
+    alone, is what the study wrote (the whole report drawn again, byte for byte, is
+    tests/test_experience.py's redraw as printed)."""
     evaluation = rp_results.load_evaluation(smoke["rec"])
     metrics, _ = rp_results.compute_metrics(evaluation, smoke["rec"])
     assert json.loads(json.dumps(metrics)) == smoke["metrics"]
@@ -181,8 +181,8 @@ def test_reproduce_refuses_to_overwrite_without_force(smoke, tmp_path):
 @pytest.mark.integration
 def test_one_seed_has_no_intervals_and_still_a_report(demo_study):
     """With one seed (the demo study of tests/conftest.py) the intervals are undefined (None)
-    and the report is drawn. (The study in this process, workers=1, is
-    test_comparisons_leave_the_papers_numbers_unchanged's and test_sweep's.)"""
+    and the report is drawn. (A study in this process on the inline executor is
+    tests/test_sweep.py's `test_a_cell_equals_repro_reproduce_of_the_same_config`.)"""
     assert demo_study["returncode"] == 0, demo_study["stderr"][-2000:]
     m = json.loads((demo_study["out"] / "metrics.json").read_text())  # valid JSON (no NaN)
     point = m["param_error"]["plain"][0]

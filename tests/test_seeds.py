@@ -88,10 +88,9 @@ def test_first_seed_names_the_seeds_in_recordings_and_evaluation(studies):
     assert evaluation["seeds"] == [1] and metrics["seeds"] == [1]
     assert sorted({r["seed"] for r in evaluation["results"]}) == [1]
     names = set(evaluation["recordings"])
-    for s in (1,):
-        for name in (rp_files.train_name(s), rp_files.test_name(s), rp_files.scratch_name(s)):
-            assert name in names
-            assert read_recording(rec / name).run_info.root_seed == s
+    for name in (rp_files.train_name(1), rp_files.test_name(1), rp_files.scratch_name(1)):
+        assert name in names
+        assert read_recording(rec / name).run_info.root_seed == 1
     assert not any("-s0" in n for n in names)
     assert evaluation["figure4"]["seed"] == 1 and evaluation["figure4"]["recording"] in names
 
