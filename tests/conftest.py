@@ -26,7 +26,7 @@ settings.register_profile("repro", deadline=None, database=None, print_blob=True
 settings.load_profile("repro")
 
 #: Fixtures whose tests are integration tests whatever else they do (whole studies, Ray).
-INTEGRATION_FIXTURES = ("smoke_study", "demo_study", "local_ray")
+INTEGRATION_FIXTURES = ("smoke_study", "demo_study", "process_sweep", "local_ray")
 #: Of those, the fixtures whose users run on one xdist worker (one Ray instance at a time).
 GROUPED_FIXTURES = ("local_ray",)
 
@@ -143,6 +143,41 @@ def smoke_study(tmp_path_factory) -> dict:
 
     doc = _built_once(tmp_path_factory, "smoke-study", build)
     return {**doc, "rec": Path(doc["rec"]), "out": Path(doc["out"]), "config": load_config("smoke")}
+
+
+#: `repro sweep` settings of the shared real sweep: the smoke config, 1 seed, sizes 2 and 4, the
+#: chart structure of the scratch rule, the paper's skill plain only, two cells.
+SWEEP_SETS = (
+    "reproduce.train_sizes=[2, 4]",
+    'reproduce.structure_rules=["scratch"]',
+    'reproduce.methods=["paper"]',
+    "reproduce.compare_selection=false",
+)
+SWEEP_GRID = "power.sigma_w=2,5"
+
+
+@pytest.fixture(scope="session")
+def process_sweep(tmp_path_factory) -> dict:
+    """`repro sweep --config smoke` of `SWEEP_SETS` over `SWEEP_GRID` on the process pool (2
+    workers): {"out", "sets", "grid"}. Its cells are the reference of tests/test_sweep.py and
+    of the Ray cluster's sweep that loses a node (tests/test_ray_cluster.py). A session fixture,
+    so that a test that also starts Ray builds it first: a pool started while Ray runs in this
+    process spawns its workers instead of forking them."""
+    from click.testing import CliRunner
+
+    from repro.cli import main
+
+    def build(base: Path) -> str:
+        out = base / "out"
+        args = ["sweep", "--config", "smoke", "--grid", SWEEP_GRID, "--seeds", "1"]
+        args += [x for s in SWEEP_SETS for x in ("--set", s)]
+        args += ["--out", str(out), "--executor", "process", "--workers", "2"]
+        result = CliRunner().invoke(main, args)
+        assert result.exit_code == 0, result.output
+        return str(out)
+
+    out = Path(_built_once(tmp_path_factory, "process-sweep", build))
+    return {"out": out, "sets": list(SWEEP_SETS), "grid": SWEEP_GRID}
 
 
 #: `repro reproduce` arguments of the demo study: the smoke config, 1 seed, sizes 2 and 4, 2

@@ -4,8 +4,9 @@
 127.0.0.1, and this process connects to it as the driver (`repro.jobs.executors.RayExecutor`
 with the head's address); `remove_node(node, allow_graceful=False)` kills every process of a
 node at once, as a preempted machine or an OOM-killed raylet would go. Ray runs the jobs that
-were on it again (`RayExecutor.MAX_RETRIES`), on the nodes left: the sweep's files equal those of
-an undisturbed run. A job whose node is lost on every try fails the sweep with one line.
+were on it again (`RayExecutor.MAX_RETRIES`), on the nodes left: the sweep's results equal those
+of the same sweep undisturbed on the process pool. A job whose node is lost on every try fails
+the sweep with one line.
 
 The tests share one cluster (`cluster`: a head without CPUs, in a Ray temp folder of its own,
 shut down after the module whatever happens); a test uses the worker node of one CPU it finds
@@ -187,20 +188,19 @@ def _results(out: Path) -> dict:
 
 
 def test_a_sweep_whose_worker_node_is_lost_finishes_with_the_same_results(
-    cluster, worker, tmp_path, record_property
+    process_sweep, cluster, worker, tmp_path, record_property
 ):
+    """The reference is the same sweep on the process pool (`process_sweep` of
+    tests/conftest.py, whose first cell has these settings; a session fixture, built before the
+    cluster's nodes start): the cell's metrics.json, and its entry in sweep.json, equal the
+    reference's, timings aside."""
+    assert process_sweep["sets"] == SETS and process_sweep["grid"].startswith("power.sigma_w=2,")
     keeper, worker = worker, _add_node(cluster, 1)  # two nodes of one CPU: worker will be lost
     nodes = [cluster.head_node, keeper, worker]
     assert [node.node_ip_address for node in nodes] == [LOCAL_HOST] * 3
     sockets = ray_sockets.of_this_process()
     assert {"gcs_server", "raylet"} <= {name for name, _, _ in sockets}, sockets
     assert sorted(s for s in sockets if not ray_sockets.is_loopback(s[1])) == []
-    # one driver for both sweeps (each executor finds it connected and leaves it so): the
-    # second sweep's warm-up finds the workers warm
-    ray.init(address=cluster.address, log_to_driver=False, configure_logging=False)
-    t0 = time.perf_counter()
-    _sweep(tmp_path / "whole", cluster.address)
-    undisturbed_s = time.perf_counter() - t0
 
     lost = tmp_path / "lost"
     stop, killed = threading.Event(), []
@@ -224,12 +224,16 @@ def test_a_sweep_whose_worker_node_is_lost_finishes_with_the_same_results(
             cluster.remove_node(worker)
     end = time.perf_counter()
     assert killed, "the worker node never ran a job after the first ones finished"
-    assert _results(lost) == _results(tmp_path / "whole")
-    assert len(_results(lost)) == 1 + len(GRID["power.sigma_w"])
+    cell = "000-sigma_w=2"
+    got = _results(lost)
+    assert sorted(got) == [f"{cell}/metrics.json", "sweep.json"]
+    reference = json.loads((process_sweep["out"] / cell / "metrics.json").read_text())
+    assert got[f"{cell}/metrics.json"] == _without_timings(reference)
+    assert [c["dir"] for c in got["sweep.json"]["cells"]] == [cell]
+    assert got["sweep.json"]["cells"][0]["metrics"] == _without_timings(reference)
     recovery = (
         f"worker node lost {killed[0] - t1:.1f} s into the sweep, which finished "
-        f"{end - killed[0]:.1f} s later; {end - t1:.1f} s in all, against "
-        f"{undisturbed_s:.1f} s undisturbed"
+        f"{end - killed[0]:.1f} s later; {end - t1:.1f} s in all"
     )
     record_property("recovery", recovery)
     print(f"\nrecovery: {recovery}")

@@ -1,10 +1,10 @@
 """`repro sweep` (repro.study.sweep, repro.jobs.executors).
 
 One real sweep (the smoke config, power.sigma_w = 2 and 5, 1 seed, sizes 2 and 4, the paper's
-skill only) runs once per module on the process pool of 2 workers; the tests check its files
-and that a cell equals `repro reproduce` of the same config run inline (the same study,
-another executor). Both run on one pytest-xdist worker (the group "sweep"), so the sweep is
-built once. A real sweep on Ray, on a cluster that loses a node, is tests/test_ray_cluster.py's.
+skill only) runs once per session on the process pool of 2 workers (`process_sweep` of
+tests/conftest.py); the tests check its files and that a cell equals `repro reproduce` of the
+same config run inline (the same study, another executor). A real sweep on Ray, on a cluster
+that loses a node, is tests/test_ray_cluster.py's: its cell equals this sweep's.
 
 The driver's contracts (a failing job or report is named with its cell and seed, --resume runs
 only what is missing, a killed driver loses at most the running jobs, a cell's report runs
@@ -37,36 +37,22 @@ from repro.jobs.executors import (
 from repro.study import reproduce as rp
 from tests import sweep_stubs
 
-# the chart structure of the scratch rule only (the previous rule's runs are test_reproduce's),
-# the paper's skill, plain only (reuse and the comparisons are the smoke and demo studies')
-SETS = ["--set", "reproduce.train_sizes=[2, 4]", "--set", 'reproduce.structure_rules=["scratch"]']
-SETS += ["--set", 'reproduce.methods=["paper"]']
-SETS += ["--set", "reproduce.compare_selection=false"]
 GRID = ["--grid", "power.sigma_w=2,5"]
 CELLS = ("000-sigma_w=2", "001-sigma_w=5")
-
-
-def _sweep(out, *extra, env=None):
-    runner = CliRunner()
-    args = ["sweep", "--config", "smoke", *SETS, *GRID, "--seeds", "1", "--out", str(out)]
-    return runner.invoke(main, [*args, *extra], env=env)
 
 
 def _metrics_without_times(m: dict) -> dict:
     return {k: v for k, v in m.items() if k != "elapsed_s"}
 
 
-@pytest.fixture(scope="module")
-def swept(tmp_path_factory):
-    """The real sweep, on the process pool of 2 workers."""
-    out = tmp_path_factory.mktemp("sweep") / "out"
-    result = _sweep(out, "--executor", "process", "--workers", "2")
-    assert result.exit_code == 0, result.output
-    return out
+@pytest.fixture
+def swept(process_sweep):
+    """The real sweep, on the process pool of 2 workers (tests/conftest.py's)."""
+    assert ["--grid", process_sweep["grid"]] == GRID
+    return process_sweep["out"]
 
 
 @pytest.mark.integration
-@pytest.mark.xdist_group("sweep")
 def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
     doc = json.loads((swept / "sweep.json").read_text())
     assert doc["grid"] == {"power.sigma_w": [2.0, 5.0]}
@@ -98,9 +84,8 @@ def test_sweep_writes_sweep_json_and_a_folder_per_cell(swept):
 
 
 @pytest.mark.integration
-@pytest.mark.xdist_group("sweep")
-def test_a_cell_equals_repro_reproduce_of_the_same_config(swept, tmp_path):
-    config = load_config("smoke", (*SETS[1::2], "power.sigma_w=5"))
+def test_a_cell_equals_repro_reproduce_of_the_same_config(process_sweep, swept, tmp_path):
+    config = load_config("smoke", (*process_sweep["sets"], "power.sigma_w=5"))
     options = rp.StudyOptions(
         out_dir=tmp_path / "out",
         recordings_dir=tmp_path / "rec",
@@ -324,7 +309,8 @@ def test_bad_grid_input_exits_2_with_one_line_before_anything_starts(tmp_path, a
 
 def test_without_ray_the_ray_executor_is_one_line_saying_how_to_install(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
-    result = _sweep(tmp_path / "out")
+    args = ["sweep", "--config", "smoke", *GRID, "--seeds", "1", "--out", str(tmp_path / "out")]
+    result = CliRunner().invoke(main, args)
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and "pip install 'repro[ray]'" in lines[0], lines
