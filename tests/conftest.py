@@ -232,12 +232,30 @@ def demo_study(tmp_path_factory) -> dict:
 
 @pytest.fixture(scope="module")
 def local_ray():
-    """A local Ray instance with 2 CPUs, for one module (its users are in one xdist group).
+    """A local Ray instance of 2 CPUs, started by `RayExecutor.start` where a dead cluster's
+    address is still on file: the executor that started it, for one module (its users are in
+    one xdist group). In a Ray temp folder of its own (``RAY_TMPDIR``), so that the stale
+    ``ray_current_cluster`` file it holds disturbs no other user of /tmp/ray.
 
     Module-scoped, not session-scoped: while Ray runs, this process holds Ray's threads, and a
     process pool started then spawns its workers (`repro.jobs.executors.worker_context`)
     instead of forking them; after `ray.shutdown` the next module's pools fork again."""
-    ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
-    yield ray
-    ray.shutdown()
+    import shutil
+    import tempfile
+
+    pytest.importorskip("ray")
+    from repro.jobs.executors import RayExecutor
+
+    # short: Ray's socket paths live under it (a Unix socket path has at most 107 bytes)
+    temp = tempfile.mkdtemp(prefix="rl", dir="/tmp")
+    Path(temp, "ray").mkdir()
+    Path(temp, "ray", "ray_current_cluster").write_text("127.0.0.1:6399\n")  # nobody listens
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("RAY_TMPDIR", temp)
+        executor = RayExecutor(workers=2)
+        try:
+            executor.start()
+            yield executor
+        finally:
+            executor.shutdown()
+            shutil.rmtree(temp, ignore_errors=True)

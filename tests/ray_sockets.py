@@ -1,4 +1,4 @@
-"""The listening sockets of Ray's processes (tests/test_ray_faults.py, tests/test_ray_cluster.py):
+"""The listening sockets of Ray's processes (tests/test_ray.py, tests/test_ray_cluster.py):
 a Ray instance or cluster that repro starts or tests must listen on the loopback interface only
 (its ports are unauthenticated)."""
 

@@ -1,11 +1,13 @@
-"""The executors on a local Ray instance (`local_ray` of tests/conftest.py, 2 CPUs): a failing
-job is named, no job starts after a failure and nothing is cancelled, a follow-up reads its
-files, and `repro reproduce` on Ray fails with one line naming the seed. (The real sweep on
-Ray is tests/test_ray_cluster.py's.)
+"""The executors on a local Ray instance (`local_ray` of tests/conftest.py, 2 CPUs, started
+where a dead session's address is still on file): it starts despite that address and listens
+on the loopback interface only; a failing job is named, a job whose worker dies is retried
+before it fails the run, no job starts after a failure and nothing is cancelled, a follow-up
+reads its files, and `repro reproduce` on Ray fails with one line naming the seed. (The real
+sweep on Ray, on a cluster that loses a node, is tests/test_ray_cluster.py's.)
 
-Its own module, in the xdist group "local_ray": the instance is shut down once the module's
-tests are done, before the worker runs any other module's (a pool started while Ray runs spawns
-its workers instead of forking them).
+One instance for the module, in the xdist group "local_ray": it is shut down once the
+module's tests are done, before the worker runs any other module's (a pool started while Ray
+runs spawns its workers instead of forking them).
 """
 
 from __future__ import annotations
@@ -19,9 +21,40 @@ from click.testing import CliRunner
 
 from repro.cli import main
 from repro.jobs.executors import FileRef, Job, JobFailed, RayExecutor
-from tests import sweep_stubs
+from tests import ray_sockets, sweep_stubs
 
 ray = pytest.importorskip("ray")
+psutil = pytest.importorskip("psutil")
+
+
+def test_a_local_instance_starts_despite_a_dead_sessions_address(local_ray):
+    # start() ran its warm-up task on the new instance, whose one node is this machine's loopback
+    assert local_ray.workers == 2 and ray.is_initialized()
+    assert [n["NodeManagerAddress"] for n in ray.nodes() if n["Alive"]] == ["127.0.0.1"]
+
+
+def test_a_local_instance_listens_on_loopback_only(local_ray):
+    sockets = ray_sockets.of_this_process()
+    names = {name for name, _, _ in sockets}
+    assert {"gcs_server", "raylet"} <= names, sockets  # the instance's processes were found
+    exposed = sorted(s for s in sockets if not ray_sockets.is_loopback(s[1]))
+    assert exposed == [], exposed
+
+
+def test_a_job_whose_worker_dies_is_retried_then_fails_in_one_line(
+    local_ray, tmp_path, monkeypatch
+):
+    """Two tries, not `RayExecutor.MAX_RETRIES` + 1: each try of a job whose worker dies
+    starts a worker."""
+    job = Job("j", "cell 000, seed 0, test", "test", operator.add, (1, 2), str(tmp_path))
+    monkeypatch.setenv("REPRO_FAULT", "j:exit")
+    executor = RayExecutor()
+    executor.MAX_RETRIES = 1
+    with executor, pytest.raises(JobFailed) as failed:
+        executor.run([job], lambda *_: None)
+    message = str(failed.value)
+    assert message.startswith("cell 000, seed 0, test failed: its worker process died")
+    assert "on the last of its 2 tries" in message and "\n" not in message
 
 
 @pytest.mark.integration
@@ -44,7 +77,7 @@ def test_ray_starts_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path,
     jobs += [job(f"j{i}", os.system, f"echo j{i} >> {log}") for i in range(4)]
     jobs += [job(f"k{i}", os.system, f"echo k{i} >> {log}", needs=("slow",)) for i in range(4)]
     with RayExecutor() as ex:  # the module's instance: 2 CPUs
-        assert ex.workers == 2
+        assert ex.workers == 2 and local_ray.workers == 2
         with pytest.raises(JobFailed, match="job bad failed: ZeroDivisionError"):
             ex.run(jobs, lambda job, result: None)
     time.sleep(3)  # the slow job's 1.5 s, and time for any job started after the failure
@@ -95,7 +128,7 @@ def test_a_follow_up_on_ray_reads_its_files_from_the_drivers_disk(local_ray, tmp
 @pytest.mark.parametrize(("fault", "reason"), sweep_stubs.FAULTS)
 def test_a_failing_job_is_named_on_ray(local_ray, tmp_path, monkeypatch, fault, reason):
     """As on the other executors (tests/test_sweep.py): the job is named, whether it raised or
-    its worker died (two tries: the retries are tests/test_ray_faults.py's)."""
+    its worker died (two tries: the retries are checked above)."""
     monkeypatch.setenv("REPRO_FAULT", f"j2:{fault}")
     executor = RayExecutor()
     executor.MAX_RETRIES = 1  # each try of a job whose worker dies starts a worker
