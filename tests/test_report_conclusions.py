@@ -12,7 +12,7 @@ import jinja2
 import pytest
 
 from repro.present import conclusions as cc
-from repro.present.render import _ENV, TEMPLATES, cell, num, paragraph, render
+from repro.present.render import _ENV, TEMPLATES, cell, num, paragraph, render, seed_range
 
 
 def pt(n, mean, lo=None, hi=None):
@@ -217,6 +217,15 @@ def test_number_filters_and_paragraphs():
     assert cell(None) == "n/a" and cell(pt(2, None)) == "n/a"
     assert num(2.25) == "2.2" and num(None) == "n/a" and num(math.nan) == "n/a"
     assert paragraph("  one\n  two  \n\nthree ") == "one two three"
+
+
+def test_seeds_read_in_numeric_order_and_as_a_range_when_consecutive():
+    """Recording names sort as text (seed 10 before seed 2): the reader gets numbers."""
+    assert seed_range([0, 1, 10, 11, 2, 3, 4, 5, 6, 7, 8, 9]) == "0-11"
+    assert seed_range(["0", "10", "3"]) == "0, 3, 10"
+    assert seed_range([2, 1]) == "1, 2" and seed_range([7]) == "7"
+    text = _ENV.from_string("{{ s|seed_range }}").render(s=[10, 2, 100])
+    assert text == "2, 10, 100"
 
 
 def test_templates_fail_loudly_on_a_missing_name():

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import jinja2
 
-__all__ = ["TEMPLATES", "cell", "code", "num", "paragraph", "render"]
+__all__ = ["TEMPLATES", "cell", "code", "num", "paragraph", "render", "seed_range"]
 
 TEMPLATES = Path(__file__).with_name("templates")
 """The folder of the report's templates."""
@@ -56,6 +56,15 @@ def num(x: float | None, digits: int = 1) -> str:
     return "n/a" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
 
 
+def seed_range(seeds) -> str:
+    """Seeds as the reader reads them, in numeric order: "0-19" for a run of consecutive seeds,
+    else the list ("0, 3, 10")."""
+    s = sorted(int(x) for x in seeds)
+    if len(s) > 2 and s == list(range(s[0], s[0] + len(s))):
+        return f"{s[0]}-{s[-1]}"
+    return ", ".join(str(x) for x in s)
+
+
 def code(text: object) -> str:
     """`text` as markdown code: between backticks."""
     return f"`{text}`"
@@ -79,7 +88,9 @@ def _environment() -> jinja2.Environment:
         trim_blocks=True,
         lstrip_blocks=True,
     )
-    env.filters.update(f=format, ci=cell, num=num, paragraph=paragraph, code=code)
+    env.filters.update(
+        f=format, ci=cell, num=num, paragraph=paragraph, code=code, seed_range=seed_range
+    )
     return env
 
 

@@ -14,7 +14,7 @@ template.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +24,7 @@ from repro.core.commands import command
 from repro.core.config import RunConfig
 from repro.present import comparison_report
 from repro.present import conclusions as cc
-from repro.present.render import cell, render
+from repro.present.render import cell, render, seed_range
 from repro.skill.methods import LABELS
 from repro.skill.metrics import GROUPS, R2_GROUPS
 from repro.study.inference import ALPHA
@@ -113,14 +113,6 @@ def _calibration(cal: Mapping | None, seeds) -> dict[str, Any] | None:
         "seeds_text": seed_range(used),
         "disjoint": not set(used) & set(seeds),
     }
-
-
-def seed_range(seeds: Sequence[int]) -> str:
-    """Seeds as the reader reads them: "0-19" for a run of consecutive seeds, else the list."""
-    s = [int(x) for x in seeds]
-    if len(s) > 2 and s == list(range(s[0], s[0] + len(s))):
-        return f"{s[0]}-{s[-1]}"
-    return ", ".join(str(x) for x in s)
 
 
 _CLAIM_FORMAT = (
