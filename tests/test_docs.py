@@ -144,6 +144,11 @@ def test_results_table_shows_the_metrics_and_the_claims():
     assert f"({len(consistent)})" in line and all(f"`{i}`" in line for i in consistent)
     assert "`fig6_distance_24`" in line
     assert "3 seeds" in text and "`0123456789ab`" in text and "`make reproduce`" in text
+    # a report redrawn from the recordings: metrics.json is still the run's, and says so
+    redrawn = {"commit": "fedcba9876543210", "command": "repro report recordings/paper"}
+    redrawn["recordings"] = {"commit": "0123456789abcdef", "command": "make reproduce"}
+    text = results_markdown(m, redrawn)
+    assert "`0123456789ab`, `make reproduce`" in text and "fedcba" not in text
     del m["claims"]
     assert "Verdicts of the" not in results_markdown(m)
 

@@ -218,9 +218,11 @@ def results_markdown(
                 lines.append(f"- **{verdict}** ({len(ids)}): {', '.join(ids)}")
     source = f"{seeds} seeds, plain skill"
     if provenance:
-        source += f"; commit `{str(provenance.get('commit', '?'))[:12]}`"
-        if provenance.get("command"):
-            source += f", `{provenance['command']}`"
+        # metrics.json is the run's: a report redrawn from its recordings copies it unchanged
+        made = provenance.get("recordings") or provenance
+        source += f"; commit `{str(made.get('commit', '?'))[:12]}`"
+        if made.get("command"):
+            source += f", `{made['command']}`"
     lines += [
         "",
         f"From `results/paper/metrics.json` ({source}). In parentheses: the paper's value of its "
