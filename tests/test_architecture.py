@@ -392,3 +392,19 @@ def test_private_uses_are_found_in_every_form(tmp_path):
         "repro.core.safeio._b",
         "repro.core.safeio._f",
     ]
+
+
+def test_test_modules_share_helpers_not_each_other():
+    """What two test modules share lives in a helper module of tests/ (sweep_stubs.py,
+    metrics_stub.py, ...): a test module imported by another brings its tests and its
+    module-level set-up into that module."""
+    found = []
+    for path in sorted((ROOT / "tests").glob("test_*.py")):
+        for node in ast.walk(_tree(path)):
+            names: list[str] = []
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module, *(f"{node.module}.{a.name}" for a in node.names)]
+            found += [f"{path.name}: {n}" for n in names if n.startswith("tests.test_")]
+    assert found == []

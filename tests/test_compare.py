@@ -1,5 +1,6 @@
 """`repro compare A B`: B inside A's intervals exits 0, one number outside exits 1 and names it,
-bad input is one `error:` line and exit 2. Synthetic metrics.json files, written here."""
+bad input is one `error:` line and exit 2. Synthetic metrics.json files (tests/metrics_stub.py),
+written here."""
 
 from __future__ import annotations
 
@@ -11,50 +12,7 @@ from click.testing import CliRunner
 
 from repro.cli import main
 from repro.study.compare import HEADLINE_KEYS, compare, read_metrics
-
-SIZES = (6, 9, 10, 15, 20, 24)
-
-
-def _curve(mean: float, half: float) -> dict:
-    return {
-        "plain": [
-            {"n": n, "mean": mean, "ci_low": mean - half, "ci_high": mean + half} for n in SIZES
-        ]
-    }
-
-
-def _metrics(claims: bool = True) -> dict:
-    m = {
-        "param_error": _curve(0.6, 0.1),
-        "motion_error": _curve(0.05, 0.01),
-        "distance_before_learning_m": _curve(0.3, 0.1),
-        "updates_to_threshold": _curve(1.5, 0.5),
-        "updates_from_scratch": {"mean": 22.0, "ci_low": 12.0, "ci_high": 32.0, "median": 11},
-        "n_charts": {"per_seed": [2, 2, 3]},
-        "seeds": [0, 1, 2],
-    }
-    if claims:
-        m["claims"] = [
-            {
-                "id": "fig6_distance_24",
-                "paper": 0.3,
-                "ours": 0.25,
-                "ci_low": 0.16,
-                "ci_high": 0.34,
-                "margin": 0.1,
-                "verdict": "consistent",
-            },
-            {
-                "id": "fig7_speed_up_20",
-                "paper": 11.0,
-                "ours": 16.0,
-                "ci_low": 9.0,
-                "ci_high": 30.0,
-                "margin": 0.5,
-                "verdict": "consistent",
-            },
-        ]
-    return m
+from tests.metrics_stub import metrics as _metrics
 
 
 def _write(folder, metrics) -> str:

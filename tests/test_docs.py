@@ -19,7 +19,7 @@ from repro.cli.docs import BLOCKS, FILES, cli_markdown, replace_block
 from repro.cli.docs import main as docs_main
 from repro.core.config import RunConfig
 from repro.present.docs import config_markdown, key_range, results_markdown
-from tests.test_compare import _metrics
+from tests.metrics_stub import metrics as _metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 
