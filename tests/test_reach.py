@@ -18,10 +18,10 @@ from repro.learning.interior import (
     learn_targets,
 )
 from repro.learning.selection import task_targets
+from repro.present.reach_report import verdicts_markdown
 from repro.recording import read_recording
 from repro.runs.run import run_experiment
 from repro.study.reach import _protocol_metrics, family_split, structure
-from repro.study.reach_report import _verdicts
 
 
 def _flights(n=100, seed=0):
@@ -149,7 +149,7 @@ def test_verdicts_follow_the_measures():
             "interior": _protocol_metrics(inner, boundary),
         }
     }
-    text = "\n".join(_verdicts(metrics))
+    text = verdicts_markdown(metrics)
     assert "`surface`: two charts in 0 of 5 seeds" in text
     assert "boundary does not appear" in text.split("`surface_retry`")[0]
     assert "boundary appears" in text.split("`surface_retry`")[1]
@@ -159,13 +159,13 @@ def test_verdicts_follow_the_measures():
     assert "intervals of the mean do not overlap" in text
     assert "with the retry: not measured" in text
     metrics["protocols"]["interior"] = _protocol_metrics(bad, boundary)
-    assert "does not follow" in "\n".join(_verdicts(metrics))
+    assert "does not follow" in verdicts_markdown(metrics)
     # the family split against the stretch both families reach on the map
     metrics["release_by_s"] = 0.21
     metrics["reach_map"] = {
         "0.21": {"extent_g_pos_rad": [1.5, 3.6], "extent_g_neg_rad": [-0.5, 1.6]}
     }
-    text = "\n".join(_verdicts(metrics))
+    text = verdicts_markdown(metrics)
     assert "inside the stretch both reach (1.50 to 1.60 rad on the map's grid) in 3 of 5" in text
 
 
@@ -202,6 +202,32 @@ def test_reach_refuses_an_earlier_study_without_force(tmp_path):
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 2 and "already holds this study's runs" in result.output
     assert (out / "REPORT.md").exists() is False and (rec / "train-s0.mcap").read_bytes() == b""
+
+
+@pytest.mark.integration
+def test_reach_writes_its_metrics_and_the_report_they_word(tmp_path):
+    """A small `repro reach` (one seed, 6 tasks, a coarse map): metrics.json, and REPORT.md as
+    `reach_markdown` words those metrics, every protocol and the verdicts in it."""
+    import json
+
+    from click.testing import CliRunner
+
+    from repro.cli import main
+    from repro.present.reach_report import reach_markdown
+
+    out, rec = tmp_path / "out", tmp_path / "rec"
+    sets = ["experiment.n_tasks=6", "experiment.max_updates=15", "reproduce.train_sizes=[2]"]
+    args = ["reach", "--seeds", "1", "--grid", "4", "--map-updates", "2", "--quiet"]
+    args += [x for s in sets for x in ("--set", s)] + ["--out", str(out), "--recordings", str(rec)]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    metrics = json.loads((out / "metrics.json").read_text())
+    text = (out / "REPORT.md").read_text()
+    assert text == reach_markdown(metrics)
+    for name in metrics["protocols"]:
+        assert f"## `{name}`: " in text
+    assert text.count("| none (the paper's domain) |") == 1 and "## What the measures say" in text
+    assert (rec / "train-s0.mcap").stat().st_size > 0
 
 
 def test_family_split_is_the_cut_with_fewest_solutions_of_the_wrong_family():

@@ -477,6 +477,7 @@ def reach(
     families left and right of the arm and each chart's intrinsic dimension (docs/REACH.md).
     """
     from repro.core import safeio
+    from repro.present.reach_report import reach_markdown
     from repro.study.reach import run_reach_study
 
     config = _load_config(config_source or "reach", overrides)
@@ -491,6 +492,13 @@ def reach(
     safeio.check_folder_writable(recordings_dir)
     log = (lambda _msg: None) if quiet else (lambda msg: click.echo(msg, err=True))
     run_reach_study(
-        config, study_seeds, out, recordings_dir, n_grid=grid, map_updates=map_updates, log=log
+        config,
+        study_seeds,
+        out,
+        recordings_dir,
+        n_grid=grid,
+        map_updates=map_updates,
+        summary=reach_markdown,
+        log=log,
     )
     click.echo(f"wrote {os.path.join(out, 'REPORT.md')} and metrics.json")

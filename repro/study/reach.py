@@ -15,7 +15,8 @@ each chart is 2-D. In the default domain one swing reaches both walls and the ta
    classifier switches chart along the surface, the families (g > 0 and g < 0 solutions) left
    and right of the arm and each chart's ISOMAP intrinsic dimension, beside the measured
    reachability boundary, with 95% bootstrap intervals over the seeds;
-3. writes metrics.json and REPORT.md into its folder.
+3. writes metrics.json and, worded by the `summary` it is handed (the CLI hands
+   `repro.present.reach_report.reach_markdown`), REPORT.md into its folder.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +43,6 @@ from repro.runs.run import run_experiment
 from repro.skill.charts import DEFAULT_N_NEIGHBORS
 from repro.skill.dataset import training_set
 from repro.skill.fitting import make_skill, solution_charts
-from repro.study.reach_report import reach_report
 from repro.study.statistics import bootstrap_mean
 
 WINDOWS = (None, 0.23, 0.21, 0.19)
@@ -182,9 +183,11 @@ def run_reach_study(
     *,
     n_grid: int = 16,
     map_updates: int = 40,
+    summary: Callable[[dict], str] | None = None,
     log=print,
 ) -> dict:
-    """The study of the module docstring; returns the metrics it writes to ``out``."""
+    """The study of the module docstring; returns the metrics it writes to ``out`` (and REPORT.md,
+    ``summary(metrics)``, when a summary is given)."""
     out, recordings = Path(out), Path(recordings)
     out.mkdir(parents=True, exist_ok=True)
     recordings.mkdir(parents=True, exist_ok=True)
@@ -224,7 +227,8 @@ def run_reach_study(
             )
     metrics = _metrics(maps, boundary, runs, config)
     safeio.write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
-    safeio.write_text(out / "REPORT.md", reach_report(metrics))
+    if summary is not None:
+        safeio.write_text(out / "REPORT.md", summary(metrics))
     return metrics
 
 
