@@ -117,13 +117,14 @@ view: $(STAMP) $(DEMO_REC)
 	$(BIN)/repro fit $(DEMO_REC) --out recordings/demo/skill.skops --force
 	$(BIN)/repro view $(DEMO_REC) --skill recordings/demo/skill.skops --out recordings/demo/view.rrd --force
 
-RESULTS := paper:reproduce beyond:beyond ablation:ablation
+RESULTS := paper:reproduce beyond:beyond ablation:ablation reach:reach
 
-## results: the reference outputs in results/ (make reproduce, beyond and ablation, each folder with PROVENANCE.json: commit and command), then the generated docs
+## results: the reference outputs in results/ (make reproduce, beyond, ablation and reach, each folder with PROVENANCE.json: commit and command), then the generated docs
 results: $(STAMP)
 	$(MAKE) reproduce
 	$(MAKE) beyond
 	$(MAKE) ablation
+	$(MAKE) reach
 	$(MAKE) results-copy
 
 ## results-copy: the copy step of make results alone (reports/ into results/, each with PROVENANCE.json naming HEAD), then the generated docs

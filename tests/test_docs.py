@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -171,3 +172,22 @@ def test_results_table_names_both_reuse_sources_with_the_papers_sentence():
         ("paper_hindsight", ("20 [10, 40] (n = 9)", "0.8 [0.4, 1.5] (n = 9)")),
     ):
         assert f'| `{name}`: "...{REUSE_QUOTES[name]}..." | {dist} | {upd} |' in text
+
+
+def test_every_relative_link_of_the_committed_markdown_resolves():
+    """README, docs/ and the committed reports link to each other and to their figures: every
+    relative link points to a file of the checkout (results/paper's report links to the reach
+    report, so results/ holds it too)."""
+    pages = [
+        ROOT / "README.md",
+        *sorted(ROOT.glob("docs/*.md")),
+        *sorted(ROOT.glob("results/*/*.md")),
+    ]
+    link = re.compile(r"\]\(([^)\s]+)\)")
+    broken = []
+    for page in pages:
+        for match in link.finditer(page.read_text()):
+            target = match.group(1).split("#")[0]
+            if target and "://" not in target and not (page.parent / target).exists():
+                broken.append(f"{page.relative_to(ROOT)} -> {target}")
+    assert len(pages) > 5 and broken == [], broken
