@@ -41,10 +41,10 @@ setup: $(STAMP)
 # pytest-xdist processes of make test and test-fast (loadgroup: the tests of one xdist_group,
 # e.g. those of the module's Ray instance, run on one process)
 TEST_JOBS ?= 2
-# The suite starts about 100 Python processes (the CLI's, the pools', Ray's): Python may cache the
+# The suite starts many Python processes (the CLI's, the pools', Ray's): Python may cache the
 # modules it compiles (and pytest its rewritten tests) in __pycache__, so that each process after
-# the first loads repro's modules instead of compiling them again (0.6 s of CPU each), whatever
-# the calling shell says (`make test PYTHONDONTWRITEBYTECODE=1` keeps the checkout free of them).
+# the first loads repro's modules instead of compiling them again, whatever the calling shell
+# says (`make test PYTHONDONTWRITEBYTECODE=1` keeps the checkout free of them).
 test test-fast test-slow: export PYTHONDONTWRITEBYTECODE :=
 
 ## test: the default test suite, what CI runs (slow checks excluded), on TEST_JOBS processes; prints the ten slowest steps
