@@ -41,6 +41,22 @@ def test_a_local_instance_listens_on_loopback_only(local_ray):
     assert exposed == [], exposed
 
 
+def test_the_workers_of_a_local_instance_have_the_drivers_environment(local_ray, tmp_path):
+    """No runtime environment carries MUJOCO_GL to the workers (each worker would then start
+    through Ray's runtime-env agent): a local instance's raylet inherits it from the driver,
+    which set it before the instance started (tests/conftest.py), and its workers from the
+    raylet."""
+    assert os.environ["MUJOCO_GL"] == "disable"
+    jobs = [
+        Job(f"env{i}", "job env", "test", os.getenv, ("MUJOCO_GL",), str(tmp_path))
+        for i in range(4)
+    ]
+    seen: list[object] = []
+    with RayExecutor() as ex:
+        ex.run(jobs, lambda job, result: seen.append(result.value))
+    assert seen == ["disable"] * 4
+
+
 def test_a_job_whose_worker_dies_is_retried_then_fails_in_one_line(
     local_ray, tmp_path, monkeypatch
 ):

@@ -547,12 +547,13 @@ class RayExecutor(Executor):
             if address is None:
                 # "local": a new instance whatever an earlier session left behind (a dead
                 # cluster's address in ray_current_cluster would be connected to instead),
-                # listening on the loopback interface only
+                # listening on the loopback interface only. Its raylet, and so every worker,
+                # inherits this process's environment (MUJOCO_GL included; REPRO_FAULT is read
+                # here, on the driver): no runtime environment, which would start each worker
+                # through Ray's runtime-env agent, a Python process more per worker.
                 address = "local"
                 kwargs["num_cpus"] = self.workers
                 kwargs["_node_ip_address"] = LOCAL_HOST
-                env = {k: v for k, v in os.environ.items() if k in ("MUJOCO_GL", "REPRO_FAULT")}
-                kwargs["runtime_env"] = {"env_vars": env} if env else None
             try:
                 with _loopback_only(ray, self.address is None or _on_loopback(self.address)):
                     ray.init(address=address, **kwargs)
