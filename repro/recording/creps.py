@@ -58,6 +58,7 @@ __all__ = [
     "CREPS_TOPIC_SCHEMAS",
     "TOPIC_CREPS_ROLLOUT",
     "TOPIC_CREPS_UPDATE",
+    "CrepsBatch",
     "CrepsRecording",
     "CrepsWriter",
     "is_creps_file",
@@ -147,6 +148,26 @@ def _creps_pool() -> descriptor_pool.DescriptorPool:
     return pool
 
 
+@dataclass(frozen=True)
+class CrepsBatch:
+    """One batch of a C-REPS run, one row per rollout: what ``/creps/rollout`` records."""
+
+    targets: np.ndarray
+    """(n, 2) each rollout's target (x, z)."""
+    target_u: np.ndarray
+    """(n,) the targets' coordinates along the surface (m)."""
+    thetas: np.ndarray
+    """(n, 37) the parameters thrown."""
+    returns: np.ndarray
+    """(n,) C-REPS's returns."""
+    hits: np.ndarray
+    """(n, 2) where each dart landed."""
+    distances: np.ndarray
+    """(n,) distance (m) from the hit to the target."""
+    surfaces: np.ndarray
+    """(n,) the surface each dart hit (``repro.Surface``)."""
+
+
 class CrepsWriter:
     """Writes one C-REPS run: ``write_batch`` once per update, then ``close`` (or ``abort``).
 
@@ -194,25 +215,16 @@ class CrepsWriter:
         )
         self._seq[channel] = seq + 1
 
-    def write_batch(
-        self,
-        targets: np.ndarray,
-        target_u: np.ndarray,
-        thetas: np.ndarray,
-        returns: np.ndarray,
-        hits: np.ndarray,
-        distances: np.ndarray,
-        surfaces: np.ndarray,
-        policy: Any,
-        info: Any,
-        epsilon: float,
-    ) -> None:
+    def write_batch(self, batch: CrepsBatch, policy: Any, info: Any, epsilon: float) -> None:
         """The batch's /creps/rollout messages, then its /creps/update (``policy`` the policy
         after the update, a `repro.learning.creps.LinearGaussianPolicy`; ``info`` its
         `repro.learning.creps.UpdateInfo`)."""
         if self._closed:
             raise ValueError(f"the recording {self.path} is already closed")
         t0 = time.process_time()
+        targets, target_u, thetas = batch.targets, batch.target_u, batch.thetas
+        returns, hits, distances = batch.returns, batch.hits, batch.distances
+        surfaces = batch.surfaces
         roll = _message_class("CrepsRollout")
         n = len(thetas)
         first = self._next_rollout

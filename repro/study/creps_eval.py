@@ -41,7 +41,7 @@ from repro import recording as rec
 from repro.core.config import RunConfig
 from repro.learning.creps_dart import DartCrepsConfig, run_creps_dart
 from repro.learning.experiment import learn_task
-from repro.recording.creps import CrepsWriter
+from repro.recording.creps import CrepsBatch, CrepsWriter
 from repro.runs.run import mjcf_bytes
 from repro.skill.dataset import training_set
 from repro.study.jobs import (
@@ -120,18 +120,9 @@ def _recorder(writer: CrepsWriter | None, epsilon: float):
         return None
 
     def on_batch(targets, thetas, sim, distances, returns, learner) -> None:
-        writer.write_batch(
-            targets,
-            dmc_dart.surface_coordinate(targets),
-            thetas,
-            returns,
-            sim.hits,
-            distances,
-            sim.surfaces,
-            learner.policy,
-            learner.history[-1],
-            epsilon,
-        )
+        u = dmc_dart.surface_coordinate(targets)
+        batch = CrepsBatch(targets, u, thetas, returns, sim.hits, distances, sim.surfaces)
+        writer.write_batch(batch, learner.policy, learner.history[-1], epsilon)
 
     return on_batch
 
