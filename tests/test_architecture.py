@@ -223,6 +223,48 @@ def test_modules_and_functions_stay_small():
     assert not big, "\n".join(big)
 
 
+MAX_PARAMETERS = 9
+"""At most this many parameters a function (``self`` and ``cls`` aside): options travel as one
+object (`repro.study.options.StudyOptions`, `repro.recording.creps.CrepsBatch`). Click commands
+(a function of `repro.cli` with decorators: one parameter per option) and the `__init__` of a
+scikit-learn estimator (one per hyperparameter) take what their interface needs, and so do the
+functions of `MANY_PARAMETERS`."""
+MANY_PARAMETERS = {
+    "repro/skill/charts.py::analyze_charts": "keyword options with defaults, as an estimator's",
+}
+
+
+def _parameters(node: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
+    a = node.args
+    names = [x.arg for x in (*a.posonlyargs, *a.args, *a.kwonlyargs)]
+    own = names[1:] if names[:1] in (["self"], ["cls"]) else names
+    return len(own) + (a.vararg is not None) + (a.kwarg is not None)
+
+
+def test_functions_take_few_parameters():
+    many = []
+    for module, path in MODULES.items():
+        rel = str(path.relative_to(ROOT))
+        tree = _tree(path)
+        estimators = {
+            id(item)
+            for cls in ast.walk(tree)
+            if isinstance(cls, ast.ClassDef)
+            and any("BaseEstimator" in ast.unparse(base) for base in cls.bases)
+            for item in cls.body
+            if isinstance(item, ast.FunctionDef) and item.name == "__init__"
+        }
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            command = module.startswith("repro.cli") and bool(node.decorator_list)
+            if command or id(node) in estimators or f"{rel}::{node.name}" in MANY_PARAMETERS:
+                continue
+            if _parameters(node) > MAX_PARAMETERS:
+                many.append(f"{rel}:{node.lineno} {node.name}: {_parameters(node)} parameters")
+    assert not many, "\n".join(many)
+
+
 VIEW = "repro.present.view"
 ANALYSIS_ONLY = ("repro.learning.engine", "repro.skill.charts")
 """What the Rerun view may not import: it draws what the analysis computed (the charts, the
