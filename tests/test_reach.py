@@ -204,6 +204,24 @@ def test_reach_refuses_an_earlier_study_without_force(tmp_path):
     assert (out / "REPORT.md").exists() is False and (rec / "train-s0.mcap").read_bytes() == b""
 
 
+def test_a_run_without_a_solved_task_is_one_line_naming_the_settings(tmp_path):
+    """Too few updates to solve any task: one `error:` line saying so and which settings to
+    raise, not the chart analysis's own complaint about an empty input."""
+    from click.testing import CliRunner
+
+    from repro.cli import main
+
+    sets = ["experiment.n_tasks=4", "experiment.max_updates=0", "reproduce.train_sizes=[2]"]
+    args = ["reach", "--seeds", "1", "--grid", "4", "--map-updates", "1", "--quiet"]
+    args += [x for s in sets for x in ("--set", s)]
+    args += ["--out", str(tmp_path / "out"), "--recordings", str(tmp_path / "rec")]
+    result = CliRunner().invoke(main, args)
+    lines = result.output.strip().splitlines()
+    assert result.exit_code == 2 and len(lines) == 1, result.output
+    assert lines[0].startswith("error: no task was solved") and "experiment.max_updates" in lines[0]
+    assert not (tmp_path / "out" / "REPORT.md").exists()
+
+
 @pytest.mark.integration
 def test_reach_writes_its_metrics_and_the_report_they_word(tmp_path):
     """A small `repro reach` (one seed, 6 tasks, a coarse map): metrics.json, and REPORT.md as

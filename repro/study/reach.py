@@ -94,6 +94,11 @@ def structure(tasks, policies, config: RunConfig, *, surface: bool = True) -> di
     """Charts, classifier switches (along the surface; none for interior tasks), families and
     per-chart intrinsic dimensions of one run's solutions (tasks (n, 2), policies (n, 37))."""
     tasks, policies = np.asarray(tasks, dtype=float), np.asarray(policies, dtype=float)
+    if len(policies) == 0:
+        raise ValueError(
+            "no task was solved, so there are no solutions to find charts in: allow PoWER more "
+            "updates (experiment.max_updates) or learn more tasks (experiment.n_tasks)"
+        )
     analysis = solution_charts(policies, DEFAULT_N_NEIGHBORS, config)
     switches: list[float] = []
     if surface and analysis.n_charts > 1:
