@@ -141,6 +141,7 @@ def _structure(name: str, p: Mapping[str, Any], both) -> dict[str, Any]:
         "two": two,
         "near": near,
         "holds": two >= HOLDS_SHARE * n and near >= HOLDS_SHARE * n,
+        "holds_pct": round(100 * HOLDS_SHARE),
         "own": own,
         "neg": neg,
         "total": total,
