@@ -43,9 +43,7 @@ pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("ray_cluster")]
 LIMIT_S = 150
 """Longest a test of this module may take (cluster start and shutdown included)."""
 
-# a small real sweep: one cell of one seed, the paper's skill only, metrics.json only
-SETS = ["reproduce.train_sizes=[2, 4]", 'reproduce.structure_rules=["scratch"]']
-SETS += ['reproduce.methods=["paper"]', "reproduce.compare_selection=false"]
+# a small real sweep: one cell of one seed (the settings of `process_sweep`'s first cell)
 GRID = {"power.sigma_w": ["2"]}
 
 HEALTH_CHECKS = {"health_check_period_ms": 1000, "health_check_failure_threshold": 2}
@@ -166,7 +164,7 @@ def _without_timings(doc):
     return doc
 
 
-def _sweep(out: Path, address: str) -> dict:
+def _sweep(out: Path, address: str, sets: list[str]) -> dict:
     t0 = time.perf_counter()
     options = StudyOptions(
         out_dir=out,
@@ -176,7 +174,7 @@ def _sweep(out: Path, address: str) -> dict:
         executor="ray",
         log=lambda line: print(f"{time.perf_counter() - t0:6.1f} s {line}", flush=True),
     )
-    return run_sweep(options, base="smoke", grid=GRID, sets=SETS)
+    return run_sweep(options, base="smoke", grid=GRID, sets=sets)
 
 
 def _results(out: Path) -> dict:
@@ -194,7 +192,7 @@ def test_a_sweep_whose_worker_node_is_lost_finishes_with_the_same_results(
     tests/conftest.py, whose first cell has these settings; a session fixture, built before the
     cluster's nodes start): the cell's metrics.json, and its entry in sweep.json, equal the
     reference's, timings aside."""
-    assert process_sweep["sets"] == SETS and process_sweep["grid"].startswith("power.sigma_w=2,")
+    assert process_sweep["grid"].startswith("power.sigma_w=2,")  # its first cell is GRID's
     keeper, worker = worker, _add_node(cluster, 1)  # two nodes of one CPU: worker will be lost
     nodes = [cluster.head_node, keeper, worker]
     assert [node.node_ip_address for node in nodes] == [LOCAL_HOST] * 3
@@ -216,7 +214,7 @@ def test_a_sweep_whose_worker_node_is_lost_finishes_with_the_same_results(
     t1 = time.perf_counter()
     killer.start()
     try:
-        _sweep(lost, cluster.address)
+        _sweep(lost, cluster.address, process_sweep["sets"])
     finally:
         stop.set()
         killer.join(timeout=30)
@@ -227,10 +225,12 @@ def test_a_sweep_whose_worker_node_is_lost_finishes_with_the_same_results(
     cell = "000-sigma_w=2"
     got = _results(lost)
     assert sorted(got) == [f"{cell}/metrics.json", "sweep.json"]
-    reference = json.loads((process_sweep["out"] / cell / "metrics.json").read_text())
-    assert got[f"{cell}/metrics.json"] == _without_timings(reference)
+    reference = _without_timings(
+        json.loads((process_sweep["out"] / cell / "metrics.json").read_text())
+    )
+    assert got[f"{cell}/metrics.json"] == reference
     assert [c["dir"] for c in got["sweep.json"]["cells"]] == [cell]
-    assert got["sweep.json"]["cells"][0]["metrics"] == _without_timings(reference)
+    assert got["sweep.json"]["cells"][0]["metrics"] == reference
     recovery = (
         f"worker node lost {killed[0] - t1:.1f} s into the sweep, which finished "
         f"{end - killed[0]:.1f} s later; {end - t1:.1f} s in all"

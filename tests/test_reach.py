@@ -204,18 +204,24 @@ def test_reach_refuses_an_earlier_study_without_force(tmp_path):
     assert (out / "REPORT.md").exists() is False and (rec / "train-s0.mcap").read_bytes() == b""
 
 
-def test_a_run_without_a_solved_task_is_one_line_naming_the_settings(tmp_path):
-    """Too few updates to solve any task: one `error:` line saying so and which settings to
-    raise, not the chart analysis's own complaint about an empty input."""
+def _small_reach(tmp_path, sets: list[str], map_updates: int):
+    """`repro reach` of one seed on a map of 4 targets, with `sets`, into ``tmp_path/out`` and
+    ``tmp_path/rec``: the click result."""
     from click.testing import CliRunner
 
     from repro.cli import main
 
-    sets = ["experiment.n_tasks=4", "experiment.max_updates=0", "reproduce.train_sizes=[2]"]
-    args = ["reach", "--seeds", "1", "--grid", "4", "--map-updates", "1", "--quiet"]
+    args = ["reach", "--seeds", "1", "--grid", "4", "--map-updates", str(map_updates), "--quiet"]
     args += [x for s in sets for x in ("--set", s)]
     args += ["--out", str(tmp_path / "out"), "--recordings", str(tmp_path / "rec")]
-    result = CliRunner().invoke(main, args)
+    return CliRunner().invoke(main, args)
+
+
+def test_a_run_without_a_solved_task_is_one_line_naming_the_settings(tmp_path):
+    """Too few updates to solve any task: one `error:` line saying so and which settings to
+    raise, not the chart analysis's own complaint about an empty input."""
+    sets = ["experiment.n_tasks=4", "experiment.max_updates=0", "reproduce.train_sizes=[2]"]
+    result = _small_reach(tmp_path, sets, map_updates=1)
     lines = result.output.strip().splitlines()
     assert result.exit_code == 2 and len(lines) == 1, result.output
     assert lines[0].startswith("error: no task was solved") and "experiment.max_updates" in lines[0]
@@ -228,16 +234,11 @@ def test_reach_writes_its_metrics_and_the_report_they_word(tmp_path):
     `reach_markdown` words those metrics, every protocol and the verdicts in it."""
     import json
 
-    from click.testing import CliRunner
-
-    from repro.cli import main
     from repro.present.reach_report import reach_markdown
 
     out, rec = tmp_path / "out", tmp_path / "rec"
     sets = ["experiment.n_tasks=6", "experiment.max_updates=15", "reproduce.train_sizes=[2]"]
-    args = ["reach", "--seeds", "1", "--grid", "4", "--map-updates", "2", "--quiet"]
-    args += [x for s in sets for x in ("--set", s)] + ["--out", str(out), "--recordings", str(rec)]
-    result = CliRunner().invoke(main, args)
+    result = _small_reach(tmp_path, sets, map_updates=2)
     assert result.exit_code == 0, result.output
     metrics = json.loads((out / "metrics.json").read_text())
     text = (out / "REPORT.md").read_text()
