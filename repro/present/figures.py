@@ -99,13 +99,20 @@ def figure_files(path: str | os.PathLike) -> list[Path]:
 
 
 def _save(fig: Figure, path: str | os.PathLike) -> Figure:
-    """Writes `fig` in every format. The layout is computed once, by the first save; the
-    others reuse it (matplotlib's constrained layout measures every tick label again on each
-    save: most of a figure's cost)."""
+    """Writes `fig` in every format at `DPI`, each file atomically (never a half-written
+    figure) and the SVG with no date, so the same figure gives the same bytes.
+
+    The layout is computed once, by the first save; the others keep it. Matplotlib's
+    constrained layout measures every tick label again on each save, and it draws a figure
+    that has any layout engine once more before each save, even the placeholder engine that
+    ``set_layout_engine("none")`` leaves: removing the engine (None) spares both, and the
+    files are the same."""
     for i, file in enumerate(figure_files(path)):
-        if i == 1:
-            fig.set_layout_engine("none")
-        with atomic_output(file, force=True) as tmp:  # never a half-written figure
+        if i == 1:  # None, unlike "none", leaves no engine, unless the rc sets a default one
+            rc: dict = {"figure.autolayout": False, "figure.constrained_layout.use": False}
+            with mpl.rc_context(rc):
+                fig.set_layout_engine(None)
+        with atomic_output(file, force=True) as tmp:
             fig.savefig(tmp, dpi=DPI, format=file.suffix[1:], metadata=_metadata(file.suffix))
     return fig
 
@@ -113,7 +120,7 @@ def _save(fig: Figure, path: str | os.PathLike) -> Figure:
 def save_figure(fig: Figure, path: str | os.PathLike, dpi: float) -> None:
     """Writes `fig` as PNG and SVG (`figure_files`) at `dpi`, each file atomically and the SVG
     with `STYLE`'s fixed hash salt and no date, so the same figure gives the same bytes: for
-    the figures drawn outside `STYLE` (the comparisons')."""
+    the figures drawn outside `STYLE` (the comparisons'). Each format is laid out anew."""
     svg: dict = {k: v for k, v in STYLE.items() if k.startswith("svg.")}
     for file in figure_files(path):
         with atomic_output(file, force=True) as tmp, mpl.rc_context(svg):
