@@ -322,18 +322,20 @@ def run_experiment(
     on_task: TaskListener | None = None,
 ) -> dict:
     """Runs the experiment and records it to `out` (None: no recording, for benchmarks);
-    ``on_task`` sees each task once it is recorded (`TaskListener`).
-
+    ``on_task`` sees each task once it is recorded (`TaskListener`). Without `engine`, it
+    makes one, closed (its rollout threads stopped) however the run ends.
     Returns a summary dict: tasks, solved, updates per task, rollouts, elapsed seconds, path.
     """
-    exp = config.experiment
+    exp, owned = config.experiment, engine is None
     engine = engine_for(config, engine)
-    plan = RunPlan(config, root_seed, engine)  # uniform: the drawn targets in order; or active
     record = out is not None and config.recording.trajectories
     outcomes: list[TaskOutcome] = []
     final_path = Path(out) if out is not None else None
     t0 = time.perf_counter()
     with contextlib.ExitStack() as stack:
+        if owned:
+            stack.callback(engine.close)
+        plan = RunPlan(config, root_seed, engine)  # uniform: the drawn targets; or active
         opened = _Output(writer=None, mode="none", write_path=final_path)
         if final_path is not None:
             opened = _open_output(
