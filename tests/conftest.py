@@ -51,6 +51,24 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: item.nodeid.split("::")[0] not in heavy)
 
 
+@pytest.fixture(autouse=True)
+def _no_thread_left_running():
+    """Fails a test that leaves a thread of its own running (an engine never closed, say).
+    While another thread runs, this process's worker pools are spawned, not forked
+    (`repro.jobs.executors.worker_context`): every pool of the later tests on this xdist
+    worker would import scikit-learn, MuJoCo and the study's code anew in each of its
+    workers. The threads of wider fixtures (a module's Ray instance) are started before."""
+    import threading
+
+    before = set(threading.enumerate())
+    yield
+    left = [t for t in threading.enumerate() if t not in before]
+    for thread in left:
+        thread.join(timeout=2)  # one that is ending
+    left = [t.name for t in left if t.is_alive()]
+    assert not left, f"the test left these threads running: {left}"
+
+
 def _session_root(tmp_path_factory) -> Path:
     """The session's base temporary folder, one for all the xdist workers (each worker's own
     is a subfolder of it)."""

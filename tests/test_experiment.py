@@ -23,26 +23,26 @@ def test_targets_are_seeded_and_splits_differ():
 
 def test_learns_targets_on_both_walls_and_ceiling_to_threshold():
     config = load_config("smoke")
-    engine = Engine()
     targets = [
         (-2.0, 1.2),
         (-1.2, 3.0),
         (1.0, 3.0),
         (2.0, 1.8),
     ]  # not mid-ceiling: slow from scratch
-    for i, target in enumerate(targets):
-        out = learn_task(engine, target, default_policy(), config, np.random.default_rng(i))
-        assert out.solved, (target, out.best_distance)
-        hit = engine.simulate(out.final_policy, target)
-        assert hit.distances[0] <= 0.05  # the recorded final policy really hits
-        assert len(out.thetas) == out.updates_used + 1
+    with Engine() as engine:
+        for i, target in enumerate(targets):
+            out = learn_task(engine, target, default_policy(), config, np.random.default_rng(i))
+            assert out.solved, (target, out.best_distance)
+            hit = engine.simulate(out.final_policy, target)
+            assert hit.distances[0] <= 0.05  # the recorded final policy really hits
+            assert len(out.thetas) == out.updates_used + 1
 
 
 def test_same_seed_same_learning():
     config = load_config("smoke")
-    engine = Engine()
-    a = learn_task(engine, (2.0, 1.0), default_policy(), config, np.random.default_rng(5))
-    b = learn_task(engine, (2.0, 1.0), default_policy(), config, np.random.default_rng(5))
+    with Engine() as engine:
+        a = learn_task(engine, (2.0, 1.0), default_policy(), config, np.random.default_rng(5))
+        b = learn_task(engine, (2.0, 1.0), default_policy(), config, np.random.default_rng(5))
     np.testing.assert_array_equal(a.final_policy, b.final_policy)
     assert a.updates_used == b.updates_used
 
@@ -64,16 +64,16 @@ def test_initialisation_rules():
 
 
 def test_solved_by_policy_waits_for_the_mean_policy_itself():
-    engine = Engine()
     target = (2.0, 1.5)
     by_rollout = load_config("paper", ("experiment.max_updates=60",))
     by_policy = load_config("paper", ("experiment.max_updates=60", 'experiment.solved_by="policy"'))
-    a = learn_task(engine, target, default_policy(), by_rollout, np.random.default_rng(4))
-    b = learn_task(engine, target, default_policy(), by_policy, np.random.default_rng(4))
+    with Engine() as engine:
+        a = learn_task(engine, target, default_policy(), by_rollout, np.random.default_rng(4))
+        b = learn_task(engine, target, default_policy(), by_policy, np.random.default_rng(4))
+        assert engine.simulate(b.final_policy, target).distances[0] <= 0.05
     assert a.solved and b.solved
     assert b.updates_used >= a.updates_used  # same random stream, a stricter criterion
     np.testing.assert_array_equal(b.final_policy, b.thetas[-1])  # the mean policy theta_k
-    assert engine.simulate(b.final_policy, target).distances[0] <= 0.05
 
 
 def test_solved_by_policy_needs_the_mean_in_every_batch():

@@ -66,11 +66,11 @@ def test_decoded_fields_are_the_values_given():
 
 
 def test_engine_batches_match_protobuf():
-    engine = Engine(nthread=1)
     rng = np.random.default_rng(2)
     thetas = np.column_stack([rng.uniform(0.2, 0.8, 20), rng.normal(0, 2, 20)])
     thetas = np.column_stack([thetas, rng.normal(0, 20, (20, 35))])
-    result = engine.simulate(thetas, (2.0, 1.0), trajectories=True)
+    with Engine(nthread=1) as engine:
+        result = engine.simulate(thetas, (2.0, 1.0), trajectories=True)
     batch = _batch(0, 0, 0, thetas, result)
     assert_same(batch)
 
