@@ -105,10 +105,9 @@ def time_recording(seed: int = 0, repeats: int = 15) -> dict:
     90% interval of that median and the spread of the ratios.
     """
     config = load_config("paper")
-    engine = Engine()
-    run_experiment(config, seed, None, engine=engine)  # warm-up: imports, caches
-    t_off, t_on = [], []
-    with tempfile.TemporaryDirectory() as tmp:
+    with Engine() as engine, tempfile.TemporaryDirectory() as tmp:
+        run_experiment(config, seed, None, engine=engine)  # warm-up: imports, caches
+        t_off, t_on = [], []
         path = os.path.join(tmp, "bench.mcap")
         for k in range(repeats):
             for recording in (False, True) if k % 2 == 0 else (True, False):
@@ -148,15 +147,15 @@ def run_benchmarks(
         if echo:
             print(text, flush=True)
 
-    engine = Engine()
-    batches = bench_policies(engine)
-    n_pol = sum(p.shape[0] for _, p in batches)
-    releases = np.concatenate([engine.dmp.release_steps(p) for _, p in batches])
-    say(
-        f"policies: {n_pol} explored by PoWER on {len(BENCH_TARGETS_U)} targets "
-        f"(mean release at {releases.mean() * engine.dmp.config.dt:.3f} s)"
-    )
-    fast, n_fast = time_fast(engine, batches, seconds)
+    with Engine() as engine:
+        batches = bench_policies(engine)
+        n_pol = sum(p.shape[0] for _, p in batches)
+        releases = np.concatenate([engine.dmp.release_steps(p) for _, p in batches])
+        say(
+            f"policies: {n_pol} explored by PoWER on {len(BENCH_TARGETS_U)} targets "
+            f"(mean release at {releases.mean() * engine.dmp.config.dt:.3f} s)"
+        )
+        fast, n_fast = time_fast(engine, batches, seconds)
     say(f"fast engine          {fast:10.0f} rollouts/s  ({n_fast} rollouts)")
     slow, n_slow = time_dm_control(batches, seconds)
     say(f"dm_control step loop {slow:10.1f} rollouts/s  ({n_slow} rollouts)")
