@@ -252,8 +252,9 @@ def demo_study(tmp_path_factory) -> dict:
 def local_ray():
     """A local Ray instance of 2 CPUs, started by `RayExecutor.start` where a dead cluster's
     address is still on file: the executor that started it, for one module (its users are in
-    one xdist group). In a Ray temp folder of its own (``RAY_TMPDIR``), so that the stale
-    ``ray_current_cluster`` file it holds disturbs no other user of /tmp/ray.
+    one xdist group). It allows one retry, not `RayExecutor.MAX_RETRIES`: each try of a job
+    whose worker dies starts a worker. In a Ray temp folder of its own (``RAY_TMPDIR``), so
+    that the stale ``ray_current_cluster`` file it holds disturbs no other user of /tmp/ray.
 
     Module-scoped, not session-scoped: while Ray runs, this process holds Ray's threads, and a
     process pool started then spawns its workers (`repro.jobs.executors.worker_context`)
@@ -271,6 +272,7 @@ def local_ray():
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("RAY_TMPDIR", temp)
         executor = RayExecutor(workers=2)
+        executor.MAX_RETRIES = 1
         try:
             executor.start()
             yield executor

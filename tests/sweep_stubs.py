@@ -152,14 +152,15 @@ def join_files(*paths: str) -> str:
 
 
 def a_failing_job_is_named(ex, folder: Path, reason: str) -> None:
-    """Runs `echo_jobs` on `ex` with REPRO_FAULT set on j2 (by the caller): the run stops with
-    one line naming j2 and `reason`, and j2 neither ran nor was reported done."""
+    """Runs `echo_jobs` on the started executor `ex` with REPRO_FAULT set on j2 (by the
+    caller): the run stops with one line naming j2 and `reason`, and j2 neither ran nor was
+    reported done."""
     import pytest
 
     from repro.jobs.executors import JobFailed
 
     done: list[str] = []
-    with ex, pytest.raises(JobFailed, match="job j2 failed") as info:
+    with pytest.raises(JobFailed, match="job j2 failed") as info:
         ex.run(echo_jobs(folder), lambda job, result: done.append(job.key))
     assert reason in str(info.value) and "\n" not in str(info.value)
     assert "j2" not in done and not (folder / "j2.txt").exists()

@@ -7,7 +7,9 @@ sweep on Ray, on a cluster that loses a node, is tests/test_ray_cluster.py's.)
 
 One instance for the module, in the xdist group "local_ray": it is shut down once the
 module's tests are done, before the worker runs any other module's (a pool started while Ray
-runs spawns its workers instead of forking them).
+runs spawns its workers instead of forking them). The executor that started it runs every
+test's jobs, each test a run of its own: another executor would start a gate of its own, one
+more Ray worker process (`repro reproduce` on Ray, below, starts one, as a user's does).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import pytest
 from click.testing import CliRunner
 
 from repro.cli import main
-from repro.jobs.executors import FileRef, Job, JobFailed, RayExecutor
+from repro.jobs.executors import FileRef, Job, JobFailed
 from tests import ray_sockets, sweep_stubs
 
 ray = pytest.importorskip("ray")
@@ -52,22 +54,20 @@ def test_the_workers_of_a_local_instance_have_the_drivers_environment(local_ray,
         for i in range(4)
     ]
     seen: list[object] = []
-    with RayExecutor() as ex:
-        ex.run(jobs, lambda job, result: seen.append(result.value))
+    local_ray.run(jobs, lambda job, result: seen.append(result.value))
     assert seen == ["disable"] * 4
 
 
 def test_a_job_whose_worker_dies_is_retried_then_fails_in_one_line(
     local_ray, tmp_path, monkeypatch
 ):
-    """Two tries, not `RayExecutor.MAX_RETRIES` + 1: each try of a job whose worker dies
-    starts a worker."""
+    """Two tries: the module's executor allows one retry (each try of a job whose worker dies
+    starts a worker), not `RayExecutor.MAX_RETRIES`."""
     job = Job("j", "cell 000, seed 0, test", "test", operator.add, (1, 2), str(tmp_path))
     monkeypatch.setenv("REPRO_FAULT", "j:exit")
-    executor = RayExecutor()
-    executor.MAX_RETRIES = 1
-    with executor, pytest.raises(JobFailed) as failed:
-        executor.run([job], lambda *_: None)
+    assert local_ray.MAX_RETRIES == 1
+    with pytest.raises(JobFailed) as failed:
+        local_ray.run([job], lambda *_: None)
     message = str(failed.value)
     assert message.startswith("cell 000, seed 0, test failed: its worker process died")
     assert "on the last of its 2 tries" in message and "\n" not in message
@@ -78,7 +78,8 @@ def test_ray_starts_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path,
     """Every job is submitted at once; the job that raises closes the run's gate before its
     worker takes another task, so none of the jobs still queued starts (those waiting for a
     CPU, and those Ray holds until the slow job's result exists), and nothing is cancelled (a
-    cancel crossing a task's reply aborts Ray's driver). The instance runs them afterwards."""
+    cancel crossing a task's reply aborts Ray's driver). The same executor runs them in its
+    next run: a failed run closes its own gate, not the next one's."""
     log = tmp_path / "started.txt"
     cancelled: list[object] = []
     monkeypatch.setattr(ray, "cancel", lambda ref, **kw: cancelled.append(ref))
@@ -92,18 +93,13 @@ def test_ray_starts_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path,
     ]
     jobs += [job(f"j{i}", os.system, f"echo j{i} >> {log}") for i in range(4)]
     jobs += [job(f"k{i}", os.system, f"echo k{i} >> {log}", needs=("slow",)) for i in range(4)]
-    with RayExecutor() as ex:  # the module's instance: 2 CPUs
-        assert ex.workers == 2 and local_ray.workers == 2
-        with pytest.raises(JobFailed, match="job bad failed: ZeroDivisionError"):
-            ex.run(jobs, lambda job, result: None)
+    assert local_ray.workers == 2
+    with pytest.raises(JobFailed, match="job bad failed: ZeroDivisionError"):
+        local_ray.run(jobs, lambda job, result: None)
     time.sleep(3)  # the slow job's 1.5 s, and time for any job started after the failure
     started = log.read_text().split() if log.exists() else []
     assert set(started) <= {"slow"} and not cancelled, started
-    ran = RayExecutor().__enter__()  # the instance is still usable: the same jobs, no fault
-    try:
-        ran.run([j for j in jobs if j.key != "bad"], lambda job, result: None)
-    finally:
-        ran.shutdown()
+    local_ray.run([j for j in jobs if j.key != "bad"], lambda job, result: None)
     assert sorted(log.read_text().split()) == sorted(
         [*started, "slow", *(f"j{i}" for i in range(4)), *(f"k{i}" for i in range(4))]
     )
@@ -135,8 +131,7 @@ def test_a_follow_up_on_ray_reads_its_files_from_the_drivers_disk(local_ray, tmp
         returned.append(report)
         return returned
 
-    with RayExecutor() as ex:
-        ex.run(jobs, on_done)
+    local_ray.run(jobs, on_done)
     assert values == {"a": "A", "b": "A", "c": "C", "report": "A+C"}
     assert (tmp_path / "a.txt").read_text() == "A" and (tmp_path / "c.txt").read_text() == "C"
 
@@ -146,9 +141,7 @@ def test_a_failing_job_is_named_on_ray(local_ray, tmp_path, monkeypatch, fault, 
     """As on the other executors (tests/test_sweep.py): the job is named, whether it raised or
     its worker died (two tries: the retries are checked above)."""
     monkeypatch.setenv("REPRO_FAULT", f"j2:{fault}")
-    executor = RayExecutor()
-    executor.MAX_RETRIES = 1  # each try of a job whose worker dies starts a worker
-    sweep_stubs.a_failing_job_is_named(executor, tmp_path, reason)
+    sweep_stubs.a_failing_job_is_named(local_ray, tmp_path, reason)
 
 
 @pytest.mark.integration

@@ -329,4 +329,5 @@ def test_a_failing_job_is_named_on_every_executor(tmp_path, monkeypatch, make, f
     every executor (the pool: one worker, since a dead worker breaks the whole pool and every
     job running in it fails with it; Ray: tests/test_ray.py)."""
     monkeypatch.setenv("REPRO_FAULT", f"j2:{fault}")
-    sweep_stubs.a_failing_job_is_named(make(), tmp_path, reason)
+    with make() as ex:
+        sweep_stubs.a_failing_job_is_named(ex, tmp_path, reason)
