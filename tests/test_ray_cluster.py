@@ -73,13 +73,18 @@ def _at_most(seconds: int, what: str):
 def cluster():
     """A `Cluster` of a head without CPUs whose nodes listen on 127.0.0.1 (Ray puts a node
     whose IP is the loopback address on the machine's network address unless clusters are
-    disabled, as on macOS: the nodes inherit the setting), shut down after the module."""
+    disabled, as on macOS: the nodes inherit the setting), shut down after the module.
+
+    Every node inherits REPRO_STUB_PAUSE=60 too: each stub job sleeps a minute
+    (tests/sweep_stubs.py; only the every-try test runs stubs, the real sweep's jobs do not
+    read it), so that a test of stubs can use the worker node an earlier test left."""
     temp = tempfile.mkdtemp(prefix="rc", dir="/tmp")  # short: Ray's socket paths live under it
     nodes = None
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("RAY_TMPDIR", temp)
         mp.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
         mp.setattr(ray._private.ray_constants, "ENABLE_RAY_CLUSTER", False)
+        mp.setenv("REPRO_STUB_PAUSE", "60")
         assert not ray.is_initialized()
         try:
             with _at_most(LIMIT_S, "the cluster's start"):
@@ -240,18 +245,15 @@ def test_a_sweep_whose_worker_node_is_lost_finishes_with_the_same_results(
 
 
 def test_a_job_whose_node_is_lost_on_every_try_fails_the_sweep_in_one_line(
-    cluster, tmp_path, monkeypatch
+    cluster, worker, tmp_path, monkeypatch
 ):
     """The head without CPUs and one worker node, killed as soon as the sweep's first job (a
-    stub that sleeps) runs on it and replaced by a new one, until the job's tries run out. The
-    sweep's driver runs in a thread: Ray starts a node from the main thread only. Two tries
-    rather than `RayExecutor.MAX_RETRIES` + 1: each costs a node's start."""
+    stub that sleeps: `cluster`) runs on it and replaced by a new one, until the job's tries
+    run out. The sweep's driver runs in a thread: Ray starts a node from the main thread only.
+    Two tries rather than `RayExecutor.MAX_RETRIES` + 1: each costs a node's start."""
     sweep_stubs.install(monkeypatch.setattr)
     monkeypatch.setattr(RayExecutor, "MAX_RETRIES", 1)
-    for left in list(cluster.worker_nodes):  # the earlier test's: without the setting below
-        cluster.remove_node(left)
-    monkeypatch.setenv("REPRO_STUB_PAUSE", "60")  # the nodes inherit it: every job sleeps
-    node = _add_node(cluster, 1)
+    node = worker
     out = tmp_path / "out"
     args = ["sweep", "--config", "smoke", "--grid", "power.sigma_w=2", "--seeds", "1"]
     args += ["--out", str(out), "--executor", "ray", "--address", cluster.address]
