@@ -14,7 +14,7 @@ import contextlib
 import hashlib
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -76,17 +76,21 @@ def open_writer(
     )
 
 
-def engine_for(config: RunConfig, engine: Engine | None = None) -> Engine:
-    """`engine`, or a new engine of the config's domain variant when None; refuses an engine
-    of another variant (its throws would not be the ones the config describes)."""
+@contextlib.contextmanager
+def engine_for(config: RunConfig, engine: Engine | None = None) -> Iterator[Engine]:
+    """`engine`, or when None a new engine of the config's domain variant, closed (its rollout
+    threads stopped) however the block ends; refuses an engine of another variant (its throws
+    would not be the ones the config describes)."""
     if engine is None:
-        return Engine(variant=config.domain.variant)
+        with Engine(variant=config.domain.variant) as made:
+            yield made
+        return
     if engine.variant.name != config.domain.variant:
         raise ValueError(
             f"the engine simulates domain variant {engine.variant.name!r}, the config "
             f"{config.domain.variant!r}"
         )
-    return engine
+    yield engine
 
 
 class TaskRecorder:
@@ -322,19 +326,18 @@ def run_experiment(
     on_task: TaskListener | None = None,
 ) -> dict:
     """Runs the experiment and records it to `out` (None: no recording, for benchmarks);
-    ``on_task`` sees each task once it is recorded (`TaskListener`). Without `engine`, it
-    makes one, closed (its rollout threads stopped) however the run ends.
+    ``on_task`` sees each task once it is recorded (`TaskListener`); without `engine`, on one
+    of its own (`engine_for`).
+
     Returns a summary dict: tasks, solved, updates per task, rollouts, elapsed seconds, path.
     """
-    exp, owned = config.experiment, engine is None
-    engine = engine_for(config, engine)
+    exp = config.experiment
     record = out is not None and config.recording.trajectories
     outcomes: list[TaskOutcome] = []
     final_path = Path(out) if out is not None else None
     t0 = time.perf_counter()
     with contextlib.ExitStack() as stack:
-        if owned:
-            stack.callback(engine.close)
+        engine = stack.enter_context(engine_for(config, engine))
         plan = RunPlan(config, root_seed, engine)  # uniform: the drawn targets; or active
         opened = _Output(writer=None, mode="none", write_path=final_path)
         if final_path is not None:

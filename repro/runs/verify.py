@@ -257,28 +257,25 @@ def _rerun(
     engine,
 ) -> list[rec.RawMessage]:
     """The messages of `config` run again with `root_seed` (into a temporary file, copied to
-    `keep` when given), on `engine` or on a new engine closed afterwards."""
-    own_engine = engine is None
-    engine = engine_for(config, engine)
-    try:
-        with tempfile.TemporaryDirectory(prefix="repro-verify-") as tmp:
-            out = Path(tmp) / "rerun.mcap"
-            run_experiment(
-                config,
-                root_seed,
-                out,
-                force=True,
-                quiet=quiet,
-                command_line=f"repro verify {path}",
-                engine=engine,
-            )
-            new, _ = rec.raw_messages(out)
-            if keep is not None:
-                with safeio.atomic_output(keep, force=force, inputs=[path]) as tmp_keep:
-                    shutil.copyfile(out, tmp_keep)
-    finally:
-        if own_engine:
-            engine.close()
+    `keep` when given), on `engine` or on a new engine closed afterwards (`engine_for`)."""
+    with (
+        engine_for(config, engine) as engine,
+        tempfile.TemporaryDirectory(prefix="repro-verify-") as tmp,
+    ):
+        out = Path(tmp) / "rerun.mcap"
+        run_experiment(
+            config,
+            root_seed,
+            out,
+            force=True,
+            quiet=quiet,
+            command_line=f"repro verify {path}",
+            engine=engine,
+        )
+        new, _ = rec.raw_messages(out)
+        if keep is not None:
+            with safeio.atomic_output(keep, force=force, inputs=[path]) as tmp_keep:
+                shutil.copyfile(out, tmp_keep)
     return new
 
 
