@@ -22,6 +22,7 @@ Chart indices in both results are the *displayed* ones: `SolvedCharts.labels` as
 
 from __future__ import annotations
 
+import contextlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -240,13 +241,9 @@ def skill_sweep(
     u = (np.arange(n) + 0.5) * dmc_dart.SURFACE_LENGTH / n
     targets = dmc_dart.surface_point(u)
     thetas = np.asarray(skill.predict(targets), dtype=float)
-    own = engine is None
-    sim = Engine(nthread=0) if engine is None else engine
-    try:
+    # a new engine only when none is given, closed once the sweep is thrown
+    with Engine(nthread=0) if engine is None else contextlib.nullcontext(engine) as sim:
         res = sim.simulate(thetas, targets[0], trajectories=True, traj_stride=5)
-    finally:
-        if own:
-            sim.close()
     fine_u = np.linspace(0.0, dmc_dart.SURFACE_LENGTH, _FINE)
     fine_targets = dmc_dart.surface_point(fine_u)
     gx, gz = np.meshgrid(_REGION_X, _REGION_Z)
