@@ -181,3 +181,14 @@ def test_interrupted_task_leaves_no_partial_data_and_resumes(smoke_run, tmp_path
     summary = run_experiment(load_config("smoke", SMOKE), 0, out, resume=True)
     assert summary["resumed_from_task"] == done
     assert rec.message_digest(out) == rec.message_digest(path)
+
+
+def test_a_run_refuses_an_engine_of_another_domain_variant(tmp_path):
+    """Its throws would not be the config's: refused before anything is recorded, and the
+    engine it was handed is left open for its owner."""
+    out = tmp_path / "run.mcap"
+    with Engine(nthread=0, variant="reach") as engine:
+        with pytest.raises(ValueError, match="domain variant 'reach', the config 'default'"):
+            run_experiment(load_config("smoke"), 0, out, engine=engine)
+        assert engine.simulate(np.zeros((1, 37)), (2.0, 1.0)).distances.shape == (1,)
+    assert not out.exists()
