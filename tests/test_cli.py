@@ -167,21 +167,28 @@ def test_view_writes_an_rrd_and_refuses_bad_files(runner, smoke_mcap, tmp_path):
     assert not no_shot.exists()  # refused before anything is written
 
 
-def test_bench_recording_section(runner):
-    """The recording benchmark's figures (their structure and consistency, not their speed)."""
+def test_bench_recording_section(runner, monkeypatch):
+    """The recording benchmark's figures (their structure and consistency, not their speed),
+    on the paper's config cut to 8 tasks: the same code path as the 60-task run, in a quarter
+    of its time (5 runs of it: the warm-up and 2 pairs)."""
+    from repro.bench import speed
+    from repro.core.config import load_config
+
+    cut = ("experiment.n_tasks=8",)
+    monkeypatch.setattr(speed, "load_config", lambda name: load_config(name, cut))
     result = runner.invoke(
         main, ["bench", "--json", "--seconds", "0.2", "--recording", "--pairs", "2"]
     )
     assert result.exit_code == 0, result.output
     data = json.loads(result.output.strip().splitlines()[-1])
     assert data["recording_pairs"] == 2
-    assert data["paper_run_tasks"] == 60 and data["paper_run_rollouts"] > 60 * 20
+    assert data["paper_run_tasks"] == 8 and data["paper_run_rollouts"] > 8 * 20
     assert data["same_rollouts_on_and_off"] is True
     assert data["paper_run_s_recording_on"] > 0 and data["paper_run_s_recording_off"] > 0
     names = ("_min", "_90_low", "", "_90_high", "_max")
     lo, low, mid, high, hi = (data[f"recording_overhead{k}"] for k in names)
     assert lo <= low <= mid <= high <= hi
-    assert data["recording_bytes"] > 1e6  # every rollout with its trajectory
+    assert data["recording_bytes"] > 8 * 20 * 1000  # every rollout with its trajectory
     bad = runner.invoke(main, ["bench", "--pairs", "0"])
     assert bad.exit_code == 2 and "--pairs" in bad.output
 
