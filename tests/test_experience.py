@@ -106,7 +106,11 @@ def test_run_draws_a_live_bar_with_the_best_distance_so_far_on_a_terminal(tmp_pa
 
 @pytest.mark.integration
 def test_reproduce_shows_each_stage_across_worker_processes_on_a_terminal(tmp_path, capsys):
-    cfg = load_config("smoke", ("reproduce.train_sizes=[2, 4]", "reproduce.n_test_tasks=2"))
+    # the paper's skill (plain and with reuse) only: the stages of the comparisons beyond it
+    # (C-REPS, the other methods, the selection of tasks) draw bars of the same code
+    sets = ("reproduce.train_sizes=[2, 4]", "reproduce.n_test_tasks=2")
+    sets += ('reproduce.methods=["paper", "paper_reuse"]', "reproduce.compare_selection=false")
+    cfg = load_config("smoke", sets)
     options = rp.StudyOptions(
         out_dir=tmp_path / "out",
         recordings_dir=tmp_path / "rec",
@@ -156,19 +160,26 @@ def _visible_files(folder: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in folder.iterdir() if not p.name.startswith(".")}
 
 
-def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(demo_study):
+def test_the_report_redraw_command_runs_as_printed_from_the_repository_root(
+    demo_study, monkeypatch
+):
     """The command REPORT.md prints redraws it, as printed: the same files, byte for byte
     (so the shared study is left as it was). Drawn beside a reach report, the report links to
-    it (tests/test_reproduce.py checks the sentence of a report with none beside it)."""
+    it (tests/test_reproduce.py checks the sentence of a report with none beside it).
+
+    The command's words run in this process, from the repository root: the program it names
+    is checked to be `repro`, and the demo study itself ran as a program of its own."""
     out = demo_study["out"]
     before = _visible_files(out)
     text = before["REPORT.md"].decode()
     assert "[its report](../reach/REPORT.md)" in text
     cmd = re.search(r"Redraw this report without learning[^`]*`([^`]+)`", text).group(1)
-    assert shlex.split(cmd)[0] in ("repro", program("repro"))
-    done = _run_printed(cmd, ROOT)
-    assert done.returncode == 0, done.stderr
-    assert "report written to" in done.stdout
+    words = shlex.split(cmd)
+    assert words[0] in ("repro", program("repro"))
+    monkeypatch.chdir(ROOT)
+    done = CliRunner().invoke(main, words[1:])
+    assert done.exit_code == 0, done.output
+    assert "report written to" in done.output
     assert _visible_files(out) == before
     assert set(rp_report.FIGURES.values()) <= before.keys()
 
