@@ -375,7 +375,7 @@ def test_a_lock_held_across_two_real_processes(tmp_path):
 
 @pytest.mark.integration
 def test_sigint_of_a_real_run_then_resume_reaches_the_uninterrupted_digest(runner, tmp_path):
-    args = slow_run(12)
+    args = slow_run(8)
     ref = tmp_path / "ref.mcap"
     assert runner.invoke(main, ["run", *args, "--out", str(ref), "--quiet"]).exit_code == 0
     out = tmp_path / "run.mcap"
@@ -394,7 +394,7 @@ def test_sigint_of_a_real_run_then_resume_reaches_the_uninterrupted_digest(runne
     errors = errors_of(stderr)
     assert len(errors) == 1 and "--resume" in errors[0], stderr
     interrupted = rec.summarize(out)
-    assert interrupted["status"] == "truncated" and 2 <= interrupted["tasks"] < 12
+    assert interrupted["status"] == "truncated" and 2 <= interrupted["tasks"] < 8
     result = runner.invoke(main, ["run", *args, "--out", str(out), "--resume", "--quiet"])
     assert result.exit_code == 0, result.output
     assert rec.message_digest(out) == rec.message_digest(ref)

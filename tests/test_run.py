@@ -111,7 +111,7 @@ def _cli(*args, **kw):
 
 @pytest.mark.integration
 def test_resume_after_a_real_kill_gives_the_uninterrupted_content(tmp_path):
-    overrides = ["--set", "experiment.n_tasks=12", "--set", "experiment.init=scratch"]
+    overrides = ["--set", "experiment.n_tasks=8", "--set", "experiment.init=scratch"]
     full = tmp_path / "full.mcap"  # uninterrupted, in this process
     args = ["run", "--config", "paper", *overrides, "--quiet"]
     assert CliRunner().invoke(main, [*args, "--out", str(full)]).exit_code == 0
@@ -133,7 +133,7 @@ def test_resume_after_a_real_kill_gives_the_uninterrupted_content(tmp_path):
     partial = rec.read_recording(killed)
     assert not partial.complete, "the run finished before it could be killed"
     done = len(rec.completed_prefix(killed).tasks)
-    assert 2 <= done < 12
+    assert 2 <= done < 8
     # the next command, in this process
     resumed = CliRunner().invoke(main, [*args, "--out", str(killed), "--resume"])
     assert resumed.exit_code == 0, resumed.output
