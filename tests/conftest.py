@@ -163,11 +163,13 @@ def smoke_study(tmp_path_factory) -> dict:
     return {**doc, "rec": Path(doc["rec"]), "out": Path(doc["out"]), "config": load_config("smoke")}
 
 
-#: `repro sweep` settings of the shared real sweep: the smoke config, 1 seed, sizes 2 and 4, the
-#: chart structure of the scratch rule, the paper's skill plain only, two cells.
+#: `repro sweep` settings of the shared real sweep: the smoke config, 1 seed, sizes 2 and 4, 2
+#: held-out tasks, the protocol's rule only (no chart structure of other rules: the smoke study
+#: covers them), the paper's skill plain only, two cells.
 SWEEP_SETS = (
     "reproduce.train_sizes=[2, 4]",
-    'reproduce.structure_rules=["scratch"]',
+    "reproduce.n_test_tasks=2",
+    "reproduce.structure_rules=[]",
     'reproduce.methods=["paper"]',
     "reproduce.compare_selection=false",
 )
