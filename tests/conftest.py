@@ -27,14 +27,18 @@ settings.load_profile("repro")
 
 #: Fixtures whose tests are integration tests whatever else they do (whole studies, Ray).
 INTEGRATION_FIXTURES = ("smoke_study", "demo_study", "process_sweep", "local_ray")
-#: Of those, the fixtures whose users run on one xdist worker (one Ray instance at a time).
-GROUPED_FIXTURES = ("local_ray",)
+#: Fixtures whose users run on one xdist worker, a group per fixture: the local Ray instance (one
+#: at a time), and the inputs that one process builds, the demo study and a module's own
+#: `built_once` inputs (a group per module): another worker waiting for one to be built would
+#: leave a core idle. (The smoke study and the shared sweep are built by a pool of 2 workers.)
+GROUPED_FIXTURES = ("local_ray", "demo_study", "built_once")
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Marks `integration` every test that uses a fixture of `INTEGRATION_FIXTURES`, and puts
-    the users of one of `GROUPED_FIXTURES` in one xdist group per fixture.
+    the users of one of `GROUPED_FIXTURES` in one xdist group per fixture (per module for
+    `built_once`).
 
     Then puts the modules that hold an integration test (the long tests) first, each module's
     tests still together and in their order: pytest-xdist hands the tests out in this order
@@ -46,7 +50,10 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.integration)
         grouped = [name for name in GROUPED_FIXTURES if name in names]
         if grouped:
-            item.add_marker(pytest.mark.xdist_group(grouped[0]))
+            group = grouped[0]
+            if group == "built_once":
+                group += ":" + item.nodeid.split("::")[0]
+            item.add_marker(pytest.mark.xdist_group(group))
     heavy = {item.nodeid.split("::")[0] for item in items if item.get_closest_marker("integration")}
     items.sort(key=lambda item: item.nodeid.split("::")[0] not in heavy)
 
