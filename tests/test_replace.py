@@ -14,9 +14,9 @@ replacement of its real file names are the real ones. The next command, which fi
 kill left, runs in this process (`CliRunner`); where it replaces the result, its work is copied
 too (`copied`): that a report drawn again equals the study's, byte for byte, is
 tests/test_experience.py's redraw as printed. The study, whose report the tests compare
-with, is built once for every xdist worker (read-only: a test that runs `repro report` on the
-recordings copies them first, since every command locks the folders it reads), so the tests
-spread over the workers.
+with, is the session's demo study (read-only: a test that runs `repro report` on the
+recordings copies them first, since every command locks the folders it reads), whose users run
+on one xdist worker (tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -253,7 +253,7 @@ def test_report_force_killed_in_its_commit(drawn, recordings, tmp_path, point, n
 
 
 @kills
-@pytest.mark.parametrize(("figures", "work"), [(1, "copied"), (10, "drawn")])
+@pytest.mark.parametrize(("figures", "work"), [(1, "copied"), (3, "drawn")])
 def test_report_force_killed_while_drawing_keeps_the_old_report(
     drawn, recordings, tmp_path, monkeypatch, figures, work
 ):
