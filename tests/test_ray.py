@@ -80,7 +80,7 @@ def test_ray_starts_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path,
     CPU, and those Ray holds until the slow job's result exists), and nothing is cancelled (a
     cancel crossing a task's reply aborts Ray's driver). The same executor runs them in its
     next run: a failed run closes its own gate, not the next one's."""
-    log = tmp_path / "started.txt"
+    log, done = tmp_path / "started.txt", tmp_path / "slow-done"
     cancelled: list[object] = []
     monkeypatch.setattr(ray, "cancel", lambda ref, **kw: cancelled.append(ref))
 
@@ -89,14 +89,21 @@ def test_ray_starts_no_job_after_a_failure_and_cancels_none(local_ray, tmp_path,
 
     jobs = [
         job("bad", operator.truediv, 1, 0),
-        job("slow", os.system, f"echo slow >> {log}; sleep 1.5"),
+        job("slow", os.system, f"echo slow >> {log}; sleep 1; touch {done}"),
     ]
     jobs += [job(f"j{i}", os.system, f"echo j{i} >> {log}") for i in range(4)]
     jobs += [job(f"k{i}", os.system, f"echo k{i} >> {log}", needs=("slow",)) for i in range(4)]
     assert local_ray.workers == 2
     with pytest.raises(JobFailed, match="job bad failed: ZeroDivisionError"):
         local_ray.run(jobs, lambda job, result: None)
-    time.sleep(3)  # the slow job's 1.5 s, and time for any job started after the failure
+    # time for any job started after the failure to write its line; if the slow job started,
+    # its end too (the jobs that need it would start then), and that time again
+    time.sleep(0.5)
+    if log.exists() and "slow" in log.read_text().split():
+        deadline = time.monotonic() + 60
+        while not done.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)
     started = log.read_text().split() if log.exists() else []
     assert set(started) <= {"slow"} and not cancelled, started
     local_ray.run([j for j in jobs if j.key != "bad"], lambda job, result: None)
