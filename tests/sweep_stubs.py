@@ -5,9 +5,11 @@ tested in a second, not in a whole study.
 Per seed a cell has three jobs, named and labelled as a real study's: ``train-s<seed>``
 (stage train), ``test-s<seed>`` (stage test, reads the training file) and ``evaluate-s<seed>``
 (stage evaluate, reads both); once all have finished, the cell's report job reads
-evaluation.json and returns metrics.json and REPORT.md. Every job appends its key to the file
-named by ``REPRO_STUB_LOG`` (when set: which jobs ran, across processes) and first sleeps
-``REPRO_STUB_PAUSE`` seconds (default 0: a killed driver has jobs running).
+evaluation.json and returns metrics.json and REPORT.md; a worker's warm-up does nothing (the
+study's builds an engine, and a fresh Ray worker imports the study's code for it). Every job
+appends its key to the file named by ``REPRO_STUB_LOG`` (when set: which jobs ran, across
+processes) and first sleeps ``REPRO_STUB_PAUSE`` seconds (default 0: a killed driver has jobs
+running).
 
 `install(setattr)` swaps the stubs into `repro.study.sweep` (pass `monkeypatch.setattr`, or
 plain `setattr` in a driver subprocess: see `main`). The jobs' functions live in this module,
@@ -45,6 +47,11 @@ def _started(key: str) -> None:
     if log:
         with open(log, "a") as f:
             f.write(key + "\n")
+
+
+def warm_up() -> float:
+    """A stub study's warm-up: nothing (0 CPU seconds)."""
+    return 0.0
 
 
 def stub_write(key: str, path: str, *inputs: str) -> str:
@@ -174,6 +181,7 @@ def install(set_attr) -> None:
     set_attr(sweep, "write_evaluation", write_evaluation)
     set_attr(sweep, "report_job", report_job)
     set_attr(sweep, "sweep_figures", lambda doc, out: [])
+    set_attr(sweep, "warm_up", warm_up)
 
 
 def main(argv: list[str]) -> None:
