@@ -28,10 +28,12 @@ settings.load_profile("repro")
 #: Fixtures whose tests are integration tests whatever else they do (whole studies, Ray).
 INTEGRATION_FIXTURES = ("smoke_study", "demo_study", "process_sweep", "local_ray")
 #: Fixtures whose users run on one xdist worker, a group per fixture: the local Ray instance (one
-#: at a time), and the inputs that one process builds, the demo study and a module's own
-#: `built_once` inputs (a group per module): another worker waiting for one to be built would
-#: leave a core idle. (The smoke study and the shared sweep are built by a pool of 2 workers.)
-GROUPED_FIXTURES = ("local_ray", "demo_study", "built_once")
+#: at a time), and the inputs built while their users wait: the demo study (a program of one
+#: process), the smoke study (a pool of 2, but serial in parts: its driver, its report's last
+#: figures) and a module's own `built_once` inputs (a group per module). Another worker waiting
+#: for one of them to be built would leave a core idle; on one worker, the other runs other
+#: tests meanwhile. (The shared sweep's users are few and its cells run on a pool of 2.)
+GROUPED_FIXTURES = ("local_ray", "demo_study", "smoke_study", "built_once")
 
 
 @pytest.hookimpl(tryfirst=True)
