@@ -11,7 +11,7 @@ VIEW_STAMP := $(VENV)/.installed-view
 DEV_STAMP  := $(VENV)/.installed-dev
 export MUJOCO_GL ?= disable
 
-.PHONY: setup test test-fast test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean results results-copy check-docs reach
+.PHONY: help setup test test-fast test-slow lint bench bench-sweep demo view reproduce beyond calibrate ablation sweep clean results results-copy check-docs reach
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -138,9 +138,14 @@ results-copy: $(STAMP)
 	done
 	$(BIN)/python -m repro.cli.docs --write
 
-## check-docs: exits 0 only when docs/CLI.md, docs/CONFIG.md and README's generated blocks equal what their generators write from the code and results/
+## check-docs: exits 0 only when docs/CLI.md, docs/CONFIG.md and README's generated block equal what their generators write from the code and results/
 check-docs: $(STAMP)
 	$(BIN)/python -m repro.cli.docs --check
 
+## clean: remove build, packaging and tool caches (never recordings/, reports/ or results/)
 clean:
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache .mypy_cache
+
+## help: every target and what it does, from the comments above them in this Makefile
+help:
+	@awk '/^## [a-z-]+: / { sub(/^## /, ""); name = $$0; sub(/:.*/, "", name); sub(/^[^:]*: /, ""); printf "make %-13s %s\n", name, $$0 }' $(firstword $(MAKEFILE_LIST))

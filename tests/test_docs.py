@@ -104,11 +104,29 @@ def test_check_without_results_is_one_error_line(tmp_path):
 
 def test_readme_without_a_block_is_an_error(tmp_path):
     root = _copy(tmp_path, _metrics())
-    text = (root / "README.md").read_text().replace("<!-- generated:commands:end -->", "")
+    text = (root / "README.md").read_text().replace("<!-- generated:results:end -->", "")
     (root / "README.md").write_text(text)
     result = _docs(root, "--check")
     assert result.exit_code == 2
-    assert "README.md has no block <!-- generated:commands:begin -->" in result.output
+    assert "README.md has no block <!-- generated:results:begin -->" in result.output
+
+
+def test_make_help_lists_every_declared_target_with_what_it_does():
+    """README points to `make help` instead of a table: it names every .PHONY target of the
+    Makefile, each with its line, so a target added without its `## name: what` comment fails."""
+    makefile = (ROOT / "Makefile").read_text()
+    phony = re.search(r"^\.PHONY:(.*)$", makefile, flags=re.M).group(1).split()
+    done = subprocess.run(
+        ["make", "-s", "--no-print-directory", "help"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    rows = [line.split(maxsplit=2) for line in done.stdout.splitlines()]
+    assert all(len(row) == 3 and row[0] == "make" for row in rows), done.stdout
+    assert sorted(row[1] for row in rows) == sorted(phony)
 
 
 def test_cli_doc_holds_every_command_s_help():

@@ -6,8 +6,10 @@ Generated, never edited by hand:
 * docs/CLI.md: every command's ``--help``, from click itself (`cli_markdown`);
 * docs/CONFIG.md: every config key (`repro.present.docs.config_markdown`);
 * README.md's blocks between ``<!-- generated:NAME:begin -->`` and ``<!-- generated:NAME:end -->``:
-  ``commands`` (one line a command, click's short help) and ``results`` (the headline results of
-  results/paper/metrics.json, which `make results` writes).
+  ``results`` (the headline results of results/paper/metrics.json, which `make results` writes).
+
+docs/CLI.md opens with a table of the commands (a line each, click's short help), so README, a
+front page, links to it instead of holding one; `make help` lists the Makefile's targets.
 
 ``--check`` exits 0 when every generated file and block equals what the generators write from the
 current code and results/, 1 naming each stale one and the command that rewrites it, 2 when an
@@ -86,6 +88,7 @@ def cli_markdown() -> str:
         "Every command takes `--help`, which prints the same text. `repro` is `.venv/bin/repro` "
         "unless the environment is active (`. .venv/bin/activate`).",
         "",
+        commands_markdown(),
         "```text",
         _help(group, None),
         "```",
@@ -96,7 +99,7 @@ def cli_markdown() -> str:
 
 
 def commands_markdown() -> str:
-    """README's commands block: one row a command, its short help."""
+    """docs/CLI.md's table of the commands: one row a command, its short help."""
     lines = ["| command | what it does |", "|---|---|"]
     for name, command in _commands():
         short = command.get_short_help_str(limit=120).replace("|", "\\|")
@@ -137,7 +140,6 @@ FILES: dict[str, Callable[[Path], str]] = {
 """The generated files, each with its generator (given the repository root)."""
 
 BLOCKS: dict[str, Callable[[Path], str]] = {
-    "commands": lambda root: commands_markdown(),
     "results": results_block,
 }
 """README.md's generated blocks, each with its generator."""
@@ -212,7 +214,7 @@ def write(root: Path) -> list[str]:
     help="The repository's root.",
 )
 def main(mode: str, root: Path) -> None:
-    """Write or check the generated documentation (docs/CLI.md, docs/CONFIG.md, README's blocks)."""
+    """Write or check the generated docs (docs/CLI.md, docs/CONFIG.md, README's results block)."""
     names = ", ".join([*FILES, *(f"README.md:{b}" for b in BLOCKS)])
     try:
         if mode == "write":
