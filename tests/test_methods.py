@@ -17,11 +17,12 @@ from repro.skill.methods import METHOD_NAMES, check_method, make_method, predict
 from repro.study.method_eval import best_at_each_n
 from tests.skill_problems import SIGMA, smooth_skill, surface
 
-RNG = np.random.default_rng(0)
 
-
-def _linear_problem(n: int, rng=RNG):
-    """A smooth (linear) map from targets in the room to 3 policy parameters."""
+def _linear_problem(n: int, seed: int = 0):
+    """A smooth (linear) map from targets in the room to 3 policy parameters: `n` targets drawn
+    from a generator of their own, so that a test's data does not depend on the tests that ran
+    before it in the same process."""
+    rng = np.random.default_rng(seed)
     X = np.c_[rng.uniform(-2, 2, n), rng.uniform(0, 3, n)]
     A = np.array([[0.5, -1.0, 2.0], [1.5, 0.3, -0.7]])
     return X, X @ A + np.array([0.2, -0.1, 1.0]), A
@@ -52,7 +53,7 @@ def test_every_method_is_the_checked_class_with_or_without_charts() -> None:
 
 def test_linear_recovers_a_linear_map_and_the_others_approach_it() -> None:
     X, Y, A = _linear_problem(40)
-    Xt, Yt, _ = _linear_problem(20, np.random.default_rng(1))
+    Xt, Yt, _ = _linear_problem(20, seed=1)
     err = {}
     for m in ("linear", "gp", "one_chart", "nearest_neighbour"):
         pred = make_method(m).fit(X, Y).predict(Xt)
