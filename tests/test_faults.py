@@ -281,3 +281,39 @@ def test_serve_stopped_by_a_signal_exits_130_or_143(smoke, tmp_path, signum, cod
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == code, err
     assert err.strip().splitlines() == [f"error: {what}: stopped the web viewer"]
+
+
+def test_serve_interrupted_while_printing_its_address_stops_the_viewer(
+    smoke, tmp_path, monkeypatch
+):
+    """A Ctrl-C that lands while the address line is still being printed (the test above sends
+    it once it has read the line; on a loaded machine that can come before the print returns)
+    stops the web viewer and says so, as one that lands while it serves."""
+    import click
+
+    from repro.cli import viewer as cli_viewer
+
+    stopped: list[str] = []
+
+    class Served:  # the part of `WebViewer` that `repro view --serve` uses
+        url = "http://127.0.0.1:1/"
+        process = None  # never waited on: the interrupt comes first
+
+        def terminate(self) -> None:
+            stopped.append("terminated")
+
+    echo = click.echo
+
+    def interrupted_echo(message=None, *args, **kwargs):
+        echo(message, *args, **kwargs)
+        if str(message).startswith("serving the web viewer"):
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli_viewer, "_write", lambda *args: None)
+    monkeypatch.setattr("repro.present.view.serve_web", lambda out, bind: Served())
+    monkeypatch.setattr(click, "echo", interrupted_echo)
+    result = CliRunner().invoke(
+        main, ["view", str(smoke), "--out", str(tmp_path / "v.rrd"), "--serve"]
+    )
+    one_line_error(result, "error: interrupted: stopped the web viewer", code=130)
+    assert stopped == ["terminated"]

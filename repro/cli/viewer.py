@@ -167,8 +167,8 @@ def view(recording, skill_file, task, animate, out, spawn, serve, screenshot, th
             click.echo(f"native viewer started (pid {proc.pid})")
         if serve:
             web = rview.serve_web(out, bind="127.0.0.1")
-            click.echo(f"serving the web viewer at {web.url} (Ctrl-C stops)")
-            try:
+            try:  # the print too: a Ctrl-C as the line appears must stop the viewer as well
+                click.echo(f"serving the web viewer at {web.url} (Ctrl-C stops)")
                 web.process.wait()
             except KeyboardInterrupt as exc:  # Ctrl-C (130) or SIGTERM (143), as for any command
                 web.terminate()
