@@ -78,42 +78,17 @@ def _no_thread_left_running():
     assert not left, f"the test left these threads running: {left}"
 
 
-def _processes_naming(folder: Path) -> dict[int, str]:
-    """The live processes (zombies aside) other than this one whose command line names a path
-    under `folder`: pid -> command line."""
-    found = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:  # it has just exited
-            continue
-        if str(folder) in cmdline and state != "Z":
-            found[int(entry.name)] = cmdline.strip()
-    return found
-
-
 @pytest.fixture(scope="session", autouse=True)
 def _no_process_left_running(tmp_path_factory):
     """Fails the session (an error at its last test) when a process started on this worker's
     temporary files outlives it, after killing it: a `rerun --serve-web` orphaned by a failed
     test kept 60% of a core busy for the rest of the machine's session, slowing every later
     run. Processes get 5 s to end first."""
-    import signal
-    import time
+    from tests import processes
 
     folder = tmp_path_factory.getbasetemp()
     yield
-    deadline = time.monotonic() + 5
-    while (left := _processes_naming(folder)) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    for pid in left:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except OSError:
-            pass
+    left = processes.kill_left(lambda: processes.naming(folder), 5)
     assert not left, f"processes outlived the tests that started them (killed): {left}"
 
 

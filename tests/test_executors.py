@@ -124,10 +124,10 @@ def test_pool_workers_give_the_inline_results_and_start_once(tmp_path):
 def test_pool_workers_die_with_a_killed_driver():
     """SIGKILL of the driver takes its pool's workers with it (forked workers hold copies of the
     pool's pipes and would otherwise wait for jobs forever)."""
-    import os
     import signal
     import subprocess
-    import time
+
+    from tests import processes
 
     code = (
         "import time\n"
@@ -143,17 +143,5 @@ def test_pool_workers_die_with_a_killed_driver():
     driver.send_signal(signal.SIGKILL)
     driver.wait()
 
-    def alive(pid: int) -> bool:
-        try:
-            with open(f"/proc/{pid}/stat") as f:
-                return f.read().split()[2] != "Z"
-        except FileNotFoundError:
-            return False
-
-    deadline = time.monotonic() + 10
-    while any(alive(p) for p in pids) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    left = [p for p in pids if alive(p)]
-    for p in left:
-        os.kill(p, signal.SIGKILL)
-    assert not left, f"workers {left} outlived the driver"
+    left = processes.kill_left(lambda: {p: "pool worker" for p in pids if processes.alive(p)}, 10)
+    assert not left, f"workers {sorted(left)} outlived the driver"
