@@ -82,8 +82,8 @@ def _no_thread_left_running():
 def _no_process_left_running(tmp_path_factory):
     """Fails the session (an error at its last test) when a process started on this worker's
     temporary files outlives it, after killing it: a `rerun --serve-web` orphaned by a failed
-    test kept 60% of a core busy for the rest of the machine's session, slowing every later
-    run. Processes get 5 s to end first."""
+    test would keep a core busy after pytest exits, slowing every later run on the machine.
+    Processes get 5 s to end first."""
     from tests import processes
 
     folder = tmp_path_factory.getbasetemp()
